@@ -1,0 +1,32 @@
+"""o3d-schrodinger: Schrodinger diffusion signatures and retrieval for textured Open3D meshes.
+
+Pipeline (one module per stage, data flowing one way)::
+
+    mesh -> operators -> spectrum -> diffusion -> signatures -> emd -> retrieval
+
+Reference: R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture".
+"""
+
+from .diffusion import diffusion_distances, farthest_point_sampling, heat_kernel
+from .emd import emd, emd_closed_form, emd_pyemd, pairwise_emd
+from .errors import (BackendFallbackWarning, DisconnectedOperatorWarning, InvalidHistogramError,
+                     InvalidMeshError, InvalidTextureError, KernelBuildError, MeshFileError,
+                     OpenCLUnavailableError, RepairWarning, SpectrumError)
+from .mesh import MeshData, as_mesh, intensity_from_colors
+from .operators import (bandwidth, laplacian, potential, schrodinger_operator,
+                        vertex_gradient_norm)
+from .pipeline import DEFAULTS, Description, describe
+from .signatures import distance_histogram
+from .spectrum import eigenpairs
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__", "describe", "Description", "DEFAULTS", "as_mesh", "MeshData",
+    "intensity_from_colors", "bandwidth", "laplacian", "schrodinger_operator",
+    "vertex_gradient_norm", "potential", "eigenpairs", "heat_kernel", "diffusion_distances",
+    "farthest_point_sampling", "distance_histogram", "emd", "emd_closed_form", "emd_pyemd",
+    "pairwise_emd", "InvalidMeshError", "InvalidTextureError", "InvalidHistogramError",
+    "MeshFileError", "SpectrumError", "OpenCLUnavailableError", "KernelBuildError",
+    "RepairWarning", "BackendFallbackWarning", "DisconnectedOperatorWarning",
+]

@@ -1,0 +1,34 @@
+"""Options shared by several commands."""
+
+from __future__ import annotations
+
+POTENTIAL_CHOICES = ["none", "log-gradient", "gradient", "intensity", "log-intensity"]
+
+
+def add_signature_options(p, *, potential_default="log-gradient"):
+    """The parameters of :func:`o3d_schrodinger.describe` as options."""
+    p.add_argument("--potential", choices=POTENTIAL_CHOICES, default=potential_default,
+                   help="potential V (default: %(default)s; 'none' is plain heat diffusion)")
+    p.add_argument("--k", type=int, default=100, help="eigenpairs (default: %(default)s)")
+    p.add_argument("--samples", type=int, default=100, help="farthest-point sources (default: %(default)s)")
+    p.add_argument("--bins", type=int, default=120, help="histogram bins (default: %(default)s)")
+    p.add_argument("--backend", choices=["auto", "opencl", "numpy"], default="auto",
+                   help="Laplacian/gradient implementation (default: %(default)s = OpenCL when available)")
+    p.add_argument("--bandwidth", default="robust",
+                   help="Gaussian bandwidth: 'robust' (default), 'paper' (median edge / 5) or a number")
+    p.add_argument("--t0", type=float, default=None, help="dimensionless diffusion time")
+    p.add_argument("--alpha0", type=float, default=None, help="dimensionless potential strength")
+    p.add_argument("--beta0", type=float, default=None, help="dimensionless gradient scale")
+    p.add_argument("--keep-largest", action="store_true",
+                   help="keep only the largest connected component of each mesh")
+
+
+def signature_kwargs(args) -> dict:
+    bw = args.bandwidth
+    try:
+        bw = float(bw)
+    except (TypeError, ValueError):
+        pass
+    return dict(potential=args.potential, k=args.k, samples=args.samples, bins=args.bins,
+                backend=args.backend, bandwidth=bw, t0=args.t0, alpha0=args.alpha0,
+                beta0=args.beta0, keep_largest=args.keep_largest)

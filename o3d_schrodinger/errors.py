@@ -1,0 +1,68 @@
+"""Exception and warning classes of o3d-schrodinger.
+
+Every error subclasses a builtin (``ValueError``, ``RuntimeError``) so that
+``except ValueError`` in user code keeps working.
+"""
+
+__all__ = [
+    "O3DSchrodingerError",
+    "InvalidMeshError",
+    "InvalidTextureError",
+    "InvalidHistogramError",
+    "MeshFileError",
+    "SpectrumError",
+    "OpenCLUnavailableError",
+    "KernelBuildError",
+    "RepairWarning",
+    "BackendFallbackWarning",
+    "DisconnectedOperatorWarning",
+]
+
+
+class O3DSchrodingerError(Exception):
+    """Base class of the errors this package raises on purpose."""
+
+
+class InvalidMeshError(O3DSchrodingerError, ValueError):
+    """The mesh (vertices, triangles) cannot be used as given."""
+
+
+class InvalidTextureError(O3DSchrodingerError, ValueError):
+    """Vertex colours / intensity are missing, mis-sized or out of range."""
+
+
+class InvalidHistogramError(O3DSchrodingerError, ValueError):
+    """A histogram cannot be compared (empty, NaN, negative or zero mass, ...)."""
+
+
+class MeshFileError(O3DSchrodingerError, ValueError):
+    """A mesh file cannot be read, or reads as something that is not a mesh."""
+
+
+class SpectrumError(O3DSchrodingerError, RuntimeError):
+    """The eigen-solver failed or the operator is not what it should be."""
+
+
+class OpenCLUnavailableError(O3DSchrodingerError, RuntimeError):
+    """The OpenCL backend was requested but no usable device exists."""
+
+
+class KernelBuildError(O3DSchrodingerError, RuntimeError):
+    """An OpenCL kernel source is missing or fails to build (log attached)."""
+
+    def __init__(self, message, build_log="", options=()):
+        super().__init__(message + (f"\n--- build log ---\n{build_log}" if build_log else ""))
+        self.build_log = build_log
+        self.options = tuple(options)
+
+
+class RepairWarning(UserWarning):
+    """Input was repaired on a copy (one summary warning per repair)."""
+
+
+class BackendFallbackWarning(RuntimeWarning):
+    """Automatic backend choice fell back from OpenCL to NumPy."""
+
+
+class DisconnectedOperatorWarning(RuntimeWarning):
+    """The operator (or the mesh) falls apart into several components."""

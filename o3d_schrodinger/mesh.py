@@ -1,0 +1,386 @@
+"""The Open3D edge: meshes (objects, files, arrays) -> checked, repaired arrays.
+
+This is the only module that touches Open3D geometry. The caller's mesh is never modified:
+every repair happens on a copy, with one summary :class:`~o3d_schrodinger.errors.RepairWarning`
+per repair and ``MeshData.vertex_map`` pointing each kept vertex back to the input.
+
+Intensity rule
+--------------
+Vertex colours ``(r, g, b)`` in ``[0, 1]`` become the intensity ``I = 0.299 r + 0.587 g + 0.114 b``
+(ITU-R BT.601 luma on the stored values, no gamma decoding), so ``I`` lies in ``[0, 1]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InvalidMeshError, InvalidTextureError, MeshFileError, RepairWarning
+
+__all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "intensity_from_colors", "read_mesh_file",
+           "connected_components"]
+
+log = logging.getLogger(__name__)
+LUMA = np.array([0.299, 0.587, 0.114])
+#: A triangle is degenerate when its area is below this fraction of its longest edge squared.
+DEGENERATE_RELATIVE_AREA = 1e-12
+
+
+@dataclass(frozen=True)
+class MeshData:
+    """A checked triangle mesh as plain arrays.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int32, every index in ``[0, n)``, no degenerate or repeated triangle.
+    colors : (n, 3) float64 in [0, 1], or None
+    vertex_map : (n,) int64
+        Index in the caller's input of each vertex kept here.
+    n_input_vertices : int
+    repairs : tuple of str
+        One line per repair made on the copy.
+    source : str
+        File name or a description of the input.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    colors: np.ndarray | None
+    vertex_map: np.ndarray
+    n_input_vertices: int
+    repairs: tuple = ()
+    source: str = "<array>"
+    components: int = 1
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.vertices.shape[0])
+
+    @property
+    def intensity(self) -> np.ndarray | None:
+        return None if self.colors is None else intensity_from_colors(self.colors)
+
+    def to_input(self, values, fill=np.nan):
+        """Scatter a per-vertex array back onto the caller's vertices (``fill`` where dropped).
+
+        Merged duplicates all receive the merged vertex's value."""
+        values = np.asarray(values)
+        out = np.full((self.n_input_vertices,) + values.shape[1:], fill, dtype=np.result_type(values, float))
+        inverse = self.extra.get("inverse")
+        if inverse is None:
+            out[self.vertex_map] = values
+        else:
+            ok = inverse >= 0
+            out[ok] = values[inverse[ok]]
+        return out
+
+
+def intensity_from_colors(colors) -> np.ndarray:
+    """BT.601 luma of ``(n, 3)`` colours in ``[0, 1]``."""
+    return np.asarray(colors, dtype=np.float64) @ LUMA
+
+
+# --------------------------------------------------------------------------- files
+def read_mesh_file(path) -> "object":
+    """Read a mesh file with Open3D, checking that what comes back is a real mesh.
+
+    Raises :class:`MeshFileError` naming the file when it is missing, empty, unreadable,
+    truncated (fewer elements than its PLY header declares) or holds no triangles.
+    """
+    import open3d as o3d
+
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise MeshFileError(f"{p}: no such file")
+    size = p.stat().st_size
+    if size == 0:
+        raise MeshFileError(f"{p}: file is empty")
+    declared = _ply_declared_counts(p) if p.suffix.lower() == ".ply" else None
+    if declared is not None:
+        _check_ply_size(p, size, declared)
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        try:
+            mesh = o3d.io.read_triangle_mesh(str(p))
+        except Exception as exc:  # Open3D raises RuntimeError for unknown formats
+            raise MeshFileError(f"{p}: cannot be read as a mesh ({exc})") from exc
+    if len(mesh.vertices) == 0 or len(mesh.triangles) == 0:
+        raise MeshFileError(f"{p}: not a triangle mesh, or unreadable (Open3D read "
+                            f"{len(mesh.vertices)} vertices and {len(mesh.triangles)} triangles)")
+    if declared is not None:
+        nv, nf = declared.get("vertex"), declared.get("face")
+        if (nv is not None and len(mesh.vertices) != nv) or (nf is not None and len(mesh.triangles) != nf):
+            raise MeshFileError(f"{p}: truncated or corrupt (header declares {nv} vertices and {nf} "
+                                f"faces, file holds {len(mesh.vertices)} and {len(mesh.triangles)})")
+    return mesh
+
+
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2,
+              "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4,
+              "double": 8, "float64": 8}
+
+
+def _ply_declared_counts(path: Path):
+    """Element counts and layout from a PLY header; None when the header is not PLY."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    if not head.startswith(b"ply"):
+        raise MeshFileError(f"{path}: not a PLY file (no 'ply' magic)")
+    end = head.find(b"end_header")
+    if end < 0:
+        raise MeshFileError(f"{path}: truncated or corrupt PLY header (no end_header)")
+    header_len = head.find(b"\n", end) + 1
+    info = {"_header_len": header_len, "_elements": []}
+    for line in head[:end].decode("ascii", "replace").splitlines():
+        parts = line.split()
+        if not parts:
+            continue
+        if parts[0] == "format":
+            info["_format"] = parts[1] if len(parts) > 1 else "?"
+        elif parts[0] == "element" and len(parts) >= 3:
+            try:
+                count = int(parts[2])
+            except ValueError:
+                raise MeshFileError(f"{path}: corrupt PLY header line {line!r}") from None
+            if count < 0:
+                raise MeshFileError(f"{path}: corrupt PLY header line {line!r}")
+            info[parts[1]] = count
+            info["_elements"].append([parts[1], count, []])
+        elif parts[0] == "property" and info["_elements"]:
+            info["_elements"][-1][2].append(parts[1:])
+    return info
+
+
+def _check_ply_size(path: Path, size: int, info: dict) -> None:
+    """For binary PLY with fixed-size vertex records and triangle faces, the file must be long enough."""
+    if not info.get("_format", "").startswith("binary"):
+        return
+    need = info["_header_len"]
+    for name, count, props in info["_elements"]:
+        rec = 0
+        for prop in props:
+            if prop[0] == "list":
+                if len(prop) < 3 or prop[1] not in _PLY_SIZES or prop[2] not in _PLY_SIZES:
+                    return
+                rec += _PLY_SIZES[prop[1]] + 3 * _PLY_SIZES[prop[2]]  # assume triangles
+            elif prop[0] in _PLY_SIZES:
+                rec += _PLY_SIZES[prop[0]]
+            else:
+                return
+        need += rec * count
+    if size < need:
+        raise MeshFileError(f"{path}: truncated ({size} bytes, its header needs at least {need})")
+
+
+# --------------------------------------------------------------------------- checks and repairs
+def _shape_error(name, arr, expected):
+    return InvalidMeshError(f"{name} must be {expected}, got an array of shape {np.shape(arr)} "
+                            f"and dtype {getattr(arr, 'dtype', type(arr).__name__)}")
+
+
+def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_largest: bool = False,
+            warn: bool = True) -> MeshData:
+    """Turn an Open3D ``TriangleMesh``, a mesh file path, a ``(vertices, triangles[, colors])``
+    tuple or a :class:`MeshData` into a checked :class:`MeshData`.
+
+    See :func:`check_mesh` for the checks and repairs.
+    """
+    if isinstance(obj, MeshData):
+        return obj
+    source = "<array>"
+    if isinstance(obj, (str, os.PathLike)):
+        source = str(obj)
+        obj = read_mesh_file(obj)
+    try:
+        import open3d as o3d
+        tm_type = o3d.geometry.TriangleMesh
+    except ImportError:  # pragma: no cover - open3d is a dependency
+        tm_type = ()
+    if tm_type and isinstance(obj, tm_type):
+        vertices = np.asarray(obj.vertices, dtype=np.float64).copy()
+        triangles = np.asarray(obj.triangles).copy()
+        colors = np.asarray(obj.vertex_colors, dtype=np.float64).copy() if obj.has_vertex_colors() else None
+        if source == "<array>":
+            source = "<TriangleMesh>"
+    elif isinstance(obj, (tuple, list)) and len(obj) in (2, 3):
+        vertices, triangles = obj[0], obj[1]
+        colors = obj[2] if len(obj) == 3 else None
+    else:
+        raise TypeError("expected an open3d.geometry.TriangleMesh, a mesh file path or a "
+                        f"(vertices, triangles[, colors]) tuple, got {type(obj).__name__}")
+    return check_mesh(vertices, triangles, colors, need_colors=need_colors, min_vertices=min_vertices,
+                      keep_largest=keep_largest, source=source, warn=warn)
+
+
+def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
+               keep_largest=False, source="<array>", warn=True) -> MeshData:
+    """Check arrays and repair a copy.
+
+    Errors (:class:`InvalidMeshError` / :class:`InvalidTextureError`, both ``ValueError``):
+    wrong shapes or dtypes, indices out of range, NaN/inf coordinates, too few vertices, bad
+    colours. Repairs (one :class:`RepairWarning` each): exact duplicate vertices merged (colours
+    averaged), degenerate triangles (repeated index or zero area) dropped, duplicate triangles
+    dropped, unreferenced vertices dropped. Several connected components give one warning with
+    the count; ``keep_largest=True`` keeps the largest (by area) instead.
+    """
+    tag = f"{source}: " if source != "<array>" else ""
+    v = np.asarray(vertices)
+    if v.ndim != 2 or v.shape[1] != 3 or not np.issubdtype(v.dtype, np.number) or v.dtype == bool:
+        raise _shape_error(f"{tag}vertices", v, "an (n, 3) array of float")
+    t = np.asarray(triangles)
+    if t.size == 0 and t.ndim <= 2:
+        raise InvalidMeshError(f"{tag}mesh has no triangles ({v.shape[0]} vertices): a triangle mesh "
+                               "with at least one triangle is needed")
+    if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
+        raise _shape_error(f"{tag}triangles", t, "an (m, 3) array of int")
+    v = v.astype(np.float64, copy=True)
+    t = t.astype(np.int64, copy=True)
+    n0 = v.shape[0]
+    if n0 == 0:
+        raise InvalidMeshError(f"{tag}mesh is empty (0 vertices)")
+    bad = np.flatnonzero((t < 0).any(axis=1) | (t >= n0).any(axis=1))
+    if bad.size:
+        first = ", ".join(f"{i}:{t[i].tolist()}" for i in bad[:5])
+        raise InvalidMeshError(f"{tag}{bad.size} triangles index outside [0, {n0}) vertices; "
+                               f"first: {first}")
+    nonfinite = np.flatnonzero(~np.isfinite(v).all(axis=1))
+    if nonfinite.size:
+        raise InvalidMeshError(f"{tag}{nonfinite.size} vertices have NaN or infinite coordinates; "
+                               f"first indices: {nonfinite[:5].tolist()}")
+    c = _check_colors(colors, n0, tag, need_colors)
+    repairs: list[str] = []
+    inverse = np.arange(n0)
+
+    # exact duplicate vertices (texture seams): merge, average colours
+    uniq, first_idx, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    if uniq.shape[0] < n0:
+        order = np.argsort(first_idx)              # keep first-occurrence order
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        inv = rank[inv]
+        merged = n0 - uniq.shape[0]
+        newv = v[first_idx[order]]
+        if c is not None:
+            sums = np.zeros((newv.shape[0], 3))
+            np.add.at(sums, inv, c)
+            c = sums / np.bincount(inv, minlength=newv.shape[0])[:, None]
+        t = inv[t]
+        inverse = inv
+        v = newv
+        repairs.append(f"merged {merged} duplicated vertices (colours averaged)")
+
+    # degenerate triangles: repeated index or (numerically) zero area
+    rep = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])
+    e1 = v[t[:, 1]] - v[t[:, 0]]
+    e2 = v[t[:, 2]] - v[t[:, 0]]
+    e3 = v[t[:, 2]] - v[t[:, 1]]
+    area2 = np.sqrt(np.sum(np.cross(e1, e2) ** 2, axis=1))
+    longest2 = np.max(np.stack([np.sum(e * e, axis=1) for e in (e1, e2, e3)]), axis=0)
+    zero = ~rep & (area2 <= DEGENERATE_RELATIVE_AREA * longest2)
+    if rep.any() or zero.any():
+        t = t[~(rep | zero)]
+        repairs.append(f"dropped {int(rep.sum() + zero.sum())} degenerate triangles "
+                       f"({int(rep.sum())} with a repeated index, {int(zero.sum())} of zero area)")
+    if t.shape[0] == 0:
+        raise InvalidMeshError(f"{tag}no triangle with non-zero area remains")
+
+    # duplicate triangles (same vertex set)
+    key = np.sort(t, axis=1)
+    _, keep = np.unique(key, axis=0, return_index=True)
+    if keep.size < t.shape[0]:
+        repairs.append(f"dropped {t.shape[0] - keep.size} duplicate triangles")
+        t = t[np.sort(keep)]
+
+    # unreferenced vertices
+    used = np.zeros(v.shape[0], dtype=bool)
+    used[t.reshape(-1)] = True
+    kept = np.flatnonzero(used)
+    if kept.size < v.shape[0]:
+        repairs.append(f"dropped {v.shape[0] - kept.size} unreferenced vertices")
+        new_index = np.full(v.shape[0], -1)
+        new_index[kept] = np.arange(kept.size)
+        t = new_index[t]
+        v = v[kept]
+        c = c[kept] if c is not None else None
+        inverse = np.where(inverse >= 0, new_index[inverse], -1)
+
+    ncomp, labels = connected_components(t, v.shape[0])
+    if ncomp > 1:
+        if keep_largest:
+            areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
+            comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
+            big = int(np.argmax(comp_area))
+            keepv = np.flatnonzero(labels == big)
+            new_index = np.full(v.shape[0], -1)
+            new_index[keepv] = np.arange(keepv.size)
+            t = new_index[t[labels[t[:, 0]] == big]]
+            v = v[keepv]
+            c = c[keepv] if c is not None else None
+            inverse = np.where(inverse >= 0, new_index[inverse], -1)
+            repairs.append(f"kept the largest of {ncomp} connected components "
+                           f"({keepv.size} of {labels.size} vertices)")
+            ncomp = 1
+        elif warn:
+            from .errors import DisconnectedOperatorWarning
+            warnings.warn(f"{tag}mesh has {ncomp} connected components; each adds a zero eigenvalue "
+                          "(use keep_largest=True / --keep-largest to keep the largest)",
+                          DisconnectedOperatorWarning, stacklevel=3)
+    if v.shape[0] < min_vertices:
+        raise InvalidMeshError(f"{tag}mesh has {v.shape[0]} usable vertices, at least {min_vertices} "
+                               "are needed (k eigenpairs need k + 2 vertices)")
+    vertex_map = np.full(v.shape[0], -1, dtype=np.int64)
+    ok = inverse >= 0
+    # first input vertex that maps to each kept vertex
+    order = np.flatnonzero(ok)[::-1]
+    vertex_map[inverse[order]] = order
+    if warn:
+        for line in repairs:
+            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+    for line in repairs:
+        log.info("%s%s", tag, line)
+    return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
+                    n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
+                    extra={"inverse": inverse})
+
+
+def _check_colors(colors, n, tag, need_colors):
+    if colors is None or (hasattr(colors, "__len__") and len(colors) == 0):
+        if need_colors:
+            raise InvalidTextureError(f"{tag}mesh has no vertex colours; the texture potential needs "
+                                      "them (use potential='none' for geometry only)")
+        return None
+    c = np.asarray(colors)
+    if c.ndim != 2 or c.shape[1] != 3 or not np.issubdtype(c.dtype, np.number):
+        raise InvalidTextureError(f"{tag}colors must be an (n, 3) array, got shape {c.shape}")
+    if c.shape[0] != n:
+        raise InvalidTextureError(f"{tag}{c.shape[0]} colours for {n} vertices: one colour per vertex "
+                                  "is needed")
+    c = c.astype(np.float64, copy=True)
+    nonfinite = np.flatnonzero(~np.isfinite(c).all(axis=1))
+    if nonfinite.size:
+        raise InvalidTextureError(f"{tag}{nonfinite.size} colours are NaN or infinite; first indices: "
+                                  f"{nonfinite[:5].tolist()}")
+    if c.min() < 0 or c.max() > 1:
+        hint = (" (values look 8-bit: divide by 255)" if c.min() >= 0 and c.max() <= 255 else "")
+        raise InvalidTextureError(f"{tag}colours must lie in [0, 1], got range "
+                                  f"[{c.min():g}, {c.max():g}]{hint}")
+    return c
+
+
+def connected_components(triangles, n):
+    """Number of components and per-vertex labels of the triangles' vertex graph."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components as cc
+
+    t = np.asarray(triangles, dtype=np.int64)
+    rows = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+    cols = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+    g = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+    return cc(g, directed=False)

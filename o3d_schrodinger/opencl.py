@@ -1,0 +1,180 @@
+"""OpenCL plumbing: find the kernel sources, pick a device, build once, cache.
+
+The OpenCL backend is the default. ``backend="auto"`` uses it when a platform with a
+double-precision device exists and otherwise warns once and uses the NumPy reference;
+``backend="opencl"`` never falls back. A kernel that is missing or fails to build is an
+error in every mode (:class:`~o3d_schrodinger.errors.KernelBuildError`), never a silent
+fallback. Setting the environment variable ``O3DS_DISABLE_OPENCL=1`` makes the automatic
+choice skip OpenCL (useful on machines whose driver misbehaves).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import logging
+import os
+import threading
+import warnings
+from pathlib import Path
+
+from .errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
+
+__all__ = ["kernel_dir", "kernel_source", "get_context", "get_program", "get_kernel", "resolve_backend",
+           "BACKENDS", "reset"]
+
+log = logging.getLogger(__name__)
+BACKENDS = ("auto", "opencl", "numpy")
+_lock = threading.Lock()
+_state: dict = {"ctx": None, "queue": None, "programs": {}, "kernels": {}, "error": None}
+_INSTALL_HINT = ("install an OpenCL driver, e.g. `pip install pocl-binary-distribution` for the "
+                 "CPU driver PoCL, or use backend='numpy'")
+
+
+def kernel_dir() -> Path:
+    """Folder holding the ``.cl`` sources: inside the installed package, else the checkout's ``kernels/``."""
+    try:
+        packaged = importlib.resources.files("o3d_schrodinger").joinpath("kernels")
+        if packaged.is_dir():
+            return Path(str(packaged))
+    except (ModuleNotFoundError, TypeError):  # pragma: no cover - defensive
+        pass
+    checkout = Path(__file__).resolve().parent.parent / "kernels"
+    if checkout.is_dir():
+        return checkout
+    raise KernelBuildError("kernel sources not found: neither the installed package nor the "
+                           f"checkout has a kernels/ folder (looked in {checkout})")
+
+
+def kernel_source(name: str) -> str:
+    """Text of ``kernels/<name>.cl``; :class:`KernelBuildError` when it is missing."""
+    path = kernel_dir() / f"{name}.cl"
+    try:
+        return path.read_text()
+    except OSError as exc:
+        raise KernelBuildError(f"kernel source {path.name} cannot be read: {exc}") from exc
+
+
+def _ensure_pocl_cache() -> None:
+    # PoCL needs a writable cache directory; give each process its own unless the user chose one.
+    if "POCL_CACHE_DIR" not in os.environ:
+        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+        path = base / "o3d_schrodinger" / f"pocl-{os.getpid()}"
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            os.environ["POCL_CACHE_DIR"] = str(path)
+        except OSError:  # read-only home: PoCL's own default is then tried
+            pass
+
+
+def _create_context():
+    if os.environ.get("O3DS_DISABLE_OPENCL", "").strip() not in ("", "0"):
+        raise OpenCLUnavailableError("OpenCL disabled by O3DS_DISABLE_OPENCL")
+    _ensure_pocl_cache()
+    try:
+        import pyopencl as cl
+    except ImportError as exc:
+        raise OpenCLUnavailableError(f"pyopencl is not importable ({exc}); {_INSTALL_HINT}") from exc
+    try:
+        platforms = cl.get_platforms()
+    except Exception as exc:  # pyopencl raises LogicError/RuntimeError for "no platform"
+        raise OpenCLUnavailableError(f"no OpenCL platform found ({exc}); {_INSTALL_HINT}") from exc
+    candidates = []
+    for platform in platforms:
+        try:
+            devices = platform.get_devices()
+        except Exception:  # a platform without devices
+            continue
+        for device in devices:
+            if "cl_khr_fp64" in device.extensions or device.double_fp_config:
+                candidates.append(device)
+    if not candidates:
+        raise OpenCLUnavailableError("no OpenCL device with double precision (cl_khr_fp64); "
+                                     + _INSTALL_HINT)
+    device = candidates[0]
+    ctx = cl.Context([device])
+    log.info("OpenCL device: %s (%s)", device.name, device.platform.name)
+    return ctx, cl.CommandQueue(ctx)
+
+
+def get_context():
+    """The shared ``(context, queue)``; raises :class:`OpenCLUnavailableError`."""
+    with _lock:
+        if _state["ctx"] is None:
+            if _state["error"] is not None:
+                raise _state["error"]
+            try:
+                _state["ctx"], _state["queue"] = _create_context()
+            except OpenCLUnavailableError as exc:
+                _state["error"] = exc
+                raise
+        return _state["ctx"], _state["queue"]
+
+
+def get_program(name: str):
+    """Build ``kernels/<name>.cl`` once per context and cache it."""
+    ctx, _ = get_context()
+    with _lock:
+        program = _state["programs"].get(name)
+        if program is None:
+            program = _build(ctx, name, kernel_source(name))
+            _state["programs"][name] = program
+        return program
+
+
+def _build(ctx, name, source, options=("-cl-std=CL1.2",)):
+    import pyopencl as cl
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # pyopencl's "compiler output" chatter
+            return cl.Program(ctx, source).build(options=list(options))
+    except cl.RuntimeError as exc:
+        log_text = str(exc)
+        raise KernelBuildError(f"OpenCL kernel {name}.cl failed to build", build_log=log_text,
+                               options=options) from exc
+
+
+def get_kernel(program_name: str, kernel_name: str):
+    """A cached kernel object (retrieving a kernel from a program anew costs a rebuild of it)."""
+    key = (program_name, kernel_name)
+    kern = _state["kernels"].get(key)
+    if kern is None:
+        import pyopencl as cl
+
+        kern = cl.Kernel(get_program(program_name), kernel_name)
+        with _lock:
+            _state["kernels"][key] = kern
+    return kern
+
+
+@functools.lru_cache(maxsize=None)
+def _warn_once(message: str) -> None:
+    warnings.warn(message, BackendFallbackWarning, stacklevel=4)
+
+
+def resolve_backend(backend: str = "auto") -> str:
+    """Turn ``auto``/``opencl``/``numpy`` into the backend that will run.
+
+    ``opencl`` raises :class:`OpenCLUnavailableError` (with the fix) when no device exists;
+    ``auto`` then warns once (:class:`BackendFallbackWarning`) and returns ``"numpy"``.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return "numpy"
+    try:
+        get_context()
+    except OpenCLUnavailableError as exc:
+        if backend == "opencl":
+            raise
+        _warn_once(f"OpenCL unavailable, using the NumPy backend: {exc}")
+        return "numpy"
+    return "opencl"
+
+
+def reset() -> None:
+    """Forget the cached context, programs and warnings (tests, forked workers)."""
+    with _lock:
+        _state.update(ctx=None, queue=None, programs={}, kernels={}, error=None)
+    _warn_once.cache_clear()

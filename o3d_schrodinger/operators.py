@@ -1,0 +1,268 @@
+"""Belkin's one-ring Laplacian, the texture gradient norm, potentials, and ``S = -Delta_s + diag(V)``.
+
+Two implementations of each heavy stage sit side by side: the OpenCL kernels in ``kernels/``
+(the default) and a NumPy reference that sums the same terms in the same order.
+
+References
+----------
+R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture", ECCV 2012
+workshops. M. Belkin, J. Sun, Y. Wang, "Discrete Laplace operator on meshed surfaces", SoCG 2008.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from .opencl import get_context, get_kernel, resolve_backend
+from .topology import Topology, build_topology
+
+__all__ = [
+    "POTENTIALS", "BANDWIDTH_RULES", "edge_lengths", "bandwidth", "triangle_areas",
+    "laplacian", "schrodinger_operator", "vertex_gradient_norm", "potential",
+    "diffusivity", "natural_scale",
+]
+
+POTENTIALS = ("none", "log-gradient", "gradient", "intensity", "log-intensity")
+BANDWIDTH_RULES = ("robust", "paper")
+#: Largest exponent |v_i - w|^2 / (4 s) the ``robust`` rule allows on any edge (e^-20 ~ 2e-9).
+MAX_EXPONENT = 20.0
+
+
+def edge_lengths(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Lengths of the unique undirected edges."""
+    tri = np.asarray(triangles, dtype=np.int64)
+    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    return np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
+
+
+def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust") -> float:
+    """The Gaussian bandwidth ``s`` of the one-ring Laplacian (units of length squared).
+
+    Parameters
+    ----------
+    rule : {"robust", "paper"} or float
+        ``"paper"``: ``s = h / 5`` with ``h`` the median edge length, as in Iglesias & Kimmel.
+        It is not scale-aware (``s`` is a length where the exponent needs a squared length) and on
+        real meshes the weights of long edges vanish, so the operator falls apart.
+        ``"robust"`` (default): ``s = max(h^2, l_max^2 / 80)``: the median edge keeps a weight
+        factor ``exp(-1/4)``, no edge's exponent exceeds 20 (``e^-20 ~ 2e-9``, far above
+        round-off), and ``s`` scales with the square of the mesh size.
+        A float is used as given.
+    """
+    if isinstance(rule, (int, float)) and not isinstance(rule, bool):
+        s = float(rule)
+        if not (s > 0 and math.isfinite(s)):
+            raise ValueError(f"bandwidth must be a positive finite number, got {rule!r}")
+        return s
+    lengths = edge_lengths(vertices, triangles)
+    h = float(np.median(lengths))
+    if rule == "paper":
+        return h / 5.0
+    if rule == "robust":
+        return max(h * h, float(lengths.max()) ** 2 / (4.0 * MAX_EXPONENT))
+    raise ValueError(f"bandwidth rule must be one of {BANDWIDTH_RULES} or a number, got {rule!r}")
+
+
+# --------------------------------------------------------------------------- NumPy reference
+def triangle_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Areas of the ``(m, 3)`` triangles."""
+    v = vertices
+    t = np.asarray(triangles)
+    e1 = v[t[:, 1]] - v[t[:, 0]]
+    e2 = v[t[:, 2]] - v[t[:, 0]]
+    return 0.5 * np.sqrt(np.sum(np.cross(e1, e2) ** 2, axis=1))
+
+
+def _laplacian_data_numpy(vertices, triangles, topo: Topology, s, potential):
+    areas = triangle_areas(vertices, triangles)
+    tri_of = topo.entry_tris.astype(np.int64)
+    valid = tri_of >= 0
+    contrib = np.where(valid, areas[np.where(valid, tri_of, 0)], 0.0)
+    # sequential sums per entry, in the order of entry_tris (the kernel's order)
+    area = np.add.reduceat(contrib, topo.entry_ptr[:-1])
+    rows = np.repeat(np.arange(topo.n), np.diff(topo.indptr))
+    cols = topo.indices.astype(np.int64)
+    d = vertices[cols] - vertices[rows]
+    d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+    w = area * (1.0 / (4.0 * math.pi * s * s) / 3.0) * np.exp(-d2 * (1.0 / (4.0 * s)))
+    w[topo.diag_pos] = 0.0
+    data = -w
+    data[topo.diag_pos] = np.add.reduceat(w, topo.indptr[:-1]) + potential
+    return data
+
+
+def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
+    t = topo.vt_tri.astype(np.int64)
+    c0 = topo.vt_corner.astype(np.int64)
+    v = np.asarray(triangles)[t, c0]
+    u = np.asarray(triangles)[t, (c0 + 1) % 3]
+    w = np.asarray(triangles)[t, (c0 + 2) % 3]
+    eu = vertices[u] - vertices[v]
+    ew = vertices[w] - vertices[v]
+    lu = np.sqrt(np.sum(eu * eu, axis=1))
+    lw = np.sqrt(np.sum(ew * ew, axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ru = eu / lu[:, None]
+        rw = ew / lw[:, None]
+        c = np.sum(ru * rw, axis=1)
+        s2 = np.sum(np.cross(ru, rw) ** 2, axis=1)
+        g1 = (intensity[u] - intensity[v]) / lu
+        g2 = (intensity[w] - intensity[v]) / lw
+        q = (g1 * g1 - 2.0 * c * g1 * g2 + g2 * g2) / s2
+    ok = (lu > 0) & (lw > 0) & (s2 > 0)
+    norm = np.where(ok, np.sqrt(np.maximum(np.where(ok, q, 0.0), 0.0)), 0.0)
+    counts = np.add.reduceat(ok.astype(np.int64), topo.vt_ptr[:-1]) if norm.size else None
+    sums = np.add.reduceat(norm, topo.vt_ptr[:-1]) if norm.size else None
+    out = np.zeros(topo.n)
+    if norm.size:
+        empty = np.diff(topo.vt_ptr) == 0  # reduceat repeats a value for empty groups
+        counts = np.where(empty, 0, counts)
+        sums = np.where(empty, 0.0, sums)
+        out = np.where(counts > 0, sums / np.maximum(counts, 1), 0.0)
+    return out
+
+
+# --------------------------------------------------------------------------- OpenCL
+def _buffers(ctx, **arrays):
+    import pyopencl as cl
+
+    mf = cl.mem_flags
+    return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a) for k, a in arrays.items()}
+
+
+def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
+    import pyopencl as cl
+
+    ctx, queue = get_context()
+    n, m = topo.n, len(triangles)
+    b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                 t=np.ascontiguousarray(triangles, dtype=np.int32),
+                 indptr=topo.indptr, indices=topo.indices, eptr=topo.entry_ptr,
+                 etri=topo.entry_tris, pot=np.ascontiguousarray(potential, dtype=np.float64))
+    areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
+    data = np.empty(topo.nnz, dtype=np.float64)
+    out = cl.Buffer(ctx, cl.mem_flags.WRITE_ONLY, size=data.nbytes)
+    get_kernel("laplacian", "triangle_areas")(queue, (m,), None, b["v"], b["t"], np.int32(m), areas)
+    get_kernel("laplacian", "laplacian_rows")(queue, (n,), None, b["v"], areas, b["indptr"], b["indices"], b["eptr"],
+                       b["etri"], b["pot"], np.int32(n), np.float64(1.0 / (4.0 * s)),
+                       np.float64(1.0 / (4.0 * math.pi * s * s) / 3.0), out)
+    cl.enqueue_copy(queue, data, out)
+    return data
+
+
+def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
+    import pyopencl as cl
+
+    ctx, queue = get_context()
+    n = topo.n
+    b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                 t=np.ascontiguousarray(triangles, dtype=np.int32),
+                 i=np.ascontiguousarray(intensity, dtype=np.float64),
+                 ptr=topo.vt_ptr, tri=topo.vt_tri, corner=topo.vt_corner)
+    out_host = np.empty(n, dtype=np.float64)
+    out = cl.Buffer(ctx, cl.mem_flags.WRITE_ONLY, size=out_host.nbytes)
+    get_kernel("gradient", "vertex_gradient_norm")(queue, (n,), None, b["v"], b["t"], b["i"], b["ptr"], b["tri"],
+                             b["corner"], np.int32(n), out)
+    cl.enqueue_copy(queue, out_host, out)
+    return out_host
+
+
+# --------------------------------------------------------------------------- public stages
+def _prepare(vertices, triangles, topology):
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    t = np.ascontiguousarray(triangles, dtype=np.int32)
+    topo = topology if topology is not None else build_topology(t, len(v))
+    return v, t, topo
+
+
+def schrodinger_operator(vertices, triangles, s, potential=None, *, backend="auto",
+                         topology: Topology | None = None) -> sp.csr_matrix:
+    """``S = -Delta_s + diag(V)`` as a symmetric CSR matrix.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    s : float
+        Gaussian bandwidth (squared length), see :func:`bandwidth`.
+    potential : (n,) array_like of float, optional
+        ``V >= 0``; zero (plain heat diffusion) when omitted.
+    backend : {"auto", "opencl", "numpy"}
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Off-diagonal ``S_ij = -1/(4 pi s^2) sum_{tau ∋ i,j} A(tau)/3 exp(-|v_i - v_j|^2/(4 s))``,
+        diagonal ``S_ii = -sum_j S_ij + V_i``. Symmetric, rows of ``S - diag(V)`` sum to zero.
+    """
+    v, t, topo = _prepare(vertices, triangles, topology)
+    pot = np.zeros(len(v)) if potential is None else np.ascontiguousarray(potential, dtype=np.float64)
+    which = resolve_backend(backend)
+    fn = _laplacian_data_opencl if which == "opencl" else _laplacian_data_numpy
+    data = fn(v, t, topo, float(s), pot)
+    return sp.csr_matrix((data, topo.indices, topo.indptr), shape=(topo.n, topo.n))
+
+
+def laplacian(vertices, triangles, s, *, backend="auto", topology=None) -> sp.csr_matrix:
+    """The positive semi-definite ``L = -Delta_s`` (``S`` with ``V = 0``)."""
+    return schrodinger_operator(vertices, triangles, s, None, backend=backend, topology=topology)
+
+
+def vertex_gradient_norm(vertices, triangles, intensity, *, backend="auto", topology=None):
+    """Per-vertex texture gradient norm ``|grad I|``: the paper's per-triangle formula
+    ``g^T (P P^T)^{-1} g`` at the vertex's corner, averaged (plain mean) over its one-ring.
+
+    Degenerate corners (zero edge or zero angle) are skipped; a vertex with no valid triangle
+    gets 0. Units: intensity per unit length.
+    """
+    v, t, topo = _prepare(vertices, triangles, topology)
+    inten = np.ascontiguousarray(intensity, dtype=np.float64)
+    which = resolve_backend(backend)
+    fn = _vertex_gradient_opencl if which == "opencl" else _vertex_gradient_numpy
+    return fn(v, t, inten, topo)
+
+
+def diffusivity(L: sp.spmatrix, vertices: np.ndarray) -> float:
+    """Effective diffusivity ``kappa`` of the one-ring operator: ``L ~ kappa * (-Laplace-Beltrami)``.
+
+    Measured from the coordinate functions, whose Dirichlet energy on any surface is twice its
+    area: ``kappa = sum_c x_c^T L x_c / (2 n)`` (exact for the sphere's first harmonics).
+    Dimensionless and invariant to rigid motions and to uniform scaling.
+    """
+    x = np.asarray(vertices, dtype=np.float64)
+    x = x - x.mean(axis=0)
+    energy = float(np.einsum("ij,ij->", x, L @ x))
+    return energy / (2.0 * x.shape[0])
+
+
+def natural_scale(L: sp.spmatrix, vertices, triangles) -> float:
+    """Eigenvalue unit ``kappa / area`` (1 / squared length): Weyl's law gives ``lambda_j ~ 4 pi j`` in it."""
+    area = float(triangle_areas(np.asarray(vertices, dtype=np.float64), triangles).sum())
+    return diffusivity(L, vertices) / area
+
+
+def potential(name: str, *, gradient=None, intensity=None, alpha: float = 0.0, beta: float = 1.0):
+    """The potential ``V >= 0`` named ``name``.
+
+    ``none``: 0; ``log-gradient``: ``alpha log(1 + beta |grad I|)`` (the paper's);
+    ``gradient``: ``alpha beta |grad I|``; ``intensity``: ``alpha I``;
+    ``log-intensity``: ``alpha log(1 + I)``. ``beta`` turns the gradient (1/length) into a
+    dimensionless number so that ``alpha`` has the units of the operator's eigenvalues in
+    every case.
+    """
+    if name not in POTENTIALS:
+        raise ValueError(f"potential must be one of {POTENTIALS}, got {name!r}")
+    if name == "none":
+        n = len(gradient) if gradient is not None else len(intensity)
+        return np.zeros(n)
+    if not (alpha >= 0 and math.isfinite(alpha)) or not (beta >= 0 and math.isfinite(beta)):
+        raise ValueError(f"alpha and beta must be finite and >= 0, got alpha={alpha!r}, beta={beta!r}")
+    if name in ("log-gradient", "gradient"):
+        g = np.asarray(gradient, dtype=np.float64)
+        return alpha * (np.log1p(beta * g) if name == "log-gradient" else beta * g)
+    i = np.asarray(intensity, dtype=np.float64)
+    return alpha * (i if name == "intensity" else np.log1p(i))
