@@ -1,0 +1,75 @@
+"""Shared fixtures. Data paths come from this file's location, never the working directory."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+#: Textured TOSCA lives beside the checkout (academic-use data, never committed).
+TOSCA_DIR = Path(os.environ.get("O3DS_TOSCA_DIR", ROOT.parent / "shared" / "data" / "tosca_textured"))
+IN_CI = os.environ.get("CI", "").lower() not in ("", "0", "false")
+
+
+@pytest.fixture(scope="session")
+def tosca_dir() -> Path:
+    """The textured TOSCA folder: fails in CI when missing, skips elsewhere."""
+    if not (TOSCA_DIR / "labels.csv").is_file():
+        message = f"textured TOSCA not found at {TOSCA_DIR}"
+        if IN_CI:
+            pytest.fail(message + " (CI must have ../shared/data/tosca_textured)")
+        pytest.skip(message)
+    return TOSCA_DIR
+
+
+def icosphere(subdivisions: int = 3, radius: float = 1.0):
+    """Vertices on the sphere of ``radius`` and triangles of a subdivided icosahedron."""
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_icosahedron().subdivide_loop(subdivisions)
+    v = np.asarray(m.vertices)
+    v = radius * v / np.linalg.norm(v, axis=1, keepdims=True)
+    return v, np.asarray(m.triangles).astype(np.int64)
+
+
+def striped_colors(vertices, frequency: float = 3.0):
+    """Grey-level stripes along z, as (n, 3) colours in [0, 1]."""
+    z = vertices[:, 2] / np.abs(vertices[:, 2]).max()
+    level = 0.5 + 0.45 * np.sign(np.sin(np.pi * frequency * z))
+    return np.repeat(level[:, None], 3, axis=1)
+
+
+@pytest.fixture
+def sphere():
+    return icosphere(3)
+
+
+@pytest.fixture
+def textured_sphere():
+    v, f = icosphere(3)
+    return v, f, striped_colors(v)
+
+
+@pytest.fixture(scope="session")
+def opencl_required():
+    """In CI the OpenCL path must run: a missing device is a failure there, a skip elsewhere."""
+    from o3d_schrodinger.errors import OpenCLUnavailableError
+    from o3d_schrodinger.opencl import get_context
+
+    try:
+        get_context()
+    except OpenCLUnavailableError as exc:
+        if IN_CI:
+            pytest.fail(f"OpenCL must run in CI: {exc}")
+        pytest.skip(str(exc))
+
+
+@pytest.fixture(params=["numpy", "opencl"])
+def backend(request):
+    """Both implementations; the OpenCL one must run in CI (see ``opencl_required``)."""
+    if request.param == "opencl":
+        request.getfixturevalue("opencl_required")
+    return request.param

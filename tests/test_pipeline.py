@@ -1,0 +1,145 @@
+"""describe(): OpenCL = NumPy parity, invariances, robustness, and real TOSCA meshes."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+from o3d_schrodinger import describe
+from o3d_schrodinger.emd import emd_closed_form
+from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidTextureError
+from o3d_schrodinger.operators import laplacian, vertex_gradient_norm, bandwidth
+
+from conftest import icosphere, striped_colors
+
+SMALL = dict(k=30, samples=30, bins=60)
+
+
+@pytest.fixture(scope="module")
+def bumpy():
+    """An irregular textured sphere-like shape (no symmetry, so eigenvalues are simple)."""
+    rng = np.random.default_rng(11)
+    v, f = icosphere(3)
+    v = v * np.array([1.0, 0.8, 1.3]) * (1 + 0.05 * rng.standard_normal((len(v), 1)))
+    c = striped_colors(v, 2.5) * 0.8 + 0.2 * rng.random((len(v), 1))
+    return v, f, np.clip(c, 0, 1)
+
+
+def test_opencl_matches_numpy(bumpy, opencl_required):
+    v, f, c = bumpy
+    intensity = c @ np.array([0.299, 0.587, 0.114])
+    s = bandwidth(v, f)
+    A = laplacian(v, f, s, backend="opencl")
+    B = laplacian(v, f, s, backend="numpy")
+    assert (A.indptr == B.indptr).all() and (A.indices == B.indices).all()
+    np.testing.assert_allclose(A.data, B.data, rtol=1e-12, atol=0)
+    ga = vertex_gradient_norm(v, f, intensity, backend="opencl")
+    gb = vertex_gradient_norm(v, f, intensity, backend="numpy")
+    np.testing.assert_allclose(ga, gb, rtol=1e-12, atol=0)
+    da = describe((v, f, c), backend="opencl", **SMALL)
+    db = describe((v, f, c), backend="numpy", **SMALL)
+    assert da.params["backend"] == "opencl" and db.params["backend"] == "numpy"
+    np.testing.assert_allclose(da.eigenvalues, db.eigenvalues, rtol=1e-9)
+    assert emd_closed_form(da.signature, db.signature) < 1e-6
+
+
+def test_rigid_motion_and_permutation_invariance(bumpy):
+    v, f, c = bumpy
+    rng = np.random.default_rng(5)
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    base = describe((v, f, c), backend="numpy", **SMALL)
+    moved = describe((v @ q.T + np.array([3.0, -2.0, 10.0]), f, c), backend="numpy", **SMALL)
+    perm = rng.permutation(len(v))
+    inv = np.argsort(perm)
+    permuted = describe((v[perm], inv[f], c[perm]), backend="numpy", **SMALL)
+    for other in (moved, permuted):
+        np.testing.assert_allclose(other.eigenvalues, base.eigenvalues, rtol=1e-8)
+        assert emd_closed_form(other.signature, base.signature) < 1e-3
+    np.testing.assert_allclose(permuted.potential[inv], base.potential, rtol=1e-10, atol=1e-20)
+
+
+@pytest.mark.parametrize("factor", [1e3, 1e-3, 1e6])
+def test_uniform_scaling_leaves_signature_unchanged(bumpy, factor):
+    v, f, c = bumpy
+    base = describe((v, f, c), backend="numpy", **SMALL)
+    scaled = describe((v * factor, f, c), backend="numpy", **SMALL)
+    assert emd_closed_form(scaled.signature, base.signature) < 1e-3
+    np.testing.assert_allclose(scaled.eigenvalues * factor ** 2, base.eigenvalues, rtol=1e-7)
+    assert scaled.params["t"] == pytest.approx(base.params["t"] * factor ** 2, rel=1e-9)
+
+
+def test_texture_changes_signature_and_none_ignores_it(bumpy):
+    v, f, c = bumpy
+    plain = describe((v, f, np.full_like(c, 0.5)), backend="numpy", **SMALL)
+    none = describe((v, f, c), potential="none", backend="numpy", **SMALL)
+    geometry_only = describe((v, f), potential="none", backend="numpy", **SMALL)
+    textured = describe((v, f, c), backend="numpy", **SMALL)
+    # constant colour: the potential is zero, the same as geometry only
+    assert np.all(plain.potential == 0)
+    np.testing.assert_allclose(plain.signature, none.signature, atol=1e-12)
+    np.testing.assert_allclose(geometry_only.signature, none.signature, atol=1e-12)
+    assert textured.potential.max() > 0
+    assert emd_closed_form(textured.signature, none.signature) > 10 * emd_closed_form(plain.signature, none.signature) + 1e-3
+    with pytest.raises(InvalidTextureError, match="no vertex colours"):
+        describe((v, f), potential="log-gradient", backend="numpy", **SMALL)
+
+
+@pytest.mark.parametrize("name", ["gradient", "intensity", "log-intensity"])
+def test_other_potentials_and_strong_noise_stay_finite(bumpy, name):
+    v, f, c = bumpy
+    rng = np.random.default_rng(0)
+    noisy = np.clip(c + rng.normal(0, 0.4, c.shape), 0, 1)
+    for alpha0 in (None, 1e6):
+        d = describe((v, f, noisy), potential=name, alpha0=alpha0, backend="numpy", **SMALL)
+        assert np.all(np.isfinite(d.signature)) and d.signature.sum() == pytest.approx(1)
+        assert np.all(d.potential >= 0) and np.all(np.isfinite(d.eigenvalues))
+
+
+def test_paper_bandwidth_falls_apart_and_is_reported():
+    """A grid with a strip of long edges: the paper's s = h/5 cuts it in two, 'robust' does not."""
+    xs = np.arange(8.0)
+    ys = np.r_[np.arange(8.0), 37.0 + np.arange(8.0)]
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    v = np.c_[X.ravel(), Y.ravel(), 0.05 * np.sin(X.ravel() + Y.ravel())]
+    ny = ys.size
+    f = []
+    for i in range(xs.size - 1):
+        for j in range(ny - 1):
+            a, b, c_, d = i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1
+            f += [[a, b, c_], [a, c_, d]]
+    f = np.array(f)
+    with pytest.warns(DisconnectedOperatorWarning, match="falls apart"):
+        paper = describe((v, f), potential="none", bandwidth="paper", backend="numpy", k=10, samples=10)
+    assert paper.params["operator_components"] == 2 and paper.params["near_zero_eigenvalues"] >= 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        robust = describe((v, f), potential="none", backend="numpy", k=10, samples=10)
+    assert robust.params["operator_components"] == 1 and robust.params["near_zero_eigenvalues"] == 1
+
+
+def test_params_are_complete_and_json(bumpy):
+    v, f, c = bumpy
+    d = describe((v, f, c), backend="numpy", **SMALL)
+    p = json.loads(d.params_json())
+    for key in ("bandwidth", "alpha", "beta", "t", "potential", "k", "samples", "bins", "histogram",
+                "backend"):
+        assert key in p
+    assert p["histogram"]["rule"] == "rms" and p["k"] == 30 and p["bins"] == 60
+    assert d.signature.shape == (60,) and d.eigenvalues.shape == (30,)
+    assert np.all(np.diff(d.eigenvalues) >= 0)
+
+
+def test_real_tosca_mesh(tosca_dir):
+    """A real textured TOSCA mesh (wolf0, 4,344 vertices) through the default pipeline."""
+    import open3d as o3d
+
+    mesh = o3d.io.read_triangle_mesh(str(tosca_dir / "wolf0.ply"))
+    before = np.asarray(mesh.vertices).copy()
+    d = describe(mesh)
+    np.testing.assert_array_equal(np.asarray(mesh.vertices), before)   # caller's mesh untouched
+    assert d.params["backend"] in ("opencl", "numpy")
+    assert d.params["near_zero_eigenvalues"] == 1 and d.params["operator_components"] == 1
+    assert d.eigenvalues.shape == (100,) and d.signature.shape == (120,)
+    assert np.all(np.isfinite(d.signature)) and d.signature.sum() == pytest.approx(1)
+    assert d.potential.max() > 0 and d.intensity.min() >= 0 and d.intensity.max() <= 1
