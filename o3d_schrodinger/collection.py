@@ -1,0 +1,450 @@
+"""Folders of meshes: listing, labels, and signatures computed in parallel with an on-disk cache.
+
+Folder contract
+---------------
+* Meshes are the files directly in the folder (not in sub-folders) whose suffix is one of
+  :data:`MESH_SUFFIXES` (case-insensitive), sorted by name.
+* ``labels.csv`` (optional): a header row with at least the columns ``file`` and ``class``
+  (other columns are ignored); ``file`` is the mesh's file name inside the folder.
+
+Cache
+-----
+One ``.npz`` per (file content, parameters): ``<cache>/<params_key>/<sha256 of the file>.npz``.
+Renaming or copying a file reuses its entry; changing one byte of it, or any signature
+parameter, or the package version, computes it anew. Files are written to a temporary name and
+moved into place with ``os.replace``, so an interrupted run never leaves a partial entry.
+The default folder is ``$XDG_CACHE_HOME/o3d_schrodinger`` (``~/.cache/o3d_schrodinger``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import hashlib
+import inspect
+import json
+import logging
+import multiprocessing
+import os
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .pipeline import describe
+
+__all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
+           "params_key", "normalize_params", "signature_task", "compute_signatures",
+           "default_cache_dir", "worker_pool"]
+
+log = logging.getLogger(__name__)
+
+#: File suffixes Open3D reads as triangle meshes.
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
+#: describe() keywords that change no signature and are left out of the cache key.
+_NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors"})
+_CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
+
+
+def list_meshes(folder) -> list[Path]:
+    """Mesh files directly inside ``folder``, sorted by name.
+
+    Raises
+    ------
+    NotADirectoryError
+        ``folder`` is not a directory.
+    FileNotFoundError
+        It holds no file with a suffix of :data:`MESH_SUFFIXES`.
+    """
+    folder = Path(os.fspath(folder))
+    if not folder.is_dir():
+        raise NotADirectoryError(f"{folder}: not a directory")
+    paths = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES),
+                   key=lambda p: p.name)
+    if not paths:
+        raise FileNotFoundError(f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)})")
+    return paths
+
+
+def read_labels(csv_path) -> dict[str, str]:
+    """``{file name: class}`` from a CSV with the columns ``file`` and ``class``.
+
+    Other columns are ignored; surrounding spaces are stripped. Blank lines are skipped.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        Missing header or columns, an empty ``file`` or ``class`` cell, or a file listed twice;
+        the message names the CSV file and the line.
+    """
+    csv_path = Path(os.fspath(csv_path))
+    if not csv_path.is_file():
+        raise FileNotFoundError(f"{csv_path}: no such labels file")
+    with open(csv_path, newline="", encoding="utf-8-sig") as fh:
+        reader = csv.DictReader(fh)
+        fields = [f.strip() for f in (reader.fieldnames or [])]
+        missing = [c for c in ("file", "class") if c not in fields]
+        if missing:
+            raise ValueError(f"{csv_path}: the header must name the columns 'file' and 'class', "
+                             f"got {fields or 'no header'}")
+        reader.fieldnames = fields
+        labels: dict[str, str] = {}
+        for row in reader:
+            line = reader.line_num
+            if not any((v or "").strip() for v in row.values() if isinstance(v, str)):
+                continue
+            name = (row.get("file") or "").strip()
+            cls = (row.get("class") or "").strip()
+            if not name or not cls:
+                raise ValueError(f"{csv_path}, line {line}: empty 'file' or 'class' cell "
+                                 f"(file={name!r}, class={cls!r})")
+            if name in labels:
+                raise ValueError(f"{csv_path}, line {line}: {name!r} is listed twice")
+            labels[name] = cls
+    if not labels:
+        raise ValueError(f"{csv_path}: no label rows")
+    return labels
+
+
+def labels_from_names(paths) -> list[str]:
+    """Class of each file guessed from its name: the stem without trailing digits, ``_`` or ``-``
+    (``cat10.ply`` -> ``cat``, ``horse_3.obj`` -> ``horse``)."""
+    out = []
+    for p in paths:
+        stem = Path(p).stem
+        cls = stem.rstrip("0123456789").rstrip("_-") or stem
+        out.append(cls)
+    return out
+
+
+def file_digest(path) -> str:
+    """SHA-256 of the file's bytes, as 64 hex digits."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _describe_defaults() -> dict:
+    from . import pipeline
+
+    sig = inspect.signature(pipeline.describe)
+    return {name: p.default for name, p in sig.parameters.items()
+            if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+def normalize_params(params) -> dict:
+    """``params`` with every :func:`~o3d_schrodinger.describe` default filled in, the dimensionless
+    constants resolved (``t0=None`` becomes the current default value) and the keywords that
+    change no signature left out; ``TypeError`` for a name ``describe`` does not take."""
+    from .pipeline import resolve_parameters
+
+    if params is None:
+        params = {}
+    if not isinstance(params, dict):
+        raise TypeError(f"params must be a dict of describe() keywords, got {type(params).__name__}")
+    defaults = _describe_defaults()
+    unknown = sorted(set(params) - set(defaults))
+    if unknown:
+        raise TypeError(f"params has names describe() does not take: {unknown}; "
+                        f"expected some of {sorted(defaults)}")
+    full = {**defaults, **params}
+    full["t0"], full["alpha0"], full["beta0"] = resolve_parameters(
+        potential=full["potential"], t0=full["t0"], alpha0=full["alpha0"], beta0=full["beta0"])
+    return {k: v for k, v in full.items() if k not in _NOT_IN_KEY}
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"parameter value {obj!r} of type {type(obj).__name__} is not JSON-able")
+
+
+def params_key(params: dict) -> str:
+    """Stable hash (16 hex digits of SHA-256) of the signature parameters.
+
+    The hashed text is the JSON (sorted keys) of :func:`normalize_params` plus the package
+    version, so ``{}`` and ``{"k": 100}`` give the same key while the default is 100, and a new
+    default or a new version gives a new key.
+    """
+    payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT}
+    text = json.dumps(payload, sort_keys=True, default=_json_default)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+_POCL = {"dir": None, "lock": None}
+
+
+def _own_pocl_cache() -> None:
+    """Give this process its own PoCL kernel cache unless ``POCL_CACHE_DIR`` is already set.
+
+    The folder is ``<default_cache_dir>/pocl/slot<N>``, where slot ``N`` is held with an
+    exclusive ``flock`` for the life of the process: no two processes share a folder, and the
+    compiled kernels survive for the next run. Without ``flock`` (or a writable cache) a fresh
+    temporary folder is used and removed at exit.
+    """
+    if os.environ.get("POCL_CACHE_DIR"):
+        return
+    if _POCL["dir"] is None:
+        _POCL["dir"] = _locked_slot() or _temporary_slot()
+    os.environ["POCL_CACHE_DIR"] = _POCL["dir"]
+
+
+def _locked_slot():
+    import atexit
+
+    try:
+        import fcntl
+
+        root = default_cache_dir() / "pocl"
+        root.mkdir(parents=True, exist_ok=True)
+        for slot in range(1024):
+            fh = open(root / f"slot{slot}.lock", "a")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                continue
+            _POCL["lock"] = fh                       # held until the process ends
+            atexit.register(fh.close)
+            folder = root / f"slot{slot}"
+            folder.mkdir(exist_ok=True)
+            return str(folder)
+    except (ImportError, OSError) as exc:
+        log.info("no shared PoCL cache slot (%s); using a temporary folder", exc)
+    return None
+
+
+def _temporary_slot():
+    import atexit
+    import shutil
+
+    folder = tempfile.mkdtemp(prefix="o3ds-pocl-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
+def signature_task(path: str, params: dict) -> dict:
+    """Signature of one mesh file: the unit of work of :func:`compute_signatures` (picklable).
+
+    Limits BLAS/OpenMP to one thread, sets a private ``POCL_CACHE_DIR`` when unset (see
+    :func:`_own_pocl_cache`), and calls
+    ``describe(path, **params)``. Warnings raised inside are caught and returned (a worker's
+    stderr is not the user's).
+
+    Returns
+    -------
+    dict
+        ``file`` (name), ``digest`` (:func:`file_digest`), ``signature`` ``(bins,)`` ndarray,
+        ``params`` (``Description.params``), ``timings`` (seconds per stage, plus ``total``) and
+        ``warnings`` (list of ``(category, message)``).
+    """
+    from threadpoolctl import threadpool_limits
+
+    _own_pocl_cache()
+    path = os.fspath(path)
+    digest = file_digest(path)
+    start = time.perf_counter()
+    with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        desc = describe(path, **(params or {}))
+    timings = dict(desc.timings)
+    timings["total"] = time.perf_counter() - start
+    return {"file": Path(path).name, "digest": digest, "signature": np.asarray(desc.signature),
+            "params": desc.params, "timings": timings,
+            "warnings": [(w.category, str(w.message)) for w in caught]}
+
+
+# --------------------------------------------------------------------------- cache
+def default_cache_dir() -> Path:
+    """``$XDG_CACHE_HOME/o3d_schrodinger``, or ``~/.cache/o3d_schrodinger``."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "o3d_schrodinger"
+
+
+def _cache_path(cache_dir: Path, pkey: str, digest: str) -> Path:
+    return cache_dir / pkey / f"{digest}.npz"
+
+
+def _cache_load(path: Path):
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {"signature": z["signature"].copy(), "params": json.loads(str(z["params"])),
+                    "timings": json.loads(str(z["timings"])),
+                    "warnings": [(_category(c), m) for c, m in json.loads(str(z["warnings"]))]}
+    except (OSError, ValueError, KeyError) as exc:
+        log.warning("ignoring unreadable cache entry %s (%s)", path, exc)
+        return None
+
+
+def _category(name: str):
+    """The warning class named ``module.Class`` (``UserWarning`` when it cannot be found)."""
+    import importlib
+
+    module, _, qual = name.rpartition(".")
+    try:
+        cls = getattr(importlib.import_module(module), qual)
+    except (ImportError, AttributeError, ValueError):
+        return UserWarning
+    return cls if isinstance(cls, type) and issubclass(cls, Warning) else UserWarning
+
+
+def _cache_store(path: Path, result: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, signature=result["signature"],
+                     params=np.array(json.dumps(result["params"], default=_json_default)),
+                     timings=np.array(json.dumps(result["timings"])),
+                     warnings=np.array(json.dumps([[f"{c.__module__}.{c.__qualname__}", m]
+                                                   for c, m in result.get("warnings", ())])))
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+# --------------------------------------------------------------------------- driver
+class _Progress:
+    def __init__(self, total, enabled):
+        self.total, self.enabled, self.done, self.cached = total, enabled, 0, 0
+        self.start = time.perf_counter()
+
+    def step(self, cached=False):
+        self.done += 1
+        self.cached += bool(cached)
+        if self.enabled:
+            width = 30
+            fill = int(width * self.done / max(self.total, 1))
+            sys.stderr.write(f"\rsignatures [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}"
+                             f" ({self.cached} cached, {time.perf_counter() - self.start:.0f} s)")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.enabled and self.total:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _worker_count(workers):
+    if workers is None:
+        try:
+            return max(len(os.sched_getaffinity(0)), 1)
+        except AttributeError:  # pragma: no cover - not Linux
+            return os.cpu_count() or 1
+    if not isinstance(workers, (int, np.integer)) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
+    return int(workers)
+
+
+def _rewarn(path: Path, caught) -> None:
+    for category, message in caught:
+        warnings.warn(message if path.name in message else f"{path.name}: {message}", category,
+                      stacklevel=4)
+
+
+def worker_pool(workers=None) -> cf.ProcessPoolExecutor:
+    """A ``"spawn"`` process pool of ``workers`` processes (default: the usable CPUs), to share
+    between several :func:`compute_signatures` calls (``executor=``)."""
+    ctx = multiprocessing.get_context("spawn")
+    return cf.ProcessPoolExecutor(max_workers=_worker_count(workers), mp_context=ctx)
+
+
+def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
+                       executor=None) -> list[dict]:
+    """Signatures of many mesh files: one file per process, cached on disk.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+    params : dict
+        Keywords of :func:`~o3d_schrodinger.describe` (``{}`` for the defaults).
+    workers : int, optional
+        Processes (``"spawn"`` context); default: the CPUs this process may use. ``1`` computes
+        in this process. Never more processes than files to compute.
+    cache_dir : path-like, None or False
+        Cache folder; ``None``: :func:`default_cache_dir`; ``False``: no cache.
+    progress : bool, optional
+        Progress bar on stderr; ``None``: only when stderr is a terminal.
+    executor : concurrent.futures.Executor, optional
+        A pool to reuse (see :func:`worker_pool`) instead of starting one; ``workers`` is then
+        ignored.
+
+    Returns
+    -------
+    list of dict
+        In the order of ``paths``: the keys of :func:`signature_task` plus ``path`` (str) and
+        ``cached`` (bool). Warnings caught in the workers (repairs, for example) are stored with
+        the cache entry and raised again here on every run, naming their file.
+    """
+    paths = [Path(os.fspath(p)) for p in paths]
+    for p in paths:
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no such mesh file")
+    params = dict(params or {})
+    pkey = params_key(params)                       # also validates the names
+    nworkers = _worker_count(workers)
+    cache = None if cache_dir is False else Path(os.fspath(cache_dir)) if cache_dir is not None \
+        else default_cache_dir()
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    bar = _Progress(len(paths), progress)
+
+    results: list[dict | None] = [None] * len(paths)
+    todo = []
+    for i, p in enumerate(paths):
+        if cache is not None:
+            digest = file_digest(p)
+            hit = _cache_load(_cache_path(cache, pkey, digest))
+            if hit is not None:
+                _rewarn(p, hit["warnings"])
+                results[i] = {"file": p.name, "digest": digest, **hit, "path": str(p), "cached": True}
+                bar.step(cached=True)
+                continue
+        todo.append(i)
+    log.info("%d of %d signatures cached, %d to compute (params key %s)",
+             len(paths) - len(todo), len(paths), len(todo), pkey)
+
+    def finish(i, res):
+        if cache is not None:
+            _cache_store(_cache_path(cache, pkey, res["digest"]), res)
+        _rewarn(paths[i], res["warnings"])
+        results[i] = {**res, "path": str(paths[i]), "cached": False}
+        bar.step()
+
+    try:
+        if executor is None and (nworkers == 1 or len(todo) <= 1):
+            for i in todo:
+                finish(i, signature_task(str(paths[i]), params))
+        elif todo:
+            own = executor is None
+            pool = worker_pool(min(nworkers, len(todo))) if own else executor
+            futures = {pool.submit(signature_task, str(paths[i]), params): i for i in todo}
+            try:
+                for fut in cf.as_completed(futures):
+                    finish(futures[fut], fut.result())
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()
+                raise
+            finally:
+                if own:
+                    pool.shutdown(wait=True, cancel_futures=True)
+    finally:
+        bar.close()
+    return results
