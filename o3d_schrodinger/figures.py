@@ -1,0 +1,516 @@
+"""Headless PNG figures: distance matrices side by side, and per-vertex fields on a mesh.
+
+Everything draws on a :class:`matplotlib.figure.Figure` with the Agg canvas, so no display and
+no pyplot state are involved and the caller's matplotlib backend is left alone.
+
+* :func:`distance_matrix_figure` -- one normalised distance matrix per panel, rows and columns
+  grouped by class (Fig. 3 of the seed paper).
+* :func:`field_figure` -- one mesh drawn once per field (texture, potential, heat kernel,
+  distance map ...), flat-shaded with a fixed light so the shape reads as 3-D.
+* :func:`choose_view` -- the default camera of :func:`field_figure`.
+
+References
+----------
+R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture", ECCV 2012
+workshops.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["distance_matrix_figure", "field_figure", "choose_view", "class_order", "lambert_shade",
+           "colormap"]
+
+log = logging.getLogger(__name__)
+
+#: Colormaps (perceptually uniform) used when a field names none.
+DEFAULT_CMAP = "viridis"
+#: Degrees added to the principal-axis view so the shape does not look flat.
+VIEW_TILT = (18.0, -32.0)
+AMBIENT = 0.32
+#: Low end cut off colormaps that start at black (see :func:`colormap`).
+CMAP_FLOORS = {"magma": 0.18, "inferno": 0.18, "gray": 0.15, "Greys_r": 0.15}
+#: Skewness along the view axis below which a shape counts as front/back symmetric.
+SKEW_TOLERANCE = 0.1
+#: How far :func:`choose_view` turns towards a point it should show (1 = 45 degrees).
+FOCUS_TURN = 0.7
+#: Elevations (degrees) :func:`choose_view` keeps to when it looks towards a point; views
+#: from far below read badly.
+FOCUS_ELEVATION = (-12.0, 35.0)
+#: Free border, as a fraction of a panel, around the drawn mesh.
+FIT_MARGIN = 0.03
+
+
+def _figure(width, height):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path, dpi) -> Path:
+    out = Path(os.fspath(path))
+    if out.suffix.lower() != ".png":
+        raise ValueError(f"path must end in .png, got {str(out)!r}")
+    if not out.parent.is_dir():
+        raise OSError(f"{out.parent}: no such directory")
+    fig.savefig(out, dpi=dpi, facecolor="white")
+    log.info("wrote %s", out)
+    return out
+
+
+# --------------------------------------------------------------------------- distance matrices
+def class_order(labels):
+    """Stable order that groups equal labels, classes sorted by name.
+
+    Parameters
+    ----------
+    labels : sequence of str, length n
+
+    Returns
+    -------
+    order : (n,) int64
+        ``labels[order]`` is grouped by class; within a class the input order is kept.
+    classes : list of str
+        Class names in display order.
+    bounds : (len(classes) + 1,) int64
+        Block ``c`` occupies rows ``bounds[c]:bounds[c + 1]`` after reordering.
+    """
+    lab = np.asarray([str(x) for x in labels])
+    classes = sorted(set(lab.tolist()))
+    code = np.array([classes.index(x) for x in lab], dtype=np.int64)
+    order = np.argsort(code, kind="stable")
+    counts = np.bincount(code, minlength=len(classes))
+    return order, classes, np.concatenate([[0], np.cumsum(counts)])
+
+
+def distance_matrix_figure(matrices, labels, path, *, title=None, cmap="viridis", dpi=150) -> Path:
+    """Distance matrices side by side, each normalised by its maximum, grouped by class.
+
+    Parameters
+    ----------
+    matrices : dict of str -> (n, n) array_like of float
+        Panel title -> distance matrix, e.g. ``{"V = 0": D0, "log-gradient": D1}``.
+    labels : sequence of str, length n
+        Class of each shape; rows and columns are reordered by :func:`class_order`.
+    path : str or path-like
+        Output ``.png`` file.
+    title : str, optional
+        Figure title.
+    cmap : str
+        Matplotlib colormap (small = dark with the default).
+    dpi : int
+
+    Returns
+    -------
+    pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        No matrices, a matrix that is not ``(n, n)`` with ``n = len(labels)``, or a
+        non-finite entry.
+    """
+    if not isinstance(matrices, dict) or not matrices:
+        raise ValueError("matrices must be a non-empty dict of name -> (n, n) array, got "
+                         f"{type(matrices).__name__} {matrices!r:.40}")
+    labels = list(labels)
+    n = len(labels)
+    if n == 0:
+        raise ValueError("labels must name the class of at least one shape, got none")
+    mats = {}
+    for name, m in matrices.items():
+        a = np.asarray(m, dtype=np.float64)
+        if a.shape != (n, n):
+            raise ValueError(f"matrices[{name!r}] must be ({n}, {n}) for {n} labels, "
+                             f"got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"matrices[{name!r}] has {int(np.sum(~np.isfinite(a)))} NaN or "
+                             "infinite entries")
+        top = np.abs(a).max() if a.size else 0.0
+        mats[name] = a / top if top > 0 else a
+    order, classes, bounds = class_order(labels)
+    centres = 0.5 * (bounds[:-1] + bounds[1:]) - 0.5
+    npan = len(mats)
+    small = max(len(c) for c in classes) * 0.07 + 0.6          # room for the tick labels, inches
+    side = 4.2
+    fig = _figure(npan * (side + 0.25) + small + 1.0, side + small + (0.5 if title else 0.2))
+    fontsize = 9 if len(classes) <= 12 else 7
+    axes = fig.subplots(1, npan, squeeze=False)[0]
+    image = None
+    for ax, (name, a) in zip(axes, mats.items()):
+        image = ax.imshow(a[np.ix_(order, order)], cmap=cmap, vmin=0.0, vmax=1.0,
+                          interpolation="nearest")
+        for b in bounds[1:-1]:
+            ax.axhline(b - 0.5, color="white", lw=0.8)
+            ax.axvline(b - 0.5, color="white", lw=0.8)
+        ax.set_xticks(centres)
+        ax.set_xticklabels(classes, rotation=60, ha="right", rotation_mode="anchor",
+                           fontsize=fontsize)
+        ax.set_yticks(centres)
+        ax.set_yticklabels(classes if ax is axes[0] else [], fontsize=fontsize)
+        ax.tick_params(length=0)
+        ax.set_title(str(name), fontsize=11)
+    cbar = fig.colorbar(image, ax=list(axes), shrink=0.8, pad=0.02, fraction=0.04)
+    cbar.set_label("distance / max", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=12)
+    fig.set_layout_engine("constrained")
+    return _save(fig, path, dpi)
+
+
+# --------------------------------------------------------------------------- mesh views
+def _axis_index(name):
+    return {"x": 0, "y": 1, "z": 2}[name]
+
+
+def _eye_direction(elev, azim, vertical_axis):
+    """Unit vector from the centre to the camera, in data coordinates (mplot3d's convention)."""
+    e, a = math.radians(elev), math.radians(azim)
+    p = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
+    return np.roll(p, _axis_index(vertical_axis) - 2)
+
+
+def choose_view(vertices, *, tilt=VIEW_TILT, toward=None):
+    """A camera that looks along the mesh's smallest principal axis, slightly tilted.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    tilt : (float, float)
+        Degrees added to the elevation and azimuth of the principal-axis view.
+    toward : (3,) array_like of float, optional
+        A point that should face the camera (e.g. the source of a heat kernel): the camera
+        goes on its side of the shape, turns towards it by :data:`FOCUS_TURN` and looks from
+        the point's elevation (within :data:`FOCUS_ELEVATION`) instead of ``tilt``.
+
+    Returns
+    -------
+    (elev, azim, vertical_axis) : (float, float, str)
+        For ``Axes3D.view_init``. The vertical axis is ``"z"`` unless the view direction is
+        close to z, then ``"y"``: data sets usually stand on z (TOSCA) or y.
+
+    Notes
+    -----
+    The smallest principal axis is the direction the shape is thinnest along, so looking along
+    it shows the largest silhouette (a side view of a quadruped, a front view of a person).
+    Unless ``toward`` decides, the camera goes on the side opposite the longer tail of the
+    vertex distribution along that axis (a standing person's heels and seat stick out at the
+    back); for a symmetric shape (skewness below :data:`SKEW_TOLERANCE`) on the side where the
+    axis' largest coordinate is positive. Both rules are deterministic.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 3:
+        raise ValueError(f"vertices must be an (n, 3) array with n >= 3, got shape {v.shape}")
+    c = v - v.mean(axis=0)
+    _, vecs = np.linalg.eigh(c.T @ c)
+    d = vecs[:, 0]
+    p = c @ d
+    skew = float(np.mean(p ** 3) / max(float(np.mean(p ** 2)) ** 1.5, 1e-300))
+    f = None
+    if toward is not None:
+        f = np.asarray(toward, dtype=np.float64).reshape(3) - v.mean(axis=0)
+        f = f / (np.linalg.norm(f) or 1.0)
+        d = -d if f @ d < 0 else d
+    elif abs(skew) > SKEW_TOLERANCE:
+        d = -d if skew > 0 else d        # camera away from the long tail (heels, seat)
+    elif d[np.argmax(np.abs(d))] < 0:
+        d = -d
+    vertical = "y" if abs(d[2]) > 0.8 else "z"
+    up = np.eye(3)[_axis_index(vertical)]
+    elev_tilt = tilt[0]
+    if f is not None:                    # turn towards the point, look from its height
+        f_flat = f - (f @ up) * up
+        d = d + FOCUS_TURN * f_flat
+        d /= np.linalg.norm(d)
+        elev_tilt = float(np.clip(math.degrees(math.asin(float(np.clip(f @ up, -1, 1)))),
+                                  *FOCUS_ELEVATION))
+    p = np.roll(d, 2 - _axis_index(vertical))           # undo mplot3d's roll
+    elev = math.degrees(math.asin(float(np.clip(p[2], -1.0, 1.0))))
+    azim = math.degrees(math.atan2(p[1], p[0]))
+    return elev + elev_tilt, azim + (0.0 if f is not None else tilt[1]), vertical
+
+
+def lambert_shade(vertices, triangles, eye, *, up=(0.0, 0.0, 1.0), ambient=AMBIENT):
+    """Two-sided Lambert brightness per face, for a light above-left of the camera.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array of float
+    triangles : (m, 3) array of int
+    eye : (3,) array of float
+        Direction from the shape to the camera.
+    up : (3,) array of float
+        The screen's up direction.
+    ambient : float
+        Brightness of a face seen edge-on to the light; 1 for a face facing it.
+
+    Returns
+    -------
+    (m,) float64 in ``[ambient, 1]``
+    """
+    e = np.asarray(eye, dtype=np.float64)
+    e = e / np.linalg.norm(e)
+    u = np.asarray(up, dtype=np.float64)
+    u = u - (u @ e) * e
+    u = u / (np.linalg.norm(u) or 1.0)
+    right = np.cross(u, e)
+    light = e + 0.6 * u - 0.45 * right
+    light /= np.linalg.norm(light)
+    p = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles)]
+    nrm = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    length = np.linalg.norm(nrm, axis=1)
+    nrm = nrm / np.where(length > 0, length, 1.0)[:, None]
+    return ambient + (1.0 - ambient) * np.abs(nrm @ light)
+
+
+def _check_field(name, values, n):
+    a = np.asarray(values, dtype=np.float64)
+    if a.shape != (n,):
+        raise ValueError(f"field {name!r} must have one value per vertex, shape ({n},), "
+                         f"got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"field {name!r} has {int(np.sum(~np.isfinite(a)))} NaN or infinite "
+                         "values")
+    return a
+
+
+def colormap(name, *, floor=None):
+    """A matplotlib colormap whose darkest end is cut off, so shaded faces keep their relief.
+
+    Parameters
+    ----------
+    name : str or matplotlib.colors.Colormap
+    floor : float in [0, 1), optional
+        Fraction of the colormap's low end to drop; default :data:`CMAP_FLOORS` for the
+        colormaps that start at black (magma, inferno), else 0.
+
+    Returns
+    -------
+    matplotlib.colors.Colormap
+    """
+    from matplotlib import colormaps
+    from matplotlib.colors import Colormap, ListedColormap
+
+    if isinstance(name, Colormap):
+        cmap = name
+    elif name in colormaps:
+        cmap = colormaps[name]
+    else:
+        raise ValueError(f"unknown colormap {name!r}; expected a matplotlib colormap name "
+                         "such as 'viridis'")
+    floor = CMAP_FLOORS.get(cmap.name, 0.0) if floor is None else float(floor)
+    if not 0.0 <= floor < 1.0:
+        raise ValueError(f"floor must lie in [0, 1), got {floor!r}")
+    if floor == 0.0:
+        return cmap
+    return ListedColormap(cmap(np.linspace(floor, 1.0, 256)), name=f"{cmap.name}_from_{floor:g}")
+
+
+def _parse_fields(fields, n):
+    if isinstance(fields, (str, bytes)) or not hasattr(fields, "__iter__"):
+        raise ValueError("fields must be a sequence of (title, values) pairs, got "
+                         f"{type(fields).__name__}")
+    out = []
+    for item in fields:
+        if not isinstance(item, (tuple, list)) or len(item) not in (2, 3):
+            raise ValueError("each field must be (title, values) or (title, values, options), got "
+                             f"{item!r:.60}")
+        opts = item[2] if len(item) == 3 else {}
+        opts = dict(opts) if isinstance(opts, dict) else {"cmap": opts}
+        unknown = set(opts) - {"cmap", "vmin", "vmax"}
+        if unknown:
+            raise ValueError(f"field {item[0]!r}: unknown options {sorted(unknown)}; "
+                             "expected cmap, vmin, vmax")
+        values = _check_field(item[0], item[1], n)
+        vmin = float(values.min()) if opts.get("vmin") is None else float(opts["vmin"])
+        vmax = float(values.max()) if opts.get("vmax") is None else float(opts["vmax"])
+        if not (math.isfinite(vmin) and math.isfinite(vmax)):
+            raise ValueError(f"field {item[0]!r}: vmin and vmax must be finite, got {vmin}, {vmax}")
+        if not vmax > vmin:
+            vmin, vmax = vmin - 0.5, vmax + 0.5
+        out.append((str(item[0]), values, dict(cmap=colormap(opts.get("cmap", DEFAULT_CMAP)),
+                                                vmin=vmin, vmax=vmax)))
+    return out
+
+
+def _view(view, vertices, focus):
+    if view is None:
+        return choose_view(vertices, toward=focus)
+    if len(view) not in (2, 3):
+        raise ValueError(f"view must be (elev, azim) or (elev, azim, vertical_axis), got {view!r}")
+    vertical = view[2] if len(view) == 3 else "z"
+    if vertical not in ("x", "y", "z"):
+        raise ValueError(f"view's vertical axis must be 'x', 'y' or 'z', got {vertical!r}")
+    return float(view[0]), float(view[1]), vertical
+
+
+def _check_geometry(vertices, triangles):
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < 3:
+        raise ValueError(f"vertices must be an (n, 3) array with n >= 3, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"vertices have {int(np.sum(~np.isfinite(v).all(axis=1)))} rows with NaN "
+                         "or infinite coordinates")
+    t = np.asarray(triangles)
+    if t.ndim != 2 or t.shape[1] != 3 or t.shape[0] == 0 or not np.issubdtype(t.dtype, np.integer):
+        raise ValueError(f"triangles must be a non-empty (m, 3) array of int, got shape {t.shape} "
+                         f"and dtype {t.dtype}")
+    if t.min() < 0 or t.max() >= v.shape[0]:
+        raise ValueError(f"triangle indices must lie in [0, {v.shape[0]}), got range "
+                         f"[{t.min()}, {t.max()}]")
+    return v, t
+
+
+def _fit_zoom(ax, vertices, extent, *, margin=FIT_MARGIN):
+    """The ``set_box_aspect`` zoom at which the projected mesh just fills ``ax``."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    ax.set_box_aspect(tuple(extent), zoom=1.0)
+    ax.apply_aspect()
+    x, y, _ = proj3d.proj_transform(vertices[:, 0], vertices[:, 1], vertices[:, 2], ax.get_proj())
+    frac = ax.transAxes.inverted().transform(ax.transData.transform(np.column_stack([x, y])))
+    reach = float(np.abs(frac - 0.5).max())
+    return float(np.clip((0.5 - margin) / reach, 0.2, 5.0)) if reach > 0 else 1.0
+
+
+def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, view=None,
+                 focus=None, ncols=None, panel_size=3.4, dpi=150) -> Path:
+    """Draw one mesh once per field, side by side, and write a PNG.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    fields : sequence of (str, (n,) array_like of float[, str or dict])
+        ``(title, values[, options])`` per panel: per-vertex scalars, each face coloured by
+        the mean of its vertices' values, with a colour bar under the panel. ``options`` is a
+        colormap name or a dict with ``cmap`` (default :data:`DEFAULT_CMAP`, passed through
+        :func:`colormap`), ``vmin`` and ``vmax`` (default: the values' range; values outside
+        are clipped and the colour bar shows an arrow).
+    path : str or path-like
+        Output ``.png`` file.
+    colors : (n, 3) array_like of float in [0, 1], optional
+        Vertex colours; when given, a first panel shows the texture.
+    title : str, optional
+        Figure title.
+    view : (elev, azim) or (elev, azim, vertical_axis), optional
+        Camera in degrees (``Axes3D.view_init``, vertical axis ``"z"`` unless given); default
+        :func:`choose_view`.
+    focus : int, optional
+        Vertex that the default view should show (e.g. a heat source).
+    ncols : int, optional
+        Panels per row; default: all in one row up to 4 panels, else as few rows of at most
+        4 as possible, balanced (6 panels: 2 rows of 3).
+    panel_size : float
+        Width of one panel in inches.
+    dpi : int
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, indices out of range, non-finite values, colours outside ``[0, 1]``, or
+        nothing to draw.
+
+    Notes
+    -----
+    Faces are flat-shaded (two-sided Lambert, :func:`lambert_shade`), sorted far to near
+    (painter's order) and drawn in an orthographic 3-D axes with equal aspect, zoomed so the
+    mesh fills its panel (:data:`FIT_MARGIN`). A 50 000
+    triangle mesh takes about 1 s per panel.
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    v, t = _check_geometry(vertices, triangles)
+    n = v.shape[0]
+    panels = _parse_fields(fields, n)
+    if colors is not None:
+        c = np.asarray(colors, dtype=np.float64)
+        if c.shape != (n, 3):
+            raise ValueError(f"colors must be ({n}, 3), got shape {c.shape}")
+        if not np.all(np.isfinite(c)) or c.min() < 0 or c.max() > 1:
+            raise ValueError(f"colors must be finite and lie in [0, 1], got range "
+                             f"[{np.nanmin(c):g}, {np.nanmax(c):g}]")
+        panels.insert(0, ("texture", c, None))
+    if not panels:
+        raise ValueError("nothing to draw: give at least one field or colors")
+    if focus is not None and not 0 <= int(focus) < n:
+        raise ValueError(f"focus must be a vertex index in [0, {n}), got {focus!r}")
+    if ncols is None:
+        rows = -(-len(panels) // 4)
+        ncols = -(-len(panels) // rows)
+    elif int(ncols) < 1:
+        raise ValueError(f"ncols must be a positive integer, got {ncols!r}")
+    ncols = min(int(ncols), len(panels))
+    nrows = -(-len(panels) // ncols)
+
+    elev, azim, vertical = _view(view, v, None if focus is None else v[int(focus)])
+    eye = _eye_direction(elev, azim, vertical)
+    shade = lambert_shade(v, t, eye, up=np.eye(3)[_axis_index(vertical)])[:, None]
+    order = np.argsort(v[t].mean(axis=1) @ eye)             # far to near: painter's order
+    t, shade = t[order], shade[order]
+    verts = v[t]
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    extent = np.maximum(hi - lo, 1e-9 * max(float((hi - lo).max()), 1e-300))
+
+    has_bar = any(cm is not None for _, _, cm in panels)
+    title_h, name_h, bar_h = (0.45 if title else 0.0), 0.35, (0.8 if has_bar else 0.1)
+    mesh_h = panel_size * 1.05
+    cell_h = name_h + mesh_h + bar_h
+    height = title_h + nrows * cell_h
+    fig = _figure(panel_size * ncols, height)
+    width = 1.0 / ncols
+    zoom = None
+    for i, (name, values, opts) in enumerate(panels):
+        row, col = divmod(i, ncols)
+        bottom = height - title_h - (row + 1) * cell_h          # inches
+        ax = fig.add_axes((col * width, (bottom + bar_h) / height, width, mesh_h / height),
+                          projection="3d")
+        if opts is None:
+            rgb = values[t].mean(axis=1)
+        else:
+            norm = Normalize(vmin=opts["vmin"], vmax=opts["vmax"], clip=True)
+            rgb = opts["cmap"](norm(values[t].mean(axis=1)))[:, :3]
+        rgb = np.clip(rgb * shade, 0.0, 1.0)
+        ax.add_collection3d(Poly3DCollection(verts, facecolors=rgb, edgecolors=rgb, linewidths=0.15,
+                                             antialiased=False, zsort="average"))
+        ax.set_proj_type("ortho")
+        ax.set_xlim(lo[0], lo[0] + extent[0])
+        ax.set_ylim(lo[1], lo[1] + extent[1])
+        ax.set_zlim(lo[2], lo[2] + extent[2])
+        ax.view_init(elev=elev, azim=azim, vertical_axis=vertical)   # before the aspect: it
+        if zoom is None:                                              # depends on the vertical
+            zoom = _fit_zoom(ax, v, extent)
+        ax.set_box_aspect(tuple(extent), zoom=zoom)
+        ax.set_axis_off()
+        fig.text((col + 0.5) * width, (bottom + cell_h - 0.08) / height, name, ha="center",
+                 va="top", fontsize=11)
+        if opts is not None:
+            cax = fig.add_axes((col * width + 0.15 * width, (bottom + 0.55) / height, 0.7 * width,
+                                0.13 / height))
+            over, under = values.max() > opts["vmax"], values.min() < opts["vmin"]
+            extend = {(True, True): "both", (True, False): "max", (False, True): "min"}.get(
+                (bool(over), bool(under)), "neither")
+            bar = fig.colorbar(ScalarMappable(norm=norm, cmap=opts["cmap"]), cax=cax,
+                               orientation="horizontal", extend=extend)
+            bar.ax.tick_params(labelsize=8)
+            bar.formatter.set_powerlimits((-3, 4))
+            bar.update_ticks()
+    if title:
+        fig.suptitle(title, fontsize=12, y=1.0 - 0.1 / height, va="top")
+    return _save(fig, path, dpi)
