@@ -1,0 +1,372 @@
+"""A SQLite index of signatures, labels and the parameter set they were computed with.
+
+Layout (stdlib :mod:`sqlite3`, WAL journal)
+-------------------------------------------
+``meta(key, value)``
+    ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.collection.params_key` of the
+    :func:`~o3d_schrodinger.describe` keyword arguments), ``params_json`` (those arguments) and
+    ``bins``. One index holds signatures of one parameter set only: opening it with other
+    parameters raises :class:`IndexParameterError` unless a new index is asked for.
+``shapes(file, digest, class, bins, signature, params_json, timings_json, added)``
+    One row per shape, keyed by file *name* (a file of the same name from another folder
+    replaces it); ``signature`` is a little-endian float64 BLOB of
+    ``bins`` values, ``digest`` the sha256 of the mesh file's bytes, ``params_json`` the
+    shape's own :attr:`~o3d_schrodinger.Description.params`.
+
+Durability
+----------
+Every shape is written in its own transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``) with
+``synchronous=FULL``: a process killed at any moment (SIGKILL included) loses no committed
+shape and leaves no partial row, and a rerun with :meth:`SignatureIndex.plan` computes only
+what is missing or changed.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sqlite3
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .emd import emd_to_many
+from .errors import O3DSchrodingerError
+
+__all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "open_index",
+           "load_signatures", "query", "SCHEMA_VERSION"]
+
+log = logging.getLogger(__name__)
+SCHEMA_VERSION = 1
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS shapes (
+    file TEXT PRIMARY KEY,
+    digest TEXT NOT NULL,
+    class TEXT,
+    bins INTEGER NOT NULL CHECK (bins > 0),
+    signature BLOB NOT NULL CHECK (length(signature) = 8 * bins),
+    params_json TEXT NOT NULL,
+    timings_json TEXT NOT NULL,
+    added REAL NOT NULL
+);
+"""
+
+
+class IndexParameterError(O3DSchrodingerError, ValueError):
+    """The index holds signatures of another parameter set than the one asked for."""
+
+
+class IndexFileError(O3DSchrodingerError, ValueError):
+    """The file is missing, not an SQLite database or not a signature index."""
+
+
+def _params_key(params: dict) -> str:
+    from .collection import params_key
+
+    return params_key(params)
+
+
+def _canonical(params: dict) -> str:
+    if not isinstance(params, dict):
+        raise TypeError(f"params must be a dict of describe() keyword arguments, got {type(params).__name__}")
+    try:
+        return json.dumps(params, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"params must be JSON-serialisable, got {params!r} ({exc})") from exc
+
+
+def _difference(stored_json: str, params: dict) -> str:
+    """``"k: index 20, asked 21; ..."`` for the keys whose values differ."""
+    try:
+        stored = json.loads(stored_json)
+    except ValueError:
+        stored = {}
+    keys = sorted(set(stored) | set(params), key=str)
+    diff = [f"{k}: index {stored.get(k, '(unset)')!r}, asked {params.get(k, '(unset)')!r}"
+            for k in keys if stored.get(k, "(unset)") != params.get(k, "(unset)")]
+    return "; ".join(diff) or "same values but a different parameter key (another version?)"
+
+
+class SignatureIndex:
+    """An open signature index (use as a context manager, or call :meth:`close`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.sqlite`` file.
+    params : dict, optional
+        :func:`~o3d_schrodinger.describe` keyword arguments. Given, the file is created when
+        missing and must otherwise hold signatures of exactly these parameters; omitted, the
+        file must exist and its stored parameters are used (:attr:`params`).
+    new : bool
+        With ``params``: discard what the file holds (any parameters) and start a new index.
+
+    Attributes
+    ----------
+    params : dict
+        The keyword arguments the index was built with (as given).
+    params_key : str
+        Their :func:`~o3d_schrodinger.collection.params_key` at build time.
+    bins : int
+        Length of every stored signature.
+
+    Raises
+    ------
+    IndexParameterError
+        The file holds signatures of other parameters (and ``new`` is false).
+    IndexFileError
+        ``params`` omitted and the file is missing, or the file is not a signature index.
+    """
+
+    def __init__(self, path, params: dict | None = None, *, new: bool = False):
+        self.path = Path(path)
+        if params is None and not self.path.is_file():
+            raise IndexFileError(f"{self.path}: no such index file (build one with "
+                                 "`o3d-schrodinger index DIR --db FILE`)")
+        if params is None and new:
+            raise ValueError("new=True needs the params of the new index")
+        try:
+            self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise IndexFileError(f"{self.path}: cannot be opened as SQLite ({exc})") from exc
+        try:
+            self._setup(params, new)
+        except sqlite3.DatabaseError as exc:
+            self._con.close()
+            raise IndexFileError(f"{self.path}: not a usable SQLite database ({exc})") from exc
+        except BaseException:
+            self._con.close()
+            raise
+
+    # -- opening ---------------------------------------------------------------------------
+    def _setup(self, params, new):
+        con = self._con
+        con.execute("PRAGMA synchronous=FULL")
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        if params is None:
+            if "meta" not in tables or "shapes" not in tables:
+                raise IndexFileError(f"{self.path}: not a signature index (no meta/shapes tables)")
+            self._read_meta()
+            return
+        text = _canonical(params)
+        key = _params_key(params)
+        bins = params.get("bins", 120)
+        if not isinstance(bins, int) or isinstance(bins, bool) or bins < 1:
+            raise ValueError(f"params['bins'] must be a positive integer, got {bins!r}")
+        if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
+            raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
+                                 f"(tables {sorted(tables)})")
+        con.execute("PRAGMA journal_mode=WAL")
+        with self._transaction():
+            for stmt in filter(str.strip, _SCHEMA.split(";")):
+                con.execute(stmt)
+            stored = dict(con.execute("SELECT key, value FROM meta").fetchall())
+            if stored and stored.get("params_key") != key and not new:
+                raise IndexParameterError(
+                    f"{self.path} holds signatures of other parameters: "
+                    f"{_difference(stored.get('params_json', '{}'), params)}; use the index's options, "
+                    "another --db file, or --new to discard it and start again")
+            if new or not stored:
+                n_old = con.execute("SELECT count(*) FROM shapes").fetchone()[0]
+                if n_old:
+                    log.warning("%s: discarding %d shapes of the previous index", self.path, n_old)
+                con.execute("DELETE FROM shapes")
+                con.execute("DELETE FROM meta")
+                con.executemany("INSERT INTO meta(key, value) VALUES (?, ?)", [
+                    ("schema_version", str(SCHEMA_VERSION)), ("params_key", key),
+                    ("params_json", text), ("bins", str(bins))])
+        self._read_meta()
+
+    def _read_meta(self):
+        meta = dict(self._con.execute("SELECT key, value FROM meta").fetchall())
+        missing = {"schema_version", "params_key", "params_json", "bins"} - meta.keys()
+        if missing:
+            raise IndexFileError(f"{self.path}: index metadata lacks {sorted(missing)}")
+        if int(meta["schema_version"]) != SCHEMA_VERSION:
+            raise IndexFileError(f"{self.path}: index schema version {meta['schema_version']}, "
+                                 f"this version reads {SCHEMA_VERSION}")
+        self.params = json.loads(meta["params_json"])
+        self.params_key = meta["params_key"]
+        self.bins = int(meta["bins"])
+
+    def check_current(self) -> None:
+        """:class:`IndexParameterError` when this version of the package would compute the stored
+        parameters differently (their key changed: new defaults or a new version), so that a
+        new signature must not be compared with the indexed ones."""
+        now = _params_key(self.params)
+        if now != self.params_key:
+            raise IndexParameterError(
+                f"{self.path} was built with parameter key {self.params_key} but its parameters "
+                f"now give key {now} (another package version or defaults); rebuild it with "
+                "`o3d-schrodinger index DIR --db FILE --new`")
+
+    def _transaction(self):
+        con = self._con
+
+        class _Tx:
+            def __enter__(self_):
+                con.execute("BEGIN IMMEDIATE")
+
+            def __exit__(self_, exc_type, exc, tb):
+                con.execute("COMMIT" if exc_type is None else "ROLLBACK")
+                return False
+
+        return _Tx()
+
+    def close(self) -> None:
+        self._con.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- contents --------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return int(self._con.execute("SELECT count(*) FROM shapes").fetchone()[0])
+
+    def digests(self) -> dict:
+        """``{file name: sha256}`` of every indexed shape."""
+        return dict(self._con.execute("SELECT file, digest FROM shapes").fetchall())
+
+    def plan(self, paths, *, digest=None):
+        """Split mesh files into those to compute and those already indexed unchanged.
+
+        Parameters
+        ----------
+        paths : sequence of path
+        digest : callable, optional
+            ``path -> str``; default :func:`~o3d_schrodinger.collection.file_digest`.
+
+        Returns
+        -------
+        todo, skipped : list of Path
+            ``todo`` holds new files and files whose bytes changed since they were indexed.
+        """
+        if digest is None:
+            from .collection import file_digest as digest
+        known = self.digests()
+        todo, skipped = [], []
+        for p in map(Path, paths):
+            (skipped if known.get(p.name) == digest(p) else todo).append(p)
+        return todo, skipped
+
+    def add(self, result: dict, *, label: str | None = None) -> str:
+        """Write one shape atomically (a changed file's row is replaced).
+
+        Parameters
+        ----------
+        result : dict
+            :func:`~o3d_schrodinger.collection.signature_task` output: ``file``, ``digest``,
+            ``signature`` ((bins,) float), ``params``, ``timings``.
+        label : str, optional
+            The shape's class.
+
+        Returns
+        -------
+        str
+            ``"added"`` or ``"replaced"``.
+        """
+        try:
+            name, digest = str(result["file"]), str(result["digest"])
+            sig = np.asarray(result["signature"], dtype=np.float64)
+            shape_params = json.dumps(result.get("params", {}), sort_keys=True, default=str)
+            timings = json.dumps(result.get("timings", {}), sort_keys=True, default=str)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"result must be a signature_task dict with file, digest and "
+                             f"signature; got keys {sorted(result) if isinstance(result, dict) else result!r}"
+                             f" ({exc})") from exc
+        if sig.shape != (self.bins,) or not np.all(np.isfinite(sig)):
+            raise ValueError(f"{name}: signature must be {self.bins} finite values (the index's "
+                             f"bins), got shape {sig.shape}")
+        blob = np.ascontiguousarray(sig, dtype="<f8").tobytes()
+        with self._transaction():
+            old = self._con.execute("SELECT 1 FROM shapes WHERE file = ?", (name,)).fetchone()
+            self._con.execute(
+                "INSERT OR REPLACE INTO shapes(file, digest, class, bins, signature, params_json, "
+                "timings_json, added) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (name, digest, label, self.bins, blob, shape_params, timings, time.time()))
+        return "replaced" if old else "added"
+
+    def remove(self, file: str) -> bool:
+        """Delete the shape named ``file``; whether there was one."""
+        with self._transaction():
+            return self._con.execute("DELETE FROM shapes WHERE file = ?", (str(file),)).rowcount > 0
+
+    def set_classes(self, labels: dict) -> int:
+        """Update the class of indexed shapes named in ``labels``; returns how many changed."""
+        with self._transaction():
+            cur = self._con.executemany(
+                "UPDATE shapes SET class = ? WHERE file = ? AND class IS NOT ?",
+                [(str(c), str(f), str(c)) for f, c in labels.items()])
+            return max(cur.rowcount, 0)
+
+    def load(self):
+        """Every indexed shape, sorted by file name.
+
+        Returns
+        -------
+        files : list of str
+        classes : list of str or None
+        H : (N, bins) float64
+        """
+        rows = self._con.execute("SELECT file, class, signature FROM shapes ORDER BY file").fetchall()
+        files = [r[0] for r in rows]
+        classes = [r[1] for r in rows]
+        H = np.frombuffer(b"".join(r[2] for r in rows), dtype="<f8").astype(np.float64)
+        return files, classes, H.reshape(len(rows), self.bins)
+
+    def query(self, signature, k: int = 10) -> list:
+        """The ``k`` indexed shapes nearest to ``signature`` (see :func:`query`)."""
+        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+            raise ValueError(f"k must be a positive integer, got {k!r}")
+        files, classes, H = self.load()
+        if not files:
+            raise IndexFileError(f"{self.path}: the index holds no shapes")
+        d = emd_to_many(signature, H)
+        cand = np.arange(d.size)
+        if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
+            cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()
+            cand = np.flatnonzero(d <= cut)
+        order = cand[np.lexsort((cand, d[cand]))][:int(k)]
+        return [{"file": files[i], "class": classes[i], "distance": float(d[i])} for i in order]
+
+
+def open_index(path, params: dict | None = None, *, new: bool = False) -> SignatureIndex:
+    """Open (or, with ``params``, create) a signature index; see :class:`SignatureIndex`."""
+    return SignatureIndex(path, params, new=new)
+
+
+def load_signatures(db):
+    """``(files, classes, H)`` of an index file or open :class:`SignatureIndex` (sorted by file)."""
+    if isinstance(db, SignatureIndex):
+        return db.load()
+    with SignatureIndex(db) as idx:
+        return idx.load()
+
+
+def query(db, signature, k: int = 10) -> list:
+    """Rank the indexed shapes by closed-form 1-D EMD to ``signature``.
+
+    Parameters
+    ----------
+    db : str, Path or SignatureIndex
+    signature : (bins,) array_like of float
+        Computed with the index's :attr:`SignatureIndex.params`.
+    k : int
+        How many to return; every shape when ``k`` exceeds the index size.
+
+    Returns
+    -------
+    list of dict
+        ``{"file", "class", "distance"}`` by ascending distance (ties by file name), EMD in
+        units of bins (:func:`~o3d_schrodinger.emd.emd_to_many`).
+    """
+    if isinstance(db, SignatureIndex):
+        return db.query(signature, k)
+    with SignatureIndex(db) as idx:
+        return idx.query(signature, k)
