@@ -14,7 +14,7 @@ import numpy as np
 from .errors import InvalidHistogramError
 
 __all__ = ["check_histogram", "emd", "emd_closed_form", "emd_pyemd", "pairwise_emd",
-           "emd_to_many", "ground_distance"]
+           "emd_to_many", "ground_distance", "quantize", "PYEMD_RESOLUTION"]
 
 
 def check_histogram(h, name="histogram", length=None) -> np.ndarray:
@@ -53,14 +53,49 @@ def emd_closed_form(a, b) -> float:
     return float(np.abs(np.cumsum(a - b)).sum())
 
 
+#: FastEMD's own resolution: it turns masses and costs into integers scaled to 10^6.
+PYEMD_RESOLUTION = 1_000_000
+
+
+def quantize(h, total: int = PYEMD_RESOLUTION) -> np.ndarray:
+    """``h`` (normalised) as integer masses summing exactly to ``total`` (largest remainder)."""
+    y = check_histogram(h) * total
+    q = np.floor(y)
+    short = int(round(total - q.sum()))
+    if short > 0:
+        q[np.argsort(-(y - q), kind="stable")[:short]] += 1
+    return q
+
+
 def emd_pyemd(a, b, *, threshold: float | None = None) -> float:
     """EMD by Pele & Werman's FastEMD (pyemd ``backend='cpp'``), ground distance ``|i - j|``
-    or ``min(|i - j|, threshold)``."""
+    or ``min(|i - j|, threshold)``.
+
+    FastEMD computes in integers: it scales masses and costs so that the largest is ``10^6``
+    and rounds. We hand it masses that already are integers summing to ``10^6`` (largest-remainder
+    rounding, an error of at most ``bins * 1e-6`` bins of EMD) and costs that stay integers (an
+    extra zero-mass bin at a distance dividing ``10^6``), so FastEMD's answer is the exact EMD of
+    the quantised histograms: it agrees with :func:`emd_closed_form` to round-off on histograms
+    on the ``1e-6`` grid.
+    """
     import pyemd
 
     a = check_histogram(a, "first histogram")
     b = check_histogram(b, "second histogram", length=a.size)
-    return float(pyemd.emd(a, b, ground_distance(a.size, threshold), backend="cpp"))
+    n = a.size
+    cost = ground_distance(n, threshold)
+    top = float(cost.max()) if n > 1 else 1.0
+    pad = next((float(d) for d in _DIVISORS if d >= top), top)
+    C = np.full((n + 1, n + 1), pad, dtype=np.float64)
+    C[:n, :n] = cost
+    C[n, n] = 0.0
+    A = np.r_[quantize(a), 0.0]
+    B = np.r_[quantize(b), 0.0]
+    return float(pyemd.emd(A, B, C, backend="cpp")) / PYEMD_RESOLUTION
+
+
+#: Divisors of 10^6 = 2^6 5^6: a pad distance among them keeps every scaled cost an integer.
+_DIVISORS = sorted(2 ** i * 5 ** j for i in range(7) for j in range(7))
 
 
 def emd(a, b, *, method: str = "closed-form", threshold: float | None = None) -> float:
@@ -83,17 +118,29 @@ def _check_stack(H, name="signatures"):
 
 
 def pairwise_emd(H, *, method: str = "closed-form", threshold: float | None = None,
-                 chunk: int = 256) -> np.ndarray:
-    """Symmetric ``(N, N)`` EMD matrix of the signatures ``H`` (``(N, bins)``)."""
+                 chunk: int = 16) -> np.ndarray:
+    """Symmetric ``(N, N)`` EMD matrix of the signatures ``H`` (``(N, bins)``).
+
+    The closed form computes the upper triangle only, ``chunk`` rows at a time in one reused
+    ``(chunk, N, bins)`` buffer, and mirrors it: ``|a - b| = |b - a|`` exactly, so the matrix is
+    the same, bit for bit, as computing both halves.
+    """
     H = _check_stack(H)
     N = H.shape[0]
     if method == "closed-form" and threshold is None:
         C = np.cumsum(H, axis=1)
         D = np.empty((N, N))
+        buf = np.empty((min(chunk, N), N, C.shape[1]))
         for s in range(0, N, chunk):
-            D[s:s + chunk] = np.abs(C[s:s + chunk, None, :] - C[None, :, :]).sum(axis=2)
+            e = min(s + chunk, N)
+            t = buf[:e - s, :N - s]
+            np.subtract(C[s:e, None, :], C[None, s:, :], out=t)
+            np.abs(t, out=t)
+            t.sum(axis=2, out=D[s:e, s:])
+        lower = np.tril_indices(N, -1)
+        D[lower] = D.T[lower]
         np.fill_diagonal(D, 0.0)
-        return 0.5 * (D + D.T)
+        return D
     D = np.zeros((N, N))
     for i in range(N):
         for j in range(i + 1, N):
@@ -101,16 +148,25 @@ def pairwise_emd(H, *, method: str = "closed-form", threshold: float | None = No
     return D
 
 
-def emd_to_many(q, H, *, chunk: int = 65536) -> np.ndarray:
-    """Closed-form EMD of one signature ``q`` against every row of ``H``, vectorised."""
+def emd_to_many(q, H, *, chunk: int = 2048) -> np.ndarray:
+    """Closed-form EMD of one signature ``q`` against every row of ``H``, vectorised.
+
+    ``chunk`` rows at a time in one reused, cache-sized buffer, every step in place.
+    """
     q = check_histogram(q, "query")
     H = np.asarray(H, dtype=np.float64)
     if H.ndim != 2 or H.shape[1] != q.size:
         raise InvalidHistogramError(f"signatures must be (N, {q.size}), got shape {H.shape}")
     cq = np.cumsum(q)
-    out = np.empty(H.shape[0])
-    for s in range(0, H.shape[0], chunk):
-        block = np.cumsum(H[s:s + chunk], axis=1)
-        block /= block[:, -1:]
-        out[s:s + chunk] = np.abs(block - cq).sum(axis=1)
+    n = H.shape[0]
+    out = np.empty(n)
+    buf = np.empty((min(chunk, n), q.size))
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        block = buf[:e - s]
+        np.cumsum(H[s:e], axis=1, out=block)
+        np.divide(block, block[:, -1:], out=block)
+        np.subtract(block, cq, out=block)
+        np.abs(block, out=block)
+        block.sum(axis=1, out=out[s:e])
     return out
