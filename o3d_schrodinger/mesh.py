@@ -12,18 +12,23 @@ Vertex colours ``(r, g, b)`` in ``[0, 1]`` become the intensity ``I = 0.299 r + 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import re
+import sys
+import tempfile
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from .defects import mesh_defects
 from .errors import InvalidMeshError, InvalidTextureError, MeshFileError, RepairWarning
 
-__all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "intensity_from_colors", "read_mesh_file",
-           "connected_components"]
+__all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
+           "read_mesh_file", "native_output_captured", "connected_components"]
 
 log = logging.getLogger(__name__)
 LUMA = np.array([0.299, 0.587, 0.114])
@@ -105,14 +110,18 @@ def read_mesh_file(path) -> "object":
     declared = _ply_declared_counts(p) if p.suffix.lower() == ".ply" else None
     if declared is not None:
         _check_ply_size(p, size, declared)
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+    elif p.suffix.lower() == ".off":
+        _check_off_size(p, size)
+    with native_output_captured() as native:
         try:
             mesh = o3d.io.read_triangle_mesh(str(p))
         except Exception as exc:  # Open3D raises RuntimeError for unknown formats
             raise MeshFileError(f"{p}: cannot be read as a mesh ({exc})") from exc
+    reader_said = _first_line(native.text)
     if len(mesh.vertices) == 0 or len(mesh.triangles) == 0:
         raise MeshFileError(f"{p}: not a triangle mesh, or unreadable (Open3D read "
-                            f"{len(mesh.vertices)} vertices and {len(mesh.triangles)} triangles)")
+                            f"{len(mesh.vertices)} vertices and {len(mesh.triangles)} triangles"
+                            + (f"; reader: {reader_said}" if reader_said else "") + ")")
     if declared is not None:
         nv, nf = declared.get("vertex"), declared.get("face")
         if (nv is not None and len(mesh.vertices) != nv) or (nf is not None and len(mesh.triangles) != nf):
@@ -157,9 +166,78 @@ def _ply_declared_counts(path: Path):
     return info
 
 
+class _Captured:
+    text = ""
+
+
+@contextlib.contextmanager
+def native_output_captured(*, open3d: bool = True):
+    """Silence the C-level stderr (RPly, OpenCL compilers print there) and, with ``open3d``,
+    Open3D's logger inside the block.
+
+    What was written is kept in ``.text`` of the yielded object (and logged at debug level), so
+    a bad file gives one clear error instead of native chatter.
+    """
+    got = _Captured()
+    if open3d:
+        import open3d as o3d
+
+        quiet = o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error)
+    else:
+        quiet = contextlib.nullcontext()
+    with quiet, tempfile.TemporaryFile(mode="w+b") as tmp:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):  # no usable fd 2 (embedded interpreters)
+            yield got
+            return
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield got
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            got.text = tmp.read(65536).decode("utf-8", "replace")
+            if got.text.strip():
+                log.debug("reader output: %s", got.text.strip())
+
+
+def _first_line(text: str) -> str:
+    lines = [re.sub(r"\x1b\[[0-9;]*m", "", ln).strip() for ln in text.splitlines()]
+    return next((ln for ln in lines if ln), "")
+
+
+def _check_off_size(path: Path, size: int) -> None:
+    """An OFF header must not declare more elements than the file can hold (hostile counts
+    would make the reader allocate gigabytes): a vertex line takes at least 6 bytes, a face 8."""
+    with open(path, "rb") as fh:
+        head = fh.read(4096).decode("ascii", "replace")
+    tokens = [tok for line in head.splitlines() for tok in line.split("#", 1)[0].split()]
+    if not tokens or not tokens[0].upper().endswith("OFF"):
+        return  # not our business: Open3D reports a bad OFF file itself
+    try:
+        nv, nf = int(tokens[1]), int(tokens[2])
+    except (IndexError, ValueError):
+        raise MeshFileError(f"{path}: corrupt OFF header (expected vertex and face counts after "
+                            f"{tokens[0]!r})") from None
+    if nv < 0 or nf < 0:
+        raise MeshFileError(f"{path}: corrupt OFF header (negative counts {nv}, {nf})")
+    if 6 * nv + 8 * nf > size:
+        raise MeshFileError(f"{path}: truncated or corrupt ({size} bytes cannot hold the {nv} "
+                            f"vertices and {nf} faces its header declares)")
+
+
 def _check_ply_size(path: Path, size: int, info: dict) -> None:
-    """For binary PLY with fixed-size vertex records and triangle faces, the file must be long enough."""
+    """The file must be long enough for the element counts its header declares: exactly so for
+    binary PLY with fixed-size records and triangle faces, at least 2 bytes a value for ASCII."""
     if not info.get("_format", "").startswith("binary"):
+        need = info["_header_len"] + sum(2 * max(len(props), 1) * count
+                                         for _, count, props in info["_elements"])
+        if size < need:
+            raise MeshFileError(f"{path}: truncated or corrupt ({size} bytes cannot hold the "
+                                "elements its ASCII header declares)")
         return
     need = info["_header_len"]
     for name, count, props in info["_elements"]:
@@ -208,6 +286,13 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
         colors = np.asarray(obj.vertex_colors, dtype=np.float64).copy() if obj.has_vertex_colors() else None
         if source == "<array>":
             source = "<TriangleMesh>"
+        if colors is None:
+            from .uvtexture import has_uv_texture, texture_vertex_colors
+
+            if has_uv_texture(obj):
+                validate_arrays(vertices, triangles, source=source)
+                colors = texture_vertex_colors(obj)
+                log.info("%s: vertex colours taken from the texture image (Voronoi-area means)", source)
     elif isinstance(obj, (tuple, list)) and len(obj) in (2, 3):
         vertices, triangles = obj[0], obj[1]
         colors = obj[2] if len(obj) == 3 else None
@@ -218,16 +303,12 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
                       keep_largest=keep_largest, source=source, warn=warn)
 
 
-def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
-               keep_largest=False, source="<array>", warn=True) -> MeshData:
-    """Check arrays and repair a copy.
+def validate_arrays(vertices, triangles, *, source: str = "<array>"):
+    """Float64 ``(n, 3)`` vertices and int64 ``(m, 3)`` triangles (copies), or an error.
 
-    Errors (:class:`InvalidMeshError` / :class:`InvalidTextureError`, both ``ValueError``):
-    wrong shapes or dtypes, indices out of range, NaN/inf coordinates, too few vertices, bad
-    colours. Repairs (one :class:`RepairWarning` each): exact duplicate vertices merged (colours
-    averaged), degenerate triangles (repeated index or zero area) dropped, duplicate triangles
-    dropped, unreferenced vertices dropped. Several connected components give one warning with
-    the count; ``keep_largest=True`` keeps the largest (by area) instead.
+    :class:`InvalidMeshError` (a ``ValueError``) for wrong shapes or dtypes (the message shows
+    what arrived), no vertices or no triangles, indices outside ``[0, n)`` (the first listed)
+    and NaN/inf coordinates (count and first indices). Nothing is repaired.
     """
     tag = f"{source}: " if source != "<array>" else ""
     v = np.asarray(vertices)
@@ -253,6 +334,25 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     if nonfinite.size:
         raise InvalidMeshError(f"{tag}{nonfinite.size} vertices have NaN or infinite coordinates; "
                                f"first indices: {nonfinite[:5].tolist()}")
+    return v, t
+
+
+def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
+               keep_largest=False, source="<array>", warn=True) -> MeshData:
+    """Check arrays and repair a copy.
+
+    Errors (:class:`InvalidMeshError` / :class:`InvalidTextureError`, both ``ValueError``):
+    wrong shapes or dtypes, indices out of range, NaN/inf coordinates, too few vertices, bad
+    colours. Repairs (one :class:`RepairWarning` each): exact duplicate vertices merged (colours
+    averaged), degenerate triangles (repeated index or zero area) dropped, duplicate triangles
+    dropped, unreferenced vertices dropped. Several connected components give one warning with
+    the count; ``keep_largest=True`` keeps the largest (by area) instead. Non-manifold edges and
+    vertices, holes and inconsistently oriented triangles are accepted: counted by
+    :func:`~o3d_schrodinger.defects.mesh_defects` into ``extra["defects"]`` and logged.
+    """
+    tag = f"{source}: " if source != "<array>" else ""
+    v, t = validate_arrays(vertices, triangles, source=source)
+    n0 = v.shape[0]
     c = _check_colors(colors, n0, tag, need_colors)
     repairs: list[str] = []
     inverse = np.arange(n0)
@@ -345,9 +445,13 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
             warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
     for line in repairs:
         log.info("%s%s", tag, line)
+    defects = mesh_defects(t, v.shape[0])
+    if any(defects.values()):
+        log.info("%saccepted with defects: %s", tag,
+                 ", ".join(f"{count} {name.replace('_', ' ')}" for name, count in defects.items() if count))
     return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
-                    extra={"inverse": inverse})
+                    extra={"inverse": inverse, "defects": defects})
 
 
 def _check_colors(colors, n, tag, need_colors):

@@ -125,12 +125,14 @@ def get_program(name: str):
 def _build(ctx, name, source, options=("-cl-std=CL1.2",)):
     import pyopencl as cl
 
+    from .mesh import native_output_captured  # the compiler also prints to the C-level stderr
+
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), native_output_captured(open3d=False) as native:
             warnings.simplefilter("ignore")  # pyopencl's "compiler output" chatter
             return cl.Program(ctx, source).build(options=list(options))
     except cl.RuntimeError as exc:
-        log_text = str(exc)
+        log_text = str(exc) + (f"\n{native.text.strip()}" if native.text.strip() else "")
         raise KernelBuildError(f"OpenCL kernel {name}.cl failed to build", build_log=log_text,
                                options=options) from exc
 

@@ -27,8 +27,9 @@ __all__ = [
 
 POTENTIALS = ("none", "log-gradient", "gradient", "intensity", "log-intensity")
 BANDWIDTH_RULES = ("robust", "paper")
-#: Largest exponent |v_i - w|^2 / (4 s) the ``robust`` rule allows on any edge (e^-20 ~ 2e-9).
-MAX_EXPONENT = 20.0
+#: Largest exponent |v_i - w|^2 / (4 s) the ``robust`` rule allows on any edge: the Gaussian may
+#: reweight an edge by e^-4 ~ 2 % at most, never cut the operator apart.
+MAX_EXPONENT = 4.0
 
 
 def edge_lengths(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -48,9 +49,9 @@ def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust") -> flo
         ``"paper"``: ``s = h / 5`` with ``h`` the median edge length, as in Iglesias & Kimmel.
         It is not scale-aware (``s`` is a length where the exponent needs a squared length) and on
         real meshes the weights of long edges vanish, so the operator falls apart.
-        ``"robust"`` (default): ``s = max(h^2, l_max^2 / 80)``: the median edge keeps a weight
-        factor ``exp(-1/4)``, no edge's exponent exceeds 20 (``e^-20 ~ 2e-9``, far above
-        round-off), and ``s`` scales with the square of the mesh size.
+        ``"robust"`` (default): ``s = max(h^2, l_max^2 / 16)``: the median edge keeps a Gaussian
+        factor of at least ``exp(-1/4)`` and no edge one below ``exp(-4)`` (2 %), so long edges
+        are down-weighted but never cut, and ``s`` scales with the square of the mesh size.
         A float is used as given.
     """
     if isinstance(rule, (int, float)) and not isinstance(rule, bool):
@@ -173,8 +174,11 @@ def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
 
 # --------------------------------------------------------------------------- public stages
 def _prepare(vertices, triangles, topology):
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    t = np.ascontiguousarray(triangles, dtype=np.int32)
+    from .mesh import validate_arrays  # shapes, dtypes, index range, finiteness: clear errors
+
+    v, t = validate_arrays(vertices, triangles)
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    t = np.ascontiguousarray(t, dtype=np.int32)
     topo = topology if topology is not None else build_topology(t, len(v))
     return v, t, topo
 

@@ -21,6 +21,9 @@ def add_signature_options(p, *, potential_default="log-gradient"):
     p.add_argument("--beta0", type=float, default=None, help="dimensionless gradient scale")
     p.add_argument("--keep-largest", action="store_true",
                    help="keep only the largest connected component of each mesh")
+    p.add_argument("--smoothing", type=float, default=None,
+                   help="heat-diffusion time, in squared median edges, that denoises the colours "
+                        "before their gradient (default: the library's; 0 turns it off)")
 
 
 def signature_kwargs(args) -> dict:
@@ -29,6 +32,9 @@ def signature_kwargs(args) -> dict:
         bw = float(bw)
     except (TypeError, ValueError):
         pass
-    return dict(potential=args.potential, k=args.k, samples=args.samples, bins=args.bins,
-                backend=args.backend, bandwidth=bw, t0=args.t0, alpha0=args.alpha0,
-                beta0=args.beta0, keep_largest=args.keep_largest)
+    kwargs = dict(potential=args.potential, k=args.k, samples=args.samples, bins=args.bins,
+                  backend=args.backend, bandwidth=bw, t0=args.t0, alpha0=args.alpha0,
+                  beta0=args.beta0, keep_largest=args.keep_largest)
+    if getattr(args, "smoothing", None) is not None:
+        kwargs["smoothing"] = args.smoothing
+    return kwargs

@@ -1,0 +1,382 @@
+"""Coloured point clouds through the same pipeline: a k-nearest-neighbour Gaussian Laplacian.
+
+A point cloud has no triangles, so the two mesh stages are replaced and every later stage
+(potential, eigenpairs, distances, histogram) is
+:func:`~o3d_schrodinger.pipeline.signature_from_operator`, exactly as for meshes.
+
+Operator (Belkin & Niyogi's Gaussian Laplacian with local areas)
+-----------------------------------------------------------------
+Each point ``i`` gets a local area ``a_i = pi r_i^2 / K`` from the distance ``r_i`` to its
+``K``-th neighbour (the disc that holds ``K`` points), and a spacing ``h_i = sqrt(2 a_i / sqrt 3)``,
+the edge length of a regular triangulation of the same density. On the symmetrised ``K``-NN
+graph (``i ~ j`` when either is among the other's ``K`` nearest) the weights are
+
+    ``w_ij = (a_i + a_j) / 2 * exp(-|p_i - p_j|^2 / (4 s))``, ``L = diag(W 1) - W``,
+
+symmetric and positive semi-definite, the analogue of the mesh operator's
+``sum_tau A(tau) / 3 exp(-|v_i - v_j|^2 / (4 s))``. The bandwidth rule ``"robust"`` is
+``s = h^2`` with ``h`` the median spacing (the median edge on a mesh), ``"paper"`` is ``h / 5``.
+The eigenvalue unit is ``kappa / area`` (``kappa`` measured by
+:func:`~o3d_schrodinger.operators.diffusivity`, ``area = sum a_i``), ``beta = beta0 * h``: the
+same dimensionless defaults serve meshes and point clouds, and uniform scaling changes nothing.
+
+Texture gradient: in each point's tangent plane (normal by PCA of its neighbourhood), the
+intensity differences to the ``K`` neighbours are fitted by a plane, weighted by the same
+Gaussian; ``|grad I|`` is the norm of the fitted slope (intensity per unit length).
+
+References
+----------
+M. Belkin, P. Niyogi, "Towards a theoretical foundation for Laplacian-based manifold methods",
+COLT 2005. M. Belkin, J. Sun, Y. Wang, "Constructing Laplace operator from point clouds in R^d",
+SODA 2009.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning, SpectrumError
+from .mesh import MeshData, _check_colors, _check_ply_size, _ply_declared_counts, native_output_captured
+
+__all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
+           "point_laplacian", "point_gradient_norm", "describe_points", "NEIGHBORS"]
+
+log = logging.getLogger(__name__)
+#: File types that hold points only (a ``.ply`` counts when its header declares no faces).
+POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+#: Default number of neighbours ``K``.
+NEIGHBORS = 12
+
+
+# --------------------------------------------------------------------------- input
+def is_point_cloud(obj) -> bool:
+    """True for an ``open3d.geometry.PointCloud`` or a file that holds points and no faces."""
+    if isinstance(obj, (str, os.PathLike)):
+        p = Path(os.fspath(obj))
+        if p.suffix.lower() in POINT_SUFFIXES:
+            return True
+        if p.suffix.lower() == ".ply" and p.is_file() and p.stat().st_size > 0:
+            try:
+                info = _ply_declared_counts(p)
+            except MeshFileError:
+                return False  # the mesh reader reports the bad file
+            return info.get("vertex", 0) > 0 and not info.get("face", 0)
+        return False
+    try:
+        import open3d as o3d
+    except ImportError:  # pragma: no cover - open3d is a dependency
+        return False
+    return isinstance(obj, o3d.geometry.PointCloud)
+
+
+def read_point_cloud_file(path):
+    """Read a point-cloud file with Open3D; :class:`MeshFileError` naming the file when it is
+    missing, empty, unreadable, holds no points or fewer than its PLY header declares."""
+    import open3d as o3d
+
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise MeshFileError(f"{p}: no such file")
+    if p.stat().st_size == 0:
+        raise MeshFileError(f"{p}: file is empty")
+    declared = _check_point_file_size(p, p.stat().st_size)
+    with native_output_captured():
+        try:
+            cloud = o3d.io.read_point_cloud(str(p))
+        except Exception as exc:  # Open3D raises RuntimeError for unknown formats
+            raise MeshFileError(f"{p}: cannot be read as a point cloud ({exc})") from exc
+    if len(cloud.points) == 0:
+        raise MeshFileError(f"{p}: not a point cloud, or unreadable (Open3D read 0 points)")
+    if declared is not None and len(cloud.points) != declared:
+        raise MeshFileError(f"{p}: truncated or corrupt (header declares {declared} points, "
+                            f"file holds {len(cloud.points)})")
+    return cloud
+
+
+def _check_point_file_size(path: Path, size: int):
+    """Refuse headers that declare more points than the file can hold (a hostile count would make
+    Open3D allocate gigabytes); returns the declared count of a PLY, else None."""
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
+        info = _ply_declared_counts(path)
+        _check_ply_size(path, size, info)
+        return info.get("vertex")
+    with open(path, "rb") as fh:
+        head = fh.read(4096).decode("ascii", "replace")
+    lines = head.splitlines()
+    declared, need = None, 0
+    if suffix == ".pts" and lines and lines[0].strip().isdigit():
+        declared = int(lines[0].strip())
+        need = 6 * declared                       # "0 0 0\n" per point at least
+    elif suffix == ".pcd":
+        fields = {ln.split()[0].upper(): ln.split()[1:] for ln in lines if ln.split()}
+        try:
+            declared = int(fields.get("POINTS", ["0"])[0])
+            data = fields.get("DATA", ["ascii"])[0].lower()
+            if data == "ascii":
+                need = 2 * len(fields.get("FIELDS", ["x"])) * declared
+            elif data == "binary":
+                sizes = [int(a) * int(b) for a, b in zip(fields.get("SIZE", []), fields.get("COUNT", []))]
+                need = sum(sizes) * declared
+        except ValueError:
+            raise MeshFileError(f"{path}: corrupt PCD header") from None
+    if need > size:
+        raise MeshFileError(f"{path}: truncated or corrupt ({size} bytes cannot hold the "
+                            f"{declared} points its header declares)")
+    return None
+
+
+def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors: int = NEIGHBORS,
+              warn: bool = True) -> MeshData:
+    """A checked point cloud as :class:`~o3d_schrodinger.mesh.MeshData` with no triangles.
+
+    ``obj`` is an ``open3d.geometry.PointCloud``, a point-cloud file, or ``(points[, colors])``.
+    Errors (``ValueError`` subclasses): wrong shapes, NaN/inf points, bad colours, fewer points
+    than ``neighbors + 1`` or ``min_points``. Repair (one :class:`RepairWarning`): exact duplicate
+    points merged, colours averaged.
+    """
+    source = "<array>"
+    if isinstance(obj, (str, os.PathLike)):
+        source = str(obj)
+        obj = read_point_cloud_file(obj)
+    import open3d as o3d
+
+    if isinstance(obj, o3d.geometry.PointCloud):
+        points = np.asarray(obj.points, dtype=np.float64).copy()
+        colors = np.asarray(obj.colors, dtype=np.float64).copy() if obj.has_colors() else None
+        source = "<PointCloud>" if source == "<array>" else source
+    elif isinstance(obj, (tuple, list)) and len(obj) in (1, 2):
+        points, colors = obj[0], (obj[1] if len(obj) == 2 else None)
+    else:
+        raise TypeError("expected an open3d.geometry.PointCloud, a point-cloud file or a "
+                        f"(points[, colors]) tuple, got {type(obj).__name__}")
+    tag = f"{source}: " if source != "<array>" else ""
+    p = np.asarray(points)
+    if p.ndim != 2 or p.shape[1] != 3 or not np.issubdtype(p.dtype, np.number) or p.dtype == bool:
+        raise InvalidMeshError(f"{tag}points must be an (n, 3) array of float, got shape {p.shape} "
+                               f"and dtype {p.dtype}")
+    p = p.astype(np.float64, copy=True)
+    n0 = p.shape[0]
+    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
+    if bad.size:
+        raise InvalidMeshError(f"{tag}{bad.size} points have NaN or infinite coordinates; first "
+                               f"indices: {bad[:5].tolist()}")
+    c = _check_colors(colors, n0, tag, need_colors)
+    repairs = []
+    inverse = np.arange(n0)
+    if n0:
+        uniq, first, inv = np.unique(p, axis=0, return_index=True, return_inverse=True)
+        if uniq.shape[0] < n0:
+            order = np.argsort(first)
+            rank = np.empty_like(order)
+            rank[order] = np.arange(order.size)
+            inverse = rank[inv.reshape(-1)]
+            p = p[first[order]]
+            if c is not None:
+                sums = np.zeros((p.shape[0], 3))
+                np.add.at(sums, inverse, c)
+                c = sums / np.bincount(inverse, minlength=p.shape[0])[:, None]
+            repairs.append(f"merged {n0 - p.shape[0]} duplicated points (colours averaged)")
+    need = max(int(min_points), int(neighbors) + 1)
+    if p.shape[0] < need:
+        raise InvalidMeshError(f"{tag}point cloud has {p.shape[0]} distinct points, at least {need} "
+                               f"are needed ({neighbors} neighbours each, k + 2 for k eigenpairs)")
+    for line in repairs:
+        log.info("%s%s", tag, line)
+        if warn:
+            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+    vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
+    vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
+    return MeshData(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
+                    vertex_map=vertex_map, n_input_vertices=n0, repairs=tuple(repairs),
+                    source=source, components=1, extra={"inverse": inverse})
+
+
+# --------------------------------------------------------------------------- operator and gradient
+def _neighbours(points, neighbors):
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(points).query(points, k=neighbors + 1)
+    return dist[:, 1:], idx[:, 1:]               # no duplicates: column 0 is the point itself
+
+
+def point_laplacian(points, *, neighbors: int = NEIGHBORS, bandwidth="robust", knn=None):
+    """The symmetric PSD Gaussian Laplacian of a point cloud (module docstring).
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float, distinct
+    neighbors : int
+        ``K``.
+    bandwidth : {"robust", "paper"} or float
+    knn : (dist, idx), optional
+        ``(n, K)`` neighbour distances and indices, when already computed.
+
+    Returns
+    -------
+    L : (n, n) scipy.sparse.csr_matrix
+    areas : (n,) float64
+        Local areas ``a_i``.
+    spacing : float
+        Median ``h_i``.
+    s : float
+        The bandwidth used (squared length).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n = p.shape[0]
+    dist, idx = knn if knn is not None else _neighbours(p, neighbors)
+    areas = math.pi * dist[:, -1] ** 2 / dist.shape[1]
+    spacing = float(np.median(np.sqrt(2.0 * areas / math.sqrt(3.0))))
+    if isinstance(bandwidth, (int, float)) and not isinstance(bandwidth, bool):
+        s = float(bandwidth)
+        if not (s > 0 and math.isfinite(s)):
+            raise ValueError(f"bandwidth must be a positive finite number, got {bandwidth!r}")
+    elif bandwidth == "robust":
+        s = spacing * spacing
+    elif bandwidth == "paper":
+        s = spacing / 5.0
+    else:
+        raise ValueError(f"bandwidth rule must be 'robust', 'paper' or a number, got {bandwidth!r}")
+    rows = np.repeat(np.arange(n), dist.shape[1])
+    cols = idx.reshape(-1)
+    A = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n)).tocsr()
+    A = ((A + A.T) > 0).tocoo()                 # symmetrised K-NN graph
+    i, j = A.row, A.col
+    d2 = np.sum((p[i] - p[j]) ** 2, axis=1)
+    w = 0.5 * (areas[i] + areas[j]) * np.exp(-d2 / (4.0 * s))
+    W = sp.csr_matrix((w, (i, j)), shape=(n, n))
+    L = (sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W).tocsr()
+    L.sort_indices()
+    return L, areas, spacing, s
+
+
+def point_gradient_norm(points, intensity, *, neighbors: int = NEIGHBORS, s=None, knn=None):
+    """``|grad I|`` per point by weighted least squares in the PCA tangent plane.
+
+    Returns ``(n,)`` float64 in intensity per unit length; a point whose neighbours do not span
+    a plane gets 0.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    inten = np.asarray(intensity, dtype=np.float64)
+    dist, idx = knn if knn is not None else _neighbours(p, neighbors)
+    if s is None:
+        s = float(np.median(dist[:, 0])) ** 2
+    d = p[idx] - p[:, None, :]                   # (n, K, 3)
+    C = np.einsum("nki,nkj->nij", d, d)
+    _, vecs = np.linalg.eigh(C)                  # ascending: vecs[..., 0] is the normal
+    u = np.einsum("nki,nij->nkj", d, vecs[:, :, 1:])   # tangent coordinates (n, K, 2)
+    w = np.exp(-dist ** 2 / (4.0 * s))
+    dI = inten[idx] - inten[:, None]
+    M = np.einsum("nk,nki,nkj->nij", w, u, u)
+    b = np.einsum("nk,nki,nk->ni", w, u, dI)
+    det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
+    scale = np.einsum("nii->n", M) ** 2
+    ok = det > 1e-10 * np.maximum(scale, 1e-300)
+    safe = np.where(ok, det, 1.0)
+    g0 = (M[:, 1, 1] * b[:, 0] - M[:, 0, 1] * b[:, 1]) / safe
+    g1 = (M[:, 0, 0] * b[:, 1] - M[:, 1, 0] * b[:, 0]) / safe
+    return np.where(ok, np.hypot(g0, g1), 0.0)
+
+
+# --------------------------------------------------------------------------- pipeline
+def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
+                    bins: int = 120, backend: str = "auto", bandwidth="robust", t0=None, alpha0=None,
+                    beta0=None, histogram: str = "rms", histogram_upper: float = 3.0,
+                    keep_largest: bool = False, threads: int | None = 1,
+                    keep_eigenvectors: bool = True, smoothing: float | None = None,
+                    neighbors: int = NEIGHBORS):
+    """Schrodinger diffusion signature of a coloured point cloud.
+
+    Takes the options of :func:`~o3d_schrodinger.pipeline.describe` (``backend`` is accepted for
+    symmetry: this operator has a NumPy implementation only) and ``neighbors`` (``K``).
+    Returns a :class:`~o3d_schrodinger.pipeline.Description` whose ``mesh`` has no triangles.
+    """
+    from .pipeline import SMOOTHING0, resolve_parameters, signature_from_operator
+    from .operators import diffusivity
+    from .smoothing import heat_smooth, smoothing_time
+
+    if backend not in ("auto", "opencl", "numpy"):
+        raise ValueError(f"backend must be one of ('auto', 'opencl', 'numpy'), got {backend!r}")
+    timings, clock = {}, time.perf_counter()
+
+    def lap(name):
+        nonlocal clock
+        now = time.perf_counter()
+        timings[name] = timings.get(name, 0.0) + now - clock
+        clock = now
+
+    t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
+    for name, val in (("k", k), ("samples", samples), ("bins", bins), ("neighbors", neighbors)):
+        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < 1:
+            raise ValueError(f"{name} must be a positive integer, got {val!r}")
+    if neighbors < 3:
+        raise ValueError(f"neighbors must be at least 3 (a tangent plane needs them), got {neighbors}")
+    smoothing = SMOOTHING0 if smoothing is None else smoothing
+    md = as_points(cloud, need_colors=potential != "none", min_points=k + 2, neighbors=neighbors)
+    lap("mesh")
+    knn = _neighbours(md.vertices, neighbors)
+    L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth, knn=knn)
+    ncomp, labels = connected_components(L, directed=False)
+    if ncomp > 1 and keep_largest:
+        big = int(np.argmax(np.bincount(labels, weights=areas)))
+        keep = np.flatnonzero(labels == big)
+        md = _subset(md, keep, f"kept the largest of {ncomp} neighbour-graph components "
+                               f"({keep.size} of {labels.size} points)")
+        if md.n < max(k + 2, neighbors + 1):
+            raise InvalidMeshError(f"{md.source}: the largest component has {md.n} points, at "
+                                   f"least {max(k + 2, neighbors + 1)} are needed")
+        knn = _neighbours(md.vertices, neighbors)
+        L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth, knn=knn)
+        ncomp = 1
+    elif ncomp > 1:
+        warnings.warn(f"{md.source}: the neighbour graph of the point cloud has {ncomp} connected "
+                      "components; each adds a zero eigenvalue (use keep_largest=True / "
+                      "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=2)
+    area = float(areas.sum())
+    kappa = diffusivity(L, md.vertices)
+    if not (kappa > 0 and math.isfinite(kappa)):
+        raise SpectrumError(f"{md.source}: the point-cloud operator is zero everywhere")
+    unit = kappa / area
+    lap("operator")
+    intensity = md.intensity if md.colors is not None else np.zeros(md.n)
+    tau = smoothing_time(smoothing, kappa=kappa, length=h)
+    if potential in ("log-gradient", "gradient"):
+        grad = point_gradient_norm(md.vertices, heat_smooth(L, intensity, tau), s=s, knn=knn)
+    else:
+        grad = np.zeros(md.n)
+    lap("gradient")
+    base = {"bandwidth": s, "bandwidth_rule": bandwidth if isinstance(bandwidth, str) else "explicit",
+            "diffusivity": kappa, "area": area, "median_edge": h, "n_vertices": md.n,
+            "n_triangles": 0, "n_input_vertices": md.n_input_vertices, "neighbors": int(neighbors),
+            "mesh_components": int(ncomp), "operator_components": int(ncomp),
+            "repairs": list(md.repairs), "source": md.source, "input": "point cloud",
+            "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b", "backend": "numpy",
+            "smoothing": float(smoothing), "smoothing_tau": tau}
+    return signature_from_operator(
+        L, md.vertices, intensity, grad, unit=unit, length=h, potential=potential, k=k,
+        samples=samples, bins=bins, t0=t0, alpha0=alpha0, beta0=beta0, histogram=histogram,
+        histogram_upper=histogram_upper, threads=threads, keep_eigenvectors=keep_eigenvectors,
+        base_params=base, timings=timings, mesh=md, components=ncomp)
+
+
+def _subset(md: MeshData, keep, line):
+    new_index = np.full(md.n, -1)
+    new_index[keep] = np.arange(keep.size)
+    inverse = md.extra["inverse"]
+    inverse = np.where(inverse >= 0, new_index[inverse], -1)
+    warnings.warn(f"{md.source}: {line}", RepairWarning, stacklevel=3)
+    log.info("%s: %s", md.source, line)
+    return MeshData(vertices=md.vertices[keep], triangles=md.triangles,
+                    colors=None if md.colors is None else md.colors[keep],
+                    vertex_map=md.vertex_map[keep], n_input_vertices=md.n_input_vertices,
+                    repairs=md.repairs + (line,), source=md.source, components=1,
+                    extra={"inverse": inverse})

@@ -1,0 +1,82 @@
+"""Denoising the texture before its gradient: one implicit step of heat diffusion.
+
+Colour noise of standard deviation ``sigma`` on every vertex puts a gradient of order
+``sigma / h`` (``h`` the edge length) everywhere, so ``log(1 + beta |grad I|)`` with
+``beta = h`` rises by about ``sigma`` on the whole surface and the potential stops marking the
+texture's real edges. Noise lives at the scale of one edge, texture edges at many: a diffusion
+over a length of one or two edges removes most of the first and keeps the second.
+
+The smoothed intensity is ``I_s = (Id + tau L)^{-1} I``, one backward-Euler step of
+``dI/dt = -L I`` with the operator ``L = -Delta_s`` the pipeline builds anyway (mesh or point
+cloud). ``L ~ kappa (-Laplace-Beltrami)``, so the step is a heat diffusion for the time
+``kappa tau``, over a length ``sqrt(2 kappa tau)``. The option is the dimensionless
+``smoothing = kappa tau / h^2``: ``smoothing = 0.5`` diffuses over about one edge, ``2`` over
+two. It is invariant to uniform scaling and, being measured in edges, adapts to resolution the
+way the noise does. The step keeps the mean intensity (``L`` has zero row sums), keeps ``I`` in
+``[0, 1]`` (``Id + tau L`` is an M-matrix) and maps a constant to itself.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+__all__ = ["heat_smooth", "smoothing_time"]
+
+log = logging.getLogger(__name__)
+
+
+def smoothing_time(smoothing: float, *, kappa: float, length: float) -> float:
+    """``tau = smoothing * length^2 / kappa``; raises ``ValueError`` for a bad ``smoothing``."""
+    if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float, np.floating, np.integer)):
+        raise TypeError(f"smoothing must be a number >= 0, got {type(smoothing).__name__}")
+    smoothing = float(smoothing)
+    if not (smoothing >= 0 and math.isfinite(smoothing)):
+        raise ValueError(f"smoothing must be a finite number >= 0, got {smoothing!r}")
+    if smoothing == 0:
+        return 0.0
+    return smoothing * length * length / kappa
+
+
+def heat_smooth(L, values, tau: float, *, rtol: float = 1e-10, maxiter: int = 500) -> np.ndarray:
+    """``(Id + tau L)^{-1} values`` by conjugate gradients with a Jacobi preconditioner.
+
+    Parameters
+    ----------
+    L : (n, n) sparse, symmetric positive semi-definite
+    values : (n,) array_like of float
+    tau : float
+        Diffusion time in the units of ``L`` (``>= 0``; 0 returns a copy).
+
+    Returns
+    -------
+    (n,) float64
+
+    Notes
+    -----
+    ``Id + tau L`` is symmetric positive definite with eigenvalues in ``[1, 1 + tau lambda_max]``;
+    for the diffusion lengths of a few edges its condition number is of order 10, so CG
+    converges in a few dozen iterations; a sparse LU solve is the fallback should it not.
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> L = sp.csr_matrix([[1.0, -1.0], [-1.0, 1.0]])
+    >>> heat_smooth(L, [0.0, 1.0], 0.5).round(3).tolist()
+    [0.25, 0.75]
+    """
+    x = np.asarray(values, dtype=np.float64)
+    if tau == 0 or x.size == 0:
+        return x.copy()
+    A = (sp.identity(x.size, format="csr") + tau * sp.csr_matrix(L)).tocsr()
+    inv_diag = 1.0 / A.diagonal()
+    M = sp.diags(inv_diag)
+    y, info = sla.cg(A, x, x0=x.copy(), rtol=rtol, atol=0.0, maxiter=maxiter, M=M)
+    if info != 0 or not np.all(np.isfinite(y)):
+        log.info("CG did not converge (info=%s); solving (Id + tau L) y = I directly", info)
+        y = sla.spsolve(A.tocsc(), x)
+    return y

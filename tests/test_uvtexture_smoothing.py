@@ -1,0 +1,145 @@
+"""Texture images become vertex colours (Voronoi means); noisy colours are denoised by a short
+heat diffusion before the gradient."""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+import pytest
+import scipy.sparse as sp
+
+from o3d_schrodinger import describe
+from o3d_schrodinger.errors import RepairWarning
+from o3d_schrodinger.mesh import as_mesh
+from o3d_schrodinger.smoothing import heat_smooth, smoothing_time
+from o3d_schrodinger.uvtexture import barycentric_grid, sample_image
+
+from conftest import icosphere
+
+KW = dict(k=20, samples=20, bins=60, backend="numpy")
+
+
+def stripe(v):
+    """Grey level as a smooth function of the texture coordinate v (latitude)."""
+    return 0.5 + 0.4 * np.sin(2 * np.pi * 3 * v)
+
+
+def uv_sphere(nlat=24, nlon=48):
+    """Lat-long sphere: positions once, texture coordinates per corner (u = longitude / 2 pi,
+    v = latitude from the south pole, 0..1), so the seam and the poles need no duplicate position."""
+    theta = np.linspace(0, np.pi, nlat + 1)
+    V = [[0.0, 0.0, -1.0]]
+    for i in range(1, nlat):
+        for j in range(nlon):
+            ph = 2 * np.pi * j / nlon
+            V.append([np.sin(theta[i]) * np.cos(ph), np.sin(theta[i]) * np.sin(ph), -np.cos(theta[i])])
+    V.append([0.0, 0.0, 1.0])
+    V = np.array(V)
+
+    def vid(i, j):
+        return 0 if i == 0 else (len(V) - 1 if i == nlat else 1 + (i - 1) * nlon + j % nlon)
+
+    faces, uvs = [], []
+    for i in range(nlat):
+        for j in range(nlon):
+            quad = [(i, j), (i, j + 1), (i + 1, j + 1), (i + 1, j)]
+            for tri in ((quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])):
+                ids = [vid(*p) for p in tri]
+                if len(set(ids)) == 3:
+                    faces.append(ids)
+                    uvs.append([(b / nlon, a / nlat) for a, b in tri])
+    return V, np.array(faces), np.array(uvs)
+
+
+def write_obj(folder, V, F, UV, image_rows):
+    """OBJ + MTL + PNG; ``image_rows`` is the grey level of each image row, top row first
+    (the OBJ convention: v = 1 at the top of the image)."""
+    img = np.repeat(np.repeat(image_rows[:, None, None], 8, axis=1), 3, axis=2)
+    o3d.io.write_image(str(folder / "tex.png"), o3d.geometry.Image((img * 255 + 0.5).astype(np.uint8)))
+    (folder / "s.mtl").write_text("newmtl m\nKd 1 1 1\nmap_Kd tex.png\n")
+    lines = ["mtllib s.mtl"] + [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
+    lines += [f"vt {u:.17g} {v:.17g}" for u, v in UV.reshape(-1, 2)] + ["usemtl m"]
+    lines += ["f " + " ".join(f"{f[c] + 1}/{3 * k + c + 1}" for c in range(3)) for k, f in enumerate(F)]
+    (folder / "s.obj").write_text("\n".join(lines) + "\n")
+    return folder / "s.obj"
+
+
+def latitude_v(vertices):
+    return np.arccos(np.clip(-vertices[:, 2], -1, 1)) / np.pi
+
+
+def test_barycentric_grid_and_bilinear_lookup():
+    for n in (1, 3, 5):
+        b = barycentric_grid(n)
+        assert b.shape == (n * n, 3) and np.all(b > 0)
+        np.testing.assert_allclose(b.sum(axis=1), 1)
+        np.testing.assert_allclose(b.mean(axis=0), 1 / 3)     # centroids of a congruent tiling
+    img = np.zeros((2, 2, 3))
+    img[1, 1] = 1.0                                          # row 1 = upper half in v
+    # pixel centres at 1/4 and 3/4; halfway between them bilinear gives the mean
+    np.testing.assert_allclose(sample_image(img, np.array([[0.75, 0.75], [0.5, 0.5], [0.25, 0.25]]))[:, 0],
+                               [1.0, 0.25, 0.0])
+
+
+def test_texture_orientation_follows_the_obj_convention(tmp_path):
+    V, F, UV = uv_sphere(12, 24)
+    rows = np.r_[np.ones(32), np.zeros(32)]                  # top half of the image white
+    with pytest.warns(RepairWarning, match="duplicated vertices"):   # Open3D splits UV seams
+        md = as_mesh(write_obj(tmp_path, V, F, UV, rows))
+    v = latitude_v(md.vertices)
+    assert np.all(md.colors[v > 0.6] > 0.99) and np.all(md.colors[v < 0.4] < 0.01)
+
+
+def test_uv_texture_gives_nearly_the_per_vertex_potential(tmp_path):
+    V, F, UV = uv_sphere()
+    H = 512
+    rows = stripe((np.arange(H) + 0.5)[::-1] / H)            # row 0 (top) holds v ~ 1
+    path = write_obj(tmp_path, V, F, UV, rows)
+    with pytest.warns(RepairWarning, match="duplicated vertices"):
+        tex = describe(path, **KW)
+    assert tex.params["n_vertices"] == len(V)
+    order = np.argsort(tex.mesh.vertex_map)                  # back to the order of V
+    ref_colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
+    ref = describe((V, F, ref_colors), **KW)
+    away = np.abs(latitude_v(V) - 0.5) < 0.45                # the poles' Voronoi cells are one-sided
+    np.testing.assert_allclose(tex.mesh.colors[order][away, 0], ref_colors[away, 0], atol=0.02)
+    rel = np.linalg.norm(tex.potential[order] - ref.potential) / np.linalg.norm(ref.potential)
+    shifted = describe((V, F, np.repeat(stripe(latitude_v(V) + 0.05)[:, None], 3, axis=1)), **KW)
+    rel_shift = np.linalg.norm(shifted.potential - ref.potential) / np.linalg.norm(ref.potential)
+    assert rel < 0.1 and rel < 0.3 * rel_shift
+
+
+# --------------------------------------------------------------------------- smoothing
+def test_heat_smooth_keeps_constants_mean_and_range():
+    v, f = icosphere(2)
+    from o3d_schrodinger.operators import laplacian
+
+    L = laplacian(v, f, 0.05, backend="numpy")
+    rng = np.random.default_rng(0)
+    x = rng.random(len(v))
+    y = heat_smooth(L, x, 0.5 / abs(L.diagonal()).mean())
+    np.testing.assert_allclose(heat_smooth(L, np.full(len(v), 0.7), 1.0), 0.7)
+    assert abs(y.sum() - x.sum()) < 1e-8 * x.sum()
+    assert x.min() <= y.min() and y.max() <= x.max() and y.std() < 0.8 * x.std()
+    np.testing.assert_allclose((sp.identity(len(v)) + 0.5 / abs(L.diagonal()).mean() * L) @ y, x,
+                               atol=1e-8)
+    with pytest.raises(ValueError, match="smoothing"):
+        smoothing_time(-1.0, kappa=1.0, length=1.0)
+
+
+def test_smoothing_brings_the_noisy_potential_closer_to_the_clean_one():
+    rng = np.random.default_rng(4)
+    v, f = icosphere(3)
+    v = v * (1 + 0.03 * rng.standard_normal((len(v), 1)))
+    z = v[:, 2] / np.abs(v[:, 2]).max()
+    clean = np.repeat((0.5 + 0.45 * np.sign(np.sin(np.pi * 3 * z)))[:, None], 3, axis=1)
+    noisy = np.clip(clean + rng.normal(0, 0.08, clean.shape), 0, 1)
+    # the same pipeline (same options) on clean and on noisy colours
+    ref = describe((v, f, clean), smoothing=0.0, **KW).potential
+    raw = describe((v, f, noisy), smoothing=0.0, **KW).potential
+    ref_s = describe((v, f, clean), smoothing=2.0, **KW).potential
+    smooth = describe((v, f, noisy), smoothing=2.0, **KW)
+    assert smooth.params["smoothing"] == 2.0 and smooth.params["smoothing_tau"] > 0
+    err_raw = np.linalg.norm(raw - ref) / np.linalg.norm(ref)
+    err_smooth = np.linalg.norm(smooth.potential - ref_s) / np.linalg.norm(ref_s)
+    assert err_smooth < 0.6 * err_raw
