@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .opencl import ensure_pocl_cache
 from . import __version__
 from .pipeline import describe
 
@@ -158,6 +159,8 @@ def normalize_params(params) -> dict:
     full = {**defaults, **params}
     full["t0"], full["alpha0"], full["beta0"] = resolve_parameters(
         potential=full["potential"], t0=full["t0"], alpha0=full["alpha0"], beta0=full["beta0"])
+    if full["potential"] not in ("log-gradient", "gradient"):
+        full["smoothing"] = 0.0  # smoothing acts on the gradient only: same signature, same key
     return {k: v for k, v in full.items() if k not in _NOT_IN_KEY}
 
 
@@ -181,63 +184,11 @@ def params_key(params: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
-_POCL = {"dir": None, "lock": None}
-
-
-def _own_pocl_cache() -> None:
-    """Give this process its own PoCL kernel cache unless ``POCL_CACHE_DIR`` is already set.
-
-    The folder is ``<default_cache_dir>/pocl/slot<N>``, where slot ``N`` is held with an
-    exclusive ``flock`` for the life of the process: no two processes share a folder, and the
-    compiled kernels survive for the next run. Without ``flock`` (or a writable cache) a fresh
-    temporary folder is used and removed at exit.
-    """
-    if os.environ.get("POCL_CACHE_DIR"):
-        return
-    if _POCL["dir"] is None:
-        _POCL["dir"] = _locked_slot() or _temporary_slot()
-    os.environ["POCL_CACHE_DIR"] = _POCL["dir"]
-
-
-def _locked_slot():
-    import atexit
-
-    try:
-        import fcntl
-
-        root = default_cache_dir() / "pocl"
-        root.mkdir(parents=True, exist_ok=True)
-        for slot in range(1024):
-            fh = open(root / f"slot{slot}.lock", "a")
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                fh.close()
-                continue
-            _POCL["lock"] = fh                       # held until the process ends
-            atexit.register(fh.close)
-            folder = root / f"slot{slot}"
-            folder.mkdir(exist_ok=True)
-            return str(folder)
-    except (ImportError, OSError) as exc:
-        log.info("no shared PoCL cache slot (%s); using a temporary folder", exc)
-    return None
-
-
-def _temporary_slot():
-    import atexit
-    import shutil
-
-    folder = tempfile.mkdtemp(prefix="o3ds-pocl-")
-    atexit.register(shutil.rmtree, folder, ignore_errors=True)
-    return folder
-
-
 def signature_task(path: str, params: dict) -> dict:
     """Signature of one mesh file: the unit of work of :func:`compute_signatures` (picklable).
 
     Limits BLAS/OpenMP to one thread, sets a private ``POCL_CACHE_DIR`` when unset (see
-    :func:`_own_pocl_cache`), and calls
+    :func:`~o3d_schrodinger.opencl.ensure_pocl_cache`), and calls
     ``describe(path, **params)``. Warnings raised inside are caught and returned (a worker's
     stderr is not the user's).
 
@@ -250,7 +201,7 @@ def signature_task(path: str, params: dict) -> dict:
     """
     from threadpoolctl import threadpool_limits
 
-    _own_pocl_cache()
+    ensure_pocl_cache()
     path = os.fspath(path)
     digest = file_digest(path)
     start = time.perf_counter()

@@ -14,13 +14,14 @@ import functools
 import importlib.resources
 import logging
 import os
+import tempfile
 import threading
 import warnings
 from pathlib import Path
 
 from .errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
 
-__all__ = ["kernel_dir", "kernel_source", "get_context", "get_program", "get_kernel", "resolve_backend",
+__all__ = ["ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context", "get_program", "get_kernel", "resolve_backend",
            "BACKENDS", "reset"]
 
 log = logging.getLogger(__name__)
@@ -55,22 +56,67 @@ def kernel_source(name: str) -> str:
         raise KernelBuildError(f"kernel source {path.name} cannot be read: {exc}") from exc
 
 
-def _ensure_pocl_cache() -> None:
-    # PoCL needs a writable cache directory; give each process its own unless the user chose one.
-    if "POCL_CACHE_DIR" not in os.environ:
-        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
-        path = base / "o3d_schrodinger" / f"pocl-{os.getpid()}"
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-            os.environ["POCL_CACHE_DIR"] = str(path)
-        except OSError:  # read-only home: PoCL's own default is then tried
-            pass
+def _cache_root() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "o3d_schrodinger"
+
+
+_POCL = {"dir": None, "lock": None}
+
+
+def ensure_pocl_cache() -> None:
+    """Give this process its own PoCL kernel cache unless ``POCL_CACHE_DIR`` is already set.
+
+    The folder is ``<default_cache_dir>/pocl/slot<N>``, where slot ``N`` is held with an
+    exclusive ``flock`` for the life of the process: no two processes share a folder, and the
+    compiled kernels survive for the next run. Without ``flock`` (or a writable cache) a fresh
+    temporary folder is used and removed at exit.
+    """
+    if os.environ.get("POCL_CACHE_DIR"):
+        return
+    if _POCL["dir"] is None:
+        _POCL["dir"] = _locked_slot() or _temporary_slot()
+    os.environ["POCL_CACHE_DIR"] = _POCL["dir"]
+
+
+def _locked_slot():
+    import atexit
+
+    try:
+        import fcntl
+
+        root = _cache_root() / "pocl"
+        root.mkdir(parents=True, exist_ok=True)
+        for slot in range(1024):
+            fh = open(root / f"slot{slot}.lock", "a")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                continue
+            _POCL["lock"] = fh                       # held until the process ends
+            atexit.register(fh.close)
+            folder = root / f"slot{slot}"
+            folder.mkdir(exist_ok=True)
+            return str(folder)
+    except (ImportError, OSError) as exc:
+        log.info("no shared PoCL cache slot (%s); using a temporary folder", exc)
+    return None
+
+
+def _temporary_slot():
+    import atexit
+    import shutil
+
+    folder = tempfile.mkdtemp(prefix="o3ds-pocl-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
 
 
 def _create_context():
     if os.environ.get("O3DS_DISABLE_OPENCL", "").strip() not in ("", "0"):
         raise OpenCLUnavailableError("OpenCL disabled by O3DS_DISABLE_OPENCL")
-    _ensure_pocl_cache()
+    ensure_pocl_cache()
     try:
         import pyopencl as cl
     except ImportError as exc:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import icosphere, striped_colors
-from o3d_schrodinger import collection
+from o3d_schrodinger import collection, opencl
 from o3d_schrodinger.collection import (compute_signatures, default_cache_dir, file_digest,
                                         labels_from_names, list_meshes, params_key, read_labels,
                                         signature_task)
@@ -141,7 +141,7 @@ def test_default_cache_dir_follows_xdg(monkeypatch, tmp_path):
 
 # --------------------------------------------------------------------------- one task
 def test_signature_task(folder, monkeypatch, tmp_path):
-    monkeypatch.setattr(collection, "_POCL", {"dir": None, "lock": None})
+    monkeypatch.setattr(opencl, "_POCL", {"dir": None, "lock": None})
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     monkeypatch.delenv("POCL_CACHE_DIR", raising=False)
     res = signature_task(str(folder / "ball1.ply"), PARAMS)
@@ -151,7 +151,7 @@ def test_signature_task(folder, monkeypatch, tmp_path):
     assert res["params"]["k"] == 10 and res["timings"]["total"] > 0
     own = Path(os.environ["POCL_CACHE_DIR"])
     assert own.is_dir() and own.parent == tmp_path / "xdg" / "o3d_schrodinger" / "pocl"
-    collection._POCL["lock"].close()
+    opencl._POCL["lock"].close()
     monkeypatch.setenv("POCL_CACHE_DIR", "/nonexistent-but-kept")
     signature_task(str(folder / "ball1.ply"), {**PARAMS, "potential": "none"})
     assert os.environ["POCL_CACHE_DIR"] == "/nonexistent-but-kept"
@@ -159,13 +159,13 @@ def test_signature_task(folder, monkeypatch, tmp_path):
 
 def test_pocl_slots_are_exclusive(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setattr(collection, "_POCL", {"dir": None, "lock": None})
-    first = collection._locked_slot()
-    held = collection._POCL["lock"]
-    second = collection._locked_slot()                      # slot 0 is locked: the next one
+    monkeypatch.setattr(opencl, "_POCL", {"dir": None, "lock": None})
+    first = opencl._locked_slot()
+    held = opencl._POCL["lock"]
+    second = opencl._locked_slot()                      # slot 0 is locked: the next one
     assert first.endswith("slot0") and second.endswith("slot1")
     held.close()
-    collection._POCL["lock"].close()
+    opencl._POCL["lock"].close()
 
 
 def test_signature_task_is_picklable():
