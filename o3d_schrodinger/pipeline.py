@@ -55,8 +55,9 @@ ALPHA0 = 10.0 / T0
 BETA0 = 1.0
 #: Eigenvalues (above the smallest) below this many units count as "near zero".
 NEAR_ZERO = 1e-2
-#: Heat-diffusion time, in squared median edges, that denoises the intensity (smoothing.py).
-SMOOTHING0 = 0.0
+#: Heat-diffusion time, in squared median edges, that denoises the intensity (smoothing.py):
+#: 0.5 diffuses over one edge (sqrt(2 * 0.5) = 1), the scale of per-vertex colour noise.
+SMOOTHING0 = 0.5
 
 DEFAULTS = dict(potential="log-gradient", k=100, samples=100, bins=120, backend="auto",
                 bandwidth="robust", histogram="rms", histogram_upper=3.0, t0=T0, alpha0=ALPHA0,
