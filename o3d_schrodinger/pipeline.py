@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +44,7 @@ from .operators import (POTENTIALS, bandwidth as bandwidth_of, edge_lengths, lap
 from .signatures import distance_histogram, rms_distance
 from .smoothing import heat_smooth, smoothing_time
 from .spectrum import eigenpairs
+from .timing import StageClock
 from .topology import build_topology
 
 __all__ = ["describe", "Description", "DEFAULTS", "resolve_parameters", "signature_from_operator"]
@@ -143,14 +143,8 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         options = {name: value for name, value in locals().items()
                    if name not in ("mesh", "describe_points", "is_point_cloud")}
         return describe_points(mesh, **options)
-    timings = {}
-    clock = time.perf_counter()
-
-    def lap(name):
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + now - clock
-        clock = now
+    clock = StageClock()
+    timings, lap = clock.timings, clock.lap
 
     t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
     for name, val in (("k", k), ("samples", samples), ("bins", bins)):
@@ -217,19 +211,12 @@ def signature_from_operator(L, points, intensity, gradient, *, unit: float, leng
     length : float
         Typical spacing ``h`` (median edge length or neighbour distance): ``beta = beta0 * h``.
     """
-    import time as _time
     import warnings
 
     import scipy.sparse as sp
 
-    timings = {} if timings is None else timings
-    clock = _time.perf_counter()
-
-    def lap(name):
-        nonlocal clock
-        now = _time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + now - clock
-        clock = now
+    clock = StageClock(timings)
+    timings, lap = clock.timings, clock.lap
 
     alpha = alpha0 * unit
     beta = beta0 * length

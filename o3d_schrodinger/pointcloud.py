@@ -36,7 +36,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import time
 import warnings
 from pathlib import Path
 
@@ -45,6 +44,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning, SpectrumError
+from .timing import StageClock
 from .mesh import MeshData, _check_colors, _check_ply_size, _ply_declared_counts, native_output_captured
 
 __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
@@ -306,13 +306,8 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
 
     if backend not in ("auto", "opencl", "numpy"):
         raise ValueError(f"backend must be one of ('auto', 'opencl', 'numpy'), got {backend!r}")
-    timings, clock = {}, time.perf_counter()
-
-    def lap(name):
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = timings.get(name, 0.0) + now - clock
-        clock = now
+    clock = StageClock()
+    timings, lap = clock.timings, clock.lap
 
     t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
     for name, val in (("k", k), ("samples", samples), ("bins", bins), ("neighbors", neighbors)):
