@@ -1,11 +1,17 @@
 """The k smallest eigenpairs of the Schrodinger operator ``S``.
 
-scipy's shift-invert ``eigsh`` with ``sigma = 0`` fails on a Laplacian ("Factor is exactly
-singular"), so the shift sits below the spectrum: ``sigma = min(V) - lambda_unit`` where
-``S - min(V) I`` is positive semi-definite and ``lambda_unit`` is the operator's natural
-eigenvalue unit. The start vector is fixed, so repeated calls return the same eigenvectors even
-for repeated eigenvalues. ARPACK is run with one BLAS thread: on two cores OpenBLAS's default
-threading makes it several times slower.
+Both solvers work on the shift-inverted operator ``(S - sigma I)^-1`` with the shift below the
+spectrum: scipy's ``eigsh`` with ``sigma = 0`` fails on a Laplacian ("Factor is exactly
+singular"), so ``sigma = min(V) - lambda_unit`` where ``S - min(V) I`` is positive semi-definite
+and ``lambda_unit`` is the operator's natural small eigenvalue scale.
+
+``method="block"`` (the default for all but tiny operators) is the block Krylov-Schur solver of
+:mod:`~o3d_schrodinger.krylov`: level-3 BLAS and multi-right-hand-side solves, with CHOLMOD when
+scikit-sparse is installed. ``method="scipy"`` is ARPACK through ``scipy.sparse.linalg.eigsh``,
+kept as the reference; ``method="dense"`` is LAPACK on the dense matrix. The start vectors are
+fixed, so repeated calls return the same eigenvectors even for repeated eigenvalues. BLAS runs
+with one thread unless told otherwise: on two cores OpenBLAS's default threading makes ARPACK
+several times slower.
 """
 
 from __future__ import annotations
@@ -18,10 +24,21 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from .errors import SpectrumError
+from .krylov import FACTORS, REORTH, block_krylov_schur, count_below, shift_invert
 
-__all__ = ["eigenpairs", "blas_threads", "check_operator"]
+__all__ = ["eigenpairs", "blas_threads", "check_operator", "default_shift", "METHODS"]
 
 log = logging.getLogger(__name__)
+METHODS = ("auto", "block", "scipy", "dense")
+#: ``method="auto"`` solves operators up to this size densely (LAPACK is exact and fast there).
+DENSE_MAX = 1000
+#: Residual tolerance of the block solver when ``tol=0`` (eigenvalues to ~1e-14 relative).
+BLOCK_TOL = 1e-10
+#: Largest block the solver grows to when a cluster is larger than the block (missed pairs).
+BLOCK_MAX = 64
+#: The count check looks below the largest eigenvalue found minus this fraction of its distance to
+#: the shift: a tie at the top within this band is not a missed eigenvalue.
+COUNT_BAND = 1e-6
 
 
 @contextlib.contextmanager
@@ -51,8 +68,93 @@ def check_operator(S: sp.spmatrix, *, rtol: float = 1e-12) -> None:
                             f"max |S| = {scale:.3g})")
 
 
+def default_shift(S: sp.spmatrix) -> float:
+    """A shift strictly below the spectrum of ``S`` (Gershgorin), suited to ``S = L + diag(V)``.
+
+    For ``S = L + diag(V)``: ``V = diag - (sum of |off-diagonal|)`` per row and ``S - min(V) I``
+    is PSD. The shift steps below ``min(V)`` by the Laplacian's own small scale (mean weighted
+    degree / n), so the shifted matrix is positive definite and the lowest eigenvalues stay well
+    separated from the shift.
+    """
+    S = sp.csr_matrix(S)
+    n = S.shape[0]
+    diag = S.diagonal()
+    offdiag = np.asarray(abs(S).sum(axis=1)).ravel() - np.abs(diag)
+    vmin = float(np.min(diag - offdiag))
+    step = float(np.mean(offdiag)) / n
+    return vmin - (step if step > 0 else max(abs(vmin), 1.0) * 1e-12)
+
+
+def _resolve_method(method: str, n: int, k: int, block: int) -> str:
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "block" and not _basis_fits(n, k, block):
+        raise SpectrumError(f"method='block' needs more vertices than n = {n} for k = {k}, "
+                            f"block = {block}; use method='auto'")
+    if method != "auto":
+        return method
+    if n <= DENSE_MAX:
+        return "dense"
+    return "block" if _basis_fits(n // 2, k, block) else ("dense" if n <= 4000 else "scipy")
+
+
+def _basis_fits(n, k, block):
+    return max(int(np.ceil(2.4 * k)), k + 8 * block) + 2 * block <= n
+
+
+def _solve_block(S, k, shift, tol, seed, block, factor, verify):
+    """Block Krylov-Schur; with ``verify``, a count of the eigenvalues below the largest found
+    (:func:`~o3d_schrodinger.krylov.count_below`) proves none was missed, else the block grows
+    (a cluster larger than the block is invisible to a block Krylov space)."""
+    n = S.shape[0]
+    A = (S - shift * sp.eye(n, format="csc")).tocsc()
+    solve, name = shift_invert(A, factor=factor)
+    reorth = REORTH
+    while True:
+        try:
+            theta, vecs, info = block_krylov_schur(solve, n, k, block=block, seed=seed,
+                                                   tol=tol if tol > 0 else BLOCK_TOL,
+                                                   reorth=reorth)
+        except RuntimeError as exc:
+            if reorth <= 1.0:  # first remedy: Gram-Schmidt twice (a residual floor)
+                log.info("block solver: %s; retrying with full re-orthogonalisation", exc)
+                reorth = 2.0
+                continue
+            if block * 2 > BLOCK_MAX or not _basis_fits(n, k, block * 2):
+                raise
+            log.info("block solver did not converge with block %d: trying %d", block, block * 2)
+            block *= 2
+            continue
+        vals = shift + 1.0 / theta
+        log.debug("block Krylov-Schur (%s, block %d): %s", name, block, info.as_dict())
+        if not verify or np.any(theta <= 0):  # count check only for a shift below the spectrum
+            return vals, vecs
+        top = float(vals.max())
+        x = top - COUNT_BAND * (top - shift)
+        below = count_below(S, x, factor=factor)
+        found = int(np.count_nonzero(vals < x))
+        if below is None or below == found:
+            return vals, vecs
+        if below < found:
+            raise RuntimeError(f"{found} eigenvalues found below {x:.6g} but the matrix has "
+                               f"{below} (spurious eigenpairs)")
+        if block * 2 > BLOCK_MAX or not _basis_fits(n, k, block * 2):
+            raise RuntimeError(f"{below - found} eigenvalue(s) below {x:.6g} were missed with "
+                               f"block {block}")
+        log.info("%d eigenvalue(s) missed with block %d (a larger cluster): trying %d",
+                 below - found, block, block * 2)
+        block *= 2
+
+
+def _solve_scipy(S, k, shift, tol, seed, maxiter):
+    v0 = np.random.default_rng(seed).standard_normal(S.shape[0])
+    return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
+
+
 def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol: float = 0.0,
-               threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8):
+               threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8,
+               maxiter: int = 1000, method: str = "auto", block: int = 8,
+               factor: str = "auto", verify: bool = True):
     """The ``k`` smallest eigenpairs of the symmetric positive semi-definite ``S``, ascending.
 
     Parameters
@@ -61,19 +163,32 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol:
     k : int
         Number of eigenpairs; ``k + 2 <= n`` is required.
     shift : float, optional
-        Shift-invert point, below the smallest eigenvalue. Default: ``min(diag) - mean(diag)/n``
-        bounded away from zero, which suits ``S = L + diag(V)``.
+        Shift-invert point, below the smallest eigenvalue (default: :func:`default_shift`).
     tol : float
-        ARPACK tolerance (0: machine precision).
+        ``scipy``: ARPACK's tolerance; ``block``: the relative residual of the shift-inverted
+        pairs (0: machine precision for ARPACK, ``BLOCK_TOL`` for the block solver).
     threads : int or None
         BLAS threads during the solve (None: leave as is).
     seed : int
-        Seed of the fixed start vector.
+        Seed of the fixed start vector(s).
+    maxiter : int
+        ARPACK restarts before giving up with :class:`SpectrumError` (shift-invert converges in a
+        handful on a healthy operator; a numerically disconnected one can stall).
+    method : {"auto", "block", "scipy", "dense"}
+        ``auto``: ``dense`` up to ``DENSE_MAX`` vertices, else ``block`` (``dense`` or ``scipy``
+        when the Krylov basis would not fit).
+    block : int
+        Block size of the block solver.
+    factor : {"auto", "cholmod", "superlu"}
+        Sparse factorisation of the block solver (``auto``: CHOLMOD when installed).
+    verify : bool
+        Block solver: count the eigenvalues below the largest one found (one more sparse
+        ``LDL^T``) and grow the block until none is missed.
 
     Returns
     -------
     eigenvalues : (k,) float64, ascending, ``>= 0`` (round-off below zero is clipped)
-    eigenvectors : (n, k) float64, orthonormal columns
+    eigenvectors : (n, k) float64, orthonormal columns, largest-magnitude entry positive
 
     Raises
     ------
@@ -82,40 +197,49 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol:
         eigenvalue (``S`` not PSD).
     """
     n = S.shape[0]
-    if not isinstance(k, (int, np.integer)) or k < 1:
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
         raise ValueError(f"k must be a positive integer, got {k!r}")
+    if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
+        raise ValueError(f"block must be a positive integer, got {block!r}")
+    if factor not in FACTORS:
+        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
     if k + 2 > n:
         raise SpectrumError(f"k = {k} eigenpairs need at least k + 2 = {k + 2} vertices, the "
                             f"operator has {n}")
+    which = _resolve_method(method, n, k, int(block))
     check_operator(S)
     S = sp.csc_matrix(S)
     diag = S.diagonal()
     if shift is None:
-        lower = float(diag.min())
-        # Gershgorin-free lower bound for L + diag(V): min(V) = min of the diagonal of S minus
-        # the Laplacian's own diagonal is not known here, so step below a safe lower bound.
-        offdiag_rowsum = np.asarray(abs(S).sum(axis=1)).ravel() - np.abs(diag)
-        vmin = float(np.min(diag - offdiag_rowsum))  # = min(V) for S = L + diag(V)
-        unit = float(np.mean(diag)) / n
-        shift = min(vmin, lower) - max(unit, 1e-12 * max(abs(lower), 1e-300))
-    v0 = np.random.default_rng(seed).standard_normal(n)
+        shift = default_shift(S)
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
     try:
         with ctx:
-            vals, vecs = sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol)
-    except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError) as exc:
-        raise SpectrumError(f"eigen-solver failed for k={k}, n={n}, shift={shift:.3g}: {exc}") from exc
-    order = np.argsort(vals)
+            if which == "dense":
+                vals, vecs = np.linalg.eigh(S.toarray())
+                near = np.argsort(np.abs(vals - shift), kind="stable")[:k]
+                vals, vecs = vals[near], vecs[:, near]
+            elif which == "block":
+                vals, vecs = _solve_block(S, k, shift, tol, seed, int(block), factor, verify)
+            else:
+                vals, vecs = _solve_scipy(S, k, shift, tol, seed, maxiter)
+    except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError, np.linalg.LinAlgError) as exc:
+        raise SpectrumError(f"eigen-solver ({which}) failed for k={k}, n={n}, "
+                            f"shift={shift:.3g}: {exc}") from exc
+    order = np.argsort(vals, kind="stable")
     vals = vals[order]
     vecs = vecs[:, order]
     if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
         raise SpectrumError("eigen-solver returned non-finite eigenpairs")
-    top = max(abs(float(vals[-1])), 1e-300)
-    if vals[0] < -psd_rtol * top:
+    # round-off in the eigenvalues is relative to the operator's norm, not to the eigenvalues
+    # computed (which may all be tiny when the operator falls apart)
+    tol = max(psd_rtol * abs(float(vals[-1])), 1e-12 * float(np.abs(diag).max()))
+    if vals[0] < -tol:
         raise SpectrumError(f"operator is not positive semi-definite: smallest eigenvalue "
                             f"{vals[0]:.3g} (largest computed {vals[-1]:.3g})")
     vals = np.maximum(vals, 0.0)
     # fix each eigenvector's sign: largest-magnitude entry positive (deterministic output)
+    vecs = np.ascontiguousarray(vecs)
     idx = np.argmax(np.abs(vecs), axis=0)
     signs = np.sign(vecs[idx, np.arange(vecs.shape[1])])
     signs[signs == 0] = 1.0

@@ -1,0 +1,230 @@
+"""The block Krylov-Schur solver against LAPACK and ARPACK; the tables it is fed from."""
+
+import csv
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from o3d_schrodinger.errors import SpectrumError
+from o3d_schrodinger.krylov import block_krylov_schur, cholmod_available, count_below, shift_invert
+from o3d_schrodinger.operators import (bandwidth, edge_lengths, laplacian, natural_scale, potential,
+                                       vertex_gradient_norm)
+from o3d_schrodinger.spectrum import default_shift, eigenpairs
+from o3d_schrodinger.topology import build_topology
+
+from conftest import icosphere
+
+FACTORS = ["superlu"] + (["cholmod"] if cholmod_available() else [])
+
+
+def bumpy_operator(subdivisions=3, seed=1):
+    """A sphere with random radial bumps and a random potential: no symmetry, no multiplicity."""
+    v, f = icosphere(subdivisions)
+    rng = np.random.default_rng(seed)
+    v = v * (1.0 + 0.05 * rng.standard_normal(len(v)))[:, None]
+    L = laplacian(v, f, bandwidth(v, f), backend="numpy")
+    V = 5.0 * natural_scale(L, v, f) * rng.random(len(v))
+    return (L + sp.diags(V)).tocsr()
+
+
+def cluster_angles(vals, X, Y, rel=1e-3):
+    """Largest sine of the angle between span(X_c) and span(Y_c) over eigenvalue clusters ``c``
+    (consecutive eigenvalues within ``rel``), the last, possibly cut, cluster excluded."""
+    groups = [[0]]
+    for i in range(1, len(vals)):
+        if vals[i] - vals[i - 1] <= rel * abs(vals[i]):
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    worst = 0.0
+    for c in groups[:-1]:
+        A, B = X[:, c], Y[:, c]
+        worst = max(worst, np.linalg.norm(A - B @ (B.T @ A), 2))
+    return worst
+
+
+@pytest.fixture(scope="module")
+def bumpy():
+    S = bumpy_operator()
+    dense_vals, dense_vecs = np.linalg.eigh(S.toarray())
+    return S, dense_vals, dense_vecs
+
+
+@pytest.mark.parametrize("factor", FACTORS)
+def test_block_matches_lapack(bumpy, factor):
+    S, dvals, dvecs = bumpy
+    k = 20
+    vals, vecs = eigenpairs(S, k, method="block", factor=factor)
+    np.testing.assert_allclose(vals, dvals[:k], rtol=1e-10)
+    assert cluster_angles(dvals[:k], vecs, dvecs[:, :k]) < 1e-8
+    np.testing.assert_allclose(vecs.T @ vecs, np.eye(k), atol=1e-10)
+
+
+def test_block_contract(bumpy):
+    S, _, _ = bumpy
+    a = eigenpairs(S, 12, method="block")
+    b = eigenpairs(S, 12, method="block")
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    vals, vecs = a
+    assert np.all(np.diff(vals) >= 0) and vals[0] >= 0
+    big = np.abs(vecs).argmax(axis=0)
+    assert np.all(vecs[big, np.arange(12)] > 0)
+
+
+def test_multiplicity_larger_than_block_is_found():
+    # the icosphere Laplacian has exactly repeated eigenvalues (icosahedral symmetry: 3 and 5),
+    # clusters larger than a block of 2
+    v, f = icosphere(3)
+    L = laplacian(v, f, bandwidth(v, f), backend="numpy")
+    dense = np.linalg.eigvalsh(L.toarray())
+    k = 16
+    vals, vecs = eigenpairs(L, k, method="block", block=2)
+    np.testing.assert_allclose(vals[1:], dense[1:k], rtol=1e-9)
+    assert vals[0] == pytest.approx(0, abs=1e-10 * dense[k])
+    np.testing.assert_allclose(vecs.T @ vecs, np.eye(k), atol=1e-10)
+    residual = np.linalg.norm(L @ vecs - vecs * vals, axis=0)
+    assert residual.max() < 1e-8 * dense[k]
+
+
+def test_a_missed_eigenvalue_is_detected(bumpy, monkeypatch):
+    import o3d_schrodinger.spectrum as spectrum
+
+    real = spectrum.block_krylov_schur
+    calls = []
+
+    def drops_one(solve, n, k, **kw):  # skips the 4th pair on its first `misses` calls
+        theta, X, info = real(solve, n, k + 1, **kw)
+        calls.append(kw["block"])
+        if len(calls) <= misses:
+            keep = np.r_[0:3, 4:k + 1]
+            return theta[keep], X[:, keep], info
+        return theta[:k], X[:, :k], info
+
+    S, dvals, _ = bumpy
+    monkeypatch.setattr(spectrum, "block_krylov_schur", drops_one)
+    misses = 1
+    vals, _ = eigenpairs(S, 10, method="block", block=4)
+    np.testing.assert_allclose(vals, dvals[:10], rtol=1e-10)
+    assert calls == [4, 8]  # the count found the gap and the block grew
+    calls.clear()
+    misses = 99
+    with pytest.raises(SpectrumError, match="missed"):
+        eigenpairs(S, 10, method="block", block=16)
+    calls.clear()
+    vals, _ = eigenpairs(S, 10, method="block", block=4, verify=False)
+    assert not np.isclose(vals, dvals[3], rtol=1e-6).any()  # unverified, the gap goes unseen
+
+
+def test_count_below_matches_lapack(bumpy):
+    S, dvals, _ = bumpy
+    for j in (0, 5, 17):
+        x = 0.5 * (dvals[j] + dvals[j + 1])
+        assert count_below(S, x) == j + 1
+        assert count_below(S, x, factor="superlu") == j + 1
+
+
+def test_krylov_schur_on_diagonal_operator():
+    # an operator with a known spectrum: theta_i = 1 / (i + 1); no factorisation involved
+    n, k = 500, 15
+    d = 1.0 / np.arange(1, n + 1)
+    theta, X, info = block_krylov_schur(lambda B: d[:, None] * B, n, k, block=4, tol=1e-12,
+                                        reorth=2.0)
+    np.testing.assert_allclose(theta, d[:k], rtol=1e-12)
+    np.testing.assert_allclose(np.abs(X[np.arange(k), np.arange(k)]), 1.0, atol=1e-9)
+    assert info.solves % 4 == 0 and info.converged == k
+
+
+def test_shift_invert_solves(bumpy):
+    S, _, _ = bumpy
+    A = (S - default_shift(S) * sp.eye(S.shape[0])).tocsc()
+    B = np.random.default_rng(0).standard_normal((S.shape[0], 3))
+    for factor in FACTORS:
+        solve, name = shift_invert(A, factor=factor)
+        assert name.startswith(factor)
+        np.testing.assert_allclose(A @ solve(B), B, atol=1e-9)
+
+
+def test_options_are_checked(bumpy):
+    S, _, _ = bumpy
+    with pytest.raises(ValueError, match="method"):
+        eigenpairs(S, 5, method="lanczos")
+    with pytest.raises(ValueError, match="block"):
+        eigenpairs(S, 5, block=0)
+    with pytest.raises(ValueError, match="factor"):
+        eigenpairs(S, 5, factor="mumps")
+    small = S[:60, :60]
+    with pytest.raises(SpectrumError, match="block"):
+        eigenpairs(small, 20, method="block")
+    if not cholmod_available():
+        with pytest.raises(SpectrumError, match="scikit-sparse"):
+            eigenpairs(S, 5, method="block", factor="cholmod")
+
+
+def test_topology_tables_match_a_direct_construction():
+    v, f = icosphere(1)
+    rng = np.random.default_rng(3)
+    f = f[rng.permutation(len(f))]
+    topo = build_topology(f, len(v))
+    tris = {}
+    for t, tri in enumerate(f):
+        for a in range(3):
+            for b in range(3):
+                if a != b:
+                    tris.setdefault((int(tri[a]), int(tri[b])), []).append(t)
+    for i in range(len(v)):
+        cols = topo.indices[topo.indptr[i]:topo.indptr[i + 1]]
+        assert list(cols) == sorted({j for (r, j) in tris if r == i} | {i})
+        for pos in range(topo.indptr[i], topo.indptr[i + 1]):
+            j = int(topo.indices[pos])
+            got = list(topo.entry_tris[topo.entry_ptr[pos]:topo.entry_ptr[pos + 1]])
+            assert got == ([-1] if j == i else sorted(tris[(i, j)]))
+        inc = [(t, c) for t, tri in enumerate(f) for c in range(3) if tri[c] == i]
+        lo, hi = topo.vt_ptr[i], topo.vt_ptr[i + 1]
+        assert list(zip(topo.vt_tri[lo:hi], topo.vt_corner[lo:hi])) == inc
+    edges = {tuple(sorted((int(a), int(b)))) for tri in f for a, b in zip(tri, np.roll(tri, -1))}
+    brute = [np.linalg.norm(v[a] - v[b]) for a, b in sorted(edges)]
+    np.testing.assert_allclose(edge_lengths(v, f), brute, rtol=1e-15)
+
+
+def test_opencl_keeps_topology_on_device(opencl_required):
+    S = bumpy_operator(2)
+    v, f = icosphere(2)
+    topo = build_topology(f, len(v))
+    s = bandwidth(v, f)
+    first = laplacian(v, f, s, backend="opencl", topology=topo)
+    assert topo.device  # the tables were uploaded once ...
+    again = laplacian(v * 1.5, f, s, backend="opencl", topology=topo)  # ... and reused
+    np.testing.assert_array_equal(first.indices, again.indices)
+    np.testing.assert_allclose(again.toarray(), laplacian(v * 1.5, f, s, backend="numpy").toarray(),
+                               rtol=1e-12, atol=1e-12 * abs(first).max())
+    assert S.shape == first.shape
+
+
+def test_wolf_matches_arpack(tosca_dir):
+    import open3d as o3d
+
+    from o3d_schrodinger.mesh import intensity_from_colors
+
+    with open(tosca_dir / "labels.csv", newline="") as fh:
+        rows = {r["file"]: r for r in csv.DictReader(fh)}
+    name = "wolf0.ply" if "wolf0.ply" in rows else next(iter(rows))
+    m = o3d.io.read_triangle_mesh(str(tosca_dir / name))
+    v, f = np.asarray(m.vertices), np.asarray(m.triangles)
+    L = laplacian(v, f, bandwidth(v, f), backend="numpy")
+    grad = vertex_gradient_norm(v, f, intensity_from_colors(np.asarray(m.vertex_colors)),
+                                backend="numpy")
+    h = float(np.median(edge_lengths(v, f)))
+    S = (L + sp.diags(potential("log-gradient", gradient=grad, alpha=1e3 * natural_scale(L, v, f),
+                                beta=h))).tocsr()
+    k = 60
+    vals, vecs = eigenpairs(S, k)  # the default: the block solver
+    shift = default_shift(S)
+    ref_vals, ref_vecs = sla.eigsh(S.tocsc(), k=k, sigma=shift, which="LM", tol=0,
+                                   v0=np.ones(S.shape[0]))
+    order = np.argsort(ref_vals)
+    ref_vals, ref_vecs = ref_vals[order], ref_vecs[:, order]
+    np.testing.assert_allclose(vals, ref_vals, rtol=1e-8)
+    assert cluster_angles(ref_vals, vecs, ref_vecs) < 1e-7
