@@ -35,9 +35,12 @@ MAX_EXPONENT = 4.0
 def edge_lengths(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Lengths of the unique undirected edges."""
     tri = np.asarray(triangles, dtype=np.int64)
-    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
-    return np.linalg.norm(vertices[e[:, 0]] - vertices[e[:, 1]], axis=1)
+    n = len(vertices)
+    a, b = tri.reshape(-1), tri[:, [1, 2, 0]].reshape(-1)
+    # one packed key per edge (lexicographic order of (min, max)), much faster than unique(axis=0)
+    key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+    i = key // n
+    return np.linalg.norm(vertices[i] - vertices[key - i * n], axis=1)
 
 
 def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust") -> float:
@@ -129,10 +132,41 @@ def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
 
 # --------------------------------------------------------------------------- OpenCL
 def _buffers(ctx, **arrays):
+    """Read-only device copies of host arrays."""
     import pyopencl as cl
 
     mf = cl.mem_flags
-    return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a) for k, a in arrays.items()}
+    return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
+            for k, a in arrays.items()}
+
+
+def _topology_buffers(ctx, topo: Topology, triangles):
+    """Device copies of the (read-only) topology tables, made once per topology and context."""
+    cache = topo.device.get(id(ctx))
+    if cache is None or cache[0] is not ctx:
+        tri = topo.triangles if topo.triangles is not None else triangles
+        bufs = _buffers(ctx, t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
+                        indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
+                        vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri, vt_corner=topo.vt_corner)
+        topo.device.clear()  # one context at a time (opencl.reset() makes a new one)
+        cache = topo.device[id(ctx)] = (ctx, bufs)
+    return cache[1]
+
+
+def _output(ctx, n_items):
+    """A host array and a device buffer over it (zero-copy on CPU devices)."""
+    import pyopencl as cl
+
+    host = np.empty(max(n_items, 1), dtype=np.float64)
+    buf = cl.Buffer(ctx, cl.mem_flags.WRITE_ONLY | cl.mem_flags.USE_HOST_PTR, hostbuf=host)
+    return host, buf
+
+
+def _read_back(queue, host, buf, n_items):
+    import pyopencl as cl
+
+    cl.enqueue_copy(queue, host, buf)  # synchronises USE_HOST_PTR memory with the host
+    return host[:n_items]
 
 
 def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
@@ -140,36 +174,32 @@ def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
 
     ctx, queue = get_context()
     n, m = topo.n, len(triangles)
+    tb = _topology_buffers(ctx, topo, triangles)
     b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                 t=np.ascontiguousarray(triangles, dtype=np.int32),
-                 indptr=topo.indptr, indices=topo.indices, eptr=topo.entry_ptr,
-                 etri=topo.entry_tris, pot=np.ascontiguousarray(potential, dtype=np.float64))
+                 pot=np.ascontiguousarray(potential, dtype=np.float64))
     areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
-    data = np.empty(topo.nnz, dtype=np.float64)
-    out = cl.Buffer(ctx, cl.mem_flags.WRITE_ONLY, size=data.nbytes)
-    get_kernel("laplacian", "triangle_areas")(queue, (m,), None, b["v"], b["t"], np.int32(m), areas)
-    get_kernel("laplacian", "laplacian_rows")(queue, (n,), None, b["v"], areas, b["indptr"], b["indices"], b["eptr"],
-                       b["etri"], b["pot"], np.int32(n), np.float64(1.0 / (4.0 * s)),
-                       np.float64(1.0 / (4.0 * math.pi * s * s) / 3.0), out)
-    cl.enqueue_copy(queue, data, out)
-    return data
+    data, out = _output(ctx, topo.nnz)
+    if m:
+        get_kernel("laplacian", "triangle_areas")(queue, (m,), None, b["v"], tb["t"], np.int32(m),
+                                                  areas)
+    get_kernel("laplacian", "laplacian_rows")(
+        queue, (n,), None, b["v"], areas, tb["indptr"], tb["indices"], tb["eptr"], tb["etri"],
+        b["pot"], np.int32(n), np.float64(1.0 / (4.0 * s)),
+        np.float64(1.0 / (4.0 * math.pi * s * s) / 3.0), out)
+    return _read_back(queue, data, out, topo.nnz)
 
 
 def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
-    import pyopencl as cl
-
     ctx, queue = get_context()
     n = topo.n
+    tb = _topology_buffers(ctx, topo, triangles)
     b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                 t=np.ascontiguousarray(triangles, dtype=np.int32),
-                 i=np.ascontiguousarray(intensity, dtype=np.float64),
-                 ptr=topo.vt_ptr, tri=topo.vt_tri, corner=topo.vt_corner)
-    out_host = np.empty(n, dtype=np.float64)
-    out = cl.Buffer(ctx, cl.mem_flags.WRITE_ONLY, size=out_host.nbytes)
-    get_kernel("gradient", "vertex_gradient_norm")(queue, (n,), None, b["v"], b["t"], b["i"], b["ptr"], b["tri"],
-                             b["corner"], np.int32(n), out)
-    cl.enqueue_copy(queue, out_host, out)
-    return out_host
+                 i=np.ascontiguousarray(intensity, dtype=np.float64))
+    out_host, out = _output(ctx, n)
+    get_kernel("gradient", "vertex_gradient_norm")(
+        queue, (n,), None, b["v"], tb["t"], b["i"], tb["vt_ptr"], tb["vt_tri"], tb["vt_corner"],
+        np.int32(n), out)
+    return _read_back(queue, out_host, out, n)
 
 
 # --------------------------------------------------------------------------- public stages

@@ -1,18 +1,23 @@
 """Sparsity pattern and incidence tables computed once from a mesh's triangles.
 
 Both backends use the same tables, so OpenCL and NumPy sum the same terms in the same order.
+The tables are built with two integer sorts of packed keys (row, column, triangle) rather than
+lexicographic sorts, and are read-only, so the OpenCL backend can keep device copies of them
+for as long as the :class:`Topology` lives.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 __all__ = ["Topology", "build_topology"]
 
+_INT64_MAX = np.iinfo(np.int64).max
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class Topology:
     """CSR pattern of the operator (diagonal included) and the tables the kernels gather from.
 
@@ -24,11 +29,16 @@ class Topology:
         CSR pattern with sorted columns; every row holds its diagonal entry.
     entry_ptr, entry_tris : (nnz + 1,), (p,) int32
         For CSR entry ``k``, ``entry_tris[entry_ptr[k]:entry_ptr[k + 1]]`` are the triangles that
-        contain the edge ``(i, indices[k])``; the diagonal entry holds the single value ``-1``.
+        contain the edge ``(i, indices[k])``, ascending; the diagonal entry holds the single
+        value ``-1``.
     diag_pos : (n,) int64
         Position of each row's diagonal entry in ``indices``.
     vt_ptr, vt_tri, vt_corner : (n + 1,), (3m,), (3m,) int32
-        Vertex -> incident triangles, with the corner (0, 1, 2) the vertex occupies.
+        Vertex -> incident triangles (ascending), with the corner (0, 1, 2) the vertex occupies.
+    triangles : (m, 3) int32
+        The triangles the tables were built from.
+    device : dict
+        Cache of device buffers of the tables (filled by the OpenCL backend).
     """
 
     n: int
@@ -40,42 +50,75 @@ class Topology:
     vt_ptr: np.ndarray
     vt_tri: np.ndarray
     vt_corner: np.ndarray
+    triangles: np.ndarray | None = None
+    device: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def nnz(self) -> int:
         return int(self.indices.size)
 
+    def __getstate__(self):  # device buffers do not travel (pickling for worker processes)
+        return {**self.__dict__, "device": {}}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+
+def _sorted_entries(tri, n, m):
+    """Keys ``row * n + col`` of the 6 directed edges of each triangle and of the diagonal, with
+    their triangle (``-1`` on the diagonal), sorted by key, then by triangle."""
+    ar = np.arange(n, dtype=np.int64)
+    pair = (tri[:, [0, 1, 1, 2, 2, 0]] * n + tri[:, [1, 0, 2, 1, 0, 2]]).reshape(-1)
+    span = m + 1  # tag + 1 in [0, m]
+    if n * n <= _INT64_MAX // max(span, 1):
+        key = np.concatenate([pair * span + np.repeat(np.arange(1, m + 1, dtype=np.int64), 6),
+                              ar * (n + 1) * span])
+        key.sort()
+        pair = key // span
+        return pair, key - pair * span - 1
+    # packed keys would overflow: lexicographic sort (same order)
+    pair = np.concatenate([pair, ar * (n + 1)])
+    tags = np.concatenate([np.repeat(np.arange(m, dtype=np.int64), 6), np.full(n, -1, np.int64)])
+    order = np.lexsort((tags, pair))
+    return pair[order], tags[order]
+
+
+def _readonly(*arrays):
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
 
 def build_topology(triangles: np.ndarray, n: int) -> Topology:
     """Build the :class:`Topology` of ``n`` vertices and ``(m, 3)`` int ``triangles``."""
-    tri = np.asarray(triangles, dtype=np.int64)
+    tri = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     m = tri.shape[0]
-    t_ids = np.arange(m, dtype=np.int64)
-    # directed edges (i, j) of every triangle, 6 per triangle, tagged with the triangle id
-    pairs = [(0, 1), (1, 0), (1, 2), (2, 1), (2, 0), (0, 2)]
-    rows = np.concatenate([tri[:, a] for a, _ in pairs] + [np.arange(n, dtype=np.int64)])
-    cols = np.concatenate([tri[:, b] for _, b in pairs] + [np.arange(n, dtype=np.int64)])
-    tags = np.concatenate([t_ids] * 6 + [np.full(n, -1, dtype=np.int64)])
-    keys = rows * n + cols
-    order = np.lexsort((tags, keys))  # by key, then by triangle id: a fixed summation order
-    keys = keys[order]
-    entry_tris = tags[order].astype(np.int32)
-    starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-    unique_keys = keys[starts]
-    entry_ptr = np.r_[starts, keys.size].astype(np.int32)
-    ent_rows = unique_keys // n
-    indices = (unique_keys % n).astype(np.int32)
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(indptr, ent_rows + 1, 1)
-    indptr = np.cumsum(indptr).astype(np.int32)
+    pair, tags = _sorted_entries(tri, n, m)
+    new = np.empty(pair.size, dtype=bool)
+    new[:1] = True
+    np.not_equal(pair[1:], pair[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    unique = pair[starts]
+    ent_rows = unique // n
+    indices = (unique - ent_rows * n).astype(np.int32)
+    entry_ptr = np.empty(starts.size + 1, dtype=np.int32)
+    entry_ptr[:-1] = starts
+    entry_ptr[-1] = pair.size
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(ent_rows, minlength=n), out=indptr[1:])
     diag_pos = np.flatnonzero(ent_rows == indices)
-    # vertex -> triangle incidence, sorted by vertex then triangle
-    vt_v = tri.reshape(-1)
-    vt_t = np.repeat(t_ids, 3)
-    vt_c = np.tile(np.arange(3, dtype=np.int64), m)
-    order = np.lexsort((vt_t, vt_v))
-    counts = np.bincount(vt_v, minlength=n)
-    vt_ptr = np.r_[0, np.cumsum(counts)].astype(np.int32)
-    return Topology(n=n, indptr=indptr, indices=indices, entry_ptr=entry_ptr,
-                    entry_tris=entry_tris, diag_pos=diag_pos, vt_ptr=vt_ptr,
-                    vt_tri=vt_t[order].astype(np.int32), vt_corner=vt_c[order].astype(np.int32))
+    # vertex -> triangle incidence, sorted by vertex then triangle: one sort of packed keys
+    flat = tri.reshape(-1)
+    corners = 3 * m
+    if n <= _INT64_MAX // max(corners, 1):
+        key = flat * corners + np.arange(corners, dtype=np.int64)
+        key.sort()
+        pos = key - (key // corners) * corners if corners else key
+    else:  # pragma: no cover - meshes beyond 10^9 vertices
+        pos = np.argsort(flat, kind="stable")
+    vt_ptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(flat, minlength=n), out=vt_ptr[1:])
+    arrays = _readonly(indptr, indices, entry_ptr, tags.astype(np.int32), diag_pos, vt_ptr,
+                       (pos // 3).astype(np.int32), (pos % 3).astype(np.int32),
+                       np.ascontiguousarray(tri, dtype=np.int32))
+    return Topology(n, *arrays)
