@@ -1,0 +1,199 @@
+"""Benchmark (not a test): describe() stage by stage, the eigen-solvers, NumPy vs OpenCL assembly.
+
+On TOSCA ``horse0`` (19k vertices), ``michael0`` (52k) and ``michael0`` subdivided once at the
+edge midpoints (210k), one run measures
+
+* each stage of :func:`~o3d_schrodinger.pipeline.describe` (``desc.timings``) and the whole call;
+* on the same operator ``S = L + diag(V)``: scipy ``eigsh`` shift-invert with its defaults and no
+  thread limit, scipy ``eigsh`` with one BLAS thread, and the block solver of
+  :func:`~o3d_schrodinger.spectrum.eigenpairs` (CHOLMOD when installed, and SuperLU), with the
+  largest eigenvalue difference and eigenspace angle against ARPACK;
+* the assembly: topology tables, Laplacian + gradient norm with the NumPy and OpenCL backends.
+
+and prints markdown tables. Targets: describe on horse0 >= 5x faster than scipy ``eigsh`` with
+default settings and >= 2x faster than ``eigsh`` with one BLAS thread; michael0 describe <= 5 s
+on 2 cores; OpenCL assembly >= 3x NumPy at 50k and 200k vertices and >= 30 M triangles/s at 200k.
+
+Run (timings on a shared machine are noisy: the fast paths are best of ``--repeat``)::
+
+    python benchmarks/bench_pipeline.py [--data DIR] [--repeat 2] [--scipy-max 60000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from o3d_schrodinger.krylov import cholmod_available
+from o3d_schrodinger.operators import laplacian, vertex_gradient_norm
+from o3d_schrodinger.pipeline import describe
+from o3d_schrodinger.spectrum import blas_threads, default_shift, eigenpairs
+from o3d_schrodinger.topology import build_topology
+
+DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
+
+
+def best_of(fn, repeat):
+    times, out = [], None
+    for _ in range(max(repeat, 1)):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return min(times), out
+
+
+def load_meshes(data: Path):
+    import open3d as o3d
+
+    meshes = {}
+    for name in ("horse0", "michael0"):
+        path = data / f"{name}.ply"
+        if not path.is_file():
+            raise SystemExit(f"error: {path} not found (use --data)")
+        meshes[name] = o3d.io.read_triangle_mesh(str(path))
+    meshes["michael0 x4"] = meshes["michael0"].subdivide_midpoint(1)
+    return meshes
+
+
+def operator_of(desc):
+    """The operator describe() diagonalised: ``L`` rebuilt from the repaired mesh, plus ``V``."""
+    md = desc.mesh
+    L = laplacian(md.vertices, md.triangles, desc.params["bandwidth"], backend="numpy")
+    return (L + sp.diags(desc.potential)).tocsr()
+
+
+def eigenspace_angle(vals, X, Y, rel=1e-3):
+    """Largest sine between matching eigenspaces (clusters within ``rel``; last one excluded)."""
+    groups = [[0]]
+    for i in range(1, len(vals)):
+        if vals[i] - vals[i - 1] > rel * abs(vals[i]):
+            groups.append([])
+        groups[-1].append(i)
+    worst = 0.0
+    for c in groups[:-1]:
+        worst = max(worst, np.linalg.norm(X[:, c] - Y[:, c] @ (Y[:, c].T @ X[:, c]), 2))
+    return worst
+
+
+def scipy_eigsh(S, k, shift, threads):
+    """scipy's shift-invert eigsh with its defaults (random start, ncv, tol=0)."""
+    def run():
+        vals, vecs = sla.eigsh(S.tocsc(), k=k, sigma=shift, which="LM")
+        order = np.argsort(vals)
+        return vals[order], vecs[:, order]
+
+    if threads is None:
+        start = time.perf_counter()
+        out = run()
+        return time.perf_counter() - start, out
+    with blas_threads(threads):
+        start = time.perf_counter()
+        out = run()
+        return time.perf_counter() - start, out
+
+
+def bench_assembly(mesh, repeat):
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    t = np.asarray(mesh.triangles, dtype=np.int32)
+    intensity = np.asarray(mesh.vertex_colors, dtype=np.float64) @ np.array([0.299, 0.587, 0.114])
+    from o3d_schrodinger.operators import bandwidth
+
+    s = bandwidth(v, t)
+    t_topo, topo = best_of(lambda: build_topology(t, len(v)), repeat)
+    out = {"topology": t_topo}
+    results = {}
+    for backend in ("numpy", "opencl"):
+        def both():
+            L = laplacian(v, t, s, backend=backend, topology=topo)
+            g = vertex_gradient_norm(v, t, intensity, backend=backend, topology=topo)
+            return L, g
+
+        both()  # warm-up: kernel build, device copies of the topology
+        out[backend], results[backend] = best_of(both, repeat)
+    (La, ga), (Lb, gb) = results["numpy"], results["opencl"]
+    out["parity"] = max(float(np.abs(La.data - Lb.data).max() / np.abs(La.data).max()),
+                        float(np.abs(ga - gb).max() / max(np.abs(ga).max(), 1e-300)))
+    out["triangles"] = len(t)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="textured TOSCA folder")
+    ap.add_argument("--k", type=int, default=100)
+    ap.add_argument("--repeat", type=int, default=2, help="repeats of the fast paths (best of)")
+    ap.add_argument("--scipy-max", type=int, default=60000,
+                    help="run scipy eigsh only on meshes up to this many vertices")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    warnings.simplefilter("ignore")
+    from threadpoolctl import threadpool_info
+
+    blas = [f"{i['internal_api']} {i['num_threads']} threads" for i in threadpool_info()
+            if i.get("user_api") == "blas"]
+    print(f"BLAS: {', '.join(blas) or 'unknown'}; factorisation: "
+          f"{'CHOLMOD (scikit-sparse)' if cholmod_available() else 'SuperLU (scipy)'}\n")
+    eig_rows, desc_rows, asm_rows = [], [], []
+    for name, mesh in load_meshes(args.data).items():
+        repeat = args.repeat if len(mesh.vertices) <= args.scipy_max else 1  # the big one: once
+        t_desc, desc = best_of(lambda: describe(mesh, k=args.k), repeat)
+        n = len(desc.potential)
+        desc_rows.append((name, n, t_desc, dict(desc.timings)))
+        S = operator_of(desc)
+        shift = default_shift(S)
+        t_fast, (vals, vecs) = best_of(lambda: eigenpairs(S, args.k), repeat)
+        t_slu, _ = best_of(lambda: eigenpairs(S, args.k, factor="superlu"), 1)
+        row = dict(name=name, n=n, describe=t_desc, fast=t_fast, superlu=t_slu)
+        if n <= args.scipy_max:
+            row["scipy1"], (rv, rx) = scipy_eigsh(S, args.k, shift, 1)
+            row["scipy"], _ = scipy_eigsh(S, args.k, shift, None)
+            row["eig_err"] = float(np.max(np.abs(vals - rv) / np.maximum(np.abs(rv), 1e-300)))
+            row["angle"] = eigenspace_angle(rv, vecs, rx)
+        eig_rows.append(row)
+        asm_rows.append((name, n, bench_assembly(mesh, args.repeat)))
+        print(f"... {name} done", flush=True)
+
+    stages = list(desc_rows[0][3])
+    print("\n### describe (potential log-gradient, k = %d), seconds\n" % args.k)
+    print("| mesh | vertices | " + " | ".join(stages) + " | whole describe |")
+    print("|---|---:|" + "---:|" * (len(stages) + 1))
+    for name, n, total, timings in desc_rows:
+        print(f"| {name} | {n} | " + " | ".join(f"{timings.get(s, 0):.3f}" for s in stages)
+              + f" | **{total:.2f}** |")
+
+    print("\n### eigen-solve on the same operator, seconds (ratios: scipy time / ours)\n")
+    print("| mesh | vertices | scipy eigsh defaults | scipy eigsh 1 thread | block solver | "
+          "block, SuperLU | describe vs defaults | describe vs 1 thread | solver vs 1 thread | "
+          "max rel. eigenvalue diff | max eigenspace sine |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in eig_rows:
+        if "scipy" in r:
+            print(f"| {r['name']} | {r['n']} | {r['scipy']:.2f} | {r['scipy1']:.2f} | "
+                  f"{r['fast']:.2f} | {r['superlu']:.2f} | {r['scipy'] / r['describe']:.1f}x | "
+                  f"{r['scipy1'] / r['describe']:.1f}x | {r['scipy1'] / r['fast']:.1f}x | "
+                  f"{r['eig_err']:.1e} | {r['angle']:.1e} |")
+        else:
+            print(f"| {r['name']} | {r['n']} | - | - | {r['fast']:.2f} | {r['superlu']:.2f} | "
+                  "- | - | - | - | - |")
+
+    print("\n### assembly: Laplacian + gradient norm (CSR ready for scipy), milliseconds\n")
+    print("| mesh | vertices | triangles | topology (shared) | NumPy | OpenCL | OpenCL / NumPy "
+          "speed-up | incl. topology | OpenCL M triangles/s | parity (rel.) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, n, a in asm_rows:
+        tp, tn, to = a["topology"], a["numpy"], a["opencl"]
+        print(f"| {name} | {n} | {a['triangles']} | {1e3 * tp:.0f} | {1e3 * tn:.0f} | "
+              f"{1e3 * to:.0f} | {tn / to:.1f}x | {(tp + tn) / (tp + to):.1f}x | "
+              f"{a['triangles'] / to / 1e6:.1f} | {a['parity']:.1e} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
