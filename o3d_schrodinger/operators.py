@@ -43,7 +43,8 @@ def edge_lengths(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return np.linalg.norm(vertices[i] - vertices[key - i * n], axis=1)
 
 
-def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust") -> float:
+def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust", *,
+              lengths: np.ndarray | None = None) -> float:
     """The Gaussian bandwidth ``s`` of the one-ring Laplacian (units of length squared).
 
     Parameters
@@ -56,13 +57,16 @@ def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust") -> flo
         factor of at least ``exp(-1/4)`` and no edge one below ``exp(-4)`` (2 %), so long edges
         are down-weighted but never cut, and ``s`` scales with the square of the mesh size.
         A float is used as given.
+    lengths : array_like, optional
+        The unique edges' lengths (:func:`edge_lengths`), when the caller has them already.
     """
     if isinstance(rule, (int, float)) and not isinstance(rule, bool):
         s = float(rule)
         if not (s > 0 and math.isfinite(s)):
             raise ValueError(f"bandwidth must be a positive finite number, got {rule!r}")
         return s
-    lengths = edge_lengths(vertices, triangles)
+    if lengths is None:
+        lengths = edge_lengths(vertices, triangles)
     h = float(np.median(lengths))
     if rule == "paper":
         return h / 5.0

@@ -157,7 +157,7 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     topo = build_topology(tri, md.n)
     lengths = edge_lengths(v, tri)
     h = float(np.median(lengths))
-    s = bandwidth_of(v, tri, bandwidth)
+    s = bandwidth_of(v, tri, bandwidth, lengths=lengths)
     area = float(triangle_areas(v, tri).sum())
     lap("topology")
     L = laplacian(v, tri, s, backend=which, topology=topo)
