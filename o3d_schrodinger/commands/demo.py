@@ -45,8 +45,9 @@ def field_figure_data(path, params):
     t = desc.params["t"]
     fields = [(f"potential V ({desc.params['potential']})", desc.potential)]
     for m in HEAT_TIMES:
-        fields.append((f"heat kernel from vertex {src}, {m:g} x signature time",
-                       heat_kernel(desc.eigenvalues, desc.eigenvectors, [src], m * t)[0]))
+        fields.append((f"heat kernel, {m:g} x signature t",
+                       heat_kernel(desc.eigenvalues, desc.eigenvectors, [src], m * t,
+                                   shifted=True)[0]))
     return v, md.triangles, md.colors, fields, src
 
 
@@ -63,8 +64,8 @@ def run(args) -> int:
     compare_and_report(data, data / "labels.csv", args, title="embedded data set: EMD distances",
                        json_path=out / "results.json", figure_path=out / "distance_matrices.png")
     params = signature_kwargs(args)
-    v, t, c, fields, _ = field_figure_data(data / FIELD_SHAPE, params)
+    v, t, c, fields, src = field_figure_data(data / FIELD_SHAPE, params)
     field_figure(v, t, fields, out / "zebra_fields.png", colors=c,
-                 title=f"{FIELD_SHAPE}: texture, potential and heat kernels")
+                 title=f"{FIELD_SHAPE}: texture, potential and heat kernels from vertex {src}")
     print(f"wrote {out / 'zebra_fields.png'}")
     return 0
