@@ -22,9 +22,9 @@ mesh itself provides, so scaling a mesh (say by 1000) changes no signature:
   the intensity change across one typical edge, so the logarithm compresses jumps larger than
   about one grey level range per edge and is linear below.
 
-These values were fixed from the principles above and then checked, once, on decimated TOSCA
-(``t0`` from 0.003 to 0.1 and ``alpha0 * t0`` from 3 to 30 all give the texture potential the
-better retrieval); the same values serve every data set.
+These values were fixed from the principles above and then checked, once, on TOSCA decimated
+to 5k vertices (every ``t0`` from 0.003 to 0.1 with ``alpha0`` 1000 or 3000 gives the texture
+potential more correct nearest neighbours than ``V = 0``); the same values serve every data set.
 """
 
 from __future__ import annotations
