@@ -55,3 +55,28 @@ def test_default_smoothing_reduces_the_potentials_noise():
         b = describe((v, f, noisy), **opts).potential
         errors[smoothing] = relative_change(a, b)
     assert errors[None] < 0.75 * errors[0.0], errors
+
+
+def test_noisy_embedded_retrieval_stays_at_least_as_good_as_heat_diffusion():
+    """Issue contract: sigma = 0.08 colour noise on the embedded set, the same defaults as for
+    clean data, and the texture potential still retrieves at least as well as V = 0."""
+    from o3d_schrodinger.datasets import embedded_dataset
+    from o3d_schrodinger.emd import pairwise_emd
+    from o3d_schrodinger.retrieval import retrieval_metrics
+
+    shapes = embedded_dataset()
+    labels = [s.label for s in shapes]
+    rng = np.random.default_rng(8)
+
+    def scores(potential, noisy):
+        H = []
+        for s in shapes:
+            c = np.clip(s.colors + rng.normal(0, 0.08, s.colors.shape), 0, 1) if noisy else s.colors
+            H.append(describe((s.vertices, s.triangles, c), potential=potential).signature)
+        return retrieval_metrics(pairwise_emd(np.stack(H)), labels)
+
+    heat = scores("none", noisy=False)          # V = 0 ignores the colours
+    texture = scores("log-gradient", noisy=True)
+    assert texture["nearest_correct"] >= heat["nearest_correct"]
+    assert texture["second_nearest_correct"] >= heat["second_nearest_correct"]
+    assert texture["map"] >= heat["map"]
