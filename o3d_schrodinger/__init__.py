@@ -7,6 +7,10 @@ Pipeline (one module per stage, data flowing one way)::
 Reference: R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture".
 """
 
+__version__ = "0.1.0"  # before the imports: collection.py keys its cache on it
+
+from .collection import compute_signatures
+from .datasets import embedded_dataset, write_dataset
 from .diffusion import diffusion_distances, farthest_point_sampling, heat_kernel
 from .emd import emd, emd_closed_form, emd_pyemd, pairwise_emd
 from .errors import (BackendFallbackWarning, DisconnectedOperatorWarning, InvalidHistogramError,
@@ -16,13 +20,15 @@ from .mesh import MeshData, as_mesh, intensity_from_colors
 from .operators import (bandwidth, laplacian, potential, schrodinger_operator,
                         vertex_gradient_norm)
 from .pipeline import DEFAULTS, Description, describe
+from .retrieval import distance_matrix, ranking, retrieval_metrics
 from .signatures import distance_histogram
 from .spectrum import eigenpairs
 
-__version__ = "0.1.0"
 
 __all__ = [
     "__version__", "describe", "Description", "DEFAULTS", "as_mesh", "MeshData",
+    "embedded_dataset", "write_dataset", "compute_signatures", "distance_matrix", "ranking",
+    "retrieval_metrics",
     "intensity_from_colors", "bandwidth", "laplacian", "schrodinger_operator",
     "vertex_gradient_norm", "potential", "eigenpairs", "heat_kernel", "diffusion_distances",
     "farthest_point_sampling", "distance_histogram", "emd", "emd_closed_form", "emd_pyemd",

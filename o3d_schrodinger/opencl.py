@@ -171,7 +171,7 @@ def get_program(name: str):
 def _build(ctx, name, source, options=("-cl-std=CL1.2",)):
     import pyopencl as cl
 
-    from .mesh import native_output_captured  # the compiler also prints to the C-level stderr
+    from .meshfile import native_output_captured  # the compiler also prints to the C-level stderr
 
     try:
         with warnings.catch_warnings(), native_output_captured(open3d=False) as native:

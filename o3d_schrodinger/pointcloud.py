@@ -45,7 +45,8 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning, SpectrumError
 from .timing import StageClock
-from .mesh import MeshData, _check_colors, _check_ply_size, _ply_declared_counts, native_output_captured
+from .mesh import MeshData, _check_colors
+from .meshfile import _check_ply_size, _ply_declared_counts, native_output_captured
 
 __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
            "point_laplacian", "point_gradient_norm", "describe_points", "NEIGHBORS"]
