@@ -208,13 +208,22 @@ def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
 
 # --------------------------------------------------------------------------- public stages
 def _prepare(vertices, triangles, topology):
-    from .mesh import validate_arrays  # shapes, dtypes, index range, finiteness: clear errors
+    """Arrays ready for the kernels. Raw arrays are checked (shapes, dtypes, index range,
+    finiteness: clear errors); a caller passing a ``Topology`` has built it from arrays that
+    were checked already (as :func:`~o3d_schrodinger.describe` does), so the O(n) checks are not
+    repeated on that hot path, only the sizes are compared."""
+    if topology is None:
+        from .mesh import validate_arrays
 
-    v, t = validate_arrays(vertices, triangles)
-    v = np.ascontiguousarray(v, dtype=np.float64)
-    t = np.ascontiguousarray(t, dtype=np.int32)
-    topo = topology if topology is not None else build_topology(t, len(v))
-    return v, t, topo
+        vertices, triangles = validate_arrays(vertices, triangles)
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    t = np.ascontiguousarray(triangles, dtype=np.int32)
+    if topology is None:
+        return v, t, build_topology(t, len(v))
+    if v.ndim != 2 or v.shape != (topology.n, 3) or t.ndim != 2 or t.shape[1] != 3:
+        raise ValueError(f"vertices {v.shape} and triangles {t.shape} do not match the topology "
+                         f"of {topology.n} vertices")
+    return v, t, topology
 
 
 def schrodinger_operator(vertices, triangles, s, potential=None, *, backend="auto",
