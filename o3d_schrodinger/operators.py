@@ -103,35 +103,42 @@ def _laplacian_data_numpy(vertices, triangles, topo: Topology, s, potential):
     return data
 
 
-def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
-    t = topo.vt_tri.astype(np.int64)
-    c0 = topo.vt_corner.astype(np.int64)
-    v = np.asarray(triangles)[t, c0]
-    u = np.asarray(triangles)[t, (c0 + 1) % 3]
-    w = np.asarray(triangles)[t, (c0 + 2) % 3]
+def _triangle_gradient_numpy(vertices, triangles, intensity):
+    """Per-triangle gradient norm at the first corner (the kernel's formula); -1 when invalid."""
+    tri = np.asarray(triangles, dtype=np.int64)
+    v, u, w = tri[:, 0], tri[:, 1], tri[:, 2]
     eu = vertices[u] - vertices[v]
     ew = vertices[w] - vertices[v]
-    lu = np.sqrt(np.sum(eu * eu, axis=1))
-    lw = np.sqrt(np.sum(ew * ew, axis=1))
+    lu = np.sqrt(eu[:, 0] * eu[:, 0] + eu[:, 1] * eu[:, 1] + eu[:, 2] * eu[:, 2])
+    lw = np.sqrt(ew[:, 0] * ew[:, 0] + ew[:, 1] * ew[:, 1] + ew[:, 2] * ew[:, 2])
     with np.errstate(divide="ignore", invalid="ignore"):
         ru = eu / lu[:, None]
         rw = ew / lw[:, None]
-        c = np.sum(ru * rw, axis=1)
-        s2 = np.sum(np.cross(ru, rw) ** 2, axis=1)
+        c = ru[:, 0] * rw[:, 0] + ru[:, 1] * rw[:, 1] + ru[:, 2] * rw[:, 2]
+        cr = np.cross(ru, rw)
+        s2 = cr[:, 0] * cr[:, 0] + cr[:, 1] * cr[:, 1] + cr[:, 2] * cr[:, 2]
         g1 = (intensity[u] - intensity[v]) / lu
         g2 = (intensity[w] - intensity[v]) / lw
         q = (g1 * g1 - 2.0 * c * g1 * g2 + g2 * g2) / s2
     ok = (lu > 0) & (lw > 0) & (s2 > 0)
-    norm = np.where(ok, np.sqrt(np.maximum(np.where(ok, q, 0.0), 0.0)), 0.0)
-    counts = np.add.reduceat(ok.astype(np.int64), topo.vt_ptr[:-1]) if norm.size else None
-    sums = np.add.reduceat(norm, topo.vt_ptr[:-1]) if norm.size else None
+    return np.where(ok, np.sqrt(np.maximum(np.where(ok, q, 0.0), 0.0)), -1.0)
+
+
+def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
+    norm = _triangle_gradient_numpy(vertices, triangles, intensity)
     out = np.zeros(topo.n)
-    if norm.size:
-        empty = np.diff(topo.vt_ptr) == 0  # reduceat repeats a value for empty groups
-        counts = np.where(empty, 0, counts)
-        sums = np.where(empty, 0.0, sums)
-        out = np.where(counts > 0, sums / np.maximum(counts, 1), 0.0)
-    return out
+    if norm.size == 0:
+        return out
+    g = norm[topo.vt_tri]
+    ok = g >= 0
+    starts = topo.vt_ptr[:-1]
+    # sequential sums in the kernel's order; reduceat repeats a value for empty groups
+    counts = np.add.reduceat(ok.astype(np.int64), starts)
+    sums = np.add.reduceat(np.where(ok, g, 0.0), starts)
+    empty = np.diff(topo.vt_ptr) == 0
+    counts = np.where(empty, 0, counts)
+    sums = np.where(empty, 0.0, sums)
+    return np.where(counts > 0, sums / np.maximum(counts, 1), 0.0)
 
 
 # --------------------------------------------------------------------------- OpenCL
@@ -151,7 +158,7 @@ def _topology_buffers(ctx, topo: Topology, triangles):
         tri = topo.triangles if topo.triangles is not None else triangles
         bufs = _buffers(ctx, t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
                         indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
-                        vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri, vt_corner=topo.vt_corner)
+                        vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri)
         topo.device.clear()  # one context at a time (opencl.reset() makes a new one)
         cache = topo.device[id(ctx)] = (ctx, bufs)
     return cache[1]
@@ -194,15 +201,19 @@ def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
 
 
 def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
+    import pyopencl as cl
+
     ctx, queue = get_context()
-    n = topo.n
+    n, m = topo.n, len(triangles)
     tb = _topology_buffers(ctx, topo, triangles)
     b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
                  i=np.ascontiguousarray(intensity, dtype=np.float64))
+    tri_norm = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     out_host, out = _output(ctx, n)
-    get_kernel("gradient", "vertex_gradient_norm")(
-        queue, (n,), None, b["v"], tb["t"], b["i"], tb["vt_ptr"], tb["vt_tri"], tb["vt_corner"],
-        np.int32(n), out)
+    get_kernel("gradient", "triangle_gradient_norm")(
+        queue, (max(m, 1),), None, b["v"], tb["t"], b["i"], np.int32(m), tri_norm)
+    get_kernel("gradient", "vertex_mean_norm")(
+        queue, (n,), None, tb["vt_ptr"], tb["vt_tri"], tri_norm, np.int32(n), out)
     return _read_back(queue, out_host, out, n)
 
 
