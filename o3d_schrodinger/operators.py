@@ -272,9 +272,11 @@ def laplacian(vertices, triangles, s, *, backend="auto", topology=None) -> sp.cs
 
 def vertex_gradient_norm(vertices, triangles, intensity, *, backend="auto", topology=None):
     """Per-vertex texture gradient norm ``|grad I|``: the paper's per-triangle formula
-    ``g^T (P P^T)^{-1} g`` at the vertex's corner, averaged (plain mean) over its one-ring.
+    ``g^T (P P^T)^{-1} g``, averaged (plain mean) over the vertex's one-ring.
 
-    Degenerate corners (zero edge or zero angle) are skipped; a vertex with no valid triangle
+    The formula is the norm of the gradient of the linear interpolant of ``I`` on the triangle,
+    the same at each of its corners, so it is evaluated once per triangle (at its first corner).
+    Degenerate triangles (zero edge or zero angle) are skipped; a vertex with no valid triangle
     gets 0. Units: intensity per unit length.
     """
     v, t, topo = _prepare(vertices, triangles, topology)
