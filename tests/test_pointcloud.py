@@ -13,7 +13,7 @@ from o3d_schrodinger.errors import DisconnectedOperatorWarning, MeshFileError, R
 from o3d_schrodinger.pointcloud import (describe_points, is_point_cloud, point_gradient_norm,
                                         point_laplacian)
 
-from conftest import icosphere, striped_colors
+from conftest import icosphere
 
 KW = dict(k=20, samples=20, bins=60, backend="numpy")
 
