@@ -113,6 +113,10 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
         tm_type = o3d.geometry.TriangleMesh
     except ImportError:  # pragma: no cover - open3d is a dependency
         tm_type = ()
+    from .o3d_tensor import class_path, is_tensor_mesh, tensor_mesh_arrays
+
+    if is_tensor_mesh(obj):                       # Open3D's tensor API: same checks as arrays
+        obj, source = tensor_mesh_arrays(obj), "<t.geometry.TriangleMesh>"
     if tm_type and isinstance(obj, tm_type):
         vertices = np.asarray(obj.vertices, dtype=np.float64).copy()
         triangles = np.asarray(obj.triangles).copy()
@@ -130,8 +134,9 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
         vertices, triangles = obj[0], obj[1]
         colors = obj[2] if len(obj) == 3 else None
     else:
-        raise TypeError("expected an open3d.geometry.TriangleMesh, a mesh file path or a "
-                        f"(vertices, triangles[, colors]) tuple, got {type(obj).__name__}")
+        raise TypeError("expected an open3d.geometry.TriangleMesh, an open3d.t.geometry."
+                        "TriangleMesh, a mesh file path or a (vertices, triangles[, colors]) "
+                        f"tuple, got {class_path(obj)}")
     return check_mesh(vertices, triangles, colors, need_colors=need_colors, min_vertices=min_vertices,
                       keep_largest=keep_largest, source=source, warn=warn)
 

@@ -76,7 +76,9 @@ def is_point_cloud(obj) -> bool:
         import open3d as o3d
     except ImportError:  # pragma: no cover - open3d is a dependency
         return False
-    return isinstance(obj, o3d.geometry.PointCloud)
+    from .o3d_tensor import is_tensor_point_cloud
+
+    return isinstance(obj, o3d.geometry.PointCloud) or is_tensor_point_cloud(obj)
 
 
 def read_point_cloud_file(path):
@@ -151,6 +153,10 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
         obj = read_point_cloud_file(obj)
     import open3d as o3d
 
+    from .o3d_tensor import class_path, is_tensor_point_cloud, tensor_point_arrays
+
+    if is_tensor_point_cloud(obj):                # Open3D's tensor API: same checks as arrays
+        obj, source = tensor_point_arrays(obj), "<t.geometry.PointCloud>"
     if isinstance(obj, o3d.geometry.PointCloud):
         points = np.asarray(obj.points, dtype=np.float64).copy()
         colors = np.asarray(obj.colors, dtype=np.float64).copy() if obj.has_colors() else None
@@ -158,8 +164,8 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     elif isinstance(obj, (tuple, list)) and len(obj) in (1, 2):
         points, colors = obj[0], (obj[1] if len(obj) == 2 else None)
     else:
-        raise TypeError("expected an open3d.geometry.PointCloud, a point-cloud file or a "
-                        f"(points[, colors]) tuple, got {type(obj).__name__}")
+        raise TypeError("expected an open3d.geometry.PointCloud, an open3d.t.geometry.PointCloud, "
+                        f"a point-cloud file or a (points[, colors]) tuple, got {class_path(obj)}")
     tag = f"{source}: " if source != "<array>" else ""
     p = np.asarray(points)
     if p.ndim != 2 or p.shape[1] != 3 or not np.issubdtype(p.dtype, np.number) or p.dtype == bool:
