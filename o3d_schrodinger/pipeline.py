@@ -79,6 +79,13 @@ class Description:
     timings: dict = field(default_factory=dict)
     mesh: MeshData | None = None
 
+    def to_open3d(self, field: str = "texture", **options):
+        """An Open3D mesh or point cloud coloured by ``field`` ("texture", "potential",
+        "kernel", "distance", "sources"); see :func:`o3d_schrodinger.export.to_open3d`."""
+        from .export import to_open3d
+
+        return to_open3d(self, field, **options)
+
     def params_json(self) -> str:
         return json.dumps(self.params, sort_keys=True)
 
