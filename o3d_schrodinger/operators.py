@@ -1,4 +1,18 @@
-"""Belkin's one-ring Laplacian, the texture gradient norm, potentials, and ``S = -Delta_s + diag(V)``.
+"""Discrete Laplace-Beltrami operators, the texture gradient norm, potentials.
+
+Two discretisations of the surface Laplacian:
+
+* ``"cotangent"`` (default): the linear finite-element stiffness ``K`` (cotangent weights)
+  with the lumped (barycentric) mass ``M``. The eigenproblem is the generalised
+  ``(K + M diag(V)) phi = lambda M phi``: eigenvalues in 1 / length^2, consistent under
+  refinement of any triangulation (Weyl's law, the unit sphere's ``l(l+1)``), eigenvectors
+  ``M``-orthonormal, ``V`` a function on the surface. ``K`` is a sum of positive semi-definite
+  element matrices on any triangle, obtuse or not; obtuse triangles give negative weights
+  (no maximum principle), never a wrong sign of the spectrum. Non-manifold edges sum every
+  incident triangle.
+* ``"belkin"``: the paper's Gaussian one-ring operator ``Delta_s`` with a standard eigenproblem
+  (no mass). Kept to reproduce Iglesias & Kimmel; it is not a consistent discretisation on
+  irregular meshes (its spectrum follows the triangle sizes).
 
 Two implementations of each heavy stage sit side by side: the OpenCL kernels in ``kernels/``
 (the default) and a NumPy reference that sums the same terms in the same order.
@@ -7,6 +21,8 @@ References
 ----------
 R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture", ECCV 2012
 workshops. M. Belkin, J. Sun, Y. Wang, "Discrete Laplace operator on meshed surfaces", SoCG 2008.
+U. Pinkall, K. Polthier, "Computing discrete minimal surfaces and their conjugates", 1993.
+M. Reuter, F.-E. Wolter, N. Peinecke, "Laplace-Beltrami spectra as Shape-DNA", CAD 2006.
 """
 
 from __future__ import annotations
@@ -20,11 +36,12 @@ from .opencl import get_context, get_kernel, resolve_backend
 from .topology import Topology, build_topology
 
 __all__ = [
-    "POTENTIALS", "BANDWIDTH_RULES", "edge_lengths", "bandwidth", "triangle_areas",
-    "laplacian", "schrodinger_operator", "vertex_gradient_norm", "potential",
-    "diffusivity", "natural_scale",
+    "POTENTIALS", "OPERATORS", "BANDWIDTH_RULES", "edge_lengths", "bandwidth", "triangle_areas",
+    "laplacian", "schrodinger_operator", "cotangent_operator", "cotangent_laplacian",
+    "vertex_gradient_norm", "potential", "diffusivity", "natural_scale",
 ]
 
+OPERATORS = ("cotangent", "belkin")
 POTENTIALS = ("none", "log-gradient", "gradient", "intensity", "log-intensity")
 BANDWIDTH_RULES = ("robust", "paper")
 #: Largest exponent |v_i - w|^2 / (4 s) the ``robust`` rule allows on any edge: the Gaussian may
@@ -104,7 +121,8 @@ def _laplacian_data_numpy(vertices, triangles, topo: Topology, s, potential):
 
 
 def _triangle_gradient_numpy(vertices, triangles, intensity):
-    """Per-triangle gradient norm at the first corner (the kernel's formula); -1 when invalid."""
+    """Per-triangle gradient norm at the first corner (the kernel's formula; -1 when invalid)
+    and the triangle's area (0 when invalid)."""
     tri = np.asarray(triangles, dtype=np.int64)
     v, u, w = tri[:, 0], tri[:, 1], tri[:, 2]
     eu = vertices[u] - vertices[v]
@@ -121,24 +139,81 @@ def _triangle_gradient_numpy(vertices, triangles, intensity):
         g2 = (intensity[w] - intensity[v]) / lw
         q = (g1 * g1 - 2.0 * c * g1 * g2 + g2 * g2) / s2
     ok = (lu > 0) & (lw > 0) & (s2 > 0)
-    return np.where(ok, np.sqrt(np.maximum(np.where(ok, q, 0.0), 0.0)), -1.0)
+    norm = np.where(ok, np.sqrt(np.maximum(np.where(ok, q, 0.0), 0.0)), -1.0)
+    area = np.where(ok, 0.5 * lu * lw * np.sqrt(np.where(ok, s2, 0.0)), 0.0)
+    return norm, area
 
 
 def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
-    norm = _triangle_gradient_numpy(vertices, triangles, intensity)
+    norm, area = _triangle_gradient_numpy(vertices, triangles, intensity)
     out = np.zeros(topo.n)
     if norm.size == 0:
         return out
     g = norm[topo.vt_tri]
+    a = area[topo.vt_tri]
     ok = g >= 0
     starts = topo.vt_ptr[:-1]
     # sequential sums in the kernel's order; reduceat repeats a value for empty groups
-    counts = np.add.reduceat(ok.astype(np.int64), starts)
-    sums = np.add.reduceat(np.where(ok, g, 0.0), starts)
+    weights = np.add.reduceat(np.where(ok, a, 0.0), starts)
+    sums = np.add.reduceat(np.where(ok, g * a, 0.0), starts)
     empty = np.diff(topo.vt_ptr) == 0
-    counts = np.where(empty, 0, counts)
+    weights = np.where(empty, 0.0, weights)
     sums = np.where(empty, 0.0, sums)
-    return np.where(counts > 0, sums / np.maximum(counts, 1), 0.0)
+    return np.where(weights > 0, sums / np.where(weights > 0, weights, 1.0), 0.0)
+
+
+#: A triangle with ``2 A <= DEGENERATE * (longest edge)^2`` (an angle below ~1e-12 rad) adds
+#: nothing to the cotangent stiffness or the mass: its cotangents would be meaningless.
+DEGENERATE = 1e-12
+
+
+def _triangle_cotangents_numpy(vertices, triangles):
+    """``(m, 3)`` half-cotangents per corner and ``(m,)`` areas, the kernel's formulas."""
+    tri = np.asarray(triangles, dtype=np.int64)
+    a, b, c = vertices[tri[:, 0]], vertices[tri[:, 1]], vertices[tri[:, 2]]
+    ab, ac, bc = b - a, c - a, c - b
+    nx = ab[:, 1] * ac[:, 2] - ab[:, 2] * ac[:, 1]
+    ny = ab[:, 2] * ac[:, 0] - ab[:, 0] * ac[:, 2]
+    nz = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+    twice = np.sqrt(nx * nx + ny * ny + nz * nz)
+
+    def dot(x, y):
+        return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
+
+    longest = np.maximum(dot(ab, ab), np.maximum(dot(ac, ac), dot(bc, bc)))
+    ok = twice > DEGENERATE * longest
+    inv = 1.0 / (2.0 * np.where(ok, twice, 1.0))
+    half = np.stack([dot(ab, ac) * inv, -dot(ab, bc) * inv, dot(ac, bc) * inv], axis=1)
+    half[~ok] = 0.0
+    return half, np.where(ok, 0.5 * twice, 0.0)
+
+
+def _cotangent_data_numpy(vertices, triangles, topo: Topology, potential):
+    half, areas = _triangle_cotangents_numpy(vertices, triangles)
+    tri = np.asarray(triangles, dtype=np.int64)
+    counts = np.diff(topo.entry_ptr)
+    rows = np.repeat(np.arange(topo.n), np.diff(topo.indptr))
+    tri_of = topo.entry_tris.astype(np.int64)
+    valid = tri_of >= 0
+    t = np.where(valid, tri_of, 0)
+    i = np.repeat(rows, counts)
+    j = np.repeat(topo.indices.astype(np.int64), counts)
+    tv = tri[t] if len(tri) else np.zeros((t.size, 3), dtype=np.int64)
+    first = (tv[:, 0] != i) & (tv[:, 0] != j)
+    second = (tv[:, 1] != i) & (tv[:, 1] != j)
+    corner = np.where(first, 0, np.where(second, 1, 2))
+    contrib = np.where(valid, half.reshape(-1)[3 * t + corner] if len(tri) else 0.0, 0.0)
+    w = np.add.reduceat(contrib, topo.entry_ptr[:-1])
+    w[topo.diag_pos] = 0.0
+    data = -w
+    if len(tri):
+        acc = np.add.reduceat(areas[topo.vt_tri], topo.vt_ptr[:-1])
+        acc = np.where(np.diff(topo.vt_ptr) == 0, 0.0, acc)
+    else:
+        acc = np.zeros(topo.n)
+    mass = acc / 3.0
+    data[topo.diag_pos] = np.add.reduceat(w, topo.indptr[:-1]) + mass * potential
+    return data, mass
 
 
 # --------------------------------------------------------------------------- OpenCL
@@ -209,12 +284,34 @@ def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
     b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
                  i=np.ascontiguousarray(intensity, dtype=np.float64))
     tri_norm = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
+    tri_area = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     out_host, out = _output(ctx, n)
     get_kernel("gradient", "triangle_gradient_norm")(
-        queue, (max(m, 1),), None, b["v"], tb["t"], b["i"], np.int32(m), tri_norm)
+        queue, (max(m, 1),), None, b["v"], tb["t"], b["i"], np.int32(m), tri_norm, tri_area)
     get_kernel("gradient", "vertex_mean_norm")(
-        queue, (n,), None, tb["vt_ptr"], tb["vt_tri"], tri_norm, np.int32(n), out)
+        queue, (n,), None, tb["vt_ptr"], tb["vt_tri"], tri_norm, tri_area, np.int32(n), out)
     return _read_back(queue, out_host, out, n)
+
+
+def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential):
+    import pyopencl as cl
+
+    ctx, queue = get_context()
+    n, m = topo.n, len(triangles)
+    tb = _topology_buffers(ctx, topo, triangles)
+    b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                 pot=np.ascontiguousarray(potential, dtype=np.float64))
+    half = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * 3 * max(m, 1))
+    areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
+    data, out = _output(ctx, topo.nnz)
+    mass, mass_out = _output(ctx, n)
+    if m:
+        get_kernel("cotangent", "triangle_cotangents")(
+            queue, (m,), None, b["v"], tb["t"], np.int32(m), np.float64(DEGENERATE), half, areas)
+    get_kernel("cotangent", "cotangent_rows")(
+        queue, (n,), None, tb["t"], half, areas, tb["indptr"], tb["indices"], tb["eptr"],
+        tb["etri"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n), out, mass_out)
+    return _read_back(queue, data, out, topo.nnz), _read_back(queue, mass, mass_out, n)
 
 
 # --------------------------------------------------------------------------- public stages
@@ -270,6 +367,56 @@ def laplacian(vertices, triangles, s, *, backend="auto", topology=None) -> sp.cs
     return schrodinger_operator(vertices, triangles, s, None, backend=backend, topology=topology)
 
 
+def cotangent_operator(vertices, triangles, potential=None, *, backend="auto",
+                       topology: Topology | None = None):
+    """``S = K + M diag(V)`` and the lumped mass ``M`` of the cotangent discretisation.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    potential : (n,) array_like of float, optional
+        ``V >= 0`` per vertex (zero when omitted).
+    backend : {"auto", "opencl", "numpy"}
+    topology : Topology, optional
+        The CSR pattern, when the caller has built it from checked arrays.
+
+    Returns
+    -------
+    S : (n, n) scipy.sparse.csr_matrix
+        ``K_ij = -sum_{tau ∋ i,j} cot(angle opposite ij) / 2`` (``j != i``), ``K_ii = -sum_j K_ij``,
+        plus ``M_ii V_i`` on the diagonal. Symmetric; rows of ``K`` sum to zero.
+    mass : (n,) float64
+        ``M_ii = sum_{tau ∋ i} A(tau) / 3`` (barycentric lumping); sums to the surface area.
+
+    Notes
+    -----
+    Triangles with an angle below about 1e-12 rad add nothing (``DEGENERATE``). The
+    generalised eigenproblem ``S phi = lambda M phi`` has eigenvalues in 1 / length^2.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> S, mass = cotangent_operator([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], backend="numpy")
+    >>> S.toarray().round(3).tolist()
+    [[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]]
+    >>> mass.round(4).tolist()
+    [0.1667, 0.1667, 0.1667]
+    """
+    v, t, topo = _prepare(vertices, triangles, topology)
+    pot = np.zeros(len(v)) if potential is None else np.ascontiguousarray(potential, dtype=np.float64)
+    which = resolve_backend(backend)
+    fn = _cotangent_data_opencl if which == "opencl" else _cotangent_data_numpy
+    data, mass = fn(v, t, topo, pot)
+    S = sp.csr_matrix((np.array(data), topo.indices, topo.indptr), shape=(topo.n, topo.n))
+    return S, np.array(mass)
+
+
+def cotangent_laplacian(vertices, triangles, *, backend="auto", topology=None):
+    """The stiffness ``K`` (``S`` with ``V = 0``) and the lumped mass, see :func:`cotangent_operator`."""
+    return cotangent_operator(vertices, triangles, None, backend=backend, topology=topology)
+
+
 def vertex_gradient_norm(vertices, triangles, intensity, *, backend="auto", topology=None):
     """Per-vertex texture gradient norm ``|grad I|``: the paper's per-triangle formula
     ``g^T (P P^T)^{-1} g``, averaged (plain mean) over the vertex's one-ring.
@@ -286,17 +433,22 @@ def vertex_gradient_norm(vertices, triangles, intensity, *, backend="auto", topo
     return fn(v, t, inten, topo)
 
 
-def diffusivity(L: sp.spmatrix, vertices: np.ndarray) -> float:
-    """Effective diffusivity ``kappa`` of the one-ring operator: ``L ~ kappa * (-Laplace-Beltrami)``.
+def diffusivity(L: sp.spmatrix, vertices: np.ndarray, mass=None) -> float:
+    """Effective diffusivity ``kappa`` of an operator: ``L ~ kappa * (-Laplace-Beltrami)``.
 
     Measured from the coordinate functions, whose Dirichlet energy on any surface is twice its
-    area: ``kappa = sum_c x_c^T L x_c / (2 n)`` (exact for the sphere's first harmonics).
+    area. Without ``mass`` (a pointwise operator such as Belkin's), ``kappa = sum_c x_c^T L x_c
+    / (2 n)`` (exact for the sphere's first harmonics); with the lumped ``mass`` of a weak-form
+    operator ``L = K``, ``kappa = sum_c x_c^T K x_c / (2 sum(mass))``, which is exactly 1 for the
+    cotangent stiffness on any triangulation (the coordinates are linear on every triangle).
     Dimensionless and invariant to rigid motions and to uniform scaling.
     """
     x = np.asarray(vertices, dtype=np.float64)
     x = x - x.mean(axis=0)
     energy = float(np.einsum("ij,ij->", x, L @ x))
-    return energy / (2.0 * x.shape[0])
+    if mass is None:
+        return energy / (2.0 * x.shape[0])
+    return energy / (2.0 * float(np.sum(mass)))
 
 
 def natural_scale(L: sp.spmatrix, vertices, triangles) -> float:

@@ -57,19 +57,23 @@ def test_gradient_of_linear_field_on_one_triangle(backend):
     np.testing.assert_allclose(g, math.hypot(0.3, 0.2), rtol=1e-13)
 
 
-def test_gradient_on_tetrahedron_is_mean_of_tangential_norms(backend):
+def test_gradient_on_tetrahedron_is_area_weighted_mean_of_tangential_norms(backend):
     v = np.array([[0.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
     f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     a = np.array([0.2, -0.5, 0.4])
     intensity = v @ a
     # per face: the norm of a's component in the face plane (the linear interpolant's gradient)
-    norms = []
+    norms, areas = [], []
     for tri in f:
         n = np.cross(v[tri[1]] - v[tri[0]], v[tri[2]] - v[tri[0]])
+        areas.append(np.linalg.norm(n) / 2)
         n /= np.linalg.norm(n)
         norms.append(np.linalg.norm(a - (a @ n) * n))
-    norms = np.array(norms)
-    expected = [norms[[i for i, tri in enumerate(f) if k in tri]].mean() for k in range(4)]
+    norms, areas = np.array(norms), np.array(areas)
+    expected = []
+    for k in range(4):   # the one-ring's triangles, each weighted by its area
+        ring = [i for i, tri in enumerate(f) if k in tri]
+        expected.append(np.sum(norms[ring] * areas[ring]) / np.sum(areas[ring]))
     g = vertex_gradient_norm(v, f, intensity, backend=backend)
     np.testing.assert_allclose(g, expected, rtol=1e-13)
 
