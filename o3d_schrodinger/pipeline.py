@@ -39,10 +39,11 @@ from .diffusion import diffusion_distances, farthest_point_sampling
 from .errors import DisconnectedOperatorWarning, SpectrumError
 from .mesh import MeshData, as_mesh
 from .opencl import resolve_backend
-from .operators import (POTENTIALS, bandwidth as bandwidth_of, edge_lengths, laplacian, potential as
-                        potential_of, triangle_areas, vertex_gradient_norm, diffusivity)
-from .signatures import distance_histogram, rms_distance
-from .smoothing import heat_smooth, smoothing_time
+from .operators import (OPERATORS, POTENTIALS, bandwidth as bandwidth_of, cotangent_laplacian,
+                        diffusivity, edge_lengths, laplacian, potential as potential_of,
+                        triangle_areas, vertex_gradient_norm)
+from .signatures import SIGNATURES, distance_histogram, rms_distance, spectrum_signature
+from .smoothing import TEXTURE_SCALE, heat_smooth, smoothing_time, texture_length
 from .spectrum import eigenpairs
 from .timing import StageClock
 from .topology import build_topology
@@ -60,7 +61,7 @@ NEAR_ZERO = 1e-2
 SMOOTHING0 = 0.5
 
 DEFAULTS = dict(potential="log-gradient", k=100, samples=100, bins=120, backend="auto",
-                bandwidth="robust", histogram="rms", histogram_upper=3.0, t0=T0, alpha0=ALPHA0,
+                operator="cotangent", signature="histogram", bandwidth="robust", histogram="rms", histogram_upper=3.0, t0=T0, alpha0=ALPHA0,
                 beta0=BETA0, smoothing=SMOOTHING0)
 
 
@@ -106,11 +107,18 @@ def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
             BETA0 if beta0 is None else float(beta0))
 
 
+def _check_choice(name, value, choices):
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+
+
 def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
-             bins: int = 120, backend: str = "auto", bandwidth="robust", t0: float | None = None,
+             bins: int = 120, backend: str = "auto", operator: str = "cotangent",
+             signature: str = "histogram", bandwidth="robust", t0: float | None = None,
              alpha0: float | None = None, beta0: float | None = None, histogram: str = "rms",
              histogram_upper: float = 3.0, keep_largest: bool = False, threads: int | None = 1,
-             keep_eigenvectors: bool = True, smoothing: float = SMOOTHING0) -> Description:
+             keep_eigenvectors: bool = True, smoothing: float = SMOOTHING0,
+             texture_scale: float = TEXTURE_SCALE) -> Description:
     """Schrodinger diffusion signature of a textured mesh.
 
     Parameters
@@ -124,16 +132,30 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         Farthest-point sources whose distance maps make the histogram.
     bins : int
     backend : {"auto", "opencl", "numpy"}
-        Implementation of the Laplacian and gradient stages.
+        Implementation of the operator and gradient stages.
+    operator : {"cotangent", "belkin"}
+        ``"cotangent"`` (default): cotangent stiffness with lumped mass, the generalised problem
+        ``(K + M diag(V)) phi = lambda M phi``. ``"belkin"``: the paper's Gaussian one-ring
+        operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.operators`.
+    signature : {"histogram", "spectrum", "both"}
+        ``"histogram"`` (default): the paper's histogram of diffusion distances;
+        ``"spectrum"``: the area-normalised, reweighted eigenvalues
+        (:func:`~o3d_schrodinger.signatures.spectrum_signature`); ``"both"``: the two
+        concatenated (histogram first).
     bandwidth : {"robust", "paper"} or float
-        See :func:`~o3d_schrodinger.operators.bandwidth`.
+        Gaussian bandwidth of ``operator="belkin"``, see
+        :func:`~o3d_schrodinger.operators.bandwidth`; ignored by the cotangent operator.
     t0, alpha0, beta0 : float, optional
         Dimensionless time, potential strength and gradient scale (module docstring).
     histogram : {"rms", "max"}
         Binning rule, see :mod:`~o3d_schrodinger.signatures`.
     smoothing : float
-        Dimensionless heat-diffusion time (in squared median edges) that denoises the intensity
-        before its gradient, see :mod:`~o3d_schrodinger.smoothing`; 0 turns it off.
+        Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
+        intensity before its gradient, see :mod:`~o3d_schrodinger.smoothing`; 0 turns it off.
+    texture_scale : float
+        The texture length ``ell = max(texture_scale * sqrt(area), median edge)`` over which
+        colours are smoothed and with which ``beta = beta0 * ell``
+        (:func:`~o3d_schrodinger.smoothing.texture_length`); 0 gives the median edge.
 
     Returns
     -------
@@ -146,10 +168,17 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     """
     from .pointcloud import describe_points, is_point_cloud
 
+    _check_choice("operator", operator, OPERATORS)
+    _check_choice("signature", signature, SIGNATURES)
+    from .checks import check_bandwidth, check_histogram_upper  # before any work (issue 9, item 14)
+    bandwidth, histogram_upper = check_bandwidth(bandwidth), check_histogram_upper(histogram_upper)
     if is_point_cloud(mesh):
-        options = {name: value for name, value in locals().items()
-                   if name not in ("mesh", "describe_points", "is_point_cloud")}
-        return describe_points(mesh, **options)
+        return describe_points(
+            mesh, potential=potential, k=k, samples=samples, bins=bins, backend=backend,
+            operator=operator, signature=signature, bandwidth=bandwidth, t0=t0, alpha0=alpha0,
+            beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
+            keep_largest=keep_largest, threads=threads, keep_eigenvectors=keep_eigenvectors,
+            smoothing=smoothing, texture_scale=texture_scale)
     clock = StageClock()
     timings, lap = clock.timings, clock.lap
 
@@ -164,73 +193,125 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     topo = build_topology(tri, md.n)
     lengths = edge_lengths(v, tri)
     h = float(np.median(lengths))
-    s = bandwidth_of(v, tri, bandwidth, lengths=lengths)
     area = float(triangle_areas(v, tri).sum())
     lap("topology")
-    L = laplacian(v, tri, s, backend=which, topology=topo)
-    kappa = diffusivity(L, v)
+    L, mass, s = triangle_operator(v, tri, operator=operator, bandwidth=bandwidth, backend=which,
+                                   topology=topo, lengths=lengths)
+    kappa = diffusivity(L, v, mass)
     if not (kappa > 0 and math.isfinite(kappa)):
         raise SpectrumError(
             f"{md.source}: the operator is zero everywhere (all Gaussian weights underflow); "
             "use bandwidth='robust'")
     unit = kappa / area
+    vertex_area = mass if mass is not None else lumped_areas(v, tri, md.n)
     op_components = _numerical_components(L, topo.diag_pos)
     lap("operator")
     # gradient stage: the intensity, denoised by a short heat diffusion with L (smoothing.py)
     intensity = md.intensity if md.colors is not None else np.zeros(md.n)
-    tau = smoothing_time(smoothing, kappa=kappa, length=h)
+    ell = texture_length(area, h, texture_scale)
+    tau = smoothing_time(smoothing, kappa=kappa, length=ell)
     if potential in ("log-gradient", "gradient"):
-        grad = vertex_gradient_norm(v, tri, heat_smooth(L, intensity, tau), backend=which,
-                                    topology=topo)
+        grad = vertex_gradient_norm(v, tri, heat_smooth(L, intensity, tau, mass=mass),
+                                    backend=which, topology=topo)
     else:
         grad = np.zeros(md.n)
     lap("gradient")
-    base = {"bandwidth": s, "bandwidth_rule": bandwidth if isinstance(bandwidth, str) else "explicit",
+    base = {"operator": operator, "bandwidth": s,
+            "bandwidth_rule": (bandwidth if isinstance(bandwidth, str) else "explicit")
+            if operator == "belkin" else None,
             "diffusivity": kappa, "area": area, "median_edge": h, "n_vertices": md.n,
             "n_triangles": int(len(tri)), "n_input_vertices": md.n_input_vertices,
             "mesh_components": int(md.components), "operator_components": int(op_components),
             "repairs": list(md.repairs), "source": md.source,
             "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b", "backend": which,
             "smoothing": float(smoothing), "smoothing_tau": tau,
+            "texture_scale": float(texture_scale), "texture_length": ell,
             "defects": dict(md.extra.get("defects", {}))}
     return signature_from_operator(
-        L, v, intensity, grad, unit=unit, length=h, potential=potential, k=k, samples=samples,
-        bins=bins, t0=t0, alpha0=alpha0, beta0=beta0, histogram=histogram,
-        histogram_upper=histogram_upper, threads=threads, keep_eigenvectors=keep_eigenvectors,
-        base_params=base, timings=timings, mesh=md, components=md.components)
+        L, v, intensity, grad, mass=mass, vertex_area=vertex_area, unit=unit, length=ell,
+        potential=potential, k=k, samples=samples, bins=bins, signature=signature, t0=t0,
+        alpha0=alpha0, beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
+        threads=threads, keep_eigenvectors=keep_eigenvectors, base_params=base, timings=timings,
+        mesh=md, components=md.components)
+
+
+def triangle_operator(vertices, triangles, *, operator="cotangent", bandwidth="robust",
+                      backend="auto", topology=None, lengths=None):
+    """The operator of a triangulated surface: ``(L, mass, s)``.
+
+    ``operator="cotangent"``: the stiffness ``K``, its lumped mass and ``s = None``;
+    ``"belkin"``: the one-ring ``-Delta_s``, ``None`` (no mass: a standard eigenproblem) and the
+    bandwidth ``s`` of the rule ``bandwidth``.
+    """
+    _check_choice("operator", operator, OPERATORS)
+    if operator == "cotangent":
+        K, mass = cotangent_laplacian(vertices, triangles, backend=backend, topology=topology)
+        return K, mass, None
+    s = bandwidth_of(vertices, triangles, bandwidth, lengths=lengths)
+    return laplacian(vertices, triangles, s, backend=backend, topology=topology), None, s
+
+
+def lumped_areas(vertices, triangles, n: int) -> np.ndarray:
+    """``(n,)`` area each vertex stands for: a third of each incident triangle's area."""
+    a = triangle_areas(vertices, triangles) / 3.0
+    t = np.asarray(triangles, dtype=np.int64)
+    return np.bincount(t.reshape(-1), weights=np.repeat(a, 3), minlength=n)
+
+
+#: Shift of the shift-invert solve below ``min(V)``, in eigenvalue units (``lambda_2`` of a
+#: closed surface is 0.2-30 units): far enough to keep the factorisation regular, near enough
+#: to separate the lowest modes well.
+SHIFT_UNITS = 0.1
 
 
 def signature_from_operator(L, points, intensity, gradient, *, unit: float, length: float,
                             potential: str, k: int, samples: int, bins: int, t0: float,
-                            alpha0: float, beta0: float, histogram: str = "rms",
+                            alpha0: float, beta0: float, mass=None, vertex_area=None,
+                            signature: str = "histogram", histogram: str = "rms",
                             histogram_upper: float = 3.0, threads: int | None = 1,
                             keep_eigenvectors: bool = True, base_params: dict | None = None,
                             timings: dict | None = None, mesh=None, components: int = 1) -> Description:
-    """The stages after the Laplacian, shared by meshes and point clouds.
+    """The stages after the operator, shared by meshes and point clouds.
 
     Parameters
     ----------
-    L : (n, n) sparse, symmetric positive semi-definite ``-Delta`` (any discretisation)
+    L : (n, n) sparse, symmetric positive semi-definite
+        ``K`` of a weak-form discretisation (with ``mass``) or a pointwise ``-Delta``.
     points : (n, 3) positions, for farthest-point sampling
     intensity, gradient : (n,) texture and its gradient norm (1 / length)
     unit : float
         Eigenvalue unit ``kappa / area`` of ``L`` (1 / squared length).
     length : float
-        Typical spacing ``h`` (median edge length or neighbour distance): ``beta = beta0 * h``.
+        The texture length (:func:`~o3d_schrodinger.smoothing.texture_length`):
+        ``beta = beta0 * length``.
+    mass : (n,) array_like, optional
+        Lumped mass of ``L``: the problem is then ``(L + M diag(V)) phi = lambda M phi``.
+    vertex_area : (n,) array_like, optional
+        The area each vertex stands for, weighting the histogram and the RMS scale (``mass``
+        when omitted; equal weights when both are).
+    signature : {"histogram", "spectrum", "both"}
     """
     import warnings
 
     import scipy.sparse as sp
 
+    _check_choice("signature", signature, SIGNATURES)
     clock = StageClock(timings)
     timings, lap = clock.timings, clock.lap
 
     alpha = alpha0 * unit
     beta = beta0 * length
     V = potential_of(potential, gradient=gradient, intensity=intensity, alpha=alpha, beta=beta)
-    S = (sp.csr_matrix(L) + sp.diags(V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
+    weight = vertex_area if vertex_area is not None else mass
+    if mass is None:
+        S = (sp.csr_matrix(L) + sp.diags(V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
+        shift = None
+    else:
+        mass = np.asarray(mass, dtype=np.float64)
+        S = (sp.csr_matrix(L) + sp.diags(mass * V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
+        shift = float(V.min()) - SHIFT_UNITS * unit
     lap("potential")
-    vals, vecs = eigenpairs(S, k, threads=threads)
+    vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=threads)
     lap("eigen")
     t = t0 / unit
     # lambda_2 / unit is 0.4-3.5 on TOSCA (a tube of length/radius 300 still has ~0.2); an
@@ -246,23 +327,39 @@ def signature_from_operator(L, points, intensity, gradient, *, unit: float, leng
                       f"but the input has {components} connected component(s): the Gaussian "
                       "weights of long edges vanish with this bandwidth; use bandwidth='robust'",
                       DisconnectedOperatorWarning, stacklevel=3)
+    area = float((base_params or {}).get("area", np.sum(weight) if weight is not None else 1.0))
+    parts = []
+    info = None
     src = farthest_point_sampling(points, samples)
-    D = diffusion_distances(vals, vecs, src, t)
-    lap("distances")
-    scale = rms_distance(vals, vecs, t)
-    hist, info = distance_histogram(D, bins=bins, rule=histogram, scale=scale, upper=histogram_upper)
-    lap("histogram")
+    if signature in ("histogram", "both"):
+        D = diffusion_distances(vals, vecs, src, t)
+        lap("distances")
+        scale = rms_distance(vals, vecs, t, weights=weight)
+        hist, info = distance_histogram(D, bins=bins, rule=histogram, scale=scale,
+                                        upper=histogram_upper, weights=weight)
+        parts.append(hist)
+        lap("histogram")
+    if signature in ("spectrum", "both"):
+        parts.append(spectrum_signature(vals, area / kappa_of(base_params)))
     params = dict(base_params or {})
     params.update({
         "potential": potential, "k": int(k), "samples": int(len(src)), "bins": int(bins),
+        "signature": signature,
         "alpha": alpha, "beta": beta, "t": t, "alpha0": alpha0, "beta0": beta0, "t0": t0,
-        "eigenvalue_unit": unit, "histogram": info.as_dict(), "near_zero_eigenvalues": near_zero,
-        "ground_distance": "|i - j| in bins",
+        "eigenvalue_unit": unit, "histogram": info.as_dict() if info is not None else None,
+        "near_zero_eigenvalues": near_zero, "generalized": mass is not None,
+        "ground_distance": "|i - j| in bins" if info is not None else None,
     })
-    return Description(signature=hist, eigenvalues=vals, eigenvectors=vecs if keep_eigenvectors else None,
+    return Description(signature=np.concatenate(parts), eigenvalues=vals,
+                       eigenvectors=vecs if keep_eigenvectors else None,
                        samples=src, potential=V, intensity=np.asarray(intensity, dtype=np.float64),
                        gradient=np.asarray(gradient, dtype=np.float64), params=params, timings=timings,
                        mesh=mesh)
+
+
+def kappa_of(base_params) -> float:
+    """The operator's diffusivity recorded in ``base_params`` (1 when absent)."""
+    return float((base_params or {}).get("diffusivity", 1.0))
 
 
 def _numerical_components(L, diag_pos, rel=1e-12):
@@ -271,7 +368,7 @@ def _numerical_components(L, diag_pos, rel=1e-12):
     from scipy.sparse.csgraph import connected_components
 
     W = L.copy()
-    W.data = -W.data
+    W.data = np.abs(W.data)  # cotangent weights of obtuse triangles are negative: still edges
     W.data[diag_pos] = 0.0
     top = W.data.max() if W.nnz else 0.0
     W.data[W.data <= rel * top] = 0.0

@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 #: File types that hold points only (a ``.ply`` counts when its header declares no faces).
 POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 #: Default number of neighbours ``K``.
-NEIGHBORS = 12
+NEIGHBORS = 16
 
 
 # --------------------------------------------------------------------------- input
@@ -266,6 +266,61 @@ def point_laplacian(points, *, neighbors: int = NEIGHBORS, bandwidth="robust", k
     return L, areas, spacing, s
 
 
+def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.ndarray:
+    """Triangles of every point's local Delaunay one-ring (Sharp & Crane's point-cloud Laplacian).
+
+    Each point's ``neighbors`` nearest points are projected to its tangent plane (normal by PCA);
+    the 2-D Delaunay triangles of the point and its neighbours that contain the point are kept.
+    The union over all points covers the surface about three times (each triangle is found
+    from each of its corners, where the local triangulations agree), so an operator built on it
+    is three times the surface's: :func:`cloud_operator` divides by 3.
+
+    Returns
+    -------
+    (m, 3) int64
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    p = np.asarray(points, dtype=np.float64)
+    dist, idx = knn if knn is not None else _neighbours(p, neighbors)
+    d = p[idx] - p[:, None, :]                    # (n, K, 3)
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    uv = np.einsum("nki,nij->nkj", d, vecs[:, :, 1:])
+    local = np.concatenate([np.zeros((len(p), 1, 2)), uv], axis=1)
+    ids = np.concatenate([np.arange(len(p))[:, None], idx], axis=1)
+    out = []
+    for i in range(len(p)):
+        try:
+            simplices = Delaunay(local[i]).simplices
+        except QhullError:                        # neighbours on a line: no triangle here
+            continue
+        ring = simplices[(simplices == 0).any(axis=1)]
+        out.append(ids[i][ring])
+    return np.concatenate(out).astype(np.int64) if out else np.zeros((0, 3), dtype=np.int64)
+
+
+def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=None):
+    """Cotangent stiffness and lumped mass of a point cloud, on its local triangulations.
+
+    Returns
+    -------
+    K : (n, n) scipy.sparse.csr_matrix
+    mass : (n,) float64
+        Local areas (sum: the surface area).
+    triangles : (m, 3) int64
+        :func:`local_triangulation`, from which ``K`` and ``mass`` are built.
+    topology : Topology
+    """
+    from .operators import cotangent_laplacian
+    from .topology import build_topology
+
+    tri = local_triangulation(points, neighbors=neighbors, knn=knn)
+    topo = build_topology(tri, len(points))
+    K, mass = cotangent_laplacian(np.asarray(points, dtype=np.float64), tri, backend=backend,
+                                  topology=topo)
+    return K / 3.0, mass / 3.0, tri, topo
+
+
 def point_gradient_norm(points, intensity, *, neighbors: int = NEIGHBORS, s=None, knn=None):
     """``|grad I|`` per point by weighted least squares in the PCA tangent plane.
 
@@ -296,20 +351,25 @@ def point_gradient_norm(points, intensity, *, neighbors: int = NEIGHBORS, s=None
 
 # --------------------------------------------------------------------------- pipeline
 def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
-                    bins: int = 120, backend: str = "auto", bandwidth="robust", t0=None, alpha0=None,
+                    bins: int = 120, backend: str = "auto", operator: str = "cotangent",
+                    signature: str = "histogram", bandwidth="robust", t0=None, alpha0=None,
                     beta0=None, histogram: str = "rms", histogram_upper: float = 3.0,
                     keep_largest: bool = False, threads: int | None = 1,
                     keep_eigenvectors: bool = True, smoothing: float | None = None,
-                    neighbors: int = NEIGHBORS):
+                    texture_scale: float | None = None, neighbors: int = NEIGHBORS):
     """Schrodinger diffusion signature of a coloured point cloud.
 
-    Takes the options of :func:`~o3d_schrodinger.pipeline.describe` (``backend`` is accepted for
-    symmetry: this operator has a NumPy implementation only) and ``neighbors`` (``K``).
+    Takes the options of :func:`~o3d_schrodinger.pipeline.describe` and ``neighbors`` (``K``).
+    ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
+    local Delaunay triangulations (:func:`cloud_operator`), the same operator family as a
+    mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
+    Gaussian ``K``-NN Laplacian of the module docstring (NumPy only).
     Returns a :class:`~o3d_schrodinger.pipeline.Description` whose ``mesh`` has no triangles.
     """
+    from .opencl import resolve_backend
+    from .operators import diffusivity, vertex_gradient_norm
     from .pipeline import SMOOTHING0, resolve_parameters, signature_from_operator
-    from .operators import diffusivity
-    from .smoothing import heat_smooth, smoothing_time
+    from .smoothing import TEXTURE_SCALE, heat_smooth, smoothing_time, texture_length
 
     if backend not in ("auto", "opencl", "numpy"):
         raise ValueError(f"backend must be one of ('auto', 'opencl', 'numpy'), got {backend!r}")
@@ -326,7 +386,17 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
     md = as_points(cloud, need_colors=potential != "none", min_points=k + 2, neighbors=neighbors)
     lap("mesh")
     knn = _neighbours(md.vertices, neighbors)
-    L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth, knn=knn)
+
+    def build(md, knn):
+        if operator == "cotangent":
+            K, mass, tri, topo = cloud_operator(md.vertices, neighbors=neighbors, backend=backend,
+                                                knn=knn)
+            spacing = float(np.median(np.sqrt(2.0 * mass / math.sqrt(3.0))))
+            return K, mass, spacing, None, tri, topo
+        L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth, knn=knn)
+        return L, areas, h, s, None, None
+
+    L, areas, h, s, tri, topo = build(md, knn)
     ncomp, labels = connected_components(L, directed=False)
     if ncomp > 1 and keep_largest:
         big = int(np.argmax(np.bincount(labels, weights=areas)))
@@ -337,35 +407,50 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
             raise InvalidMeshError(f"{md.source}: the largest component has {md.n} points, at "
                                    f"least {max(k + 2, neighbors + 1)} are needed")
         knn = _neighbours(md.vertices, neighbors)
-        L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth, knn=knn)
+        L, areas, h, s, tri, topo = build(md, knn)
         ncomp = 1
     elif ncomp > 1:
         warnings.warn(f"{md.source}: the neighbour graph of the point cloud has {ncomp} connected "
                       "components; each adds a zero eigenvalue (use keep_largest=True / "
                       "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=2)
+    if operator == "cotangent" and np.any(areas <= 0):
+        lone = int(np.sum(areas <= 0))
+        areas = np.where(areas > 0, areas, areas[areas > 0].min())
+        log.info("%s: %d points lie in no local triangle; given the smallest local area", md.source, lone)
+    mass = areas if operator == "cotangent" else None
     area = float(areas.sum())
-    kappa = diffusivity(L, md.vertices)
+    kappa = diffusivity(L, md.vertices, mass)
     if not (kappa > 0 and math.isfinite(kappa)):
         raise SpectrumError(f"{md.source}: the point-cloud operator is zero everywhere")
     unit = kappa / area
     lap("operator")
     intensity = md.intensity if md.colors is not None else np.zeros(md.n)
-    tau = smoothing_time(smoothing, kappa=kappa, length=h)
+    texture_scale = TEXTURE_SCALE if texture_scale is None else texture_scale
+    ell = texture_length(area, h, texture_scale)
+    tau = smoothing_time(smoothing, kappa=kappa, length=ell)
     if potential in ("log-gradient", "gradient"):
-        grad = point_gradient_norm(md.vertices, heat_smooth(L, intensity, tau), s=s, knn=knn)
+        smooth = heat_smooth(L, intensity, tau, mass=mass)
+        if operator == "cotangent":
+            grad = vertex_gradient_norm(md.vertices, tri, smooth, backend=backend, topology=topo)
+        else:
+            grad = point_gradient_norm(md.vertices, smooth, s=s, knn=knn)
     else:
         grad = np.zeros(md.n)
     lap("gradient")
-    base = {"bandwidth": s, "bandwidth_rule": bandwidth if isinstance(bandwidth, str) else "explicit",
+    base = {"operator": operator, "bandwidth": s,
+            "bandwidth_rule": (bandwidth if isinstance(bandwidth, str) else "explicit")
+            if operator == "belkin" else None,
             "diffusivity": kappa, "area": area, "median_edge": h, "n_vertices": md.n,
             "n_triangles": 0, "n_input_vertices": md.n_input_vertices, "neighbors": int(neighbors),
             "mesh_components": int(ncomp), "operator_components": int(ncomp),
             "repairs": list(md.repairs), "source": md.source, "input": "point cloud",
-            "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b", "backend": "numpy",
-            "smoothing": float(smoothing), "smoothing_tau": tau}
+            "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b",
+            "backend": resolve_backend(backend) if operator == "cotangent" else "numpy",
+            "smoothing": float(smoothing), "smoothing_tau": tau,
+            "texture_scale": float(texture_scale), "texture_length": ell}
     return signature_from_operator(
-        L, md.vertices, intensity, grad, unit=unit, length=h, potential=potential, k=k,
-        samples=samples, bins=bins, t0=t0, alpha0=alpha0, beta0=beta0, histogram=histogram,
+        L, md.vertices, intensity, grad, mass=mass, vertex_area=areas, unit=unit, length=ell,
+        potential=potential, k=k, samples=samples, bins=bins, signature=signature, t0=t0, alpha0=alpha0, beta0=beta0, histogram=histogram,
         histogram_upper=histogram_upper, threads=threads, keep_eigenvectors=keep_eigenvectors,
         base_params=base, timings=timings, mesh=md, components=ncomp)
 

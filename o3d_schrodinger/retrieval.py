@@ -26,7 +26,7 @@ import numpy as np
 
 from .emd import pairwise_emd
 
-__all__ = ["distance_matrix", "check_distance_matrix", "ranking", "nearest", "retrieval_metrics",
+__all__ = ["signature_distance_matrix", "signature_distances_to", "distance_matrix", "check_distance_matrix", "ranking", "nearest", "retrieval_metrics",
            "METRIC_KEYS"]
 
 #: Keys of :func:`retrieval_metrics`, in table order.
@@ -56,6 +56,66 @@ def distance_matrix(signatures, *, method: str = "closed-form") -> np.ndarray:
     if method not in EMD_METHODS:
         raise ValueError(f"method must be one of {EMD_METHODS}, got {method!r}")
     return pairwise_emd(signatures, method=method)
+
+
+def signature_distance_matrix(signatures, *, kind: str = "histogram", bins: int | None = None,
+                              method: str = "closed-form") -> np.ndarray:
+    """``(N, N)`` distances between signatures of ``kind`` (``params["signature"]``).
+
+    Parameters
+    ----------
+    signatures : (N, d) array_like of float
+    kind : {"histogram", "spectrum", "both"}
+        ``"histogram"``: EMD in bins (:func:`distance_matrix`); ``"spectrum"``: Euclidean
+        distance of the ShapeDNA vectors (as ShapeDNA compares them); ``"both"``: each of the
+        two divided by its median over the pairs of the collection, then added, so neither part
+        dominates by its units.
+    bins : int
+        Histogram bins (the split of a ``"both"`` signature).
+    """
+    from .signatures import split_signature
+
+    H = np.asarray(signatures, dtype=np.float64)
+    if kind == "histogram":
+        return distance_matrix(H, method=method)
+    if kind == "both" and bins is None:
+        raise ValueError("bins is needed to split 'both' signatures")
+    hist, spec = split_signature(H, kind, bins or 0)
+    Ds = np.sqrt(np.maximum(np.sum((spec[:, None, :] - spec[None, :, :]) ** 2, axis=2), 0.0))
+    if kind == "spectrum":
+        return Ds
+    return _median_normalised(distance_matrix(hist, method=method)) + _median_normalised(Ds)
+
+
+def signature_distances_to(query, signatures, *, kind: str = "histogram", bins: int | None = None):
+    """``(N,)`` distances from one signature to each row of ``signatures`` (see
+    :func:`signature_distance_matrix`; for ``"both"`` each part is divided by its median over
+    the ``N`` distances)."""
+    from .emd import emd_to_many
+    from .signatures import split_signature
+
+    q = np.asarray(query, dtype=np.float64)
+    H = np.atleast_2d(np.asarray(signatures, dtype=np.float64))
+    if kind == "histogram":
+        return emd_to_many(q, H)
+    qh, qs = split_signature(q, kind, bins or 0)
+    hh, hs = split_signature(H, kind, bins or 0)
+    ds = np.linalg.norm(hs - qs[None, :], axis=1)
+    if kind == "spectrum":
+        return ds
+    de = emd_to_many(qh, hh)
+    return _median_scaled(de) + _median_scaled(ds)
+
+
+def _median_scaled(d):
+    med = float(np.median(d)) if d.size else 0.0
+    return d / med if med > 0 else d
+
+
+def _median_normalised(D):
+    off = D[~np.eye(len(D), dtype=bool)]
+    med = float(np.median(off)) if off.size else 0.0
+    return D / med if med > 0 else D
 
 
 def check_distance_matrix(D, name: str = "D") -> np.ndarray:

@@ -18,9 +18,13 @@ import numpy as np
 
 from .diffusion import spectral_weights
 
-__all__ = ["HISTOGRAM_RULES", "rms_distance", "distance_histogram", "HistogramInfo"]
+__all__ = ["HISTOGRAM_RULES", "SIGNATURES", "rms_distance", "distance_histogram", "HistogramInfo",
+           "spectrum_signature", "split_signature"]
 
 HISTOGRAM_RULES = ("rms", "max")
+#: Signature kinds: the paper's distance histogram, the area-normalised reweighted spectrum
+#: (ShapeDNA of the Schrodinger operator), and both side by side.
+SIGNATURES = ("histogram", "spectrum", "both")
 
 
 @dataclass(frozen=True)
@@ -37,22 +41,74 @@ class HistogramInfo:
                                 if self.rule == "rms" else "distance / largest sampled distance")}
 
 
-def rms_distance(eigenvalues, eigenvectors, t: float, *, shifted: bool = True) -> float:
-    """RMS of ``d_t(x, y)`` over all ordered vertex pairs, exactly: ``sum_j w_j^2 2 Var(phi_j)``."""
+def rms_distance(eigenvalues, eigenvectors, t: float, *, shifted: bool = True,
+                 weights=None) -> float:
+    """RMS of ``d_t(x, y)`` over all pairs of surface points, exactly:
+    ``sum_j w_j^2 2 Var(phi_j)``.
+
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+    eigenvectors : (n, k) array_like of float
+    t : float
+    weights : (n,) array_like of float, optional
+        The area each vertex stands for (the lumped mass): the pairs are then drawn from the
+        surface, not from the vertex list, and the variance is the area-weighted one. Equal
+        weights when omitted.
+    """
     phi = np.asarray(eigenvectors, dtype=np.float64)
     w = spectral_weights(eigenvalues, t, power=1.0, shifted=shifted)
-    var = phi.var(axis=0)
-    return float(np.sqrt(np.sum(w * w * 2.0 * var)))
+    if weights is None:
+        var = phi.var(axis=0)
+    else:
+        a = np.asarray(weights, dtype=np.float64)
+        a = a / a.sum()
+        mean = a @ phi
+        var = a @ (phi * phi) - mean * mean
+    return float(np.sqrt(np.sum(w * w * 2.0 * np.maximum(var, 0.0))))
+
+
+def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
+    """ShapeDNA of the operator: ``lambda_j * area / j`` for ``j = 1..k``.
+
+    Area normalisation makes it scale-invariant and reweighting by ``1 / j`` keeps every entry
+    near ``4 pi`` (Weyl's law), so the Euclidean distance between two signatures weighs all the
+    modes alike (Reuter et al.; LaPy's ``normalize_ev`` with ``method="geometry"`` and
+    ``reweight_ev``). With a potential the eigenvalues carry the texture too.
+
+    Returns
+    -------
+    (k,) float64
+    """
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    return lam * float(area) / np.arange(1, lam.size + 1)
+
+
+def split_signature(signature, kind: str, bins: int):
+    """``(histogram, spectrum)`` parts of a signature of ``kind``; a missing part is ``None``."""
+    s = np.asarray(signature, dtype=np.float64)
+    if kind == "histogram":
+        return s, None
+    if kind == "spectrum":
+        return None, s
+    if kind == "both":
+        return s[..., :bins], s[..., bins:]
+    raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")
 
 
 def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: float | None = None,
-                       upper: float = 3.0):
+                       upper: float = 3.0, weights=None):
     """One normalised histogram of all the values in ``distances``.
 
     Parameters
     ----------
     distances : array_like of float, any shape, ``>= 0``
+        With ``weights``: ``(sources, n)``, each row one source's distances to every vertex.
     bins : int
+    weights : (n,) array_like of float, optional
+        The area of each target vertex: the histogram is then the distribution of distances to
+        a point drawn uniformly on the surface, the same whatever the triangulation. Each
+        value counts once when omitted.
     rule : {"rms", "max"}
         ``rms``: divide by ``scale`` (the shape's RMS pair distance, see :func:`rms_distance`) and
         bin ``[0, upper]``; ``max``: divide by the largest value and bin ``[0, 1]``.
@@ -82,7 +138,18 @@ def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: 
     else:
         raise ValueError(f"histogram rule must be one of {HISTOGRAM_RULES}, got {rule!r}")
     idx = np.minimum((r * (bins / top)).astype(np.int64), bins - 1)
-    hist = np.bincount(idx, minlength=bins).astype(np.float64)
+    if weights is None:
+        wv = None
+    else:
+        a = np.asarray(weights, dtype=np.float64).reshape(-1)
+        D = np.asarray(distances)
+        if D.ndim != 2 or D.shape[1] != a.size:
+            raise ValueError(f"weights must have one value per column of distances "
+                             f"{D.shape}, got {a.shape}")
+        if not (np.all(np.isfinite(a)) and np.all(a >= 0) and a.sum() > 0):
+            raise ValueError("weights must be finite, >= 0 and not all zero")
+        wv = np.broadcast_to(a, D.shape).ravel()
+    hist = np.bincount(idx, weights=wv, minlength=bins).astype(np.float64)
     hist /= hist.sum()
-    clipped = float(np.mean(r > top))
+    clipped = float(np.mean(r > top)) if wv is None else float(np.sum(wv * (r > top)) / wv.sum())
     return hist, HistogramInfo(rule=rule, upper=top, scale=float(scale), clipped=clipped)

@@ -25,7 +25,26 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-__all__ = ["heat_smooth", "smoothing_time"]
+__all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
+
+#: Default texture length, as a fraction of ``sqrt(area)`` (see :func:`texture_length`).
+TEXTURE_SCALE = 0.025
+
+
+def texture_length(area: float, spacing: float, scale: float = TEXTURE_SCALE) -> float:
+    """The length over which the texture is read: ``max(scale * sqrt(area), spacing)``.
+
+    The colours are smoothed over this length before their gradient, and ``beta`` is this length
+    times ``beta0``, so the potential of a colour edge is the intensity jump across it whatever
+    the resolution: a mesh decimated from 20k to 2k vertices (``spacing`` from 0.008 to 0.024
+    ``sqrt(area)``), or a point cloud sampled from it, gets the same potential. ``scale = 0``
+    gives the resolution-bound rule (one spacing: the median edge).
+    """
+    if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating, np.integer)):
+        raise TypeError(f"texture_scale must be a number >= 0, got {type(scale).__name__}")
+    if not (float(scale) >= 0 and math.isfinite(float(scale))):
+        raise ValueError(f"texture_scale must be a finite number >= 0, got {scale!r}")
+    return max(float(scale) * math.sqrt(area), float(spacing))
 
 log = logging.getLogger(__name__)
 
@@ -42,15 +61,22 @@ def smoothing_time(smoothing: float, *, kappa: float, length: float) -> float:
     return smoothing * length * length / kappa
 
 
-def heat_smooth(L, values, tau: float, *, rtol: float = 1e-10, maxiter: int = 500) -> np.ndarray:
-    """``(Id + tau L)^{-1} values`` by conjugate gradients with a Jacobi preconditioner.
+def heat_smooth(L, values, tau: float, *, mass=None, rtol: float = 1e-10,
+                maxiter: int = 500) -> np.ndarray:
+    """``(Id + tau L)^{-1} values``, or ``(M + tau K)^{-1} M values`` with a lumped ``mass``, by
+    conjugate gradients with a Jacobi preconditioner.
 
     Parameters
     ----------
     L : (n, n) sparse, symmetric positive semi-definite
+        A pointwise operator, or the stiffness ``K`` of a weak-form one (with ``mass``).
     values : (n,) array_like of float
     tau : float
         Diffusion time in the units of ``L`` (``>= 0``; 0 returns a copy).
+    mass : (n,) array_like of float, optional
+        The lumped mass ``M`` of ``K``: the step is then the backward-Euler step of
+        ``M dI/dt = -K I``, which keeps the area-weighted mean and, for a cotangent ``K`` with
+        obtuse triangles, may leave ``[0, 1]`` by round-off-sized amounts only.
 
     Returns
     -------
@@ -72,11 +98,13 @@ def heat_smooth(L, values, tau: float, *, rtol: float = 1e-10, maxiter: int = 50
     x = np.asarray(values, dtype=np.float64)
     if tau == 0 or x.size == 0:
         return x.copy()
-    A = (sp.identity(x.size, format="csr") + tau * sp.csr_matrix(L)).tocsr()
+    m = np.ones(x.size) if mass is None else np.asarray(mass, dtype=np.float64)
+    A = (sp.diags(m, format="csr") + tau * sp.csr_matrix(L)).tocsr()
+    b = m * x
     inv_diag = 1.0 / A.diagonal()
-    M = sp.diags(inv_diag)
-    y, info = sla.cg(A, x, x0=x.copy(), rtol=rtol, atol=0.0, maxiter=maxiter, M=M)
+    P = sp.diags(inv_diag)
+    y, info = sla.cg(A, b, x0=x.copy(), rtol=rtol, atol=0.0, maxiter=maxiter, M=P)
     if info != 0 or not np.all(np.isfinite(y)):
-        log.info("CG did not converge (info=%s); solving (Id + tau L) y = I directly", info)
-        y = sla.spsolve(A.tocsc(), x)
+        log.info("CG did not converge (info=%s); solving (M + tau L) y = M I directly", info)
+        y = sla.spsolve(A.tocsc(), b)
     return y

@@ -151,15 +151,20 @@ def _solve_scipy(S, k, shift, tol, seed, maxiter):
     return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
 
 
-def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol: float = 0.0,
-               threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8,
+def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
+               tol: float = 0.0, threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: str = "auto", block: int = 8,
                factor: str = "auto", verify: bool = True):
-    """The ``k`` smallest eigenpairs of the symmetric positive semi-definite ``S``, ascending.
+    """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
     Parameters
     ----------
-    S : (n, n) sparse symmetric matrix
+    S : (n, n) sparse symmetric positive semi-definite matrix
+    mass : (n,) array_like of float, optional
+        The positive diagonal of a lumped mass matrix ``M`` (identity when omitted). The
+        generalised problem is solved exactly as the standard problem of
+        ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors ``psi`` give
+        ``phi = M^-1/2 psi``.
     k : int
         Number of eigenpairs; ``k + 2 <= n`` is required.
     shift : float, optional
@@ -188,7 +193,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol:
     Returns
     -------
     eigenvalues : (k,) float64, ascending, ``>= 0`` (round-off below zero is clipped)
-    eigenvectors : (n, k) float64, orthonormal columns, largest-magnitude entry positive
+    eigenvectors : (n, k) float64, ``M``-orthonormal columns (``phi^T M phi = I``), the
+        largest-magnitude entry of each positive
 
     Raises
     ------
@@ -209,6 +215,17 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol:
     which = _resolve_method(method, n, k, int(block))
     check_operator(S)
     S = sp.csc_matrix(S)
+    scale = None
+    if mass is not None:
+        mass = np.asarray(mass, dtype=np.float64).reshape(-1)
+        if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
+            bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
+            raise SpectrumError(f"mass must be {n} positive finite values, got shape "
+                                f"{mass.shape} with {bad} bad value(s)")
+        scale = 1.0 / np.sqrt(mass)
+        D = sp.diags(scale, format="csc")
+        S = sp.csc_matrix(D @ S @ D)
+        S = (S + S.T) * 0.5  # exact symmetry after the scaling's round-off
     diag = S.diagonal()
     if shift is None:
         shift = default_shift(S)
@@ -238,6 +255,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, shift: float | None = None, tol:
         raise SpectrumError(f"operator is not positive semi-definite: smallest eigenvalue "
                             f"{vals[0]:.3g} (largest computed {vals[-1]:.3g})")
     vals = np.maximum(vals, 0.0)
+    if scale is not None:
+        vecs = vecs * scale[:, None]
     # fix each eigenvector's sign: largest-magnitude entry positive (deterministic output)
     vecs = np.ascontiguousarray(vecs)
     idx = np.argmax(np.abs(vecs), axis=0)

@@ -110,12 +110,17 @@ def test_paper_bandwidth_falls_apart_and_is_reported():
             f += [[a, b, c_], [a, c_, d]]
     f = np.array(f)
     with pytest.warns(DisconnectedOperatorWarning, match="falls apart"):
-        paper = describe((v, f), potential="none", bandwidth="paper", backend="numpy", k=10, samples=10)
+        paper = describe((v, f), potential="none", operator="belkin", bandwidth="paper",
+                         backend="numpy", k=10, samples=10)
     assert paper.params["operator_components"] == 2 and paper.params["near_zero_eigenvalues"] >= 2
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        robust = describe((v, f), potential="none", backend="numpy", k=10, samples=10)
+        robust = describe((v, f), potential="none", operator="belkin", backend="numpy", k=10,
+                          samples=10)
     assert robust.params["operator_components"] == 1 and robust.params["near_zero_eigenvalues"] == 1
+    # the cotangent default has no bandwidth to cut the strip with
+    cot = describe((v, f), potential="none", backend="numpy", k=10, samples=10)
+    assert cot.params["operator_components"] == 1 and cot.params["near_zero_eigenvalues"] == 1
 
 
 def test_params_are_complete_and_json(bumpy):
