@@ -1,0 +1,74 @@
+"""Simple baselines to report beside the Schrodinger signatures.
+
+* :func:`d2_histogram`: Osada et al.'s D2 shape distribution, the histogram of distances between
+  random pairs of points drawn uniformly (by area) on the surface, divided by their mean;
+* :func:`rgb_histogram`: the colour distribution of points drawn uniformly on the surface
+  (a joint RGB histogram), the texture-only baseline;
+* :func:`l1_matrix`: all-pairs L1 distances, the usual comparison of both.
+
+Both histograms are distributions over the surface, not over the vertices, so they do not
+change with the triangulation.
+
+References
+----------
+R. Osada, T. Funkhouser, B. Chazelle, D. Dobkin, "Shape distributions", ACM TOG 2002.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["surface_samples", "d2_histogram", "rgb_histogram", "l1_matrix"]
+
+
+def surface_samples(vertices, triangles, count: int, *, colors=None, rng=None):
+    """``count`` points drawn uniformly (by area) on the triangles, with interpolated colours.
+
+    Returns
+    -------
+    points : (count, 3) float64
+    colors : (count, 3) float64 or None
+    """
+    rng = np.random.default_rng(rng)
+    v = np.asarray(vertices, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64)
+    a = 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+    pick = rng.choice(len(t), size=count, p=a / a.sum())
+    r1, r2 = rng.random(count), rng.random(count)
+    s = np.sqrt(r1)
+    w = np.column_stack([1 - s, s * (1 - r2), s * r2])
+    tri = t[pick]
+    pts = np.einsum("ni,nij->nj", w, v[tri])
+    cols = None
+    if colors is not None:
+        c = np.asarray(colors, dtype=np.float64)
+        cols = np.einsum("ni,nij->nj", w, c[tri])
+    return pts, cols
+
+
+def d2_histogram(vertices, triangles, *, pairs: int = 200000, bins: int = 64, upper: float = 3.0,
+                 rng=0) -> np.ndarray:
+    """D2 shape distribution: ``(bins,)`` histogram of pair distances over their mean, on
+    ``[0, upper]`` (larger values in the last bin), normalised to sum 1."""
+    p, _ = surface_samples(vertices, triangles, 2 * pairs, rng=rng)
+    d = np.linalg.norm(p[:pairs] - p[pairs:], axis=1)
+    r = d / d.mean()
+    idx = np.minimum((r * bins / upper).astype(int), bins - 1)
+    h = np.bincount(idx, minlength=bins).astype(np.float64)
+    return h / h.sum()
+
+
+def rgb_histogram(vertices, triangles, colors, *, samples: int = 100000, bins: int = 8,
+                  rng=0) -> np.ndarray:
+    """Joint RGB histogram ``(bins**3,)`` of the colours of ``samples`` surface points."""
+    _, c = surface_samples(vertices, triangles, samples, colors=colors, rng=rng)
+    q = np.clip((np.clip(c, 0, 1) * bins).astype(int), 0, bins - 1)
+    idx = (q[:, 0] * bins + q[:, 1]) * bins + q[:, 2]
+    h = np.bincount(idx, minlength=bins ** 3).astype(np.float64)
+    return h / h.sum()
+
+
+def l1_matrix(H) -> np.ndarray:
+    """``(N, N)`` L1 distances between the rows of ``H``."""
+    H = np.asarray(H, dtype=np.float64)
+    return np.abs(H[:, None, :] - H[None, :, :]).sum(axis=2)

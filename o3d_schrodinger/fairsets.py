@@ -1,0 +1,100 @@
+"""Benchmark sets that break the sharing a plain collection allows: resolutions, paint, twins.
+
+A collection whose shapes of a class share one triangulation and one paint job flatters every
+method (an RGB histogram alone retrieves textured TOSCA perfectly). The sets made here from any
+labelled collection of meshes break that sharing, procedurally and reproducibly (``rng``):
+
+* :func:`mixed_resolution`: every shape decimated to its own random vertex count;
+* :func:`paint_pattern`: a *kind* of pattern (stripes, spots, checks, rings, ...) per class in
+  one shared two-colour palette, a fresh random instance (phase, frequency, centres) per shape;
+* twins: one class's geometry carrying two pattern kinds (see ``benchmarks/fair_benchmark.py``).
+
+Patterns live in the shape's own coordinates, centred and divided by ``sqrt(area)``, so they
+have the same size on every pose and at every scale.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["PATTERNS", "PALETTE", "paint_pattern", "decimate", "mixed_resolution_counts"]
+
+#: Two colours shared by every pattern: the texture potential sees the same contrast everywhere.
+PALETTE = np.array([[0.86, 0.76, 0.56], [0.22, 0.17, 0.12]])
+PATTERNS = ("stripes-x", "stripes-y", "stripes-z", "spots", "checks", "rings", "waves", "blotches")
+
+
+def _normalised(vertices, triangles):
+    v = np.asarray(vertices, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64)
+    area = 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
+    # principal axes, so "stripes-x" runs along the shape's longest extent on every pose
+    c = v - v.mean(axis=0)
+    _, _, vt = np.linalg.svd(c[:: max(1, len(c) // 5000)], full_matrices=False)
+    return (c @ vt.T) / np.sqrt(area)
+
+
+def paint_pattern(vertices, triangles, kind: str, *, rng=None) -> np.ndarray:
+    """Vertex colours ``(n, 3)`` of a fresh random instance of the pattern ``kind``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    kind : str
+        One of :data:`PATTERNS`.
+    rng : numpy.random.Generator or int, optional
+        The instance's randomness: phase, frequency, centres, orientation.
+
+    Returns
+    -------
+    (n, 3) float64 in [0, 1], two colours of :data:`PALETTE`.
+    """
+    rng = np.random.default_rng(rng)
+    x = _normalised(vertices, triangles)
+    if kind.startswith("stripes-"):
+        axis = "xyz".index(kind[-1])
+        freq = rng.uniform(2.5, 4.0)
+        field = np.sin(2 * np.pi * freq * x[:, axis] + rng.uniform(0, 2 * np.pi))
+    elif kind == "spots":
+        centres = x[rng.choice(len(x), size=int(rng.integers(10, 16)), replace=False)]
+        radius = rng.uniform(0.06, 0.09)
+        d = np.min(np.linalg.norm(x[:, None, :] - centres[None], axis=2), axis=1)
+        field = radius - d
+    elif kind == "checks":
+        freq = rng.uniform(2.0, 3.0)
+        ph = rng.uniform(0, 2 * np.pi, 3)
+        field = np.prod(np.sin(2 * np.pi * freq * x + ph), axis=1)
+    elif kind == "rings":
+        centre = x[rng.integers(len(x))]
+        freq = rng.uniform(2.5, 4.0)
+        field = np.sin(2 * np.pi * freq * np.linalg.norm(x - centre, axis=1) + rng.uniform(0, 2 * np.pi))
+    elif kind == "waves":
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        freq = rng.uniform(2.0, 3.0)
+        u = x @ direction
+        field = np.sin(2 * np.pi * freq * u + 1.5 * np.sin(2 * np.pi * 2.0 * x[:, 0] + rng.uniform(0, 6)))
+    elif kind == "blotches":
+        centres = x[rng.choice(len(x), size=6, replace=False)]
+        d = np.linalg.norm(x[:, None, :] - centres[None], axis=2)
+        field = np.exp(-(d / 0.18) ** 2).sum(axis=1) - 0.5
+    else:
+        raise ValueError(f"pattern kind must be one of {PATTERNS}, got {kind!r}")
+    return PALETTE[(field > 0).astype(int)]
+
+
+def mixed_resolution_counts(n_shapes: int, *, low: int = 2000, high: int = 20000, rng=None) -> np.ndarray:
+    """Random target vertex counts, log-uniform in ``[low, high]``."""
+    rng = np.random.default_rng(rng)
+    return np.exp(rng.uniform(np.log(low), np.log(high), n_shapes)).astype(int)
+
+
+def decimate(mesh, vertices: int):
+    """Quadric decimation of an Open3D mesh to about ``vertices`` vertices, colours kept
+    (Open3D interpolates them); the mesh is returned unchanged when it is smaller already."""
+    if len(mesh.vertices) <= vertices:
+        return mesh
+    out = mesh.simplify_quadric_decimation(target_number_of_triangles=int(2 * vertices))
+    out.remove_unreferenced_vertices()
+    return out
