@@ -31,9 +31,11 @@ def check_histogram(h, name="histogram", length=None) -> np.ndarray:
         raise InvalidHistogramError(f"{name} has {int((~np.isfinite(a)).sum())} NaN or infinite bins")
     if np.any(a < 0):
         raise InvalidHistogramError(f"{name} has negative mass in {int((a < 0).sum())} bins")
-    total = a.sum()
-    if not total > 0:
+    peak = a.max()
+    if not peak > 0:
         raise InvalidHistogramError(f"{name} has zero total mass")
+    a = a / peak                # huge masses (near 1e308) would overflow their sum to inf
+    total = a.sum()
     if length is not None and a.size != length:
         raise InvalidHistogramError(f"histograms differ in length: {length} and {a.size}")
     return a / total

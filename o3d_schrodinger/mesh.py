@@ -103,7 +103,8 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     See :func:`check_mesh` for the checks and repairs.
     """
     if isinstance(obj, MeshData):
-        return obj
+        return _recheck(obj, need_colors=need_colors, min_vertices=min_vertices,
+                        keep_largest=keep_largest, warn=warn)
     source = "<array>"
     if isinstance(obj, (str, os.PathLike)):
         source = str(obj)
@@ -120,7 +121,8 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     if tm_type and isinstance(obj, tm_type):
         vertices = np.asarray(obj.vertices, dtype=np.float64).copy()
         triangles = np.asarray(obj.triangles).copy()
-        colors = np.asarray(obj.vertex_colors, dtype=np.float64).copy() if obj.has_vertex_colors() else None
+        # has_vertex_colors() is False for a wrong colour count: look at the colours themselves
+        colors = np.asarray(obj.vertex_colors, dtype=np.float64).copy() if len(obj.vertex_colors) else None
         if source == "<array>":
             source = "<TriangleMesh>"
         if colors is None:
@@ -139,6 +141,41 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
                         f"tuple, got {class_path(obj)}")
     return check_mesh(vertices, triangles, colors, need_colors=need_colors, min_vertices=min_vertices,
                       keep_largest=keep_largest, source=source, warn=warn)
+
+
+#: Meshes whose extent lies outside this range are rescaled to unit size first: squared
+#: lengths, areas and the bandwidth's square would under- or overflow a float64.
+SCALE_LIMITS = (1e-50, 1e50)
+
+
+def _rescale_extreme(v, repairs):
+    hi, lo = v.max(axis=0), v.min(axis=0)
+    size = float(np.max(hi / 2 - lo / 2) * 2)
+    if size == 0 or SCALE_LIMITS[0] <= size <= SCALE_LIMITS[1]:
+        return v
+    centre = hi / 2 + lo / 2
+    repairs.append(f"rescaled the mesh by 1/{size:.3g} about its centre (its extent {size:.3g} "
+                   f"lies outside [{SCALE_LIMITS[0]:g}, {SCALE_LIMITS[1]:g}]; the signature is "
+                   "scale-invariant, eigenvalues and bandwidth refer to the rescaled mesh)")
+    return (v - centre) / size
+
+
+def _recheck(md: MeshData, **checks) -> MeshData:
+    """A :class:`MeshData` built by hand goes through :func:`check_mesh` like any input; the
+    result maps back to ``md``'s own input (``vertex_map`` and ``to_input`` composed)."""
+    again = check_mesh(md.vertices, md.triangles, md.colors, source=md.source, **checks)
+    old_inverse = md.extra.get("inverse")
+    if old_inverse is None:
+        old_inverse = np.full(md.n_input_vertices, -1, dtype=np.int64)
+        old_inverse[np.asarray(md.vertex_map, dtype=np.int64)] = np.arange(md.n)
+    new_inverse = again.extra["inverse"]
+    inverse = np.where(old_inverse >= 0, new_inverse[np.clip(old_inverse, 0, None)], -1)
+    vertex_map = np.asarray(md.vertex_map, dtype=np.int64)[again.vertex_map]
+    extra = {**md.extra, **again.extra, "inverse": inverse}
+    return MeshData(vertices=again.vertices, triangles=again.triangles, colors=again.colors,
+                    vertex_map=vertex_map, n_input_vertices=md.n_input_vertices,
+                    repairs=tuple(md.repairs) + again.repairs, source=md.source,
+                    components=again.components, extra=extra)
 
 
 def validate_arrays(vertices, triangles, *, source: str = "<array>"):
@@ -191,8 +228,9 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     tag = f"{source}: " if source != "<array>" else ""
     v, t = validate_arrays(vertices, triangles, source=source)
     n0 = v.shape[0]
-    c = _check_colors(colors, n0, tag, need_colors)
     repairs: list[str] = []
+    c = _check_colors(colors, n0, tag, need_colors, repairs)
+    v = _rescale_extreme(v, repairs)
     inverse = np.arange(n0)
 
     # exact duplicate vertices (texture seams): merge, average colours
@@ -292,14 +330,21 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
                     extra={"inverse": inverse, "defects": defects})
 
 
-def _check_colors(colors, n, tag, need_colors):
+#: Colours this close outside [0, 1] (rounding in a writer) are clipped with a warning.
+COLOR_TOLERANCE = 1e-6
+
+
+def _check_colors(colors, n, tag, need_colors, repairs=None):
     if colors is None or (hasattr(colors, "__len__") and len(colors) == 0):
         if need_colors:
             raise InvalidTextureError(f"{tag}mesh has no vertex colours; the texture potential needs "
                                       "them (use potential='none' for geometry only)")
         return None
     c = np.asarray(colors)
-    if c.ndim != 2 or c.shape[1] != 3 or not np.issubdtype(c.dtype, np.number):
+    if not np.issubdtype(c.dtype, np.number) or c.dtype == bool:
+        raise InvalidTextureError(f"{tag}colors must be numbers (an (n, 3) float array in [0, 1]), "
+                                  f"got dtype {c.dtype} of shape {c.shape}")
+    if c.ndim != 2 or c.shape[1] != 3:
         raise InvalidTextureError(f"{tag}colors must be an (n, 3) array, got shape {c.shape}")
     if c.shape[0] != n:
         raise InvalidTextureError(f"{tag}{c.shape[0]} colours for {n} vertices: one colour per vertex "
@@ -309,10 +354,21 @@ def _check_colors(colors, n, tag, need_colors):
     if nonfinite.size:
         raise InvalidTextureError(f"{tag}{nonfinite.size} colours are NaN or infinite; first indices: "
                                   f"{nonfinite[:5].tolist()}")
-    if c.min() < 0 or c.max() > 1:
-        hint = (" (values look 8-bit: divide by 255)" if c.min() >= 0 and c.max() <= 255 else "")
+    lo, hi = c.min(), c.max()
+    if (lo < 0 or hi > 1) and lo >= -COLOR_TOLERANCE and hi <= 1 + COLOR_TOLERANCE:
+        outside = int(np.count_nonzero((c < 0) | (c > 1)))
+        c = np.clip(c, 0.0, 1.0)
+        if repairs is not None:
+            repairs.append(f"clipped {outside} colour values within {COLOR_TOLERANCE:g} of [0, 1]")
+    elif lo < 0 or hi > 1:
+        integral = bool(np.all(c == np.round(c)))
+        hint = ""
+        if lo >= 0 and hi <= 255:
+            hint = " (values look 8-bit: divide by 255)"
+        elif lo >= 0 and hi <= 65535 and integral:
+            hint = " (values look 16-bit: divide by 65535)"
         raise InvalidTextureError(f"{tag}colours must lie in [0, 1], got range "
-                                  f"[{c.min():g}, {c.max():g}]{hint}")
+                                  f"[{lo:g}, {hi:g}]{hint}")
     return c
 
 
