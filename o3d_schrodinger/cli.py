@@ -46,9 +46,76 @@ def _expected_errors():
     return (O3DSchrodingerError, ValueError, TypeError, OSError, IndexError)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (from ``timeout``, systemd, a batch scheduler), raised like Ctrl-C so that every
+    ``finally`` runs: worker pools are killed and reaped, the index is closed."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+_OUTPUT_OPTIONS = (("output", "-o"), ("json", "--json"), ("figure", "--figure"))
+
+
+def _check_output(parser, option, value, *, folder_ok=False):
+    """An output path must be writable before any work is done (``folder_ok``: a folder is
+    allowed, the command picks the name inside it)."""
+    import os
+    from pathlib import Path
+
+    p = Path(value)
+    if p.is_dir():
+        if folder_ok and os.access(p, os.W_OK):
+            return
+        parser.error(f"{option} {value}: is a folder" + ("" if folder_ok else ", expected a file path"))
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        parser.error(f"{option} {value}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        parser.error(f"{option} {value}: not writable")
+
+
+def _check_usage(parser, args) -> None:
+    """Option values that cannot work are usage errors (exit 2) before any work starts."""
+    import math
+
+    for name in ("k", "samples", "bins", "workers"):
+        value = getattr(args, name, None)
+        if value is not None and value < 1:
+            parser.error(f"--{name} must be a positive integer, got {value}")
+    for name in ("t0", "alpha0", "beta0"):
+        value = getattr(args, name, None)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            parser.error(f"--{name} must be a positive finite number, got {value}")
+    smoothing = getattr(args, "smoothing", None)
+    if smoothing is not None and not (math.isfinite(smoothing) and smoothing >= 0):
+        parser.error(f"--smoothing must be a finite number >= 0, got {smoothing}")
+    bw = getattr(args, "bandwidth", None)
+    if bw is not None and bw not in ("robust", "paper"):
+        from .checks import check_bandwidth
+
+        try:
+            check_bandwidth(float(bw))
+        except ValueError as exc:
+            parser.error(f"--bandwidth: 'robust', 'paper' or a number, got {bw!r}"
+                         + ("" if "could not convert" in str(exc) else f" ({exc})"))
+    for attr, option in _OUTPUT_OPTIONS:
+        value = getattr(args, attr, None)
+        if isinstance(value, str) and value:
+            _check_output(parser, option, value, folder_ok=args.command == "describe")
+
+
 def main(argv=None) -> int:
+    import signal
+
     parser = _build_parser()
     args = parser.parse_args(argv)
+    _check_usage(parser, args)
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread
+        previous = None
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
 
@@ -58,13 +125,22 @@ def main(argv=None) -> int:
     warnings.showwarning = _warn
     try:
         return int(args.run(args) or 0)
+    except Terminated:
+        print("error: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print("error: out of memory (the input is too large for this machine)", file=sys.stderr)
+        return 1
     except _expected_errors() as exc:
         text = " ".join(str(exc).split("\n")[0].split()) or type(exc).__name__
         print(f"error: {text}", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -11,29 +11,32 @@ Cache
 -----
 One ``.npz`` per (file content, parameters): ``<cache>/<params_key>/<sha256 of the file>.npz``.
 Renaming or copying a file reuses its entry; changing one byte of it, or any signature
-parameter, or the package version, computes it anew. Files are written to a temporary name and
-moved into place with ``os.replace``, so an interrupted run never leaves a partial entry.
+parameter, or the package version, computes it anew. Files are written to a temporary name,
+flushed to disk (``fsync``) and moved into place with ``os.replace``, so an interrupted run or a
+crash never leaves a partial entry; an entry that cannot be read all the same (cut short, not a
+zip) is a miss with one :class:`~o3d_schrodinger.errors.CacheWarning`, and is written anew.
 The default folder is ``$XDG_CACHE_HOME/o3d_schrodinger`` (``~/.cache/o3d_schrodinger``).
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import hashlib
 import inspect
 import json
 import logging
-import multiprocessing
 import os
 import sys
 import tempfile
 import time
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from .errors import CacheWarning
+from .executor import WorkerPool, default_workers
 from .opencl import ensure_pocl_cache
 from . import __version__
 from .pipeline import describe
@@ -47,7 +50,8 @@ log = logging.getLogger(__name__)
 #: File suffixes Open3D reads as triangle meshes.
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 #: describe() keywords that change no signature and are left out of the cache key.
-_NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors"})
+#: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
+_NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
 _CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
 
 
@@ -87,6 +91,14 @@ def read_labels(csv_path) -> dict[str, str]:
     csv_path = Path(os.fspath(csv_path))
     if not csv_path.is_file():
         raise FileNotFoundError(f"{csv_path}: no such labels file")
+    try:
+        return _read_labels(csv_path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{csv_path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save the "
+                         "labels file as UTF-8") from None
+
+
+def _read_labels(csv_path: Path) -> dict[str, str]:
     with open(csv_path, newline="", encoding="utf-8-sig") as fh:
         reader = csv.DictReader(fh)
         fields = [f.strip() for f in (reader.fieldnames or [])]
@@ -234,8 +246,10 @@ def _cache_load(path: Path):
             return {"signature": z["signature"].copy(), "params": json.loads(str(z["params"])),
                     "timings": json.loads(str(z["timings"])),
                     "warnings": [(_category(c), m) for c, m in json.loads(str(z["warnings"]))]}
-    except (OSError, ValueError, KeyError) as exc:
-        log.warning("ignoring unreadable cache entry %s (%s)", path, exc)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
+        warnings.warn(f"unreadable signature cache entry {path} ({type(exc).__name__}: "
+                      f"{' '.join(str(exc).split())[:120]}): computing it again", CacheWarning,
+                      stacklevel=3)
         return None
 
 
@@ -261,13 +275,30 @@ def _cache_store(path: Path, result: dict) -> None:
                      timings=np.array(json.dumps(result["timings"])),
                      warnings=np.array(json.dumps([[f"{c.__module__}.{c.__qualname__}", m]
                                                    for c, m in result.get("warnings", ())])))
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
+        _fsync_dir(path.parent)
     except BaseException:
         try:
             os.unlink(tmp)
         except OSError:
             pass
         raise
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (where the platform allows opening folders)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 # --------------------------------------------------------------------------- driver
@@ -294,10 +325,7 @@ class _Progress:
 
 def _worker_count(workers):
     if workers is None:
-        try:
-            return max(len(os.sched_getaffinity(0)), 1)
-        except AttributeError:  # pragma: no cover - not Linux
-            return os.cpu_count() or 1
+        return default_workers()
     if not isinstance(workers, (int, np.integer)) or isinstance(workers, bool) or workers < 1:
         raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
     return int(workers)
@@ -309,11 +337,10 @@ def _rewarn(path: Path, caught) -> None:
                       stacklevel=4)
 
 
-def worker_pool(workers=None) -> cf.ProcessPoolExecutor:
-    """A ``"spawn"`` process pool of ``workers`` processes (default: the usable CPUs), to share
-    between several :func:`compute_signatures` calls (``executor=``)."""
-    ctx = multiprocessing.get_context("spawn")
-    return cf.ProcessPoolExecutor(max_workers=_worker_count(workers), mp_context=ctx)
+def worker_pool(workers=None) -> WorkerPool:
+    """A :class:`~o3d_schrodinger.executor.WorkerPool` of ``workers`` processes (default: the
+    usable CPUs), to share between several :func:`compute_signatures` calls (``executor=``)."""
+    return WorkerPool(_worker_count(workers))
 
 
 def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
@@ -326,13 +353,14 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
     params : dict
         Keywords of :func:`~o3d_schrodinger.describe` (``{}`` for the defaults).
     workers : int, optional
-        Processes (``"spawn"`` context); default: the CPUs this process may use. ``1`` computes
-        in this process. Never more processes than files to compute.
+        Worker processes (:class:`~o3d_schrodinger.executor.WorkerPool`); default: the CPUs
+        this process may use. ``1`` computes in this process. Never more processes than files
+        to compute.
     cache_dir : path-like, None or False
         Cache folder; ``None``: :func:`default_cache_dir`; ``False``: no cache.
     progress : bool, optional
         Progress bar on stderr; ``None``: only when stderr is a terminal.
-    executor : concurrent.futures.Executor, optional
+    executor : WorkerPool, optional
         A pool to reuse (see :func:`worker_pool`) instead of starting one; ``workers`` is then
         ignored.
 
@@ -385,17 +413,15 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
         elif todo:
             own = executor is None
             pool = worker_pool(min(nworkers, len(todo))) if own else executor
-            futures = {pool.submit(signature_task, str(paths[i]), params): i for i in todo}
             try:
-                for fut in cf.as_completed(futures):
-                    finish(futures[fut], fut.result())
-            except BaseException:
-                for fut in futures:
-                    fut.cancel()
-                raise
+                tasks = [((str(paths[i]), params), {}) for i in todo]
+                for j, outcome in pool.run(signature_task, tasks, [str(paths[i]) for i in todo]):
+                    if isinstance(outcome, BaseException):
+                        raise outcome
+                    finish(todo[j], outcome)
             finally:
                 if own:
-                    pool.shutdown(wait=True, cancel_futures=True)
+                    pool.close()
     finally:
         bar.close()
     return results

@@ -13,6 +13,8 @@ __all__ = [
     "SpectrumError",
     "OpenCLUnavailableError",
     "KernelBuildError",
+    "WorkerCrashError",
+    "CacheWarning",
     "RepairWarning",
     "BackendFallbackWarning",
     "DisconnectedOperatorWarning",
@@ -56,6 +58,10 @@ class KernelBuildError(O3DSchrodingerError, RuntimeError):
         self.options = tuple(options)
 
 
+class WorkerCrashError(O3DSchrodingerError, RuntimeError):
+    """A worker process died (native crash, killed) while computing one task."""
+
+
 class RepairWarning(UserWarning):
     """Input was repaired on a copy (one summary warning per repair)."""
 
@@ -66,3 +72,7 @@ class BackendFallbackWarning(RuntimeWarning):
 
 class DisconnectedOperatorWarning(RuntimeWarning):
     """The operator (or the mesh) falls apart into several components."""
+
+
+class CacheWarning(RuntimeWarning):
+    """A cache entry could not be read and is computed again."""

@@ -8,8 +8,10 @@ Layout (stdlib :mod:`sqlite3`, WAL journal)
     ``bins``. One index holds signatures of one parameter set only: opening it with other
     parameters raises :class:`IndexParameterError` unless a new index is asked for.
 ``shapes(file, digest, class, bins, signature, params_json, timings_json, added)``
-    One row per shape, keyed by file *name* (a file of the same name from another folder
-    replaces it); ``signature`` is a little-endian float64 BLOB of
+    One row per shape, keyed by the file's path *relative to the folder of the index file*
+    (``shapes/cat0.ply``; POSIX separators), so same-named files of two folders are two
+    shapes and a file that no longer exists can be found (:meth:`SignatureIndex.missing`,
+    :meth:`SignatureIndex.prune`); ``signature`` is a little-endian float64 BLOB of
     ``bins`` values, ``digest`` the sha256 of the mesh file's bytes, ``params_json`` the
     shape's own :attr:`~o3d_schrodinger.Description.params`.
 
@@ -19,14 +21,26 @@ Every shape is written in its own transaction (``BEGIN IMMEDIATE`` ... ``COMMIT`
 ``synchronous=FULL``: a process killed at any moment (SIGKILL included) loses no committed
 shape and leaves no partial row, and a rerun with :meth:`SignatureIndex.plan` computes only
 what is missing or changed.
+
+Damage
+------
+Opening runs ``PRAGMA quick_check`` and checks the tables' columns: a damaged file, or a
+database whose tables have another layout, is refused with :class:`IndexFileError` before
+anything is written, and every later SQLite error is an :class:`IndexFileError` naming the
+file. Without ``params`` the file is opened read-only (a read-only folder works). A busy
+timeout is set before anything else and switching to WAL is retried, so processes creating the
+same new index at once wait for each other.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
+import os
 import sqlite3
 import time
+import urllib.parse
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +52,10 @@ __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "open_inde
            "load_signatures", "query", "SCHEMA_VERSION"]
 
 log = logging.getLogger(__name__)
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: shapes keyed by path relative to the index folder
+_COLUMNS = {"meta": {"key", "value"},
+            "shapes": {"file", "digest", "class", "bins", "signature", "params_json",
+                       "timings_json", "added"}}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -90,6 +107,29 @@ def _difference(stored_json: str, params: dict) -> str:
     return "; ".join(diff) or "same values but a different parameter key (another version?)"
 
 
+def _guarded(method):
+    """Any ``sqlite3.Error`` inside ``method`` becomes an :class:`IndexFileError` naming the file."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.Error as exc:
+            raise IndexFileError(f"{self.path}: SQLite error ({type(exc).__name__}: {exc}); the "
+                                 "index may be damaged: rebuild it with --new") from exc
+    return wrapper
+
+
+def _retry_busy(fn, attempts: int = 50):
+    for i in range(attempts):
+        try:
+            return fn()
+        except sqlite3.OperationalError as exc:
+            text = str(exc).lower()
+            if ("locked" not in text and "busy" not in text) or i == attempts - 1:
+                raise
+            time.sleep(0.02 * (i + 1))
+
+
 class SignatureIndex:
     """An open signature index (use as a context manager, or call :meth:`close`).
 
@@ -128,29 +168,60 @@ class SignatureIndex:
                                  "`o3d-schrodinger index DIR --db FILE`)")
         if params is None and new:
             raise ValueError("new=True needs the params of the new index")
+        self.root = self.path.absolute().parent
+        self._con = None
         try:
-            self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
-        except sqlite3.Error as exc:
-            raise IndexFileError(f"{self.path}: cannot be opened as SQLite ({exc})") from exc
-        try:
+            self._connect(read_only=params is None)
             self._setup(params, new)
         except sqlite3.DatabaseError as exc:
-            self._con.close()
+            self.close()
             raise IndexFileError(f"{self.path}: not a usable SQLite database ({exc})") from exc
         except BaseException:
-            self._con.close()
+            self.close()
             raise
 
+    def _connect(self, *, read_only: bool) -> None:
+        try:
+            if read_only:
+                uri = "file:" + urllib.parse.quote(str(self.path.absolute())) + "?mode=ro"
+                self._con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None)
+                try:
+                    self._con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+                except sqlite3.OperationalError:  # WAL in a read-only folder: no -shm file
+                    self._con.close()
+                    self._con = sqlite3.connect(uri + "&immutable=1", uri=True, timeout=60.0,
+                                                isolation_level=None)
+            else:
+                self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
+            self._con.execute("PRAGMA busy_timeout = 60000")
+        except sqlite3.Error as exc:
+            raise IndexFileError(f"{self.path}: cannot be opened as SQLite ({exc})") from exc
+
     # -- opening ---------------------------------------------------------------------------
+    def _check_file(self, tables):
+        con = self._con
+        rows = [r[0] for r in con.execute("PRAGMA quick_check").fetchall()]
+        if rows != ["ok"]:
+            raise IndexFileError(f"{self.path}: the SQLite file is damaged ({rows[0][:120]}); "
+                                 "rebuild it with `o3d-schrodinger index DIR --db FILE --new` or "
+                                 "another --db file")
+        for name, want in _COLUMNS.items():
+            if name in tables:
+                have = {r[1] for r in con.execute(f"PRAGMA table_info({name})").fetchall()}
+                if have != want:
+                    raise IndexFileError(f"{self.path}: an SQLite database but not a signature "
+                                         f"index (table {name!r} has columns {sorted(have)})")
+
     def _setup(self, params, new):
         con = self._con
-        con.execute("PRAGMA synchronous=FULL")
         tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        self._check_file(tables)
         if params is None:
             if "meta" not in tables or "shapes" not in tables:
                 raise IndexFileError(f"{self.path}: not a signature index (no meta/shapes tables)")
             self._read_meta()
             return
+        con.execute("PRAGMA synchronous=FULL")
         text = _canonical(params)
         key = _params_key(params)
         bins = params.get("bins", 120)
@@ -159,7 +230,7 @@ class SignatureIndex:
         if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
             raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
                                  f"(tables {sorted(tables)})")
-        con.execute("PRAGMA journal_mode=WAL")
+        _retry_busy(lambda: con.execute("PRAGMA journal_mode=WAL").fetchall())
         with self._transaction():
             for stmt in filter(str.strip, _SCHEMA.split(";")):
                 con.execute(stmt)
@@ -169,6 +240,10 @@ class SignatureIndex:
                     f"{self.path} holds signatures of other parameters: "
                     f"{_difference(stored.get('params_json', '{}'), params)}; use the index's options, "
                     "another --db file, or --new to discard it and start again")
+            if stored and not new and stored.get("schema_version") != str(SCHEMA_VERSION):
+                raise IndexFileError(f"{self.path}: index schema version "
+                                     f"{stored.get('schema_version')}, this version writes "
+                                     f"{SCHEMA_VERSION}; rebuild it with --new")
             if new or not stored:
                 n_old = con.execute("SELECT count(*) FROM shapes").fetchone()[0]
                 if n_old:
@@ -192,6 +267,7 @@ class SignatureIndex:
         self.params_key = meta["params_key"]
         self.bins = int(meta["bins"])
 
+    @_guarded
     def check_current(self) -> None:
         """:class:`IndexParameterError` when this version of the package would compute the stored
         parameters differently (their key changed: new defaults or a new version), so that a
@@ -208,7 +284,7 @@ class SignatureIndex:
 
         class _Tx:
             def __enter__(self_):
-                con.execute("BEGIN IMMEDIATE")
+                _retry_busy(lambda: con.execute("BEGIN IMMEDIATE"))
 
             def __exit__(self_, exc_type, exc, tb):
                 con.execute("COMMIT" if exc_type is None else "ROLLBACK")
@@ -217,7 +293,9 @@ class SignatureIndex:
         return _Tx()
 
     def close(self) -> None:
-        self._con.close()
+        if self._con is not None:
+            self._con.close()
+            self._con = None
 
     def __enter__(self):
         return self
@@ -226,13 +304,16 @@ class SignatureIndex:
         self.close()
 
     # -- contents --------------------------------------------------------------------------
+    @_guarded
     def __len__(self) -> int:
         return int(self._con.execute("SELECT count(*) FROM shapes").fetchone()[0])
 
+    @_guarded
     def digests(self) -> dict:
         """``{file name: sha256}`` of every indexed shape."""
         return dict(self._con.execute("SELECT file, digest FROM shapes").fetchall())
 
+    @_guarded
     def plan(self, paths, *, digest=None):
         """Split mesh files into those to compute and those already indexed unchanged.
 
@@ -252,16 +333,35 @@ class SignatureIndex:
         known = self.digests()
         todo, skipped = [], []
         for p in map(Path, paths):
-            (skipped if known.get(p.name) == digest(p) else todo).append(p)
+            (skipped if known.get(self.key(p)) == digest(p) else todo).append(p)
         return todo, skipped
 
+    def key(self, path) -> str:
+        """The key of a mesh file: its path relative to the index file's folder (POSIX)."""
+        return Path(os.path.relpath(Path(path).absolute(), self.root)).as_posix()
+
+    @_guarded
+    def missing(self) -> list:
+        """Keys of indexed shapes whose file no longer exists (sorted)."""
+        return sorted(k for k in self.digests() if not (self.root / k).is_file())
+
+    @_guarded
+    def prune(self) -> list:
+        """Remove the shapes whose file no longer exists; returns their keys."""
+        gone = self.missing()
+        with self._transaction():
+            self._con.executemany("DELETE FROM shapes WHERE file = ?", [(k,) for k in gone])
+        return gone
+
+    @_guarded
     def add(self, result: dict, *, label: str | None = None) -> str:
         """Write one shape atomically (a changed file's row is replaced).
 
         Parameters
         ----------
         result : dict
-            :func:`~o3d_schrodinger.collection.signature_task` output: ``file``, ``digest``,
+            :func:`~o3d_schrodinger.collection.signature_task` output: ``file`` (stored under
+            :meth:`key` of ``result["path"]`` when given, else as given), ``digest``,
             ``signature`` ((bins,) float), ``params``, ``timings``.
         label : str, optional
             The shape's class.
@@ -272,7 +372,8 @@ class SignatureIndex:
             ``"added"`` or ``"replaced"``.
         """
         try:
-            name, digest = str(result["file"]), str(result["digest"])
+            name = self.key(result["path"]) if result.get("path") else str(result["file"])
+            digest = str(result["digest"])
             sig = np.asarray(result["signature"], dtype=np.float64)
             shape_params = json.dumps(result.get("params", {}), sort_keys=True, default=str)
             timings = json.dumps(result.get("timings", {}), sort_keys=True, default=str)
@@ -292,11 +393,13 @@ class SignatureIndex:
                 (name, digest, label, self.bins, blob, shape_params, timings, time.time()))
         return "replaced" if old else "added"
 
+    @_guarded
     def remove(self, file: str) -> bool:
         """Delete the shape named ``file``; whether there was one."""
         with self._transaction():
             return self._con.execute("DELETE FROM shapes WHERE file = ?", (str(file),)).rowcount > 0
 
+    @_guarded
     def set_classes(self, labels: dict) -> int:
         """Update the class of indexed shapes named in ``labels``; returns how many changed."""
         with self._transaction():
@@ -305,6 +408,7 @@ class SignatureIndex:
                 [(str(c), str(f), str(c)) for f, c in labels.items()])
             return max(cur.rowcount, 0)
 
+    @_guarded
     def load(self):
         """Every indexed shape, sorted by file name.
 

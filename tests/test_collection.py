@@ -219,9 +219,12 @@ def test_no_cache_and_corrupt_entries(folder, tmp_path, counting, caplog):
     (entry,) = cache.rglob("*.npz")
     entry.write_bytes(b"not a zip file")
     counting.clear()
-    res = compute_signatures(paths, PARAMS, workers=1, cache_dir=cache)
+    from o3d_schrodinger.errors import CacheWarning
+
+    with pytest.warns(CacheWarning, match="unreadable signature cache entry") as rec:
+        res = compute_signatures(paths, PARAMS, workers=1, cache_dir=cache)
+    assert len(rec) == 1  # one warning, a miss, and the entry written anew
     assert counting == ["ball0.ply"] and not res[0]["cached"]
-    assert "unreadable cache entry" in caplog.text
 
 
 def test_worker_processes_match_in_process(folder, tmp_path):

@@ -18,6 +18,7 @@ import time
 import warnings
 
 import numpy as np
+from pathlib import Path
 import pytest
 
 from o3d_schrodinger.cli import main
@@ -60,7 +61,7 @@ def rows(db):
         out = {}
         for f, dg, c, bins, blob, added in con.execute(
                 "SELECT file, digest, class, bins, signature, added FROM shapes"):
-            out[f] = (dg, c, np.frombuffer(blob, dtype="<f8").copy(), added)
+            out[Path(f).name] = (dg, c, np.frombuffer(blob, dtype="<f8").copy(), added)  # key: path
         return out
     finally:
         con.close()
@@ -224,7 +225,7 @@ def test_kill_and_resume(folder8, serial_db, tmp_path):
     assert (s["added"], s["skipped"], s["total"]) == (8 - len(kept), len(kept), 8)
     con = sqlite3.connect(db)
     try:
-        names = [r[0] for r in con.execute("SELECT file FROM shapes")]
+        names = [Path(r[0]).name for r in con.execute("SELECT file FROM shapes")]
     finally:
         con.close()
     assert sorted(names) == [f"shape{i:02d}.ply" for i in range(8)]
@@ -234,7 +235,7 @@ def test_kill_and_resume(folder8, serial_db, tmp_path):
 def test_query_json_contract(folder8, serial_db, cli):
     code, out, _ = cli("query", folder8 / "shape03.ply", "--db", serial_db, "-k", "3", "--json")
     assert code == 0
-    res = json.loads(out)["results"]
+    res = [{**r, "file": Path(r["file"]).name} for r in json.loads(out)["results"]]
     assert len(res) == 3 and all(set(r) == {"file", "class", "distance"} for r in res)
     assert res[0]["file"] == "shape03.ply" and abs(res[0]["distance"]) < 1e-12
     from scipy.stats import wasserstein_distance
@@ -250,7 +251,7 @@ def test_query_json_contract(folder8, serial_db, cli):
         assert r["distance"] == pytest.approx(ref[r["file"]], abs=1e-9)
     code, out, _ = cli("query", folder8 / "shape03.ply", "--db", serial_db, "-k", "50", "--json")
     everything = json.loads(out)["results"]
-    assert code == 0 and sorted(r["file"] for r in everything) == sorted(stored)
+    assert code == 0 and sorted(Path(r["file"]).name for r in everything) == sorted(stored)
     d = [r["distance"] for r in everything]
     assert d == sorted(d)
     code, out, _ = cli("query", folder8 / "shape03.ply", "--db", serial_db, "-k", "2")

@@ -55,7 +55,8 @@ def add_parser(sub):
 def add_run_options(p):
     """``--workers``, ``--cache``, ``--no-cache``, ``--emd``: how signatures are computed and compared."""
     p.add_argument("--workers", type=int, default=None,
-                   help="processes, one shape each (default: number of CPUs; 1 = in this process)")
+                   help="worker processes, one shape each (default: the usable CPUs, as for "
+                        "index; 1 = in this process)")
     p.add_argument("--cache", metavar="DIR", default=None,
                    help="signature cache folder (default: $XDG_CACHE_HOME/o3d_schrodinger)")
     p.add_argument("--no-cache", action="store_true", help="compute every signature anew, store nothing")
@@ -261,6 +262,12 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
 
 
 def run(args) -> int:
+    if args.bins < 2:
+        import warnings
+
+        warnings.warn(f"--bins {args.bins}: every signature is one bin holding all the mass, so "
+                      "every distance is 0 and the scores below mean nothing", UserWarning,
+                      stacklevel=2)
     compare_and_report(args.dir, args.labels, args, title=f"{Path(args.dir).name}: EMD distances",
                        json_path=args.json, figure_path=args.figure, compare=args.compare)
     return 0
