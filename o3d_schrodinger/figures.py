@@ -35,6 +35,25 @@ log = logging.getLogger(__name__)
 DEFAULT_CMAP = "viridis"
 #: Free border, as a fraction of a panel, around the drawn mesh.
 FIT_MARGIN = 0.03
+#: Width of one character, as a fraction of the font size (DejaVu Sans averages about 0.55).
+CHAR_WIDTH = 0.58
+#: Look of a marked vertex (a heat source): a cyan disc with a black rim, drawn on top.
+MARK_STYLE = dict(s=70, c=[(0.0, 0.85, 1.0)], edgecolors="black", linewidths=1.0, depthshade=False)
+
+
+def wrap_text(text, width_inches, fontsize):
+    """``text`` broken at spaces into lines that fit ``width_inches`` at ``fontsize`` points.
+
+    Returns
+    -------
+    (str, int)
+        The text with newlines, and its number of lines.
+    """
+    import textwrap
+
+    chars = max(8, int(width_inches * 72.0 / (CHAR_WIDTH * fontsize)))
+    lines = [ln for part in str(text).split("\n") for ln in (textwrap.wrap(part, chars) or [""])]
+    return "\n".join(lines), len(lines)
 
 
 def _figure(width, height):
@@ -181,10 +200,15 @@ def _parse_fields(fields, n):
                              f"{item!r:.60}")
         opts = item[2] if len(item) == 3 else {}
         opts = dict(opts) if isinstance(opts, dict) else {"cmap": opts}
-        unknown = set(opts) - {"cmap", "vmin", "vmax"}
+        unknown = set(opts) - {"cmap", "vmin", "vmax", "label", "mark"}
         if unknown:
             raise ValueError(f"field {item[0]!r}: unknown options {sorted(unknown)}; "
-                             "expected cmap, vmin, vmax")
+                             "expected cmap, vmin, vmax, label, mark")
+        mark = opts.get("mark")
+        if mark is not None and (isinstance(mark, bool) or not isinstance(mark, (int, np.integer))
+                                 or not 0 <= int(mark) < n):
+            raise ValueError(f"field {item[0]!r}: mark must be a vertex index in [0, {n}), "
+                             f"got {mark!r}")
         values = _check_field(item[0], item[1], n)
         vmin = float(values.min()) if opts.get("vmin") is None else float(opts["vmin"])
         vmax = float(values.max()) if opts.get("vmax") is None else float(opts["vmax"])
@@ -193,7 +217,8 @@ def _parse_fields(fields, n):
         if not vmax > vmin:
             vmin, vmax = vmin - 0.5, vmax + 0.5
         out.append((str(item[0]), values, dict(cmap=colormap(opts.get("cmap", DEFAULT_CMAP)),
-                                                vmin=vmin, vmax=vmax)))
+                                                vmin=vmin, vmax=vmax, label=opts.get("label"),
+                                                mark=None if mark is None else int(mark))))
     return out
 
 
@@ -215,10 +240,12 @@ def _check_geometry(vertices, triangles):
     if not np.all(np.isfinite(v)):
         raise ValueError(f"vertices have {int(np.sum(~np.isfinite(v).all(axis=1)))} rows with NaN "
                          "or infinite coordinates")
+    if triangles is None:                      # a point cloud
+        return v, np.zeros((0, 3), dtype=np.int64)
     t = np.asarray(triangles)
     if t.ndim != 2 or t.shape[1] != 3 or t.shape[0] == 0 or not np.issubdtype(t.dtype, np.integer):
         raise ValueError(f"triangles must be a non-empty (m, 3) array of int, got shape {t.shape} "
-                         f"and dtype {t.dtype}")
+                         f"and dtype {t.dtype}; pass None for a point cloud")
     if t.min() < 0 or t.max() >= v.shape[0]:
         raise ValueError(f"triangle indices must lie in [0, {v.shape[0]}), got range "
                          f"[{t.min()}, {t.max()}]")
@@ -244,13 +271,16 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     Parameters
     ----------
     vertices : (n, 3) array_like of float
-    triangles : (m, 3) array_like of int
+    triangles : (m, 3) array_like of int, or None
+        None draws the vertices as a point cloud (dots, far to near).
     fields : sequence of (str, (n,) array_like of float[, str or dict])
         ``(title, values[, options])`` per panel: per-vertex scalars, each face coloured by
         the mean of its vertices' values, with a colour bar under the panel. ``options`` is a
         colormap name or a dict with ``cmap`` (default :data:`DEFAULT_CMAP`, passed through
         :func:`colormap`), ``vmin`` and ``vmax`` (default: the values' range; values outside
-        are clipped and the colour bar shows an arrow).
+        are clipped and the colour bar shows an arrow), ``label`` (the colour bar's label,
+        with units) and ``mark`` (a vertex drawn as a cyan disc on top, e.g. a heat source).
+        Titles and the figure title are wrapped to fit their width.
     path : str or path-like
         Output ``.png`` file.
     colors : (n, 3) array_like of float in [0, 1], optional
@@ -315,19 +345,31 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
 
     elev, azim, vertical = _view(view, v, None if focus is None else v[int(focus)])
     eye = _eye_direction(elev, azim, vertical)
-    shade = lambert_shade(v, t, eye, up=np.eye(3)[_axis_index(vertical)])[:, None]
-    order = np.argsort(v[t].mean(axis=1) @ eye)             # far to near: painter's order
-    t, shade = t[order], shade[order]
-    verts = v[t]
+    points = t.shape[0] == 0
+    if points:
+        order = np.argsort(v @ eye)                         # far to near
+        shade = np.ones((n, 1))
+    else:
+        shade = lambert_shade(v, t, eye, up=np.eye(3)[_axis_index(vertical)])[:, None]
+        order = np.argsort(v[t].mean(axis=1) @ eye)         # far to near: painter's order
+        t, shade = t[order], shade[order]
+        verts = v[t]
     lo, hi = v.min(axis=0), v.max(axis=0)
     extent = np.maximum(hi - lo, 1e-9 * max(float((hi - lo).max()), 1e-300))
 
     has_bar = any(cm is not None for _, _, cm in panels)
-    title_h, name_h, bar_h = (0.45 if title else 0.0), 0.35, (0.8 if has_bar else 0.1)
+    has_label = any(cm is not None and cm.get("label") for _, _, cm in panels)
+    names = [wrap_text(name, 0.96 * panel_size, 11) for name, _, _ in panels]
+    name_lines = max(k for _, k in names)
+    title_text, title_lines = wrap_text(title, 0.96 * panel_size * ncols, 12) if title else ("", 0)
+    title_h = 0.12 + 0.22 * title_lines if title else 0.0
+    name_h = 0.15 + 0.2 * name_lines
+    bar_h = (0.8 + (0.22 if has_label else 0.0)) if has_bar else 0.1
     mesh_h = panel_size * 1.05
     cell_h = name_h + mesh_h + bar_h
     height = title_h + nrows * cell_h
     fig = _figure(panel_size * ncols, height)
+    dot = float(np.clip(6000.0 / max(n, 1), 0.5, 12.0)) * (panel_size / 3.4) ** 2
     width = 1.0 / ncols
     zoom = None
     for i, (name, values, opts) in enumerate(panels):
@@ -335,14 +377,25 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
         bottom = height - title_h - (row + 1) * cell_h          # inches
         ax = fig.add_axes((col * width, (bottom + bar_h) / height, width, mesh_h / height),
                           projection="3d")
+        ax.computed_zorder = False               # draw order = zorder: marks stay on top
+        per = (values[order] if points else values[t].mean(axis=1))
         if opts is None:
-            rgb = values[t].mean(axis=1)
+            rgb = per
         else:
             norm = Normalize(vmin=opts["vmin"], vmax=opts["vmax"], clip=True)
-            rgb = opts["cmap"](norm(values[t].mean(axis=1)))[:, :3]
+            rgb = opts["cmap"](norm(per))[:, :3]
         rgb = np.clip(rgb * shade, 0.0, 1.0)
-        ax.add_collection3d(Poly3DCollection(verts, facecolors=rgb, edgecolors=rgb, linewidths=0.15,
-                                             antialiased=False, zsort="average"))
+        if points:
+            p = v[order]
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=rgb, s=dot, marker="o", linewidths=0,
+                       depthshade=False, zorder=1)
+        else:
+            ax.add_collection3d(Poly3DCollection(verts, facecolors=rgb, edgecolors=rgb,
+                                                 linewidths=0.15, antialiased=False,
+                                                 zsort="average", zorder=1))
+        if opts is not None and opts.get("mark") is not None:
+            m = v[opts["mark"]]
+            ax.scatter([m[0]], [m[1]], [m[2]], zorder=5, **MARK_STYLE)
         ax.set_proj_type("ortho")
         ax.set_xlim(lo[0], lo[0] + extent[0])
         ax.set_ylim(lo[1], lo[1] + extent[1])
@@ -352,11 +405,12 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
             zoom = _fit_zoom(ax, v, extent)
         ax.set_box_aspect(tuple(extent), zoom=zoom)
         ax.set_axis_off()
-        fig.text((col + 0.5) * width, (bottom + cell_h - 0.08) / height, name, ha="center",
-                 va="top", fontsize=11)
+        fig.text((col + 0.5) * width, (bottom + cell_h - 0.08) / height, names[i][0],
+                 ha="center", va="top", fontsize=11, linespacing=1.1)
         if opts is not None:
-            cax = fig.add_axes((col * width + 0.15 * width, (bottom + 0.55) / height, 0.7 * width,
-                                0.13 / height))
+            lift = 0.22 if has_label else 0.0
+            cax = fig.add_axes((col * width + 0.15 * width, (bottom + 0.55 + lift) / height,
+                                0.7 * width, 0.13 / height))
             over, under = values.max() > opts["vmax"], values.min() < opts["vmin"]
             extend = {(True, True): "both", (True, False): "max", (False, True): "min"}.get(
                 (bool(over), bool(under)), "neither")
@@ -365,6 +419,9 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
             bar.ax.tick_params(labelsize=8)
             bar.formatter.set_powerlimits((-3, 4))
             bar.update_ticks()
+            if opts.get("label"):
+                bar.set_label(opts["label"], fontsize=9)
     if title:
-        fig.suptitle(title, fontsize=12, y=1.0 - 0.1 / height, va="top")
+        fig.text(0.5, 1.0 - 0.1 / height, title_text, ha="center", va="top", fontsize=12,
+                 linespacing=1.15)
     return _save(fig, path, dpi)

@@ -218,8 +218,9 @@ def test_render_several_fields_and_times(sphere_ply, tmp_path):
                "distance", "--t", "0.001", "0.01", "--source", "5", "-o", str(out)])
     assert rc == 0
     img = read_png(out)
-    # texture + 2 kernels + distance = 4 panels of 3.4 inches in one row at 40 dpi
-    assert img.shape[1] == round(4 * 3.4 * 40)
+    # texture + distance, then 2 kernels with V and 2 with V = 0: 3 rows of 2 panels of
+    # 3.4 inches at 40 dpi
+    assert img.shape[1] == round(2 * 3.4 * 40) and img.shape[0] > 2 * img.shape[1]
     assert_not_blank(img)
 
 
@@ -252,7 +253,11 @@ def test_render_bad_values_exit_1(sphere_ply, tmp_path, capsys, extra, match):
 def test_render_needs_png_output(sphere_ply, tmp_path, capsys):
     assert main(["render", str(sphere_ply), *SMALL, "-o", str(tmp_path / "x.jpg")]) == 1
     assert ".png" in capsys.readouterr().err
-    assert main(["render", str(sphere_ply), *SMALL, "-o", str(tmp_path / "no" / "x.png")]) == 1
+    try:                          # bad input (1), or a usage error (2) when cli.py checks it
+        rc = main(["render", str(sphere_ply), *SMALL, "-o", str(tmp_path / "no" / "x.png")])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc in (1, 2)
     assert "does not exist" in capsys.readouterr().err
 
 

@@ -1,8 +1,12 @@
 """``o3d-schrodinger render MESH --field ... -o OUT.png``: look at a mesh and its diffusion.
 
-Panels, side by side, in this order: the texture, the potential V that ``describe`` uses, the
-heat kernel ``h_t(source, .)`` at each ``--t``, and the diffusion distance map
-``d_t(source, .)`` at the signature's own time ``t0``.
+Panels, in this order: the texture, the potential ``V / lambda_u`` that ``describe`` uses, the
+diffusion distance map ``d_t(s, .)`` at the signature's own time ``t0`` (divided by the RMS
+distance), then one row of heat kernels ``h_t(s, .)`` (divided by their maximum) at each
+``--t`` and, unless ``--no-compare`` or ``--potential none``, the same kernels with ``V = 0``
+below them: where the texture has edges, the top row's heat stops at them. The source ``s`` is
+marked by a cyan disc. The camera depends on the mesh and the source only, so every picture of
+one mesh looks from the same side. Point clouds are drawn as dots.
 """
 
 from __future__ import annotations
@@ -12,11 +16,9 @@ from pathlib import Path
 
 from .common import add_signature_options, signature_kwargs
 
-FIELDS = ["texture", "potential", "kernel", "distance"]
+FIELDS = ["texture", "potential", "distance", "kernel"]
 #: Multiples of t0 the kernel is shown at when --t is not given.
 DEFAULT_T_FACTORS = (1.0 / 3.0, 1.0, 3.0)
-#: Percentile that tops the colour range of the potential and distance panels.
-ROBUST_PERCENTILE = 99.0
 
 
 def add_parser(sub):
@@ -37,6 +39,8 @@ def add_parser(sub):
     p.add_argument("--view", type=float, nargs=2, default=None, metavar=("ELEV", "AZIM"),
                    help="camera elevation and azimuth in degrees, z up (default: along the "
                         "mesh's thinnest principal axis)")
+    p.add_argument("--no-compare", dest="compare", action="store_false",
+                   help="no second row of heat kernels with V = 0")
     p.add_argument("--title", default=None, help="figure title (default: file name and settings)")
     p.add_argument("--dpi", type=int, default=150, help="resolution (default: %(default)s)")
     add_signature_options(p)
@@ -44,34 +48,8 @@ def add_parser(sub):
     p.set_defaults(run=run)
 
 
-def _robust_max(values):
-    """Colour range top: the ROBUST_PERCENTILE-th percentile, so a few extreme vertices
-    (a sharp texture edge, an ear tip) do not leave the rest of the surface in one colour."""
-    import numpy as np
-
-    top = float(np.percentile(values, ROBUST_PERCENTILE))
-    return top if top > float(np.min(values)) else None
-
-
-def _source_index(desc, source):
-    """Vertex index in describe's (repaired) mesh of the file's vertex ``source``."""
-    n_in = desc.mesh.n_input_vertices
-    if not 0 <= source < n_in:
-        raise ValueError(f"--source must be a vertex index in [0, {n_in}), got {source}")
-    inverse = desc.mesh.extra.get("inverse")
-    if inverse is None:
-        return source
-    i = int(inverse[source])
-    if i < 0:
-        raise ValueError(f"--source {source}: that vertex was dropped while repairing the mesh "
-                         f"({'; '.join(desc.mesh.repairs)})")
-    return i
-
-
 def run(args) -> int:
-    import numpy as np
-
-    from ..diffusion import diffusion_distances, heat_kernel
+    from ..export import field_values, source_vertex
     from ..figures import field_figure
     from ..pipeline import T0, describe
 
@@ -88,14 +66,14 @@ def run(args) -> int:
         raise ValueError(f"-o must name a .png file, got {args.output!r}")
     if not out.parent.is_dir():
         raise OSError(f"-o {args.output}: directory {out.parent} does not exist")
-    desc = describe(args.mesh, **signature_kwargs(args))
-    md, vals, vecs = desc.mesh, desc.eigenvalues, desc.eigenvectors
-    if md.triangles.shape[0] == 0:
-        raise ValueError(f"{args.mesh}: holds points and no triangles; render draws triangle "
-                         "meshes only")
-    unit = desc.params["eigenvalue_unit"]
-    src = int(desc.samples[0]) if args.source is None else _source_index(desc, args.source)
-    src_label = int(md.vertex_map[src])
+    options = signature_kwargs(args)
+    desc = describe(args.mesh, **options)
+    md = desc.mesh
+    try:
+        src = source_vertex(desc, args.source)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"--{exc}") from None
+    src_input = int(md.vertex_map[src])
 
     colors = None
     if "texture" in fields:
@@ -103,29 +81,40 @@ def run(args) -> int:
             raise ValueError(f"{args.mesh}: the mesh has no vertex colours, so --field texture "
                              "cannot be drawn")
         colors = md.colors
+    p = desc.params
     panels = []
     if "potential" in fields:
-        V = desc.potential
-        panels.append((f"potential V ({desc.params['potential']})", V,
-                       dict(cmap="magma", vmax=_robust_max(V))))
-    if "kernel" in fields:
-        for t in times:
-            h = heat_kernel(vals, vecs, np.array([src]), t / unit, shifted=True)[0]
-            panels.append((f"heat kernel, t = {t:.3g}", h, dict(cmap="inferno", vmin=0.0)))
+        V, info = field_values(desc, "potential")
+        panels.append((f"potential V ({p['potential']})", V,
+                       dict(cmap=info["cmap"], vmin=0.0, vmax=info["vmax"], label=info["label"])))
     if "distance" in fields:
-        d = diffusion_distances(vals, vecs, np.array([src]), desc.params["t"])[0]
-        panels.append((f"distance, t = {desc.params['t0']:.3g}", d,
-                       dict(cmap="viridis", vmin=0.0, vmax=_robust_max(d))))
-    p = desc.params
+        d, info = field_values(desc, "distance", source=src_input)
+        panels.append((f"diffusion distance, t = {p['t0']:.3g}", d,
+                       dict(cmap=info["cmap"], vmin=0.0, vmax=info["vmax"], label=info["label"],
+                            mark=src)))
+    if "kernel" in fields:
+        rows = [("V", desc)]
+        if args.compare and p["potential"] != "none":
+            rows.append(("V = 0", describe(args.mesh, **dict(options, potential="none"))))
+        for name, dd in rows:
+            for t in times:
+                h, info = field_values(dd, "kernel", source=src_input, t=t)
+                panels.append((f"heat kernel, {name}, t = {t:.3g}", h,
+                               dict(cmap=info["cmap"], vmin=0.0, vmax=1.0, label=info["label"],
+                                    mark=src)))
     title = args.title
     if title is None:
-        title = (f"{Path(md.source).name}: {p['n_vertices']} vertices, k = {p['k']}, "
-                 f"potential {p['potential']}")
+        kind = "points" if md.triangles.shape[0] == 0 else "vertices"
+        title = f"{Path(md.source).name}: {p['n_vertices']} {kind}, potential {p['potential']}"
         if any(f in fields for f in ("kernel", "distance")):
-            title += f", source vertex {src_label}"
-    out = field_figure(md.vertices, md.triangles, panels, out, colors=colors, title=title,
-                       view=None if args.view is None else tuple(args.view),
-                       focus=src if len(panels) > ("potential" in fields) else None, dpi=args.dpi)
+            title += f", source vertex {src_input} (cyan); t in units of 1/lambda_u"
+    ncols = None                # kernels: one row per potential, one column per time
+    if "kernel" in fields:
+        ncols = max(len(times), len(panels) - len(times) * len(rows) + (colors is not None))
+    triangles = md.triangles if md.triangles.shape[0] else None
+    out = field_figure(md.vertices, triangles, panels, out, colors=colors, title=title,
+                       view=None if args.view is None else tuple(args.view), focus=src,
+                       ncols=ncols, dpi=args.dpi)
     count = len(panels) + (colors is not None)
     print(f"{args.mesh}: {count} panels ({', '.join(fields)}) -> {out}")
     return 0
