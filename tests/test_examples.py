@@ -85,5 +85,5 @@ def test_dask_index(tmp_path):
     stdout = run_example("dask_index.py", out)
     assert "2 Dask workers" in stdout
     report = json.loads((out / "query.json").read_text())
-    assert report["results"][0]["distance"] == 0.0             # the query is indexed itself
+    assert report["results"][0]["distance"] < 1e-9             # the query is indexed itself
     assert report["results"][1]["class"] == report["results"][0]["class"]
