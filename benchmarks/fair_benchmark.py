@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # the checkout's package, not an installed copy
 DEFAULT_DATA = Path(os.environ.get("O3DS_TOSCA_DIR", ROOT.parent / "shared" / "data" / "tosca_textured"))
 SETS = ("full", "mixres", "patterns", "twins")
 #: Pattern kind of each TOSCA class, and the second kind of the twin class.

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["heat_kernel", "diffusion_distances", "farthest_point_sampling", "spectral_weights"]
+__all__ = ["heat_kernel", "diffusion_distances", "farthest_point_sampling", "spectral_weights",
+           "source_areas"]
 
 
 def spectral_weights(eigenvalues, t: float, *, power: float = 2.0, shifted: bool = True):
@@ -87,3 +88,20 @@ def farthest_point_sampling(points, count: int, *, start: int | None = None):
         chosen[i] = nxt
         np.minimum(dist, np.sum((p - p[nxt]) ** 2, axis=1), out=dist)
     return chosen
+
+
+def source_areas(points, sources, weights) -> np.ndarray:
+    """The area each source stands for: the summed ``weights`` of the points nearest to it.
+
+    Farthest-point sources are spread evenly but not equally (the first ones sit on the tips),
+    so a histogram that gives each source the area of its (Euclidean) Voronoi cell is a
+    quadrature of the distance distribution over pairs of surface points, rather than over the
+    sources picked. Returns ``(len(sources),)`` float64 summing to ``weights.sum()``.
+    """
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64)
+    src = _sources(sources, p.shape[0])
+    w = np.asarray(weights, dtype=np.float64)
+    label = cKDTree(p[src]).query(p)[1]
+    return np.bincount(label, weights=w, minlength=src.size)

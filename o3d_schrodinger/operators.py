@@ -154,8 +154,8 @@ def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
     ok = g >= 0
     starts = topo.vt_ptr[:-1]
     # sequential sums in the kernel's order; reduceat repeats a value for empty groups
-    weights = np.add.reduceat(np.where(ok, a, 0.0), starts)
-    sums = np.add.reduceat(np.where(ok, g * a, 0.0), starts)
+    weights = np.add.reduceat(np.append(np.where(ok, a, 0.0), 0.0), starts)
+    sums = np.add.reduceat(np.append(np.where(ok, g * a, 0.0), 0.0), starts)
     empty = np.diff(topo.vt_ptr) == 0
     weights = np.where(empty, 0.0, weights)
     sums = np.where(empty, 0.0, sums)
@@ -207,7 +207,8 @@ def _cotangent_data_numpy(vertices, triangles, topo: Topology, potential):
     w[topo.diag_pos] = 0.0
     data = -w
     if len(tri):
-        acc = np.add.reduceat(areas[topo.vt_tri], topo.vt_ptr[:-1])
+        # a trailing zero keeps reduceat in range when the last vertices have no triangle
+        acc = np.add.reduceat(np.append(areas[topo.vt_tri], 0.0), topo.vt_ptr[:-1])
         acc = np.where(np.diff(topo.vt_ptr) == 0, 0.0, acc)
     else:
         acc = np.zeros(topo.n)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .diffusion import diffusion_distances, farthest_point_sampling
+from .diffusion import diffusion_distances, farthest_point_sampling, source_areas
 from .errors import DisconnectedOperatorWarning, SpectrumError
 from .mesh import MeshData, as_mesh
 from .opencl import resolve_backend
@@ -335,8 +335,9 @@ def signature_from_operator(L, points, intensity, gradient, *, unit: float, leng
         D = diffusion_distances(vals, vecs, src, t)
         lap("distances")
         scale = rms_distance(vals, vecs, t, weights=weight)
+        cells = source_areas(points, src, weight) if weight is not None else None
         hist, info = distance_histogram(D, bins=bins, rule=histogram, scale=scale,
-                                        upper=histogram_upper, weights=weight)
+                                        upper=histogram_upper, weights=weight, source_weights=cells)
         parts.append(hist)
         lap("histogram")
     if signature in ("spectrum", "both"):

@@ -2,9 +2,11 @@
 
 Binning rule (shared by every shape, so signatures are comparable)
 ------------------------------------------------------------------
-Distances are first divided by the shape's RMS diffusion distance over *all* vertex pairs,
-``D_rms^2 = sum_j w_j^2 * 2 Var(phi_j)`` (exact from the spectrum, no sampling; ``w_j`` the
-spectral weights). The ratios are binned on the fixed range ``[0, upper]`` (default 3) with
+Distances are first divided by the shape's RMS diffusion distance over *all* pairs of surface
+points, ``D_rms^2 = sum_j w_j^2 * 2 Var(phi_j)`` (exact from the spectrum, no sampling; ``w_j``
+the spectral weights, ``Var`` the area-weighted variance). Each distance counts with the area
+of its target vertex times the area of its source's Voronoi cell, so the histogram is the
+distribution over the surface, not over the vertex list. The ratios are binned on the fixed range ``[0, upper]`` (default 3) with
 ``bins`` equal bins; the few ratios above ``upper`` go to the last bin (counted in
 ``clipped``), none is dropped. The histogram is normalised to sum 1. The ratio is invariant to
 rigid motions, vertex order, uniform scaling and (to first order) mesh resolution.
@@ -37,7 +39,8 @@ class HistogramInfo:
     def as_dict(self):
         return {"rule": self.rule, "range": [0.0, self.upper], "scale": self.scale,
                 "clipped_fraction": self.clipped,
-                "description": ("distance / RMS distance over all vertex pairs, fixed range"
+                "description": ("distance / RMS distance over all pairs of surface points, fixed "
+                                "range; targets weighted by area, sources by their cells' areas"
                                 if self.rule == "rms" else "distance / largest sampled distance")}
 
 
@@ -97,7 +100,7 @@ def split_signature(signature, kind: str, bins: int):
 
 
 def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: float | None = None,
-                       upper: float = 3.0, weights=None):
+                       upper: float = 3.0, weights=None, source_weights=None):
     """One normalised histogram of all the values in ``distances``.
 
     Parameters
@@ -109,6 +112,9 @@ def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: 
         The area of each target vertex: the histogram is then the distribution of distances to
         a point drawn uniformly on the surface, the same whatever the triangulation. Each
         value counts once when omitted.
+    source_weights : (sources,) array_like of float, optional
+        With ``weights``: the area each source (row) stands for
+        (:func:`~o3d_schrodinger.diffusion.source_areas`); equal when omitted.
     rule : {"rms", "max"}
         ``rms``: divide by ``scale`` (the shape's RMS pair distance, see :func:`rms_distance`) and
         bin ``[0, upper]``; ``max``: divide by the largest value and bin ``[0, 1]``.
@@ -148,7 +154,14 @@ def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: 
                              f"{D.shape}, got {a.shape}")
         if not (np.all(np.isfinite(a)) and np.all(a >= 0) and a.sum() > 0):
             raise ValueError("weights must be finite, >= 0 and not all zero")
-        wv = np.broadcast_to(a, D.shape).ravel()
+        if source_weights is None:
+            ws = np.ones(D.shape[0])
+        else:
+            ws = np.asarray(source_weights, dtype=np.float64).reshape(-1)
+            if ws.size != D.shape[0] or not (np.all(np.isfinite(ws)) and np.all(ws >= 0) and ws.sum() > 0):
+                raise ValueError(f"source_weights must be {D.shape[0]} finite values >= 0, not all "
+                                 f"zero, got shape {ws.shape}")
+        wv = (ws[:, None] * a[None, :]).ravel()
     hist = np.bincount(idx, weights=wv, minlength=bins).astype(np.float64)
     hist /= hist.sum()
     clipped = float(np.mean(r > top)) if wv is None else float(np.sum(wv * (r > top)) / wv.sum())
