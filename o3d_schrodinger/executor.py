@@ -259,3 +259,18 @@ def _worker_main() -> None:
             _send(out, value)
         except (pickle.PicklingError, TypeError, AttributeError):
             _send(out, (False, RuntimeError(" ".join(str(value[1]).split()) or type(value[1]).__name__)))
+
+
+def _probe(action: str, value=None):
+    """A task for checking the pool itself: ``"crash"`` kills its worker with SIGSEGV,
+    ``"sleep"`` sleeps ``value`` seconds, ``"pid"`` returns the worker's pid, anything else
+    returns ``value``."""
+    if action == "crash":
+        os.kill(os.getpid(), signal.SIGSEGV)
+    if action == "sleep":
+        import time
+
+        time.sleep(float(value))
+    if action == "pid":
+        return os.getpid()
+    return value

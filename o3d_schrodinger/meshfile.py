@@ -71,6 +71,8 @@ def read_mesh_file(path) -> "object":
     elif suffix in (".glb", ".gltf"):
         return _read_isolated(p)
     mesh = _open3d_read(p)
+    if suffix == ".obj" and obj["mtllib"] and not len(mesh.vertex_colors):
+        _check_textures(p, obj["mtllib"], mesh)
     if suffix == ".obj" and obj["polygons"]:
         raise MeshFileError(f"{p}: {obj['polygons']} faces have 4 or more vertices, which the "
                             "textured-OBJ reader skips; triangulate the OBJ (e.g. in Blender or "
@@ -138,7 +140,7 @@ def _check_obj(p: Path) -> dict:
     counts = {b"v": 0, b"vt": 0, b"vn": 0}
     verts, cols, faces = [], [], []
     coloured = polygons = 0
-    mtllib = False
+    mtllib = []
     with open(p, "rb") as fh:
         for number, raw in enumerate(fh, 1):
             parts = raw.split(b"#", 1)[0].split()
@@ -176,7 +178,8 @@ def _check_obj(p: Path) -> dict:
                 polygons += len(face) > 3
                 faces.append(face)
             elif key == b"mtllib":
-                mtllib = True
+                mtllib = mtllib or []
+                mtllib.append(raw.split(b"#", 1)[0].strip()[6:].strip().decode("utf-8", "replace"))
     if coloured and coloured != counts[b"v"]:
         raise MeshFileError(f"{p}: {coloured} of {counts[b'v']} vertices have colours; give every "
                             "vertex a colour (v x y z r g b) or none")
@@ -185,6 +188,45 @@ def _check_obj(p: Path) -> dict:
     triangles, _ = (triangulate(p, faces, len(verts)) if polygons else (None, 0))
     return {"polygons": polygons, "mtllib": mtllib, "vertices": np.asarray(verts, dtype=np.float64),
             "triangles": triangles, "colors": np.asarray(cols) if coloured else None}
+
+
+_IMAGE_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff", b"BM", b"GIF8", b"II*\x00", b"MM\x00*")
+
+
+def _check_textures(p: Path, mtllibs, mesh) -> None:
+    """The OBJ names a material library but Open3D loaded no usable texture image: name the
+    image and the MTL (missing, unreadable or corrupt) instead of "no vertex colours"."""
+    loaded = any(np.asarray(img).ndim >= 2 and np.asarray(img).size for img in getattr(mesh, "textures", []))
+    if loaded and mesh.has_triangle_uvs():
+        return
+    for name in mtllibs:
+        mtl = p.parent / name
+        if not mtl.is_file():
+            raise MeshFileError(f"{p}: its material library {mtl} is missing, so the texture "
+                                "image cannot be found")
+        try:
+            lines = mtl.read_bytes().decode("utf-8", "replace").splitlines()
+        except OSError as exc:
+            raise MeshFileError(f"{p}: material library {mtl} is unreadable ({exc})") from exc
+        for line in lines:
+            parts = line.split("#", 1)[0].split()
+            if not parts or parts[0].lower() not in ("map_kd", "map_ka"):
+                continue
+            img = mtl.parent / parts[-1]
+            if not img.is_file():
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is missing")
+            try:
+                with open(img, "rb") as fh:
+                    head = fh.read(8)
+            except OSError as exc:
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is unreadable "
+                                    f"({exc.strerror})") from exc
+            if not head.startswith(_IMAGE_MAGIC):
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is not a "
+                                    "PNG/JPEG/BMP image or is corrupt")
+            if not loaded:
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) could not be "
+                                    "decoded (corrupt or truncated)")
 
 
 # --------------------------------------------------------------------------- STL, glTF

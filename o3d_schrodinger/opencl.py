@@ -72,7 +72,17 @@ def ensure_pocl_cache() -> None:
     compiled kernels survive for the next run. Without ``flock`` (or a writable cache) a fresh
     temporary folder is used and removed at exit.
     """
-    if os.environ.get("POCL_CACHE_DIR"):
+    given = os.environ.get("POCL_CACHE_DIR")
+    if given:
+        if _writable_dir(given):
+            return
+        import warnings
+
+        warnings.warn(f"POCL_CACHE_DIR={given} is not a writable folder; PoCL's kernel cache goes "
+                      "to a temporary folder instead (set POCL_CACHE_DIR to a writable folder to "
+                      "keep compiled kernels)", RuntimeWarning, stacklevel=2)
+        _POCL["dir"] = _temporary_slot()
+        os.environ["POCL_CACHE_DIR"] = _POCL["dir"]
         return
     if _POCL["dir"] is None:
         _POCL["dir"] = _locked_slot() or _temporary_slot()
@@ -98,10 +108,22 @@ def _locked_slot():
             atexit.register(fh.close)
             folder = root / f"slot{slot}"
             folder.mkdir(exist_ok=True)
+            if not _writable_dir(folder):  # a read-only cache: XDG_CACHE_HOME moves it
+                log.info("PoCL cache %s is read-only (XDG_CACHE_HOME or POCL_CACHE_DIR moves "
+                         "it); using a temporary folder", folder)
+                return None
             return str(folder)
     except (ImportError, OSError) as exc:
         log.info("no shared PoCL cache slot (%s); using a temporary folder", exc)
     return None
+
+
+def _writable_dir(folder) -> bool:
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(folder, os.W_OK | os.X_OK)
 
 
 def _temporary_slot():

@@ -41,25 +41,35 @@ def has_uv_texture(mesh) -> bool:
     return any(img.ndim >= 2 and img.size > 0 for img in _images(mesh))
 
 
-def _as_float_image(img) -> np.ndarray:
-    """``(H, W, 3)`` float64 in ``[0, 1]`` from an 8/16-bit or float, grey, RGB or RGBA image."""
+def _as_image(img):
+    """``(H, W, 3)`` image and the value of full intensity, from an 8/16-bit or float, grey,
+    RGB or RGBA image. Integer images stay integers (a view where possible): the samples are
+    converted to float after the lookup, so memory stays near the image's own size."""
     a = np.asarray(img)
     if a.ndim == 2:
         a = a[:, :, None]
     if a.ndim != 3 or a.shape[0] == 0 or a.shape[1] == 0:
         raise InvalidTextureError(f"texture image must be (H, W[, C]), got shape {a.shape}")
     if np.issubdtype(a.dtype, np.integer):
-        a = a.astype(np.float64) / float(np.iinfo(a.dtype).max)
+        scale = float(np.iinfo(a.dtype).max)
     else:
-        a = np.clip(np.nan_to_num(a.astype(np.float64)), 0.0, 1.0)
-    if a.shape[2] == 1:
-        a = np.repeat(a, 3, axis=2)
-    return a[:, :, :3]
+        a = np.clip(np.nan_to_num(a.astype(np.float32)), 0.0, 1.0)
+        scale = 1.0
+    if a.shape[2] < 3:
+        a = np.repeat(a[:, :, :1], 3, axis=2)
+    return a[:, :, :3], scale
 
 
-def sample_image(image, uv) -> np.ndarray:
-    """Bilinear lookup of ``image`` (``(H, W, 3)`` float, row 0 at ``v = 0``) at ``(p, 2)`` UVs,
-    wrapping outside ``[0, 1]``; returns ``(p, 3)``. Pixel centres sit at ``(x + 1/2) / W``."""
+def _as_float_image(img) -> np.ndarray:
+    """``(H, W, 3)`` float64 in ``[0, 1]`` (the whole image: for small images and tests)."""
+    a, scale = _as_image(img)
+    return a.astype(np.float64) / scale
+
+
+def sample_image(image, uv, scale: float = 1.0) -> np.ndarray:
+    """Bilinear lookup of ``image`` (``(H, W, 3)``, row 0 at ``v = 0``) at ``(p, 2)`` UVs,
+    wrapping outside ``[0, 1]``; returns ``(p, 3)`` float64 divided by ``scale`` (255 for an
+    8-bit image). Pixel centres sit at ``(x + 1/2) / W``."""
     H, W = image.shape[:2]
     x = np.asarray(uv[:, 0]) * W - 0.5
     y = np.asarray(uv[:, 1]) * H - 0.5
@@ -71,9 +81,13 @@ def sample_image(image, uv) -> np.ndarray:
     y0 = y0.astype(np.int64)
     xa, xb = x0 % W, (x0 + 1) % W
     ya, yb = y0 % H, (y0 + 1) % H
-    top = image[ya, xa] * (1 - fx) + image[ya, xb] * fx
-    bottom = image[yb, xa] * (1 - fx) + image[yb, xb] * fx
-    return top * (1 - fy) + bottom * fy
+
+    def px(r, c):
+        return image[r, c].astype(np.float64)
+
+    top = px(ya, xa) * (1 - fx) + px(ya, xb) * fx
+    bottom = px(yb, xa) * (1 - fx) + px(yb, xb) * fx
+    return (top * (1 - fy) + bottom * fy) / scale
 
 
 def barycentric_grid(n: int) -> np.ndarray:
@@ -120,7 +134,7 @@ def texture_vertex_colors(mesh, *, subdivisions: int = 4, chunk: int = 20000) ->
     if not np.all(np.isfinite(uv)):
         raise InvalidTextureError(f"{int((~np.isfinite(uv).all(axis=1)).sum())} texture coordinates "
                                   "are NaN or infinite")
-    images = [(_as_float_image(img) if img.ndim >= 2 and img.size > 0 else None)
+    images = [(_as_image(img) if img.ndim >= 2 and img.size > 0 else None)
               for img in _images(mesh)]
     if not any(img is not None for img in images):
         raise InvalidTextureError("the mesh has texture coordinates but no non-empty texture image")
@@ -153,7 +167,8 @@ def texture_vertex_colors(mesh, *, subdivisions: int = 4, chunk: int = 20000) ->
             if img is None:
                 w[sel] = 0.0
                 continue
-            col[sel] = sample_image(img, suv[sel].reshape(-1, 2)).reshape(-1, bary.shape[0], 3)
+            col[sel] = sample_image(img[0], suv[sel].reshape(-1, 2),
+                                    img[1]).reshape(-1, bary.shape[0], 3)
         np.add.at(sums, group[owner.reshape(-1)], (col * w[:, :, None]).reshape(-1, 3))
         np.add.at(weights, group[owner.reshape(-1)], w.reshape(-1))
     sums, weights = sums[group], weights[group]
