@@ -92,6 +92,16 @@ def read_point_cloud_file(path):
     if p.stat().st_size == 0:
         raise MeshFileError(f"{p}: file is empty")
     declared = _check_point_file_size(p, p.stat().st_size)
+    if p.suffix.lower() == ".ply":  # our reader: colours scaled by their stored type
+        from .plyoff import read_ply
+
+        data = read_ply(p)
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(data["vertices"]))
+        if data["colors"] is not None:
+            cloud.colors = o3d.utility.Vector3dVector(data["colors"])
+        if len(cloud.points) == 0:
+            raise MeshFileError(f"{p}: not a point cloud (0 points)")
+        return cloud
     with native_output_captured():
         try:
             cloud = o3d.io.read_point_cloud(str(p))
