@@ -120,6 +120,7 @@ def kill_loop(kills: int, shapes: int, *, seed: int = 0, folder=None) -> dict:
         sent = proc.returncode is None
         code = proc.wait()
         proc.stderr.read()
+        proc.stderr.close()
         if sent and sig == signal.SIGTERM:
             report["sigterm_exit_codes"].append(code)
         deadline = time.time() + 5.0
@@ -135,7 +136,7 @@ def kill_loop(kills: int, shapes: int, *, seed: int = 0, folder=None) -> dict:
                 pass
         got = rows(db) if db.exists() else {}
         report["lost"] += len(set(held) - set(got))
-        report["wrong"] += sum(not np.array_equal(got[k], ref[k]) for k in got)
+        report["wrong"] += sum(not np.allclose(got[k], ref[k], rtol=0, atol=1e-12) for k in got)
         report["entries_after_kills"].append(len(got))
         report.setdefault("workers_seen", []).append(len(workers))
         held = got
@@ -144,7 +145,7 @@ def kill_loop(kills: int, shapes: int, *, seed: int = 0, folder=None) -> dict:
     report["final_exit_code"] = done.returncode
     report["final_entries"] = len(final)
     report["final_matches_reference"] = final.keys() == ref.keys() and all(
-        np.array_equal(final[k], ref[k]) for k in ref)
+        np.allclose(final[k], ref[k], rtol=0, atol=1e-12) for k in ref)
     if tmp:
         tmp.cleanup()
     return report

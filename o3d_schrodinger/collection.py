@@ -242,7 +242,7 @@ def _cache_load(path: Path):
     if not path.is_file():
         return None
     try:
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             return {"signature": z["signature"].copy(), "params": json.loads(str(z["params"])),
                     "timings": json.loads(str(z["timings"])),
                     "warnings": [(_category(c), m) for c, m in json.loads(str(z["warnings"]))]}
