@@ -45,7 +45,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .emd import emd_to_many
+from .retrieval import signature_distances_to
+from .signatures import signature_length
 from .errors import O3DSchrodingerError
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "open_index",
@@ -227,6 +228,10 @@ class SignatureIndex:
         bins = params.get("bins", 120)
         if not isinstance(bins, int) or isinstance(bins, bool) or bins < 1:
             raise ValueError(f"params['bins'] must be a positive integer, got {bins!r}")
+        # the "bins" column and meta value hold the signature's length, which is the number of
+        # bins for the paper's histogram, k for the spectrum and bins + k for both
+        bins = signature_length(params.get("signature", "histogram"), bins=bins,
+                                k=params.get("k", 100))
         if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
             raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
                                  f"(tables {sorted(tables)})")
@@ -431,7 +436,8 @@ class SignatureIndex:
         files, classes, H = self.load()
         if not files:
             raise IndexFileError(f"{self.path}: the index holds no shapes")
-        d = emd_to_many(signature, H)
+        d = signature_distances_to(signature, H, kind=self.params.get("signature", "histogram"),
+                                   bins=self.params.get("bins", 120))
         cand = np.arange(d.size)
         if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
             cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()

@@ -55,7 +55,13 @@ log = logging.getLogger(__name__)
 #: File types that hold points only (a ``.ply`` counts when its header declares no faces).
 POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 #: Default number of neighbours ``K``.
-NEIGHBORS = 16
+#: Default number of neighbours ``K`` of the cotangent operator's local triangulations: fewer
+#: miss Delaunay neighbours of unevenly sampled points (uniform random points on the unit
+#: sphere: 16 neighbours recover 93 % of its area, 30 recover 100.01 %, as robust-laplacian's
+#: default).
+NEIGHBORS = 30
+#: Default ``K`` of the Gaussian ``operator="belkin"`` (its k-NN graph).
+BELKIN_NEIGHBORS = 12
 
 
 # --------------------------------------------------------------------------- input
@@ -82,8 +88,9 @@ def is_point_cloud(obj) -> bool:
 
 
 def read_point_cloud_file(path):
-    """Read a point-cloud file with Open3D; :class:`MeshFileError` naming the file when it is
-    missing, empty, unreadable, holds no points or fewer than its PLY header declares."""
+    """Read a point-cloud file (PLY by :func:`~o3d_schrodinger.plyoff.read_ply`, others by
+    Open3D); :class:`MeshFileError` naming the file when it is missing, empty, unreadable, holds
+    no points or fewer than its PLY header declares."""
     import open3d as o3d
 
     p = Path(os.fspath(path))
@@ -226,7 +233,7 @@ def _neighbours(points, neighbors):
     return dist[:, 1:], idx[:, 1:]               # no duplicates: column 0 is the point itself
 
 
-def point_laplacian(points, *, neighbors: int = NEIGHBORS, bandwidth="robust", knn=None):
+def point_laplacian(points, *, neighbors: int = BELKIN_NEIGHBORS, bandwidth="robust", knn=None):
     """The symmetric PSD Gaussian Laplacian of a point cloud (module docstring).
 
     Parameters
@@ -331,7 +338,7 @@ def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=No
     return K / 3.0, mass / 3.0, tri, topo
 
 
-def point_gradient_norm(points, intensity, *, neighbors: int = NEIGHBORS, s=None, knn=None):
+def point_gradient_norm(points, intensity, *, neighbors: int = BELKIN_NEIGHBORS, s=None, knn=None):
     """``|grad I|`` per point by weighted least squares in the PCA tangent plane.
 
     Returns ``(n,)`` float64 in intensity per unit length; a point whose neighbours do not span
@@ -366,10 +373,11 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
                     beta0=None, histogram: str = "rms", histogram_upper: float = 3.0,
                     keep_largest: bool = False, threads: int | None = 1,
                     keep_eigenvectors: bool = True, smoothing: float | None = None,
-                    texture_scale: float | None = None, neighbors: int = NEIGHBORS):
+                    texture_scale: float | None = None, neighbors: int | None = None):
     """Schrodinger diffusion signature of a coloured point cloud.
 
-    Takes the options of :func:`~o3d_schrodinger.pipeline.describe` and ``neighbors`` (``K``).
+    Takes the options of :func:`~o3d_schrodinger.pipeline.describe` and ``neighbors`` (``K``;
+    default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS` for Belkin's).
     ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
     local Delaunay triangulations (:func:`cloud_operator`), the same operator family as a
     mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
@@ -387,6 +395,8 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
     timings, lap = clock.timings, clock.lap
 
     t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
+    if neighbors is None:
+        neighbors = NEIGHBORS if operator == "cotangent" else BELKIN_NEIGHBORS
     for name, val in (("k", k), ("samples", samples), ("bins", bins), ("neighbors", neighbors)):
         if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < 1:
             raise ValueError(f"{name} must be a positive integer, got {val!r}")

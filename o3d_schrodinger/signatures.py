@@ -21,7 +21,7 @@ import numpy as np
 from .diffusion import spectral_weights
 
 __all__ = ["HISTOGRAM_RULES", "SIGNATURES", "rms_distance", "distance_histogram", "HistogramInfo",
-           "spectrum_signature", "split_signature"]
+           "spectrum_signature", "split_signature", "signature_length"]
 
 HISTOGRAM_RULES = ("rms", "max")
 #: Signature kinds: the paper's distance histogram, the area-normalised reweighted spectrum
@@ -85,6 +85,13 @@ def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
     """
     lam = np.asarray(eigenvalues, dtype=np.float64)
     return lam * float(area) / np.arange(1, lam.size + 1)
+
+
+def signature_length(kind: str = "histogram", *, bins: int = 120, k: int = 100) -> int:
+    """Length of a signature of ``kind``: ``bins``, ``k`` or ``bins + k``."""
+    if kind not in SIGNATURES:
+        raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")
+    return {"histogram": bins, "spectrum": k, "both": bins + k}[kind]
 
 
 def split_signature(signature, kind: str, bins: int):

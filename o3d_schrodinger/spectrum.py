@@ -229,6 +229,10 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     diag = S.diagonal()
     if shift is None:
         shift = default_shift(S)
+        if scale is not None:
+            # Gershgorin is loose for cotangent operators (obtuse triangles give positive
+            # off-diagonals): S is PSD, so a small negative shift lies below the spectrum too
+            shift = max(shift, -1e-3 * float(np.abs(S.diagonal()).mean()))
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
     try:
         with ctx:

@@ -158,3 +158,50 @@ def test_describe_spectrum_is_scale_invariant_and_sphere_like():
     np.testing.assert_allclose(a.eigenvalues[1:4], 2.0, rtol=0.03)
     np.testing.assert_allclose(b.eigenvalues[1:4], 2e-6, rtol=0.03)
     assert a.params["operator"] == "cotangent" and a.params["signature"] == "both"
+
+
+def _random_sphere_points(n=3000, seed=0):
+    p = np.random.default_rng(seed).standard_normal((n, 3))
+    return p / np.linalg.norm(p, axis=1, keepdims=True)
+
+
+def test_point_cloud_operator_has_the_sphere_spectrum_and_area():
+    """Uniform random points (no mesh): the local-triangulation operator recovers the unit
+    sphere's area and its first eigenvalues, as robust-laplacian's point-cloud operator does."""
+    from o3d_schrodinger.pointcloud import cloud_operator
+
+    p = _random_sphere_points()
+    K, mass, _, _ = cloud_operator(p, backend="numpy")
+    assert mass.sum() == pytest.approx(4 * np.pi, rel=0.01)
+    vals, _ = eigenpairs(K, 16, mass=mass, method="block")
+    np.testing.assert_allclose(vals[1:16], SPHERE[1:16], rtol=0.08)
+    robust_laplacian = pytest.importorskip("robust_laplacian")
+    import scipy.sparse.linalg as sla
+
+    L, M = robust_laplacian.point_cloud_laplacian(p)
+    ref = np.sort(sla.eigsh(L, 16, M, sigma=-0.01)[0])
+    np.testing.assert_allclose(vals[1:16], ref[1:16], rtol=0.08)
+
+
+def test_point_cloud_signature_matches_its_mesh():
+    """A cloud drawn from a mesh gets nearly the mesh's spectrum and signature: nearer to it than
+    the same surface with another texture pattern is."""
+    import open3d as o3d
+
+    from o3d_schrodinger.fairsets import paint_pattern
+
+    v, t = icosphere(5)                       # 10k vertices
+    v = v * [1.0, 0.8, 0.6]
+    c = paint_pattern(v, t, "stripes-x", rng=1)
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t))
+    mesh.vertex_colors = o3d.utility.Vector3dVector(c)
+    o3d.utility.random.seed(0)
+    cloud = mesh.sample_points_poisson_disk(4000)
+    kw = dict(k=30, samples=50, backend="numpy")
+    dm = describe(mesh, **kw)
+    dc = describe(cloud, **kw)
+    other = describe((v, t, paint_pattern(v, t, "spots", rng=2)), **kw)
+    np.testing.assert_allclose(dc.eigenvalues[1:], dm.eigenvalues[1:], rtol=0.1)
+    from o3d_schrodinger import emd
+
+    assert emd(dc.signature, dm.signature) < 0.5 * emd(other.signature, dm.signature)

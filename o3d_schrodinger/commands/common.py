@@ -14,16 +14,26 @@ def add_signature_options(p, *, potential_default="log-gradient"):
     p.add_argument("--bins", type=int, default=120, help="histogram bins (default: %(default)s)")
     p.add_argument("--backend", choices=["auto", "opencl", "numpy"], default="auto",
                    help="Laplacian/gradient implementation (default: %(default)s = OpenCL when available)")
+    p.add_argument("--operator", choices=["cotangent", "belkin"], default="cotangent",
+                   help="surface Laplacian: 'cotangent' (default; stiffness with lumped mass, the "
+                        "generalised eigenproblem) or 'belkin' (the paper's Gaussian one-ring)")
+    p.add_argument("--signature", choices=["histogram", "spectrum", "both"], default="histogram",
+                   help="the paper's distance 'histogram' (default), the area-normalised reweighted "
+                        "'spectrum' (ShapeDNA of the Schrodinger operator), or 'both'")
     p.add_argument("--bandwidth", default="robust",
-                   help="Gaussian bandwidth: 'robust' (default), 'paper' (median edge / 5) or a number")
+                   help="Gaussian bandwidth of --operator belkin: 'robust' (default), 'paper' "
+                        "(median edge / 5) or a number")
     p.add_argument("--t0", type=float, default=None, help="dimensionless diffusion time")
     p.add_argument("--alpha0", type=float, default=None, help="dimensionless potential strength")
     p.add_argument("--beta0", type=float, default=None, help="dimensionless gradient scale")
     p.add_argument("--keep-largest", action="store_true",
                    help="keep only the largest connected component of each mesh")
     p.add_argument("--smoothing", type=float, default=None,
-                   help="heat-diffusion time, in squared median edges, that denoises the colours "
+                   help="heat-diffusion time, in squared texture lengths, that denoises the colours "
                         "before their gradient (default: the library's; 0 turns it off)")
+    p.add_argument("--texture-scale", type=float, default=None,
+                   help="texture length as a fraction of sqrt(area) (default: the library's; 0: "
+                        "the median edge)")
 
 
 def signature_kwargs(args) -> dict:
@@ -33,8 +43,11 @@ def signature_kwargs(args) -> dict:
     except (TypeError, ValueError):
         pass
     kwargs = dict(potential=args.potential, k=args.k, samples=args.samples, bins=args.bins,
-                  backend=args.backend, bandwidth=bw, t0=args.t0, alpha0=args.alpha0,
+                  backend=args.backend, operator=args.operator, signature=args.signature,
+                  bandwidth=bw, t0=args.t0, alpha0=args.alpha0,
                   beta0=args.beta0, keep_largest=args.keep_largest)
     if getattr(args, "smoothing", None) is not None:
         kwargs["smoothing"] = args.smoothing
+    if getattr(args, "texture_scale", None) is not None:
+        kwargs["texture_scale"] = args.texture_scale
     return kwargs

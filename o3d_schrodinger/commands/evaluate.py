@@ -141,12 +141,14 @@ def _evaluate_one(paths, labels, kw, *, pool, cache_dir, method, progress):
     import numpy as np
 
     from ..collection import compute_signatures
-    from ..retrieval import distance_matrix, retrieval_metrics
+    from ..retrieval import retrieval_metrics, signature_distance_matrix
 
     start = time.perf_counter()
     sigs = compute_signatures(paths, kw, workers=1, cache_dir=cache_dir, progress=progress,
                               executor=pool)
-    D = distance_matrix(np.stack([s["signature"] for s in sigs]), method=method)
+    D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]),
+                                  kind=kw.get("signature", "histogram"), bins=kw.get("bins", 120),
+                                  method=method)
     wall = time.perf_counter() - start
     res = retrieval_metrics(D, labels)
     res.update(potential=kw["potential"], files=[Path(p).name for p in paths], labels=list(labels),
