@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-FAST = ["--k", "20", "--samples", "20", "--backend", "numpy"]
+FAST = ["--k", "100", "--samples", "100", "--signature", "both", "--backend", "numpy"]
 
 
 def write_shapes(folder: Path, n: int) -> None:
@@ -33,7 +33,7 @@ def write_shapes(folder: Path, n: int) -> None:
 
     folder.mkdir(parents=True, exist_ok=True)
     for i in range(n):
-        v, f, c = _sphere(22 + i % 3, 40 + 2 * (i % 4))
+        v, f, c = _sphere(60 + i % 3, 110 + 2 * (i % 4))  # about 6.6k vertices: a second a shape
         v = v * np.array([1.0, 1.0 + 0.15 * i, 1.0 + 0.1 * (i % 3)])
         lines = [f"ply\nformat ascii 1.0\nelement vertex {len(v)}\nproperty double x\n"
                  "property double y\nproperty double z\nproperty uchar red\nproperty uchar green\n"
@@ -108,7 +108,7 @@ def kill_loop(kills: int, shapes: int, *, seed: int = 0, folder=None) -> dict:
             held = {}
         proc = subprocess.Popen(_index(data, db), env=_env(), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.PIPE)
-        time.sleep(float(rng.uniform(1.5, 7.0)))
+        time.sleep(float(rng.uniform(1.0, 3.0)))  # a run of 12 shapes takes about 5 s
         workers = children_of(proc.pid)
         sig = signal.SIGKILL if report["kills"] % 2 == 0 else signal.SIGTERM
         if proc.poll() is None:

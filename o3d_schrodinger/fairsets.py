@@ -98,3 +98,64 @@ def decimate(mesh, vertices: int):
     out = mesh.simplify_quadric_decimation(target_number_of_triangles=int(2 * vertices))
     out.remove_unreferenced_vertices()
     return out
+
+
+def scan_like(vertices, triangles, colors, *, rng=None, holes=(2, 5), fragments=(1, 3),
+              jitter: float = 0.2, color_noise: float = 0.04):
+    """A scan-like copy of a coloured mesh: holes, floating fragments, jitter and colour noise.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    colors : (n, 3) array_like of float in [0, 1]
+    rng : numpy.random.Generator or int, optional
+    holes : (int, int)
+        Range of the number of holes: the triangles within a random radius (3-6 % of
+        ``sqrt(area)``) of a random vertex are removed.
+    fragments : (int, int)
+        Range of the number of floating fragments: a copy of a small patch of the surface
+        (radius 3-5 % of ``sqrt(area)``) moved off the surface by 5-10 % of ``sqrt(area)``.
+    jitter : float
+        Standard deviation of the vertex noise, in median edge lengths.
+    color_noise : float
+        Standard deviation of the per-vertex colour noise.
+
+    Returns
+    -------
+    vertices, triangles, colors : the new arrays (unreferenced vertices removed).
+    """
+    rng = np.random.default_rng(rng)
+    v = np.asarray(vertices, dtype=np.float64)
+    t = np.asarray(triangles, dtype=np.int64)
+    c = np.asarray(colors, dtype=np.float64)
+    area = 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
+    unit = float(np.sqrt(area))
+    centroid = v[t].mean(axis=1)
+    keep = np.ones(len(t), dtype=bool)
+    for _ in range(int(rng.integers(holes[0], holes[1] + 1))):
+        centre = v[rng.integers(len(v))]
+        keep &= np.linalg.norm(centroid - centre, axis=1) > rng.uniform(0.03, 0.06) * unit
+    pieces_v, pieces_t, pieces_c = [v], [t[keep]], [c]
+    offset = len(v)
+    for _ in range(int(rng.integers(fragments[0], fragments[1] + 1))):
+        centre = v[rng.integers(len(v))]
+        patch = t[np.linalg.norm(centroid - centre, axis=1) < rng.uniform(0.03, 0.05) * unit]
+        if len(patch) == 0:
+            continue
+        ids, local = np.unique(patch, return_inverse=True)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        pieces_v.append(v[ids] + direction * rng.uniform(0.05, 0.1) * unit)
+        pieces_t.append(local.reshape(-1, 3) + offset)
+        pieces_c.append(c[ids])
+        offset += len(ids)
+    v2, t2, c2 = np.vstack(pieces_v), np.vstack(pieces_t), np.vstack(pieces_c)
+    used = np.unique(t2)
+    remap = np.full(len(v2), -1)
+    remap[used] = np.arange(used.size)
+    v2, t2, c2 = v2[used], remap[t2], c2[used]
+    e = np.linalg.norm(v2[t2[:, 1]] - v2[t2[:, 0]], axis=1)
+    v2 = v2 + rng.normal(scale=jitter * float(np.median(e)), size=v2.shape)
+    c2 = np.clip(c2 + rng.normal(scale=color_noise, size=c2.shape), 0.0, 1.0)
+    return v2, t2, c2

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from .retrieval import signature_distances_to
-from .signatures import signature_length
+from .signatures import DEFAULT_SIGNATURE, signature_length
 from .errors import O3DSchrodingerError
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "open_index",
@@ -230,7 +230,7 @@ class SignatureIndex:
             raise ValueError(f"params['bins'] must be a positive integer, got {bins!r}")
         # the "bins" column and meta value hold the signature's length, which is the number of
         # bins for the paper's histogram, k for the spectrum and bins + k for both
-        bins = signature_length(params.get("signature", "histogram"), bins=bins,
+        bins = signature_length(params.get("signature", DEFAULT_SIGNATURE), bins=bins,
                                 k=params.get("k", 100))
         if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
             raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
@@ -436,7 +436,7 @@ class SignatureIndex:
         files, classes, H = self.load()
         if not files:
             raise IndexFileError(f"{self.path}: the index holds no shapes")
-        d = signature_distances_to(signature, H, kind=self.params.get("signature", "histogram"),
+        d = signature_distances_to(signature, H, kind=self.params.get("signature", DEFAULT_SIGNATURE),
                                    bins=self.params.get("bins", 120))
         cand = np.arange(d.size)
         if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort

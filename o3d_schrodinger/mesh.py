@@ -33,6 +33,11 @@ LUMA = np.array([0.299, 0.587, 0.114])
 DEGENERATE_RELATIVE_AREA = 1e-12
 
 
+#: Connected components under this fraction of the total area count as floating fragments (a
+#: scan's debris) and are dropped by default, with one repair warning.
+MIN_COMPONENT = 0.05
+
+
 @dataclass(frozen=True)
 class MeshData:
     """A checked triangle mesh as plain arrays.
@@ -96,7 +101,7 @@ def _shape_error(name, arr, expected):
 
 
 def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_largest: bool = False,
-            warn: bool = True) -> MeshData:
+            min_component: float = 0.0, warn: bool = True) -> MeshData:
     """Turn an Open3D ``TriangleMesh``, a mesh file path, a ``(vertices, triangles[, colors])``
     tuple or a :class:`MeshData` into a checked :class:`MeshData`.
 
@@ -104,7 +109,7 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     """
     if isinstance(obj, MeshData):
         return _recheck(obj, need_colors=need_colors, min_vertices=min_vertices,
-                        keep_largest=keep_largest, warn=warn)
+                        keep_largest=keep_largest, min_component=min_component, warn=warn)
     source = "<array>"
     if isinstance(obj, (str, os.PathLike)):
         source = str(obj)
@@ -140,7 +145,8 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
                         "TriangleMesh, a mesh file path or a (vertices, triangles[, colors]) "
                         f"tuple, got {class_path(obj)}")
     return check_mesh(vertices, triangles, colors, need_colors=need_colors, min_vertices=min_vertices,
-                      keep_largest=keep_largest, source=source, warn=warn)
+                      keep_largest=keep_largest, min_component=min_component, source=source,
+                      warn=warn)
 
 
 #: Meshes whose extent lies outside this range are rescaled to unit size first: squared
@@ -213,7 +219,7 @@ def validate_arrays(vertices, triangles, *, source: str = "<array>"):
 
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
-               keep_largest=False, source="<array>", warn=True) -> MeshData:
+               keep_largest=False, min_component=0.0, source="<array>", warn=True) -> MeshData:
     """Check arrays and repair a copy.
 
     Errors (:class:`InvalidMeshError` / :class:`InvalidTextureError`, both ``ValueError``):
@@ -221,7 +227,9 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     colours. Repairs (one :class:`RepairWarning` each): exact duplicate vertices merged (colours
     averaged), degenerate triangles (repeated index or zero area) dropped, duplicate triangles
     dropped, unreferenced vertices dropped. Several connected components give one warning with
-    the count; ``keep_largest=True`` keeps the largest (by area) instead. Non-manifold edges and
+    the count; ``keep_largest=True`` keeps the largest (by area) instead, and components smaller
+    than ``min_component`` times the total area (floating fragments of a scan) are dropped with
+    one repair warning. Non-manifold edges and
     vertices, holes and inconsistently oriented triangles are accepted: counted by
     :func:`~o3d_schrodinger.defects.mesh_defects` into ``extra["defects"]`` and logged.
     """
@@ -288,22 +296,33 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
         inverse = np.where(inverse >= 0, new_index[inverse], -1)
 
     ncomp, labels = connected_components(t, v.shape[0])
-    if ncomp > 1:
+    if ncomp > 1 and (keep_largest or min_component > 0):
+        areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
+        comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
         if keep_largest:
-            areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
-            comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
-            big = int(np.argmax(comp_area))
-            keepv = np.flatnonzero(labels == big)
+            keep_comp = np.zeros(ncomp, dtype=bool)
+            keep_comp[int(np.argmax(comp_area))] = True
+        else:
+            keep_comp = comp_area >= min_component * comp_area.sum()
+        if not keep_comp.all():
+            keepv = np.flatnonzero(keep_comp[labels])
             new_index = np.full(v.shape[0], -1)
             new_index[keepv] = np.arange(keepv.size)
-            t = new_index[t[labels[t[:, 0]] == big]]
+            t = new_index[t[keep_comp[labels[t[:, 0]]]]]
             v = v[keepv]
             c = c[keepv] if c is not None else None
             inverse = np.where(inverse >= 0, new_index[inverse], -1)
-            repairs.append(f"kept the largest of {ncomp} connected components "
-                           f"({keepv.size} of {labels.size} vertices)")
-            ncomp = 1
-        elif warn:
+            share = 100.0 * comp_area[~keep_comp].sum() / comp_area.sum()
+            if keep_largest:
+                repairs.append(f"kept the largest of {ncomp} connected components "
+                               f"({keepv.size} of {labels.size} vertices)")
+            else:
+                repairs.append(f"dropped {int((~keep_comp).sum())} floating fragment(s) of "
+                               f"{ncomp} connected components ({share:.2g} % of the area, each "
+                               f"under {100 * min_component:g} %)")
+            ncomp = int(keep_comp.sum())
+    if ncomp > 1:
+        if warn:
             from .errors import DisconnectedOperatorWarning
             warnings.warn(f"{tag}mesh has {ncomp} connected components; each adds a zero eigenvalue "
                           "(use keep_largest=True / --keep-largest to keep the largest)",

@@ -2,29 +2,33 @@
 
 Defaults, chosen once for every data set and invariant to uniform scaling
 -------------------------------------------------------------------------
-All three free constants of the method are fixed *dimensionless* numbers times a unit the
-mesh itself provides, so scaling a mesh (say by 1000) changes no signature:
+All free constants of the method are fixed *dimensionless* numbers times a unit the surface
+itself provides, so scaling a mesh (say by 1000), remeshing it or sampling it as a point cloud
+changes no signature beyond discretisation error:
 
-* the eigenvalue unit ``lambda_u = kappa / area``: ``kappa`` is the one-ring operator's measured
-  diffusivity (:func:`~o3d_schrodinger.operators.diffusivity`), so ``lambda_j / lambda_u`` is the
-  spectrum of a surface of unit area and unit diffusivity (on a sphere exactly ``4 pi l(l+1)``);
-* time ``t = T0 / lambda_u`` with ``T0 = 0.01``: the time at which the expansion with k = 100
-  terms has converged. On real shapes ``lambda_100`` is 300-1300 units (measured on TOSCA; Weyl's
-  law gives ``4 pi 100 ~ 1257`` on uniform meshes), so the last mode's weight
-  ``exp(-2 lambda_100 t)`` is between ``e^-6`` and ``e^-25``, while the first modes
-  (``lambda_2`` ~ 3-25 units) keep weights above 0.6: every computed mode is used and the
-  truncation is negligible;
-* ``alpha = ALPHA0 * lambda_u`` with ``ALPHA0 = 10 / T0``: over the time ``t`` a walk that stays
-  in a region where ``log(1 + beta |grad I|) = 1`` is attenuated by ``exp(-V t) = e^-10``, so
-  textured edges act as barriers to the heat while smoothly coloured regions (``V ~ 0``) let
-  it pass (the Feynman-Kac reading of the paper's Section 3);
-* ``beta = BETA0 * h`` with ``BETA0 = 1`` and ``h`` the median edge length: ``beta |grad I|`` is
-  the intensity change across one typical edge, so the logarithm compresses jumps larger than
-  about one grey level range per edge and is linear below.
+* the eigenvalue unit ``lambda_u = kappa / area``. For the cotangent operator ``kappa = 1``
+  exactly (the eigenvalues are in 1 / length^2) and ``lambda_j / lambda_u = lambda_j area``
+  follows Weyl's law ``~ 4 pi j`` (on the unit sphere exactly ``4 pi l(l+1)``); for Belkin's
+  operator ``kappa`` is its measured diffusivity (:func:`~o3d_schrodinger.operators.diffusivity`);
+* time ``t = T0 / lambda_u`` with ``T0 = 0.01``: the expansion with k = 100 terms has converged
+  (``lambda_100`` is about 1250 units, so the last mode's weight ``exp(-2 lambda_100 t)`` is
+  about ``e^-25``) while the first modes keep weights above 0.6;
+* ``alpha = ALPHA0 * lambda_u`` with ``ALPHA0 = 1 / T0 = 100``: over the time ``t`` a walk that
+  stays where ``log(1 + beta |grad I|) = 1`` is attenuated by ``exp(-V t) = e^-1``. The texture
+  then reshapes the diffusion without drowning the geometry: with ``ALPHA0 = 1000`` (``e^-10``,
+  the earlier default) a fresh paint instance of the same pattern kind moved a signature more
+  than a change of class did (fair benchmarks in the README);
+* ``beta = BETA0 * ell`` with ``BETA0 = 1`` and ``ell`` the texture length
+  (:func:`~o3d_schrodinger.smoothing.texture_length`, ``max(0.05 sqrt(area), median edge)``):
+  ``beta |grad I|`` is the intensity change over ``ell``, whatever the resolution;
+* smoothing ``SMOOTHING0 = 2``: before its gradient the intensity is diffused over ``2 ell``
+  (``0.1 sqrt(area)``), a length every mesh of 2k vertices or more resolves, so a mesh, its
+  decimation and a point cloud drawn from it read the same texture.
 
-These values were fixed from the principles above and then checked, once, on TOSCA decimated
-to 5k vertices (every ``t0`` from 0.003 to 0.1 with ``alpha0`` 1000 or 3000 gives the texture
-potential more correct nearest neighbours than ``V = 0``); the same values serve every data set.
+``ALPHA0``, ``TEXTURE_SCALE`` and ``SMOOTHING0`` were chosen on the procedural fair benchmarks
+(fresh pattern instances and pattern twins, TOSCA at 5k vertices: ``alpha0`` in
+{30, 100, 300, 1000}, texture length and smoothing in {(0.025, 0.5), (0.05, 2)}); one set of
+values serves every data set.
 """
 
 from __future__ import annotations
@@ -37,12 +41,13 @@ import numpy as np
 
 from .diffusion import diffusion_distances, farthest_point_sampling, source_areas
 from .errors import DisconnectedOperatorWarning, SpectrumError
-from .mesh import MeshData, as_mesh
+from .mesh import MIN_COMPONENT, MeshData, as_mesh
 from .opencl import resolve_backend
 from .operators import (OPERATORS, POTENTIALS, bandwidth as bandwidth_of, cotangent_laplacian,
                         diffusivity, edge_lengths, laplacian, potential as potential_of,
                         triangle_areas, vertex_gradient_norm)
-from .signatures import SIGNATURES, distance_histogram, rms_distance, spectrum_signature
+from .signatures import (DEFAULT_SIGNATURE, SIGNATURES, distance_histogram, rms_distance,
+                         spectrum_signature)
 from .smoothing import TEXTURE_SCALE, heat_smooth, smoothing_time, texture_length
 from .spectrum import eigenpairs
 from .timing import StageClock
@@ -52,17 +57,18 @@ __all__ = ["describe", "Description", "DEFAULTS", "resolve_parameters", "signatu
 
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale.
 T0 = 0.01
-ALPHA0 = 10.0 / T0
+ALPHA0 = 1.0 / T0
 BETA0 = 1.0
 #: Eigenvalues (above the smallest) below this many units count as "near zero".
 NEAR_ZERO = 1e-2
-#: Heat-diffusion time, in squared median edges, that denoises the intensity (smoothing.py):
-#: 0.5 diffuses over one edge (sqrt(2 * 0.5) = 1), the scale of per-vertex colour noise.
-SMOOTHING0 = 0.5
+#: Heat-diffusion time, in squared texture lengths, that denoises the intensity (smoothing.py):
+#: 2 diffuses over two texture lengths (sqrt(2 * 2) = 2).
+SMOOTHING0 = 2.0
 
 DEFAULTS = dict(potential="log-gradient", k=100, samples=100, bins=120, backend="auto",
-                operator="cotangent", signature="histogram", bandwidth="robust", histogram="rms", histogram_upper=3.0, t0=T0, alpha0=ALPHA0,
-                beta0=BETA0, smoothing=SMOOTHING0)
+                operator="cotangent", signature=DEFAULT_SIGNATURE, bandwidth="robust",
+                histogram="rms", histogram_upper=3.0, t0=T0, alpha0=ALPHA0, beta0=BETA0,
+                smoothing=SMOOTHING0, texture_scale=TEXTURE_SCALE, min_component=MIN_COMPONENT)
 
 
 @dataclass
@@ -107,6 +113,15 @@ def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
             BETA0 if beta0 is None else float(beta0))
 
 
+def check_fraction(name, value) -> float:
+    """``value`` as a float in ``[0, 1]``, or ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number in [0, 1], got {type(value).__name__}")
+    if not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
+    return float(value)
+
+
 def _check_choice(name, value, choices):
     if value not in choices:
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
@@ -114,9 +129,10 @@ def _check_choice(name, value, choices):
 
 def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
              bins: int = 120, backend: str = "auto", operator: str = "cotangent",
-             signature: str = "histogram", bandwidth="robust", t0: float | None = None,
+             signature: str = DEFAULT_SIGNATURE, bandwidth="robust", t0: float | None = None,
              alpha0: float | None = None, beta0: float | None = None, histogram: str = "rms",
-             histogram_upper: float = 3.0, keep_largest: bool = False, threads: int | None = 1,
+             histogram_upper: float = 3.0, keep_largest: bool = False,
+             min_component: float = MIN_COMPONENT, threads: int | None = 1,
              keep_eigenvectors: bool = True, smoothing: float = SMOOTHING0,
              texture_scale: float = TEXTURE_SCALE) -> Description:
     """Schrodinger diffusion signature of a textured mesh.
@@ -137,11 +153,12 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         ``"cotangent"`` (default): cotangent stiffness with lumped mass, the generalised problem
         ``(K + M diag(V)) phi = lambda M phi``. ``"belkin"``: the paper's Gaussian one-ring
         operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.operators`.
-    signature : {"histogram", "spectrum", "both"}
-        ``"histogram"`` (default): the paper's histogram of diffusion distances;
-        ``"spectrum"``: the area-normalised, reweighted eigenvalues
-        (:func:`~o3d_schrodinger.signatures.spectrum_signature`); ``"both"``: the two
-        concatenated (histogram first).
+    signature : {"spectrum", "histogram", "both"}
+        ``"spectrum"`` (default): the area-normalised, reweighted eigenvalues of the
+        Schrodinger operator (:func:`~o3d_schrodinger.signatures.spectrum_signature`), compared
+        by Euclidean distance; ``"histogram"``: the paper's histogram of diffusion distances,
+        compared by EMD; ``"both"``: the two concatenated (histogram first). The spectrum
+        retrieved at least as well as the histogram on every fair benchmark (README).
     bandwidth : {"robust", "paper"} or float
         Gaussian bandwidth of ``operator="belkin"``, see
         :func:`~o3d_schrodinger.operators.bandwidth`; ignored by the cotangent operator.
@@ -149,6 +166,11 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         Dimensionless time, potential strength and gradient scale (module docstring).
     histogram : {"rms", "max"}
         Binning rule, see :mod:`~o3d_schrodinger.signatures`.
+    keep_largest : bool
+        Keep only the largest connected component.
+    min_component : float
+        Drop connected components smaller than this fraction of the total area (floating
+        fragments of a scan), with one repair warning; 0 keeps every component.
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
         intensity before its gradient, see :mod:`~o3d_schrodinger.smoothing`; 0 turns it off.
@@ -170,15 +192,15 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
 
     _check_choice("operator", operator, OPERATORS)
     _check_choice("signature", signature, SIGNATURES)
-    from .checks import check_bandwidth, check_histogram_upper  # before any work (issue 9, item 14)
+    from .checks import check_bandwidth, check_histogram_upper  # checked before any work
     bandwidth, histogram_upper = check_bandwidth(bandwidth), check_histogram_upper(histogram_upper)
     if is_point_cloud(mesh):
         return describe_points(
             mesh, potential=potential, k=k, samples=samples, bins=bins, backend=backend,
             operator=operator, signature=signature, bandwidth=bandwidth, t0=t0, alpha0=alpha0,
             beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
-            keep_largest=keep_largest, threads=threads, keep_eigenvectors=keep_eigenvectors,
-            smoothing=smoothing, texture_scale=texture_scale)
+            keep_largest=keep_largest, min_component=min_component, threads=threads,
+            keep_eigenvectors=keep_eigenvectors, smoothing=smoothing, texture_scale=texture_scale)
     clock = StageClock()
     timings, lap = clock.timings, clock.lap
 
@@ -186,7 +208,8 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     for name, val in (("k", k), ("samples", samples), ("bins", bins)):
         if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < 1:
             raise ValueError(f"{name} must be a positive integer, got {val!r}")
-    md = as_mesh(mesh, need_colors=potential != "none", min_vertices=k + 2, keep_largest=keep_largest)
+    md = as_mesh(mesh, need_colors=potential != "none", min_vertices=k + 2, keep_largest=keep_largest,
+                 min_component=check_fraction("min_component", min_component))
     which = resolve_backend(backend)
     lap("mesh")
     v, tri = md.vertices, md.triangles
@@ -226,6 +249,7 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
             "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b", "backend": which,
             "smoothing": float(smoothing), "smoothing_tau": tau,
             "texture_scale": float(texture_scale), "texture_length": ell,
+            "min_component": float(min_component),
             "defects": dict(md.extra.get("defects", {}))}
     return signature_from_operator(
         L, v, intensity, grad, mass=mass, vertex_area=vertex_area, unit=unit, length=ell,

@@ -45,7 +45,8 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning, SpectrumError
 from .timing import StageClock
-from .mesh import MeshData, _check_colors
+from .mesh import MIN_COMPONENT, MeshData, _check_colors
+from .signatures import DEFAULT_SIGNATURE
 from .meshfile import _check_ply_size, _ply_declared_counts, native_output_captured
 
 __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
@@ -369,9 +370,10 @@ def point_gradient_norm(points, intensity, *, neighbors: int = BELKIN_NEIGHBORS,
 # --------------------------------------------------------------------------- pipeline
 def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
                     bins: int = 120, backend: str = "auto", operator: str = "cotangent",
-                    signature: str = "histogram", bandwidth="robust", t0=None, alpha0=None,
+                    signature: str = DEFAULT_SIGNATURE, bandwidth="robust", t0=None, alpha0=None,
                     beta0=None, histogram: str = "rms", histogram_upper: float = 3.0,
-                    keep_largest: bool = False, threads: int | None = 1,
+                    keep_largest: bool = False, min_component: float = MIN_COMPONENT,
+                    threads: int | None = 1,
                     keep_eigenvectors: bool = True, smoothing: float | None = None,
                     texture_scale: float | None = None, neighbors: int | None = None):
     """Schrodinger diffusion signature of a coloured point cloud.
@@ -429,7 +431,18 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
         knn = _neighbours(md.vertices, neighbors)
         L, areas, h, s, tri, topo = build(md, knn)
         ncomp = 1
-    elif ncomp > 1:
+    elif ncomp > 1 and min_component > 0:
+        comp_area = np.bincount(labels, weights=areas, minlength=ncomp)
+        big = comp_area >= min_component * comp_area.sum()
+        if not big.all():
+            keep = np.flatnonzero(big[labels])
+            md = _subset(md, keep, f"dropped {int((~big).sum())} floating fragment(s) of {ncomp} "
+                                   f"neighbour-graph components ({keep.size} of {labels.size} "
+                                   f"points kept)")
+            knn = _neighbours(md.vertices, neighbors)
+            L, areas, h, s, tri, topo = build(md, knn)
+            ncomp = int(big.sum())
+    if ncomp > 1 and not keep_largest:
         warnings.warn(f"{md.source}: the neighbour graph of the point cloud has {ncomp} connected "
                       "components; each adds a zero eigenvalue (use keep_largest=True / "
                       "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=2)

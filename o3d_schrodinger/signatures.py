@@ -21,12 +21,15 @@ import numpy as np
 from .diffusion import spectral_weights
 
 __all__ = ["HISTOGRAM_RULES", "SIGNATURES", "rms_distance", "distance_histogram", "HistogramInfo",
-           "spectrum_signature", "split_signature", "signature_length"]
+           "spectrum_signature", "split_signature", "signature_length", "DEFAULT_SIGNATURE"]
 
 HISTOGRAM_RULES = ("rms", "max")
 #: Signature kinds: the paper's distance histogram, the area-normalised reweighted spectrum
 #: (ShapeDNA of the Schrodinger operator), and both side by side.
 SIGNATURES = ("histogram", "spectrum", "both")
+#: The default kind: the spectrum retrieved at least as well as the histogram on every fair
+#: benchmark (README, "Fair benchmarks").
+DEFAULT_SIGNATURE = "spectrum"
 
 
 @dataclass(frozen=True)
@@ -87,7 +90,7 @@ def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
     return lam * float(area) / np.arange(1, lam.size + 1)
 
 
-def signature_length(kind: str = "histogram", *, bins: int = 120, k: int = 100) -> int:
+def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int = 100) -> int:
     """Length of a signature of ``kind``: ``bins``, ``k`` or ``bins + k``."""
     if kind not in SIGNATURES:
         raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")

@@ -1,19 +1,19 @@
-"""Denoising the texture before its gradient: one implicit step of heat diffusion.
+"""Reading the texture at one length: one implicit step of heat diffusion before its gradient.
 
 Colour noise of standard deviation ``sigma`` on every vertex puts a gradient of order
-``sigma / h`` (``h`` the edge length) everywhere, so ``log(1 + beta |grad I|)`` with
-``beta = h`` rises by about ``sigma`` on the whole surface and the potential stops marking the
-texture's real edges. Noise lives at the scale of one edge, texture edges at many: a diffusion
-over a length of one or two edges removes most of the first and keeps the second.
+``sigma / h`` (``h`` the edge length) everywhere, and texture detail finer than a mesh's edges
+exists on a fine mesh and not on its decimation. Both make the potential follow the
+triangulation. The intensity is therefore diffused over a *texture length*
+``ell = max(texture_scale * sqrt(area), h)`` (:func:`texture_length`) first: a length of the
+surface, not of the mesh, so every resolution from about 2k vertices up reads the same texture.
 
-The smoothed intensity is ``I_s = (Id + tau L)^{-1} I``, one backward-Euler step of
-``dI/dt = -L I`` with the operator ``L = -Delta_s`` the pipeline builds anyway (mesh or point
-cloud). ``L ~ kappa (-Laplace-Beltrami)``, so the step is a heat diffusion for the time
-``kappa tau``, over a length ``sqrt(2 kappa tau)``. The option is the dimensionless
-``smoothing = kappa tau / h^2``: ``smoothing = 0.5`` diffuses over about one edge, ``2`` over
-two. It is invariant to uniform scaling and, being measured in edges, adapts to resolution the
-way the noise does. The step keeps the mean intensity (``L`` has zero row sums), keeps ``I`` in
-``[0, 1]`` (``Id + tau L`` is an M-matrix) and maps a constant to itself.
+The smoothed intensity is ``I_s = (M + tau K)^{-1} M I``, one backward-Euler step of
+``M dI/dt = -K I`` with the operator the pipeline builds anyway (for Belkin's pointwise
+operator ``M = Id``). ``K ~ kappa (-Laplace-Beltrami)``, so the step is a heat diffusion for the
+time ``kappa tau``, over a length ``sqrt(2 kappa tau)``. The option is the dimensionless
+``smoothing = kappa tau / ell^2``: ``smoothing = 2`` (the default) diffuses over ``2 ell``,
+``0.5`` over ``ell``. It is invariant to uniform scaling. The step keeps the area-weighted
+mean intensity (``K`` has zero row sums) and maps a constant to itself.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import scipy.sparse.linalg as sla
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
 #: Default texture length, as a fraction of ``sqrt(area)`` (see :func:`texture_length`).
-TEXTURE_SCALE = 0.025
+TEXTURE_SCALE = 0.05
 
 
 def texture_length(area: float, spacing: float, scale: float = TEXTURE_SCALE) -> float:
@@ -37,7 +37,9 @@ def texture_length(area: float, spacing: float, scale: float = TEXTURE_SCALE) ->
     The colours are smoothed over this length before their gradient, and ``beta`` is this length
     times ``beta0``, so the potential of a colour edge is the intensity jump across it whatever
     the resolution: a mesh decimated from 20k to 2k vertices (``spacing`` from 0.008 to 0.024
-    ``sqrt(area)``), or a point cloud sampled from it, gets the same potential. ``scale = 0``
+    ``sqrt(area)``), or a point cloud sampled from it, gets nearly the same potential (texture
+    detail finer than the coarsest mesh is lost there, and smoothing over ``ell`` or more
+    removes it from the finer one too). ``scale = 0``
     gives the resolution-bound rule (one spacing: the median edge).
     """
     if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating, np.integer)):

@@ -13,7 +13,7 @@ import numpy as np
 from conftest import ROOT, icosphere
 
 #: Signature options small enough for tests (about 30 ms a shape).
-FAST = ["--k", "20", "--samples", "20"]
+FAST = ["--k", "20", "--samples", "20", "--signature", "histogram"]
 
 
 def shape_arrays(i: int):
@@ -70,8 +70,10 @@ def run_cli(*args, timeout: float = 120) -> subprocess.CompletedProcess:
 
 
 def rankings(db) -> dict:
-    """``{file: [files by ascending EMD to it]}`` over every shape of the index ``db``."""
+    """``{file name: [file names by ascending distance to it]}`` over every shape of the index
+    ``db`` (names, not the paths the index keys by, so indexes of copies compare equal)."""
     from o3d_schrodinger.index import load_signatures, query
 
     files, _, H = load_signatures(db)
-    return {f: [r["file"] for r in query(db, h, len(files))] for f, h in zip(files, H)}
+    return {Path(f).name: [Path(r["file"]).name for r in query(db, h, len(files))]
+            for f, h in zip(files, H)}

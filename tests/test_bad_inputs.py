@@ -205,7 +205,7 @@ def test_missing_or_miscounted_colours(small):
         describe(trimesh(v, f), **FAST)
     with pytest.raises(InvalidTextureError, match="10 colours for 162 vertices"):
         describe((v, f, np.zeros((10, 3))), **FAST)
-    d = describe(trimesh(v, f), potential="none", **FAST)      # geometry only still works
+    d = describe(trimesh(v, f), potential="none", signature="histogram", **FAST)  # geometry only
     assert np.all(d.potential == 0) and math.isclose(d.signature.sum(), 1.0)
 
 
@@ -262,8 +262,10 @@ def test_point_cloud_nan_duplicates_and_too_few_points():
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(rng.random((10, 3))))
     with pytest.raises(InvalidMeshError, match="10 distinct points, at least 31.*30 neighbours"):
         describe_points(cloud, potential="none", k=3, samples=3, neighbors=30)
+    with pytest.raises(InvalidMeshError, match="10 distinct points, at least 31"):
+        describe(cloud, potential="none", k=3, samples=3)      # default: 30 neighbours
     with pytest.raises(InvalidMeshError, match="10 distinct points, at least 13"):
-        describe(cloud, potential="none", k=3, samples=3)      # default: 12 neighbours
+        describe(cloud, potential="none", k=3, samples=3, operator="belkin")  # Belkin's: 12
 
 
 # --------------------------------------------------------------------------- histograms
@@ -335,8 +337,10 @@ def test_kernel_build_error_carries_the_log_and_never_falls_back(monkeypatch, fr
 
 def test_missing_kernel_source_is_an_error(monkeypatch, fresh_opencl, opencl_required, small, tmp_path):
     monkeypatch.setattr(opencl, "kernel_dir", lambda: tmp_path)
-    with pytest.raises(KernelBuildError, match="laplacian.cl cannot be read"):
+    with pytest.raises(KernelBuildError, match="cotangent.cl cannot be read"):
         describe(small, k=10, samples=10, backend="auto")
+    with pytest.raises(KernelBuildError, match="laplacian.cl cannot be read"):
+        describe(small, k=10, samples=10, backend="auto", operator="belkin")
 
 
 # --------------------------------------------------------------------------- files

@@ -30,7 +30,7 @@ def test_describe_writes_contract(ply, tmp_path, backend, request):
         request.getfixturevalue("opencl_required")
     out = tmp_path / "out.npz"
     rc = main(["describe", str(ply), "--potential", "log-gradient", "--k", "20", "--samples", "15",
-               "--bins", "50", "--backend", backend, "-o", str(out)])
+               "--bins", "50", "--signature", "histogram", "--backend", backend, "-o", str(out)])
     assert rc == 0
     z = np.load(out)
     n = len(icosphere(3)[0])
@@ -43,6 +43,13 @@ def test_describe_writes_contract(ply, tmp_path, backend, request):
                 "backend"):
         assert key in params, key
     assert params["backend"] == backend and params["k"] == 20 and params["potential"] == "log-gradient"
+    assert params["operator"] == "cotangent" and params["signature"] == "histogram"
+    # the default signature is the spectrum: one value per eigenpair
+    rc = main(["describe", str(ply), "--k", "20", "--samples", "15", "--backend", backend,
+               "-o", str(out)])
+    z = np.load(out)
+    assert rc == 0 and z["signature"].shape == (20,)
+    assert json.loads(str(z["params"]))["signature"] == "spectrum"
 
 
 @pytest.mark.parametrize("potential", ["none", "gradient", "intensity", "log-intensity"])
@@ -88,4 +95,4 @@ def test_describe_real_tosca(tosca_dir, tmp_path):
     z = np.load(out)
     params = json.loads(str(z["params"]))
     assert params["n_vertices"] == 4344 and params["near_zero_eigenvalues"] == 1
-    assert z["signature"].shape == (120,) and z["eigenvalues"].shape == (100,)
+    assert z["signature"].shape == (100,) and z["eigenvalues"].shape == (100,)

@@ -16,7 +16,7 @@ from o3d_schrodinger.collection import (compute_signatures, default_cache_dir, f
                                         signature_task)
 from o3d_schrodinger.errors import MeshFileError, RepairWarning
 
-PARAMS = {"k": 10, "samples": 10, "bins": 16, "backend": "numpy"}
+PARAMS = {"k": 10, "samples": 10, "bins": 16, "backend": "numpy", "signature": "histogram"}
 
 
 @pytest.fixture(autouse=True)

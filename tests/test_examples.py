@@ -41,7 +41,7 @@ def test_open3d_script(tmp_path):
 
     assert_not_blank(read_png(out / "fields.png"))
     with np.load(out / "signature.npz") as z:
-        assert z["signature"].shape == (120,) and json.loads(str(z["params"]))["k"] == 40
+        assert z["signature"].shape == (40,) and json.loads(str(z["params"]))["k"] == 40  # the spectrum
 
 
 def test_scan_processing(tmp_path):

@@ -159,7 +159,7 @@ def test_concurrent_creation_of_one_new_index(tmp_path):
             f"SignatureIndex(sys.argv[1], {PARAMS!r}).close()")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(db)], env=cli_env(),
                               stderr=subprocess.PIPE, text=True) for _ in range(6)]
-    results = [(p.wait(timeout=120), p.stderr.read()) for p in procs]
+    results = [(p.wait(timeout=120), p.communicate()[1]) for p in procs]  # communicate closes
     assert all(rc == 0 for rc, _ in results), results
 
 

@@ -59,7 +59,10 @@ def _check_description(d):
         value = getattr(d, name)
         assert np.all(np.isfinite(value)), name
     assert np.all(d.potential >= 0) and np.all(d.signature >= 0)
-    assert abs(d.signature.sum() - 1) < 1e-9
+    if d.params["signature"] == "histogram":
+        assert abs(d.signature.sum() - 1) < 1e-9
+    else:   # the spectrum: lambda_j area / j, one value per eigenpair
+        assert d.signature.shape == d.eigenvalues.shape
 
 
 @FUZZ

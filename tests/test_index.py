@@ -104,7 +104,7 @@ def test_index_holds_what_describe_computes(folder8, serial_db):
         assert cls == labels[name]
         assert sig.shape == (120,) and np.isclose(sig.sum(), 1.0)
     for name in ("shape00.ply", "shape05.ply"):
-        ref = describe(str(folder8 / name), k=20, samples=20).signature
+        ref = describe(str(folder8 / name), k=20, samples=20, signature="histogram").signature
         np.testing.assert_allclose(got[name][2], ref, rtol=0, atol=1e-12)
     con = sqlite3.connect(serial_db)
     try:
@@ -266,7 +266,7 @@ def _delta(bins, i):
 
 
 def test_query_ranks_by_exact_emd(tmp_path):
-    params = {"bins": 6, "k": 20}
+    params = {"bins": 6, "k": 20, "signature": "histogram"}
     with SignatureIndex(tmp_path / "d.sqlite", params) as idx:
         for name, b in (("a", 0), ("b", 4), ("c", 1), ("d", 5)):
             assert idx.add({"file": name, "digest": name, "signature": _delta(6, b)},

@@ -14,7 +14,7 @@ from o3d_schrodinger.o3d_tensor import class_path
 from o3d_schrodinger.pointcloud import as_points, is_point_cloud
 from test_uvtexture_smoothing import uv_sphere, write_obj
 
-SMALL = dict(k=12, samples=8)
+SMALL = dict(k=12, samples=8, signature="histogram")
 
 
 def legacy_mesh(subdivisions=2):

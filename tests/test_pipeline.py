@@ -13,7 +13,7 @@ from o3d_schrodinger.operators import laplacian, vertex_gradient_norm, bandwidth
 
 from conftest import icosphere, striped_colors
 
-SMALL = dict(k=30, samples=30, bins=60)
+SMALL = dict(k=30, samples=30, bins=60, signature="histogram")
 
 
 @pytest.fixture(scope="module")
@@ -145,6 +145,8 @@ def test_real_tosca_mesh(tosca_dir):
     np.testing.assert_array_equal(np.asarray(mesh.vertices), before)   # caller's mesh untouched
     assert d.params["backend"] in ("opencl", "numpy")
     assert d.params["near_zero_eigenvalues"] == 1 and d.params["operator_components"] == 1
-    assert d.eigenvalues.shape == (100,) and d.signature.shape == (120,)
-    assert np.all(np.isfinite(d.signature)) and d.signature.sum() == pytest.approx(1)
+    # the default signature: ShapeDNA of the Schrodinger operator, lambda_j area / j ~ 4 pi
+    assert d.eigenvalues.shape == (100,) and d.signature.shape == (100,)
+    assert np.all(np.isfinite(d.signature)) and np.all(d.signature >= 0)
+    assert 0.85 * 4 * np.pi < np.median(d.signature) < 1.6 * 4 * np.pi
     assert d.potential.max() > 0 and d.intensity.min() >= 0 and d.intensity.max() <= 1

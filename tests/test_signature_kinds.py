@@ -12,7 +12,9 @@ from o3d_schrodinger import describe
 from o3d_schrodinger.cli import main
 from o3d_schrodinger.retrieval import signature_distance_matrix
 
-from shape_folders import FAST, write_folder
+from shape_folders import write_folder
+
+FAST = ["--k", "20", "--samples", "20"]   # the signature kind is what these tests vary
 from surfaces import graded_sphere
 
 

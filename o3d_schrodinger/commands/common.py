@@ -17,9 +17,9 @@ def add_signature_options(p, *, potential_default="log-gradient"):
     p.add_argument("--operator", choices=["cotangent", "belkin"], default="cotangent",
                    help="surface Laplacian: 'cotangent' (default; stiffness with lumped mass, the "
                         "generalised eigenproblem) or 'belkin' (the paper's Gaussian one-ring)")
-    p.add_argument("--signature", choices=["histogram", "spectrum", "both"], default="histogram",
-                   help="the paper's distance 'histogram' (default), the area-normalised reweighted "
-                        "'spectrum' (ShapeDNA of the Schrodinger operator), or 'both'")
+    p.add_argument("--signature", choices=["spectrum", "histogram", "both"], default="spectrum",
+                   help="the area-normalised reweighted 'spectrum' (default; ShapeDNA of the "
+                        "Schrodinger operator), the paper's distance 'histogram', or 'both'")
     p.add_argument("--bandwidth", default="robust",
                    help="Gaussian bandwidth of --operator belkin: 'robust' (default), 'paper' "
                         "(median edge / 5) or a number")
@@ -28,6 +28,9 @@ def add_signature_options(p, *, potential_default="log-gradient"):
     p.add_argument("--beta0", type=float, default=None, help="dimensionless gradient scale")
     p.add_argument("--keep-largest", action="store_true",
                    help="keep only the largest connected component of each mesh")
+    p.add_argument("--min-component", type=float, default=None,
+                   help="drop connected components under this fraction of the area as floating "
+                        "fragments (default: the library's, 0.05; 0 keeps all)")
     p.add_argument("--smoothing", type=float, default=None,
                    help="heat-diffusion time, in squared texture lengths, that denoises the colours "
                         "before their gradient (default: the library's; 0 turns it off)")
@@ -48,6 +51,8 @@ def signature_kwargs(args) -> dict:
                   beta0=args.beta0, keep_largest=args.keep_largest)
     if getattr(args, "smoothing", None) is not None:
         kwargs["smoothing"] = args.smoothing
+    if getattr(args, "min_component", None) is not None:
+        kwargs["min_component"] = args.min_component
     if getattr(args, "texture_scale", None) is not None:
         kwargs["texture_scale"] = args.texture_scale
     return kwargs

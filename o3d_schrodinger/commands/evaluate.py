@@ -142,12 +142,13 @@ def _evaluate_one(paths, labels, kw, *, pool, cache_dir, method, progress):
 
     from ..collection import compute_signatures
     from ..retrieval import retrieval_metrics, signature_distance_matrix
+    from ..signatures import DEFAULT_SIGNATURE
 
     start = time.perf_counter()
     sigs = compute_signatures(paths, kw, workers=1, cache_dir=cache_dir, progress=progress,
                               executor=pool)
     D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]),
-                                  kind=kw.get("signature", "histogram"), bins=kw.get("bins", 120),
+                                  kind=kw.get("signature", DEFAULT_SIGNATURE), bins=kw.get("bins", 120),
                                   method=method)
     wall = time.perf_counter() - start
     res = retrieval_metrics(D, labels)
