@@ -4,11 +4,13 @@ On TOSCA ``horse0`` (19k vertices), ``michael0`` (52k) and ``michael0`` subdivid
 edge midpoints (210k), one run measures
 
 * each stage of :func:`~o3d_schrodinger.pipeline.describe` (``desc.timings``) and the whole call;
-* on the same operator ``S = L + diag(V)``: scipy ``eigsh`` shift-invert with its defaults and no
-  thread limit, scipy ``eigsh`` with one BLAS thread, and the block solver of
+* on the same generalised problem ``(K + M diag(V)) phi = lambda M phi`` (the default cotangent
+  operator): scipy ``eigsh`` shift-invert with ``M`` and its defaults and no thread limit, scipy
+  ``eigsh`` with one BLAS thread, and the block solver of
   :func:`~o3d_schrodinger.spectrum.eigenpairs` (CHOLMOD when installed, and SuperLU), with the
   largest eigenvalue difference and eigenspace angle against ARPACK;
-* the assembly: topology tables, Laplacian + gradient norm with the NumPy and OpenCL backends.
+* the assembly: topology tables, cotangent stiffness + mass + gradient norm with the NumPy and
+  OpenCL backends.
 
 and prints markdown tables. Targets: describe on horse0 >= 5x faster than scipy ``eigsh`` with
 default settings and >= 2x faster than ``eigsh`` with one BLAS thread; michael0 describe <= 5 s
@@ -23,18 +25,21 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import time
 import warnings
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # the checkout's package
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.krylov import cholmod_available
-from o3d_schrodinger.operators import laplacian, vertex_gradient_norm
+from o3d_schrodinger.operators import cotangent_operator, vertex_gradient_norm
 from o3d_schrodinger.pipeline import describe
-from o3d_schrodinger.spectrum import blas_threads, default_shift, eigenpairs
+from o3d_schrodinger.spectrum import blas_threads, eigenpairs
 from o3d_schrodinger.topology import build_topology
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
@@ -63,14 +68,21 @@ def load_meshes(data: Path):
 
 
 def operator_of(desc):
-    """The operator describe() diagonalised: ``L`` rebuilt from the repaired mesh, plus ``V``."""
+    """The problem describe() solved: ``S = K + M diag(V)`` rebuilt from the repaired mesh, the
+    mass, and describe's shift."""
+    from o3d_schrodinger.pipeline import SHIFT_UNITS
+
     md = desc.mesh
-    L = laplacian(md.vertices, md.triangles, desc.params["bandwidth"], backend="numpy")
-    return (L + sp.diags(desc.potential)).tocsr()
+    S, mass = cotangent_operator(md.vertices, md.triangles, desc.potential, backend="numpy")
+    shift = float(desc.potential.min()) - SHIFT_UNITS * desc.params["eigenvalue_unit"]
+    return S, mass, shift
 
 
-def eigenspace_angle(vals, X, Y, rel=1e-3):
-    """Largest sine between matching eigenspaces (clusters within ``rel``; last one excluded)."""
+def eigenspace_angle(vals, X, Y, mass, rel=1e-3):
+    """Largest sine between matching eigenspaces in the ``M`` inner product (clusters within
+    ``rel``; last one excluded)."""
+    w = np.sqrt(mass)[:, None]
+    X, Y = X * w, Y * w
     groups = [[0]]
     for i in range(1, len(vals)):
         if vals[i] - vals[i - 1] > rel * abs(vals[i]):
@@ -82,10 +94,11 @@ def eigenspace_angle(vals, X, Y, rel=1e-3):
     return worst
 
 
-def scipy_eigsh(S, k, shift, threads):
-    """scipy's shift-invert eigsh with its defaults (random start, ncv, tol=0)."""
+def scipy_eigsh(S, mass, k, shift, threads):
+    """scipy's shift-invert eigsh of the generalised problem with its defaults (random start,
+    ncv, tol=0)."""
     def run():
-        vals, vecs = sla.eigsh(S.tocsc(), k=k, sigma=shift, which="LM")
+        vals, vecs = sla.eigsh(S.tocsc(), k=k, M=sp.diags(mass).tocsc(), sigma=shift, which="LM")
         order = np.argsort(vals)
         return vals[order], vecs[:, order]
 
@@ -103,22 +116,20 @@ def bench_assembly(mesh, repeat):
     v = np.asarray(mesh.vertices, dtype=np.float64)
     t = np.asarray(mesh.triangles, dtype=np.int32)
     intensity = np.asarray(mesh.vertex_colors, dtype=np.float64) @ np.array([0.299, 0.587, 0.114])
-    from o3d_schrodinger.operators import bandwidth
-
-    s = bandwidth(v, t)
     t_topo, topo = best_of(lambda: build_topology(t, len(v)), repeat)
     out = {"topology": t_topo}
     results = {}
     for backend in ("numpy", "opencl"):
         def both():
-            L = laplacian(v, t, s, backend=backend, topology=topo)
+            K, mass = cotangent_operator(v, t, backend=backend, topology=topo)
             g = vertex_gradient_norm(v, t, intensity, backend=backend, topology=topo)
-            return L, g
+            return K, mass, g
 
         both()  # warm-up: kernel build, device copies of the topology
         out[backend], results[backend] = best_of(both, repeat)
-    (La, ga), (Lb, gb) = results["numpy"], results["opencl"]
-    out["parity"] = max(float(np.abs(La.data - Lb.data).max() / np.abs(La.data).max()),
+    (Ka, ma, ga), (Kb, mb, gb) = results["numpy"], results["opencl"]
+    out["parity"] = max(float(np.abs(Ka.data - Kb.data).max() / np.abs(Ka.data).max()),
+                        float(np.abs(ma - mb).max() / np.abs(ma).max()),
                         float(np.abs(ga - gb).max() / max(np.abs(ga).max(), 1e-300)))
     out["triangles"] = len(t)
     return out
@@ -146,16 +157,15 @@ def main(argv=None):
         t_desc, desc = best_of(lambda: describe(mesh, k=args.k), repeat)
         n = len(desc.potential)
         desc_rows.append((name, n, t_desc, dict(desc.timings)))
-        S = operator_of(desc)
-        shift = default_shift(S)
-        t_fast, (vals, vecs) = best_of(lambda: eigenpairs(S, args.k), repeat)
-        t_slu, _ = best_of(lambda: eigenpairs(S, args.k, factor="superlu"), 1)
+        S, mass, shift = operator_of(desc)
+        t_fast, (vals, vecs) = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift), repeat)
+        t_slu, _ = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift, factor="superlu"), 1)
         row = dict(name=name, n=n, describe=t_desc, fast=t_fast, superlu=t_slu)
         if n <= args.scipy_max:
-            row["scipy1"], (rv, rx) = scipy_eigsh(S, args.k, shift, 1)
-            row["scipy"], _ = scipy_eigsh(S, args.k, shift, None)
+            row["scipy1"], (rv, rx) = scipy_eigsh(S, mass, args.k, shift, 1)
+            row["scipy"], _ = scipy_eigsh(S, mass, args.k, shift, None)
             row["eig_err"] = float(np.max(np.abs(vals - rv) / np.maximum(np.abs(rv), 1e-300)))
-            row["angle"] = eigenspace_angle(rv, vecs, rx)
+            row["angle"] = eigenspace_angle(rv, vecs, rx, mass)
         eig_rows.append(row)
         asm_rows.append((name, n, bench_assembly(mesh, args.repeat)))
         print(f"... {name} done", flush=True)
@@ -183,7 +193,8 @@ def main(argv=None):
             print(f"| {r['name']} | {r['n']} | - | - | {r['fast']:.2f} | {r['superlu']:.2f} | "
                   "- | - | - | - | - |")
 
-    print("\n### assembly: Laplacian + gradient norm (CSR ready for scipy), milliseconds\n")
+    print("\n### assembly: cotangent stiffness + mass + gradient norm (CSR ready for scipy), "
+          "milliseconds\n")
     print("| mesh | vertices | triangles | topology (shared) | NumPy | OpenCL | OpenCL / NumPy "
           "speed-up | incl. topology | OpenCL M triangles/s | parity (rel.) |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")

@@ -8,7 +8,9 @@ the checkout; nothing is written into the repository):
 * ``patterns`` (b): each class a *kind* of pattern in one two-colour palette, a fresh random
   instance per shape (full-resolution geometry);
 * ``twins`` (c): the ``patterns`` set plus the 20 michael poses painted with a second kind,
-  as a class of their own: the same geometries in two classes that only texture separates.
+  as a class of their own: the same geometries in two classes that only texture separates;
+* ``scanlike``: every shape at its own resolution (as ``mixres``) with holes, floating
+  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.fairsets.scan_like`).
 
 For each set and each potential (``none``, ``log-gradient``) it computes ``signature="both"`` once
 and scores the histogram, the spectrum and both; beside them D2 shape distributions, RGB
@@ -36,7 +38,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the checkout's package, not an installed copy
 DEFAULT_DATA = Path(os.environ.get("O3DS_TOSCA_DIR", ROOT.parent / "shared" / "data" / "tosca_textured"))
-SETS = ("full", "mixres", "patterns", "twins")
+SETS = ("full", "mixres", "patterns", "twins", "scanlike")
 #: Pattern kind of each TOSCA class, and the second kind of the twin class.
 KINDS = {"cat": "spots", "centaur": "stripes-x", "david": "checks", "dog": "rings",
          "horse": "stripes-z", "michael": "waves", "victoria": "blotches", "wolf": "stripes-y"}
@@ -51,11 +53,12 @@ def load_labels(folder: Path):
     return [(folder / r["file"], r["class"]) for r in rows]
 
 
-def build_shapes(folder: Path, which: str, seed: int = 0):
-    """``[(name, class, (vertices, triangles, colors))]`` of the set ``which``."""
+def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | None = None):
+    """``[(name, class, (vertices, triangles, colors))]`` of the set ``which`` (every mesh first
+    decimated to at most ``max_vertices``, for quick parameter studies)."""
     import open3d as o3d
 
-    from o3d_schrodinger.fairsets import decimate, mixed_resolution_counts, paint_pattern
+    from o3d_schrodinger.fairsets import decimate, mixed_resolution_counts, paint_pattern, scan_like
 
     entries = load_labels(folder)
     rng = np.random.default_rng(seed)
@@ -63,13 +66,17 @@ def build_shapes(folder: Path, which: str, seed: int = 0):
     out = []
     for i, (path, cls) in enumerate(entries):
         mesh = o3d.io.read_triangle_mesh(str(path))
-        if which == "mixres":
+        if max_vertices:
+            mesh = decimate(mesh, max_vertices)
+        if which in ("mixres", "scanlike"):
             mesh = decimate(mesh, int(counts[i]))
         v = np.asarray(mesh.vertices).copy()
         t = np.asarray(mesh.triangles).copy()
         c = np.asarray(mesh.vertex_colors).copy()
         if which in ("patterns", "twins"):
             c = paint_pattern(v, t, KINDS[cls], rng=rng)
+        if which == "scanlike":
+            v, t, c = scan_like(v, t, c, rng=rng)
         out.append((path.stem, cls, (v, t, c)))
         if which == "twins" and cls == TWIN_CLASS:
             out.append((path.stem + "-b", cls + "-b", (v, t, paint_pattern(v, t, TWIN_KIND, rng=rng))))
@@ -119,16 +126,17 @@ def score(D, labels):
                                "mean_between", "first_tier", "second_tier", "dcg", "map")}
 
 
-def run_set(folder, which, params, workers, shapedna=True):
+def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
+            potentials=("none", "log-gradient"), baselines=True):
     from o3d_schrodinger.baselines import l1_matrix
     from o3d_schrodinger.retrieval import signature_distance_matrix
 
-    shapes = build_shapes(folder, which)
+    shapes = build_shapes(folder, which, max_vertices=max_vertices)
     names = [s[0] for s in shapes]
     labels = [s[1] for s in shapes]
     results = {}
     with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-        for pot in ("none", "log-gradient"):
+        for pot in potentials:
             start = time.perf_counter()
             sigs = {n: s for n, s, _ in pool.map(
                 _describe, [(n, a, {**params, "potential": pot}) for n, _, a in shapes])}
@@ -138,11 +146,12 @@ def run_set(folder, which, params, workers, shapedna=True):
             for kind in ("histogram", "spectrum", "both"):
                 D = signature_distance_matrix(H, kind=kind, bins=bins)
                 results[f"{pot}/{kind}"] = {**score(D, labels), "wall_s": wall}
-        base = list(pool.map(_baselines, [(n, a) for n, _, a in shapes]))
-        d2 = np.array([b[1] for b in base])
-        rgb = np.array([b[2] for b in base])
-        results["D2"] = score(l1_matrix(d2), labels)
-        results["RGB"] = score(l1_matrix(rgb), labels)
+        if baselines:
+            base = list(pool.map(_baselines, [(n, a) for n, _, a in shapes]))
+            d2 = np.array([b[1] for b in base])
+            rgb = np.array([b[2] for b in base])
+            results["D2"] = score(l1_matrix(d2), labels)
+            results["RGB"] = score(l1_matrix(rgb), labels)
         if shapedna:
             dna = list(pool.map(_shapedna, [(n, a) for n, _, a in shapes]))
             if all(x[1] is not None for x in dna):
@@ -173,23 +182,33 @@ def main(argv=None):
     p.add_argument("--t0", type=float, default=None)
     p.add_argument("--alpha0", type=float, default=None)
     p.add_argument("--texture-scale", type=float, default=None)
+    p.add_argument("--smoothing", type=float, default=None)
+    p.add_argument("--keep-largest", action="store_true")
     p.add_argument("--no-shapedna", action="store_true")
+    p.add_argument("--no-baselines", action="store_true")
+    p.add_argument("--max-vertices", type=int, default=None,
+                   help="decimate every mesh to at most this many vertices first (quick studies)")
+    p.add_argument("--potentials", nargs="+", default=["none", "log-gradient"])
     p.add_argument("--json", type=Path)
     a = p.parse_args(argv)
     if not (a.data / "labels.csv").is_file():
         print(f"error: no labels.csv in {a.data}", file=sys.stderr)
         return 1
     params = {"operator": a.operator}
-    for key in ("t0", "alpha0"):
+    for key in ("t0", "alpha0", "smoothing"):
         if getattr(a, key) is not None:
             params[key] = getattr(a, key)
     if a.texture_scale is not None:
         params["texture_scale"] = a.texture_scale
+    if a.keep_largest:
+        params["keep_largest"] = True
     docs = {}
     for which in a.sets:
         start = time.perf_counter()
         docs[which] = run_set(a.data, which, params, a.workers,
-                              shapedna=not a.no_shapedna and which in ("full", "mixres"))
+                              shapedna=not a.no_shapedna and which in ("full", "mixres", "scanlike"),
+                              max_vertices=a.max_vertices, potentials=a.potentials,
+                              baselines=not a.no_baselines)
         print(format_set(which, docs[which]))
         print(f"\n({time.perf_counter() - start:.0f} s)\n", flush=True)
     if a.json:

@@ -3,12 +3,12 @@
     python examples/dask_index.py DIR --db INDEX.sqlite [--workers N] [--query MESH]
     python examples/dask_index.py --small --out DIR          # the embedded data set, for CI
 
-Runs ``o3d-schrodinger index DIR --db INDEX.sqlite --workers N``: ``--workers N`` (N > 1)
-starts a Dask ``LocalCluster`` of N single-threaded worker processes, one shape per task, and
-every finished shape is committed to SQLite by this process as it arrives (an interrupted run
-loses nothing and a rerun skips what is done). The same call with ``--scheduler
-tcp://HOST:PORT`` uses a running cluster instead. Then it ranks the index against one mesh
-(``o3d-schrodinger query``) and writes ``query.json``.
+Starts a Dask ``LocalCluster`` of N single-threaded worker processes and runs
+``o3d-schrodinger index DIR --db INDEX.sqlite --scheduler ADDRESS`` against it: one shape per
+task, every finished shape committed to SQLite by this process as it arrives (an interrupted
+run loses nothing and a rerun skips what is done). Give ``--scheduler tcp://HOST:PORT`` to use
+a running cluster instead (its workers must see the files at the same paths). Then it ranks
+the index against one mesh (``o3d-schrodinger query``) and writes ``query.json``.
 
 With ``--small`` the folder is the embedded data set with two poses per class (12 shapes) and
 the signatures use k = 30 eigenpairs, so the whole run takes seconds.
@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     ap.add_argument("dir", nargs="?", help="folder of meshes (labels.csv with file,class optional)")
     ap.add_argument("--db", help="index file (default: OUT/index.sqlite)")
     ap.add_argument("--workers", type=int, default=2, help="Dask worker processes (default: 2)")
+    ap.add_argument("--scheduler", help="address of a running Dask scheduler (default: start a "
+                                        "LocalCluster of --workers processes)")
     ap.add_argument("--query", help="mesh to rank the index against (default: the first file)")
     ap.add_argument("--out", default="dask-out", help="output folder")
     ap.add_argument("--small", action="store_true", help="embedded data set and small k, for CI")
@@ -48,7 +50,15 @@ def main(argv=None) -> int:
     options = ["--k", "30", "--samples", "20"] if args.small else []
 
     start = time.perf_counter()
-    status = cli(["index", str(folder), "--db", str(db), "--workers", str(args.workers), *options])
+    with contextlib.ExitStack() as stack:
+        address = args.scheduler
+        if address is None:
+            from dask.distributed import LocalCluster
+
+            cluster = stack.enter_context(LocalCluster(n_workers=args.workers, threads_per_worker=1,
+                                                       processes=True, dashboard_address=None))
+            address = cluster.scheduler_address
+        status = cli(["index", str(folder), "--db", str(db), "--scheduler", address, *options])
     if status:
         return status
     elapsed = time.perf_counter() - start
