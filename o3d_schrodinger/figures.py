@@ -265,7 +265,7 @@ def _fit_zoom(ax, vertices, extent, *, margin=FIT_MARGIN):
 
 
 def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, view=None,
-                 focus=None, ncols=None, panel_size=3.4, dpi=150) -> Path:
+                 focus=None, ncols=None, row_starts=(), panel_size=3.4, dpi=150) -> Path:
     """Draw one mesh once per field, side by side, and write a PNG.
 
     Parameters
@@ -295,6 +295,9 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     ncols : int, optional
         Panels per row; default: all in one row up to 4 panels, else as few rows of at most
         4 as possible, balanced (6 panels: 2 rows of 3).
+    row_starts : sequence of int
+        Indices in ``fields`` of panels that begin a new row (the texture panel, drawn first
+        when ``colors`` is given, shifts them by one), so that groups stay aligned.
     panel_size : float
         Width of one panel in inches.
     dpi : int
@@ -341,7 +344,14 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     elif int(ncols) < 1:
         raise ValueError(f"ncols must be a positive integer, got {ncols!r}")
     ncols = min(int(ncols), len(panels))
-    nrows = -(-len(panels) // ncols)
+    starts = {int(i) + (colors is not None) for i in row_starts}
+    cells, row, col = [], 0, 0
+    for i in range(len(panels)):
+        if col == ncols or (i in starts and col > 0):
+            row, col = row + 1, 0
+        cells.append((row, col))
+        col += 1
+    nrows = row + 1
 
     elev, azim, vertical = _view(view, v, None if focus is None else v[int(focus)])
     eye = _eye_direction(elev, azim, vertical)
@@ -373,7 +383,7 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     width = 1.0 / ncols
     zoom = None
     for i, (name, values, opts) in enumerate(panels):
-        row, col = divmod(i, ncols)
+        row, col = cells[i]
         bottom = height - title_h - (row + 1) * cell_h          # inches
         ax = fig.add_axes((col * width, (bottom + bar_h) / height, width, mesh_h / height),
                           projection="3d")

@@ -108,13 +108,15 @@ def run(args) -> int:
         title = f"{Path(md.source).name}: {p['n_vertices']} {kind}, potential {p['potential']}"
         if any(f in fields for f in ("kernel", "distance")):
             title += f", source vertex {src_input} (cyan); t in units of 1/lambda_u"
-    ncols = None                # kernels: one row per potential, one column per time
+    ncols, starts = None, ()      # kernels: one row per potential, one column per time
     if "kernel" in fields:
-        ncols = max(len(times), len(panels) - len(times) * len(rows) + (colors is not None))
+        lead = len(panels) - len(times) * len(rows)
+        ncols = max(len(times), lead + (colors is not None))
+        starts = tuple(lead + r * len(times) for r in range(len(rows)))
     triangles = md.triangles if md.triangles.shape[0] else None
     out = field_figure(md.vertices, triangles, panels, out, colors=colors, title=title,
                        view=None if args.view is None else tuple(args.view), focus=src,
-                       ncols=ncols, dpi=args.dpi)
+                       ncols=ncols, row_starts=starts, dpi=args.dpi)
     count = len(panels) + (colors is not None)
     print(f"{args.mesh}: {count} panels ({', '.join(fields)}) -> {out}")
     return 0
