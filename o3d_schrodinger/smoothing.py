@@ -25,6 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from .krylov import shift_invert
+
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
 #: Default texture length, as a fraction of ``sqrt(area)`` (see :func:`texture_length`).
@@ -63,10 +65,9 @@ def smoothing_time(smoothing: float, *, kappa: float, length: float) -> float:
     return smoothing * length * length / kappa
 
 
-def heat_smooth(L, values, tau: float, *, mass=None, rtol: float = 1e-10,
-                maxiter: int = 500) -> np.ndarray:
+def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
     """``(Id + tau L)^{-1} values``, or ``(M + tau K)^{-1} M values`` with a lumped ``mass``, by
-    conjugate gradients with a Jacobi preconditioner.
+    one sparse Cholesky factorisation.
 
     Parameters
     ----------
@@ -86,9 +87,8 @@ def heat_smooth(L, values, tau: float, *, mass=None, rtol: float = 1e-10,
 
     Notes
     -----
-    ``Id + tau L`` is symmetric positive definite with eigenvalues in ``[1, 1 + tau lambda_max]``;
-    for the diffusion lengths of a few edges its condition number is of order 10, so CG
-    converges in a few dozen iterations; a sparse LU solve is the fallback should it not.
+    ``M + tau L`` is symmetric positive definite; it is factorised once (CHOLMOD when
+    scikit-sparse is installed, SuperLU otherwise), as the eigen-solver's shifted operator is.
 
     Examples
     --------
@@ -101,12 +101,19 @@ def heat_smooth(L, values, tau: float, *, mass=None, rtol: float = 1e-10,
     if tau == 0 or x.size == 0:
         return x.copy()
     m = np.ones(x.size) if mass is None else np.asarray(mass, dtype=np.float64)
-    A = (sp.diags(m, format="csr") + tau * sp.csr_matrix(L)).tocsr()
-    b = m * x
-    inv_diag = 1.0 / A.diagonal()
-    P = sp.diags(inv_diag)
-    y, info = sla.cg(A, b, x0=x.copy(), rtol=rtol, atol=0.0, maxiter=maxiter, M=P)
-    if info != 0 or not np.all(np.isfinite(y)):
-        log.info("CG did not converge (info=%s); solving (M + tau L) y = M I directly", info)
-        y = sla.spsolve(A.tocsc(), b)
+    A = (sp.diags(m, format="csr") + tau * sp.csr_matrix(L)).tocsc()
+    # solve for the deviation from one value: K maps constants to zero, so this is the same
+    # step, and a constant intensity comes back exactly (its gradient, the potential, is 0)
+    ref = float(x[0])
+    b = m * (x - ref)
+    if not np.any(b):
+        return np.full(x.size, ref)
+    # a smoothing length of several edges makes A ill-conditioned for CG (hundreds of
+    # iterations on TOSCA); one sparse Cholesky (CHOLMOD, else SuperLU) costs less
+    solve, name = shift_invert(A)
+    y = np.asarray(solve(b[:, None])).reshape(-1)
+    if not np.all(np.isfinite(y)):
+        log.info("%s solve of (M + tau L) y = M I gave non-finite values; using SuperLU", name)
+        y = sla.spsolve(A, b)
+    y = y + ref
     return y
