@@ -74,7 +74,7 @@ def test_block_solver_matches_dense_generalised_lapack():
 def test_matrices_equal_robust_laplacian_on_a_delaunay_mesh():
     """robust-laplacian (geometry-central) with no mollification builds the cotangent matrix of the
     intrinsic Delaunay triangulation; an icosphere is Delaunay already, so the two must agree."""
-    robust_laplacian = pytest.importorskip("robust_laplacian")
+    import robust_laplacian  # the test extra installs it
     for v, t in (icosphere(3), latlong_sphere(12, 24)):
         L, M = robust_laplacian.mesh_laplacian(v, t, mollify_factor=0.0)
         for backend in ("numpy", "opencl"):
@@ -175,7 +175,7 @@ def test_point_cloud_operator_has_the_sphere_spectrum_and_area():
     assert mass.sum() == pytest.approx(4 * np.pi, rel=0.01)
     vals, _ = eigenpairs(K, 16, mass=mass, method="block")
     np.testing.assert_allclose(vals[1:16], SPHERE[1:16], rtol=0.08)
-    robust_laplacian = pytest.importorskip("robust_laplacian")
+    import robust_laplacian  # the test extra installs it
     import scipy.sparse.linalg as sla
 
     L, M = robust_laplacian.point_cloud_laplacian(p)
