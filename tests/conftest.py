@@ -73,3 +73,20 @@ def backend(request):
     if request.param == "opencl":
         request.getfixturevalue("opencl_required")
     return request.param
+
+
+@pytest.fixture
+def cli(monkeypatch, capsys):
+    """``o3d-schrodinger ARGS`` in this process -> (exit status, stdout, stderr)."""
+    import warnings
+
+    from o3d_schrodinger.cli import main
+
+    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)  # main() replaces it
+
+    def call(*args):
+        code = main([str(a) for a in args])
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    return call

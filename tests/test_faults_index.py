@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from o3d_schrodinger.cli import main
 from o3d_schrodinger.collection import compute_signatures, params_key, read_labels
 from o3d_schrodinger.errors import CacheWarning, WorkerCrashError
 from o3d_schrodinger.executor import WorkerPool, _probe
@@ -20,17 +19,6 @@ from shape_folders import FAST, cli_command, cli_env, write_folder, write_shape
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 PARAMS = {"k": 20, "samples": 20}
-
-
-@pytest.fixture
-def cli(monkeypatch, capsys):
-    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)  # main() replaces it
-
-    def run(*args):
-        code = main([str(a) for a in args])
-        out, err = capsys.readouterr()
-        return code, out, err
-    return run
 
 
 @pytest.fixture(autouse=True)

@@ -15,13 +15,11 @@ import signal
 import sqlite3
 import subprocess
 import time
-import warnings
 
 import numpy as np
 from pathlib import Path
 import pytest
 
-from o3d_schrodinger.cli import main
 from o3d_schrodinger.errors import InvalidHistogramError
 from o3d_schrodinger.index import IndexFileError, IndexParameterError, SignatureIndex, query
 
@@ -30,19 +28,6 @@ from shape_folders import (FAST, cli_command, cli_env, rankings, run_cli, write_
 
 SUMMARY = re.compile(r"(\d+) added, (\d+) replaced, (\d+) skipped(?:, (\d+) relabelled)?, "
                      r"(\d+) failed; (\d+) shapes indexed")
-
-
-@pytest.fixture
-def cli(monkeypatch, capsys):
-    """``o3d-schrodinger ARGS`` in this process -> (exit status, stdout, stderr)."""
-    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)  # main() replaces it
-
-    def call(*args):
-        code = main([str(a) for a in args])
-        out = capsys.readouterr()
-        return code, out.out, out.err
-
-    return call
 
 
 def summary(text):

@@ -3,31 +3,17 @@
 from __future__ import annotations
 
 import json
-import warnings
 
 import numpy as np
 import pytest
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.cli import main
 from o3d_schrodinger.retrieval import signature_distance_matrix
 
 from shape_folders import write_folder
 
 FAST = ["--k", "20", "--samples", "20"]   # the signature kind is what these tests vary
 from surfaces import graded_sphere
-
-
-@pytest.fixture
-def cli(monkeypatch, capsys):
-    monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)  # main() replaces it
-
-    def call(*args):
-        code = main([str(a) for a in args])
-        out = capsys.readouterr()
-        return code, out.out, out.err
-
-    return call
 
 
 def test_sphere_spectrum_signature_is_weyl_normalised_l_l_plus_1():
