@@ -20,7 +20,8 @@ from .mesh import MeshData, as_mesh, intensity_from_colors
 from .operators import (bandwidth, laplacian, potential, schrodinger_operator,
                         vertex_gradient_norm)
 from .pipeline import DEFAULTS, Description, describe
-from .retrieval import distance_matrix, ranking, retrieval_metrics
+from .retrieval import (compare, distance_matrix, ranking, retrieval_metrics,
+                        signature_distance_matrix)
 from .signatures import distance_histogram
 from .spectrum import eigenpairs
 
@@ -28,6 +29,7 @@ from .spectrum import eigenpairs
 __all__ = [
     "__version__", "describe", "Description", "DEFAULTS", "as_mesh", "MeshData",
     "embedded_dataset", "write_dataset", "compute_signatures", "distance_matrix", "ranking",
+    "compare", "signature_distance_matrix",
     "retrieval_metrics",
     "intensity_from_colors", "bandwidth", "laplacian", "schrodinger_operator",
     "vertex_gradient_norm", "potential", "eigenpairs", "heat_kernel", "diffusion_distances",

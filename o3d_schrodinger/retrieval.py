@@ -26,7 +26,7 @@ import numpy as np
 
 from .emd import pairwise_emd
 
-__all__ = ["signature_distance_matrix", "signature_distances_to", "distance_matrix", "check_distance_matrix", "ranking", "nearest", "retrieval_metrics",
+__all__ = ["compare", "signature_distance_matrix", "signature_distances_to", "distance_matrix", "check_distance_matrix", "ranking", "nearest", "retrieval_metrics",
            "METRIC_KEYS"]
 
 #: Keys of :func:`retrieval_metrics`, in table order.
@@ -85,6 +85,31 @@ def signature_distance_matrix(signatures, *, kind: str = "histogram", bins: int 
     if kind == "spectrum":
         return Ds
     return _median_normalised(distance_matrix(hist, method=method)) + _median_normalised(Ds)
+
+
+def compare(a, b) -> float:
+    """Distance between two :class:`~o3d_schrodinger.pipeline.Description` of one parameter set:
+    Euclidean for spectra, EMD in bins for histograms, the sum of both for ``"both"`` (not
+    median-normalised: for a collection use :func:`signature_distance_matrix`).
+
+    Raises ``ValueError`` when the two were described with other signature kinds or lengths.
+    """
+    from .emd import emd
+    from .signatures import split_signature
+
+    kind, bins = a.params.get("signature"), a.params.get("bins")
+    if (kind, bins) != (b.params.get("signature"), b.params.get("bins")) or \
+            np.shape(a.signature) != np.shape(b.signature):
+        raise ValueError(f"signatures of other kinds cannot be compared: {kind!r} ({np.size(a.signature)} "
+                         f"values) against {b.params.get('signature')!r} ({np.size(b.signature)})")
+    ha, sa = split_signature(a.signature, kind, bins)
+    hb, sb = split_signature(b.signature, kind, bins)
+    d = 0.0
+    if ha is not None:
+        d += emd(ha, hb)
+    if sa is not None:
+        d += float(np.linalg.norm(np.asarray(sa) - np.asarray(sb)))
+    return d
 
 
 def signature_distances_to(query, signatures, *, kind: str = "histogram", bins: int | None = None):

@@ -80,3 +80,18 @@ def test_evaluate_json_with_spectrum(tmp_path, cli):
     doc = json.loads(out_json.read_text())
     D = np.array(doc["distance_matrix"])
     assert D.shape == (8, 8) and np.allclose(D, D.T) and np.all(np.diag(D) == 0)
+
+
+def test_compare_uses_the_kinds_distance():
+    from o3d_schrodinger import compare, emd
+
+    v, t = graded_sphere(2, 3.0)
+    kw = dict(potential="none", k=12, samples=10, backend="numpy")
+    a = describe((v, t), signature="both", **kw)
+    b = describe((v * [1.0, 1.2, 0.9], t), signature="both", **kw)
+    ha, hb = a.signature[:a.params["bins"]], b.signature[:b.params["bins"]]
+    sa, sb = a.signature[a.params["bins"]:], b.signature[b.params["bins"]:]
+    assert compare(a, b) == pytest.approx(emd(ha, hb) + np.linalg.norm(sa - sb))
+    spec = describe((v, t), signature="spectrum", **kw)
+    with pytest.raises(ValueError, match="other kinds"):
+        compare(a, spec)
