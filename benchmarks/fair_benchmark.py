@@ -206,7 +206,7 @@ def main(argv=None):
     for which in a.sets:
         start = time.perf_counter()
         docs[which] = run_set(a.data, which, params, a.workers,
-                              shapedna=not a.no_shapedna and which in ("full", "mixres", "scanlike"),
+                              shapedna=not a.no_shapedna and which != "patterns",  # = full
                               max_vertices=a.max_vertices, potentials=a.potentials,
                               baselines=not a.no_baselines)
         print(format_set(which, docs[which]))

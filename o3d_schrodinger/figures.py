@@ -397,8 +397,9 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
         rgb = np.clip(rgb * shade, 0.0, 1.0)
         if points:
             p = v[order]
-            ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=rgb, s=dot, marker="o", linewidths=0,
-                       depthshade=False, zorder=1)
+            # a thin grey rim keeps white points visible on the white background
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=rgb, s=dot, marker="o", linewidths=0.2,
+                       edgecolors=(0.55, 0.55, 0.55), depthshade=False, zorder=1)
         else:
             ax.add_collection3d(Poly3DCollection(verts, facecolors=rgb, edgecolors=rgb,
                                                  linewidths=0.15, antialiased=False,
