@@ -7,8 +7,7 @@ Pipeline (one module per stage, data flowing one way)::
 Reference: R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture".
 """
 
-__version__ = "0.1.0"  # before the imports: collection.py keys its cache on it
-
+from ._version import __version__
 from .collection import compute_signatures
 from .datasets import embedded_dataset, write_dataset
 from .diffusion import diffusion_distances, farthest_point_sampling, heat_kernel

@@ -24,7 +24,7 @@ def _build_parser():
         prog="o3d-schrodinger",
         description="Schrodinger diffusion signatures and retrieval for textured meshes.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log details to stderr")
-    from . import __version__
+    from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -38,7 +38,7 @@ import numpy as np
 from .errors import CacheWarning
 from .executor import WorkerPool, default_workers
 from .opencl import ensure_pocl_cache
-from . import __version__
+from ._version import __version__
 from .pipeline import describe
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
