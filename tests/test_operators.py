@@ -107,10 +107,23 @@ def test_invariants_on_irregular_sphere(backend):
     assert np.linalg.eigvalsh(dense).min() >= -1e-12 * np.abs(dense).max()
 
 
+def test_bandwidth_rules_on_a_hand_computed_mesh():
+    """Two triangles with edges 1, 1, sqrt 2 and two of sqrt 181: h = median = sqrt 2, l_max^2 = 181.
+
+    ``paper``: h / 5; ``robust``: max(h^2, l_max^2 / 16), here the long edges' term."""
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [10, 10, 0]])
+    f = np.array([[0, 1, 2], [1, 3, 2]])
+    assert bandwidth(v, f, "paper") == pytest.approx(np.sqrt(2) / 5, rel=1e-12)
+    assert bandwidth(v, f) == pytest.approx(181 / 16, rel=1e-12)
+    # a regular patch (all edges equal): the median term wins, h^2
+    tri = np.array([[0.0, 0, 0], [2, 0, 0], [1, np.sqrt(3), 0]])
+    assert bandwidth(tri, np.array([[0, 1, 2]])) == pytest.approx(4.0, rel=1e-12)
+    assert bandwidth(tri, np.array([[0, 1, 2]]), "paper") == pytest.approx(0.4, rel=1e-12)
+
+
 def test_bandwidth_rules_and_scale():
     v, f = icosphere(2)
     h = np.median([np.linalg.norm(v[a] - v[b]) for a, b in f[:, :2]])
-    assert bandwidth(v, f, "paper") == pytest.approx(bandwidth(v, f, "paper"))
     assert bandwidth(v * 1000, f) == pytest.approx(1e6 * bandwidth(v, f), rel=1e-12)
     assert bandwidth(v * 1000, f, "paper") == pytest.approx(1000 * bandwidth(v, f, "paper"), rel=1e-12)
     assert bandwidth(v, f) >= h * h * 0.5
