@@ -39,9 +39,24 @@ def test_console_script_is_installed():
     assert r.returncode == 0 and "describe" in r.stdout
 
 
-def test_kernels_are_the_checkout_sources():
-    """The copy inside an installed package is the checkout's own, byte for byte."""
-    from o3d_schrodinger.opencl import kernel_dir
+def test_installed_kernels_are_the_checkout_sources(tmp_path):
+    """The copy inside the installed package is the checkout's, byte for byte, every .cl file.
 
-    for name in ("laplacian.cl", "gradient.cl"):
-        assert (kernel_dir() / name).read_bytes() == (ROOT / "kernels" / name).read_bytes()
+    Asked from outside the checkout: inside it the test process imports the checkout, whose
+    ``kernel_dir()`` is ``kernels/`` itself, and the comparison would be a file with itself."""
+    code = "import o3d_schrodinger.opencl as o; print(o.kernel_dir().resolve())"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    installed = Path(r.stdout.strip().splitlines()[-1])
+    checkout = (ROOT / "kernels").resolve()
+    if installed == checkout:
+        message = "an editable install: the installed kernels are the checkout's own files"
+        if IN_CI:
+            pytest.fail(message + " (CI must test a regular install, as scripts/setup makes)")
+        pytest.skip(message)
+    sources = sorted(p.name for p in checkout.glob("*.cl"))
+    assert sources and sorted(p.name for p in installed.glob("*.cl")) == sources
+    stale = [n for n in sources if (installed / n).read_bytes() != (checkout / n).read_bytes()]
+    assert not stale, f"the installed package has stale kernels {stale}: reinstall (scripts/setup)"
