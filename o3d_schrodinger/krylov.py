@@ -17,9 +17,15 @@ ARPACK's implicitly restarted Lanczos spends most of its time in level-2 BLAS
 * convergence when every wanted Ritz pair has ``||T x - theta x|| <= tol * |theta|``, read off the
   Krylov relation ``T Q = Q H + Q_next B`` (no extra solve).
 
-The factorisation is CHOLMOD's (``scikit-sparse``) when installed and SuperLU's (scipy, symmetric
-mode, minimum degree on ``A + A^T``) otherwise; an indefinite shifted matrix falls back to SuperLU
-with partial pivoting.
+The factorisation (``factor=``) is a sparse Cholesky where one is installed: CHOLMOD through
+scikit-sparse (``cholmod``; needs SuiteSparse from the system), else CHOLMOD inside cholespy's
+self-contained wheels (``cholespy``, a plain pip dependency); else SuperLU (scipy, symmetric mode,
+minimum degree on ``A + A^T``). An indefinite shifted matrix falls back to SuperLU with partial
+pivoting. All give the same eigenpairs to round-off (``tests/test_fast_eigen.py``).
+
+Sylvester counts (:func:`count_below`) need an ``LDL^T`` of an indefinite matrix: scikit-sparse's
+simplicial CHOLMOD gives one; cholespy gives only ``LL^T``, so without scikit-sparse the count
+is QDLDL's (``qdldl``, pip wheels), else SuperLU's.
 """
 
 from __future__ import annotations
@@ -33,10 +39,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 __all__ = ["FACTORS", "shift_invert", "count_below", "block_krylov_schur", "KrylovInfo",
-           "cholmod_available"]
+           "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice"]
 
 log = logging.getLogger(__name__)
-FACTORS = ("auto", "cholmod", "superlu")
+FACTORS = ("auto", "cholmod", "cholespy", "superlu")
 #: Second Gram-Schmidt pass when a column keeps less than this fraction of its norm. One pass
 #: holds the Ritz residuals down to ~1e-12 relative on the operators measured (TOSCA, spheres);
 #: ``reorth > 1`` makes it classical Gram-Schmidt twice, needed for tighter tolerances.
@@ -55,21 +61,70 @@ def cholmod_available() -> bool:
     return True
 
 
+def cholespy_available() -> bool:
+    """True when ``cholespy`` (CHOLMOD in a self-contained wheel) imports."""
+    try:
+        import cholespy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def factor_choice(factor: str = "auto") -> str:
+    """The factorisation ``factor`` resolves to here: ``cholmod``, ``cholespy`` or ``superlu``.
+
+    ``auto`` takes the first installed of scikit-sparse's CHOLMOD, cholespy, SuperLU.
+    """
+    if factor not in FACTORS:
+        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
+    if factor != "auto":
+        return factor
+    if cholmod_available():
+        return "cholmod"
+    return "cholespy" if cholespy_available() else "superlu"
+
+
+class _CholespySolve:
+    """``solve(B)`` with a cholespy factor (C-ordered right-hand sides and result)."""
+
+    def __init__(self, A: sp.csc_matrix):
+        from cholespy import CholeskySolverD, MatrixType
+
+        self.n = A.shape[0]
+        self._factor = CholeskySolverD(self.n, A.indptr.astype(np.int32),
+                                       A.indices.astype(np.int32),
+                                       np.ascontiguousarray(A.data, dtype=np.float64),
+                                       MatrixType.CSC)
+
+    def __call__(self, B):
+        B = np.ascontiguousarray(B, dtype=np.float64)
+        X = np.empty_like(B)
+        self._factor.solve(B, X)
+        return X
+
+
+def _is_positive_definite_hint(A: sp.csc_matrix) -> bool:
+    """A cheap necessary condition for positive definiteness: a positive diagonal."""
+    return bool(np.all(A.diagonal() > 0))
+
+
 def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
     """Factorise the symmetric ``A`` (``S - sigma I``) once; return ``(solve, name)``.
 
     Parameters
     ----------
     A : (n, n) sparse symmetric matrix
-    factor : {"auto", "cholmod", "superlu"}
-        ``auto``: CHOLMOD when installed and ``A`` positive definite, else SuperLU.
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+        ``auto``: see :func:`factor_choice`; a Cholesky that finds ``A`` not positive definite
+        falls back to SuperLU.
 
     Returns
     -------
     solve : callable
         ``solve(B)`` returns ``A^-1 B`` for ``B`` of shape ``(n,)`` or ``(n, m)``.
     name : str
-        Which factorisation ran (``cholmod``, ``superlu-symmetric`` or ``superlu``).
+        Which factorisation ran (``cholmod``, ``cholespy``, ``superlu-symmetric`` or
+        ``superlu``).
 
     Raises
     ------
@@ -79,7 +134,16 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
     if factor not in FACTORS:
         raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
     A = sp.csc_matrix(A)
-    if factor in ("auto", "cholmod"):
+    A.sort_indices()
+    if factor == "cholespy" or (factor == "auto" and factor_choice() == "cholespy"):
+        if not cholespy_available():
+            raise RuntimeError("factor='cholespy' needs cholespy (pip install cholespy)")
+        if _is_positive_definite_hint(A):
+            try:
+                return _CholespySolve(A), "cholespy"
+            except (RuntimeError, ValueError) as exc:  # not positive definite
+                log.info("cholespy failed (%s): SuperLU with pivoting", exc)
+    elif factor in ("auto", "cholmod"):
         if cholmod_available():
             from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
 
@@ -102,14 +166,37 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
     return lu.solve, "superlu"
 
 
+def qdldl_available() -> bool:
+    """True when ``qdldl`` (a sparse ``LDL^T`` without pivoting, pip wheels) imports."""
+    try:
+        import qdldl  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def count_below(S: sp.spmatrix, x: float, *, factor: str = "auto") -> int | None:
     """Number of eigenvalues of the symmetric ``S`` below ``x`` (Sylvester's law of inertia).
 
-    The negative pivots of an ``LDL^T`` factorisation of ``S - x I`` without pivoting (CHOLMOD's
-    simplicial LDL^T, or SuperLU in symmetric mode, whose ``U`` diagonal is ``D``). Returns None
-    when no symmetric factorisation could be made (e.g. ``x`` is an eigenvalue).
+    The negative pivots of an ``LDL^T`` factorisation of ``S - x I`` without pivoting, from the
+    first that is installed of CHOLMOD's simplicial ``LDL^T`` (scikit-sparse), QDLDL (``qdldl``)
+    and SuperLU in symmetric mode (whose ``U`` diagonal is ``D``). ``factor="superlu"`` uses
+    SuperLU only.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+    x : float
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+
+    Returns
+    -------
+    int or None
+        The count, or None when no symmetric factorisation could be made (e.g. ``x`` is an
+        eigenvalue, or a zero pivot without pivoting).
     """
     A = sp.csc_matrix(S - x * sp.eye(S.shape[0], format="csc"))
+    A.sort_indices()
     if factor in ("auto", "cholmod") and cholmod_available():
         from sksparse.cholmod import CholmodError, cholesky
 
@@ -118,6 +205,15 @@ def count_below(S: sp.spmatrix, x: float, *, factor: str = "auto") -> int | None
             if np.all(np.isfinite(d)) and np.all(d != 0):
                 return int(np.count_nonzero(d < 0))
         except CholmodError:
+            pass
+    if factor != "superlu" and qdldl_available():
+        import qdldl
+
+        try:
+            d = qdldl.Solver(sp.triu(A, format="csc"), upper=True).factors()[1]
+            if np.all(np.isfinite(d)) and np.all(d != 0):
+                return int(np.count_nonzero(d < 0))
+        except (ValueError, RuntimeError):  # a zero pivot
             pass
     try:
         lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,

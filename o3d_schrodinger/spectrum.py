@@ -7,7 +7,7 @@ and ``lambda_unit`` is the operator's natural small eigenvalue scale.
 
 ``method="block"`` (the default for all but tiny operators) is the block Krylov-Schur solver of
 :mod:`~o3d_schrodinger.krylov`: level-3 BLAS and multi-right-hand-side solves, with CHOLMOD when
-scikit-sparse is installed. ``method="scipy"`` is ARPACK through ``scipy.sparse.linalg.eigsh``,
+scikit-sparse or cholespy is installed. ``method="scipy"`` is ARPACK through ``scipy.sparse.linalg.eigsh``,
 kept as the reference; ``method="dense"`` is LAPACK on the dense matrix. The start vectors are
 fixed, so repeated calls return the same eigenvectors even for repeated eigenvalues. BLAS runs
 with one thread unless told otherwise: on two cores OpenBLAS's default threading makes ARPACK
@@ -26,7 +26,8 @@ import scipy.sparse.linalg as sla
 from .errors import SpectrumError
 from .krylov import FACTORS, REORTH, block_krylov_schur, count_below, shift_invert
 
-__all__ = ["eigenpairs", "blas_threads", "check_operator", "default_shift", "METHODS"]
+__all__ = ["eigenpairs", "blas_threads", "check_operator", "check_converged", "default_shift",
+           "METHODS"]
 
 log = logging.getLogger(__name__)
 METHODS = ("auto", "block", "scipy", "dense")
@@ -36,6 +37,13 @@ DENSE_MAX = 1000
 BLOCK_TOL = 1e-10
 #: Largest block the solver grows to when a cluster is larger than the block (missed pairs).
 BLOCK_MAX = 64
+#: Largest true residual ``||S x - lambda x||`` accepted after convergence, relative to the
+#: operator's norm (the solver's own tolerance gives ~1e-10 of ``||S - sigma I||``).
+RESIDUAL_RTOL = 1e-7
+#: Largest departure from orthonormality ``||X^T X - I||`` (estimated on ``PROBES`` random
+#: vectors) accepted after convergence.
+ORTHO_TOL = 1e-8
+PROBES = 4
 #: The count check looks below the largest eigenvalue found minus this fraction of its distance to
 #: the shift: a tie at the top within this band is not a missed eigenvalue.
 COUNT_BAND = 1e-6
@@ -133,6 +141,9 @@ def _solve_block(S, k, shift, tol, seed, block, factor, verify):
         x = top - COUNT_BAND * (top - shift)
         below = count_below(S, x, factor=factor)
         found = int(np.count_nonzero(vals < x))
+        if below is None:
+            log.warning("eigen-solver: the eigenvalue count below %.6g could not be made (no "
+                        "LDL^T without pivoting): missed eigenvalues are not ruled out", x)
         if below is None or below == found:
             return vals, vecs
         if below < found:
@@ -144,6 +155,47 @@ def _solve_block(S, k, shift, tol, seed, block, factor, verify):
         log.info("%d eigenvalue(s) missed with block %d (a larger cluster): trying %d",
                  below - found, block, block * 2)
         block *= 2
+
+
+def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed: int = 0,
+                    residual_rtol: float = RESIDUAL_RTOL, ortho_tol: float = ORTHO_TOL) -> dict:
+    """Check computed eigenpairs of the symmetric ``S`` against the eigen-equation itself.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+    vals : (k,) float
+    vecs : (n, k) float, meant to be orthonormal
+    seed : int
+        Seed of the random probes of the orthonormality estimate.
+    residual_rtol, ortho_tol : float
+        Accepted ``max_j ||S x_j - lambda_j x_j|| / ||S||_1`` and ``||X^T X - I||`` (estimated
+        as the largest ``||(X^T X - I) g|| / ||g||`` over ``PROBES`` Gaussian ``g``: ``k n``
+        work a probe instead of ``k^2 n`` for the whole Gram matrix).
+
+    Returns
+    -------
+    dict
+        ``residual`` and ``orthonormality``, the two measured values.
+
+    Raises
+    ------
+    SpectrumError
+        A check fails: the eigenpairs are wrong, whatever the solver reported.
+    """
+    norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
+    R = S @ vecs - vecs * vals
+    residual = float(np.linalg.norm(R, axis=0).max()) / max(norm, np.finfo(float).tiny)
+    G = np.random.default_rng(seed).standard_normal((vecs.shape[1], PROBES))
+    D = vecs.T @ (vecs @ G) - G
+    ortho = float((np.linalg.norm(D, axis=0) / np.linalg.norm(G, axis=0)).max())
+    if not residual <= residual_rtol:
+        raise SpectrumError(f"eigenpairs fail the eigen-equation: max ||S x - lambda x|| is "
+                            f"{residual:.2e} of ||S|| (accepted {residual_rtol:.0e})")
+    if not ortho <= ortho_tol:
+        raise SpectrumError(f"eigenvectors are not orthonormal: ||X^T X - I|| >= {ortho:.2e} "
+                            f"(accepted {ortho_tol:.0e})")
+    return {"residual": residual, "orthonormality": ortho}
 
 
 def _solve_scipy(S, k, shift, tol, seed, maxiter):
@@ -184,8 +236,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         when the Krylov basis would not fit).
     block : int
         Block size of the block solver.
-    factor : {"auto", "cholmod", "superlu"}
-        Sparse factorisation of the block solver (``auto``: CHOLMOD when installed).
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+        Sparse factorisation of the block solver (``auto``: scikit-sparse's CHOLMOD when
+        installed, else cholespy's, else SuperLU; see :mod:`~o3d_schrodinger.krylov`).
     verify : bool
         Block solver: count the eigenvalues below the largest one found (one more sparse
         ``LDL^T``) and grow the block until none is missed.
@@ -199,8 +252,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     Raises
     ------
     SpectrumError
-        Asymmetric or non-finite ``S``, ``k`` too large, solver failure, or a clearly negative
-        eigenvalue (``S`` not PSD).
+        Asymmetric or non-finite ``S``, ``k`` too large, solver failure, a clearly negative
+        eigenvalue (``S`` not PSD), or pairs that fail :func:`check_converged` (the true
+        residual and orthonormality, checked after every iterative solve).
     """
     n = S.shape[0]
     if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
@@ -252,6 +306,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     vecs = vecs[:, order]
     if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
         raise SpectrumError("eigen-solver returned non-finite eigenpairs")
+    if which != "dense":  # LAPACK is backward stable; the iterative solvers are checked
+        checks = check_converged(S, vals, vecs, seed=seed)
+        log.debug("eigen-solver (%s) checks: %s", which, checks)
     # round-off in the eigenvalues is relative to the operator's norm, not to the eigenvalues
     # computed (which may all be tiny when the operator falls apart)
     tol = max(psd_rtol * abs(float(vals[-1])), 1e-12 * float(np.abs(diag).max()))

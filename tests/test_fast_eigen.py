@@ -8,15 +8,18 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.krylov import block_krylov_schur, cholmod_available, count_below, shift_invert
+from o3d_schrodinger import krylov
+from o3d_schrodinger.krylov import (block_krylov_schur, cholespy_available, cholmod_available,
+                                    count_below, qdldl_available, shift_invert)
 from o3d_schrodinger.operators import (bandwidth, edge_lengths, laplacian, natural_scale, potential,
                                        vertex_gradient_norm)
-from o3d_schrodinger.spectrum import default_shift, eigenpairs
+from o3d_schrodinger.spectrum import check_converged, default_shift, eigenpairs
 from o3d_schrodinger.topology import build_topology
 
 from conftest import icosphere
 
-FACTORS = ["superlu"] + (["cholmod"] if cholmod_available() else [])
+FACTORS = (["superlu"] + (["cholmod"] if cholmod_available() else [])
+           + (["cholespy"] if cholespy_available() else []))
 
 
 def bumpy_operator(subdivisions=3, seed=1):
@@ -228,3 +231,58 @@ def test_wolf_matches_arpack(tosca_dir):
     ref_vals, ref_vecs = ref_vals[order], ref_vecs[:, order]
     np.testing.assert_allclose(vals, ref_vals, rtol=1e-8)
     assert cluster_angles(ref_vals, vecs, ref_vecs) < 1e-7
+
+
+def test_pip_only_factorisations_are_installed():
+    # cholespy (Cholesky) and qdldl (LDL^T counts) are plain dependencies: the fast paths must
+    # not depend on SuiteSparse from the system
+    assert cholespy_available() and qdldl_available()
+
+
+def test_every_factorisation_gives_the_same_eigenpairs(bumpy):
+    S, dvals, dvecs = bumpy
+    k = 24
+    results = {f: eigenpairs(S, k, method="block", factor=f) for f in FACTORS}
+    ref_vals, ref_vecs = results["superlu"]
+    for f, (vals, vecs) in results.items():
+        np.testing.assert_allclose(vals, ref_vals, rtol=1e-10, err_msg=f)
+        assert cluster_angles(ref_vals, vecs, ref_vecs) < 1e-8, f
+    # and the same as LAPACK on the dense matrix
+    assert cluster_angles(dvals[:k], ref_vecs, dvecs[:, :k]) < 1e-8
+
+
+def test_count_below_with_each_ldlt(bumpy, monkeypatch):
+    S, dvals, _ = bumpy
+    x = 0.5 * (dvals[9] + dvals[10])
+    assert count_below(S, x) == 10  # CHOLMOD where installed
+    monkeypatch.setattr(krylov, "cholmod_available", lambda: False)
+    assert count_below(S, x) == 10  # QDLDL
+    monkeypatch.setattr(krylov, "qdldl_available", lambda: False)
+    assert count_below(S, x) == 10  # SuperLU in symmetric mode
+
+
+def test_converged_pairs_are_checked_against_the_eigen_equation(bumpy, monkeypatch):
+    S, dvals, dvecs = bumpy
+    k = 12
+    good = check_converged(S, dvals[:k], dvecs[:, :k])
+    assert good["residual"] < 1e-12 and good["orthonormality"] < 1e-12
+    wrong = dvecs[:, :k].copy()
+    wrong[:, 3] = dvecs[:, k + 5]  # an orthonormal vector of another eigenvalue
+    with pytest.raises(SpectrumError, match="eigen-equation"):
+        check_converged(S, dvals[:k], wrong)
+    skewed = dvecs[:, :k].copy()
+    skewed[:, 1] += 1e-6 * skewed[:, 0]  # the right span, but not orthonormal
+    with pytest.raises(SpectrumError, match="orthonormal"):
+        check_converged(S, dvals[:k], skewed, residual_rtol=1.0)
+    # a solver returning such pairs is caught by eigenpairs itself
+    from o3d_schrodinger import spectrum
+
+    def bad_solver(solve, n, kk, **kw):
+        theta, X, info = krylov.block_krylov_schur(solve, n, kk, **kw)
+        X = X.copy()
+        X[:, 0] = X[:, -1]
+        return theta, X, info
+
+    monkeypatch.setattr(spectrum, "block_krylov_schur", bad_solver)
+    with pytest.raises(SpectrumError):
+        eigenpairs(S, k, method="block", verify=False)

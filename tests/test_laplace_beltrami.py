@@ -154,7 +154,9 @@ def test_describe_spectrum_is_scale_invariant_and_sphere_like():
     v, t = graded_sphere(3, 3.0)
     a = describe((v, t), potential="none", k=20, samples=20, signature="both", backend="numpy")
     b = describe((1e3 * v, t), potential="none", k=20, samples=20, signature="both", backend="numpy")
-    np.testing.assert_allclose(a.signature, b.signature, rtol=1e-7, atol=1e-12)
+    # the zero mode's eigenvalue is round-off of the operator's norm: absolute tolerance
+    scale = float(np.abs(b.signature).max())
+    np.testing.assert_allclose(a.signature, b.signature, rtol=1e-7, atol=1e-9 * scale)
     np.testing.assert_allclose(a.eigenvalues[1:4], 2.0, rtol=0.03)
     np.testing.assert_allclose(b.eigenvalues[1:4], 2e-6, rtol=0.03)
     assert a.params["operator"] == "cotangent" and a.params["signature"] == "both"
