@@ -7,8 +7,34 @@
 //         S_ij = -sum_tau A(tau)/3 * exp(-|v_i - v_j|^2 / (4 s)) / (4 pi s^2)      (j != i)
 //         S_ii = -sum_{j != i} S_ij + V_i
 //     i.e. S = -Delta_s + diag(V).  Gather only: no atomics, deterministic, bit-for-bit repeatable.
+// The exponential is portable_exp below, not the device's exp: the same IEEE operations as the
+// NumPy twin (operators.portable_exp), so both backends give the same bits.
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
+
+// exp(x) for x <= 0: x = k ln2 + r (Cody-Waite, |r| <= ln2 / 2), a degree-13 Taylor polynomial
+// of r (truncation below 1e-17), times 2^k; 0 below -708 (where exp is subnormal).
+inline double portable_exp(const double x)
+{
+    if (!(x >= -708.0)) return 0.0;
+    const double k = rint(x * 1.4426950408889634);
+    const double r = (x - k * 6.93147180369123816490e-01) - k * 1.90821492927058770002e-10;
+    double p = 1.6059043836821613e-10;
+    p = p * r + 2.08767569878681e-09;
+    p = p * r + 2.505210838544172e-08;
+    p = p * r + 2.755731922398589e-07;
+    p = p * r + 2.7557319223985893e-06;
+    p = p * r + 2.48015873015873e-05;
+    p = p * r + 0.0001984126984126984;
+    p = p * r + 0.001388888888888889;
+    p = p * r + 0.008333333333333333;
+    p = p * r + 0.041666666666666664;
+    p = p * r + 0.16666666666666666;
+    p = p * r + 0.5;
+    p = p * r + 1.0;
+    p = p * r + 1.0;
+    return ldexp(p, (int)k);
+}
 
 __kernel void triangle_areas(__global const double *vertices,   // (n, 3)
                              __global const int *triangles,     // (m, 3)
@@ -58,7 +84,7 @@ __kernel void laplacian_rows(__global const double *vertices,   // (n, 3)
         const double dx = vertices[3 * j] - xi;
         const double dy = vertices[3 * j + 1] - yi;
         const double dz = vertices[3 * j + 2] - zi;
-        const double w = area * scale * exp(-(dx * dx + dy * dy + dz * dz) * inv_4s);
+        const double w = area * scale * portable_exp(-(dx * dx + dy * dy + dz * dz) * inv_4s);
         data[k] = -w;
         diag += w;
     }

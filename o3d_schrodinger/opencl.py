@@ -6,6 +6,17 @@ double-precision device exists and otherwise warns once and uses the NumPy refer
 error in every mode (:class:`~o3d_schrodinger.errors.KernelBuildError`), never a silent
 fallback. Setting the environment variable ``O3DS_DISABLE_OPENCL=1`` makes the automatic
 choice skip OpenCL (useful on machines whose driver misbehaves).
+
+The device is the first double-precision device found, unless ``O3DS_OPENCL_DEVICE`` (or
+pyopencl's own ``PYOPENCL_CTX``) names one as ``platform:device`` indices (``"0:1"``), a bare
+device index over all double-precision devices (``"1"``), or a case-insensitive substring of the
+device or platform name (``"pthread"``). A selection that matches nothing is an error that lists
+the devices, never a silent fallback. :func:`select_device` applies the same rule in-process.
+
+Kernel objects carry their arguments (``clSetKernelArg``), so one kernel launched from two
+threads at once (threaded Dask workers) could run with the other's arguments: every launch goes
+through :func:`launch`, which holds the kernel's own lock from setting the arguments to the
+enqueue.
 """
 
 from __future__ import annotations
@@ -21,13 +32,17 @@ from pathlib import Path
 
 from .errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
 
-__all__ = ["ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context", "get_program", "get_kernel", "resolve_backend",
-           "BACKENDS", "reset"]
+__all__ = ["ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context", "get_program",
+           "get_kernel", "launch", "list_devices", "select_device", "resolve_backend",
+           "BACKENDS", "DEVICE_ENV", "reset"]
 
 log = logging.getLogger(__name__)
 BACKENDS = ("auto", "opencl", "numpy")
 _lock = threading.Lock()
-_state: dict = {"ctx": None, "queue": None, "programs": {}, "kernels": {}, "error": None}
+_state: dict = {"ctx": None, "queue": None, "programs": {}, "kernels": {}, "error": None,
+                "device": None}
+#: Environment variable choosing the OpenCL device (``PYOPENCL_CTX`` is read when it is unset).
+DEVICE_ENV = "O3DS_OPENCL_DEVICE"
 _INSTALL_HINT = ("install an OpenCL driver, e.g. `pip install pocl-binary-distribution` for the "
                  "CPU driver PoCL, or use backend='numpy'")
 
@@ -135,6 +150,57 @@ def _temporary_slot():
     return folder
 
 
+def _fp64_devices(platforms):
+    """``[(platform index, device index, device)]`` of every double-precision device."""
+    found = []
+    for p, platform in enumerate(platforms):
+        try:
+            devices = platform.get_devices()
+        except Exception:  # noqa: BLE001 - a platform without devices
+            continue
+        for d, device in enumerate(devices):
+            if "cl_khr_fp64" in device.extensions or device.double_fp_config:
+                found.append((p, d, device))
+    return found
+
+
+def _match_device(candidates, selector: str):
+    """The candidate ``selector`` names (see the module docstring), or None."""
+    sel = selector.strip()
+    if ":" in sel:
+        head, _, tail = sel.partition(":")
+        if head.strip().isdigit() and (tail.strip().isdigit() or not tail.strip()):
+            p, d = int(head), int(tail) if tail.strip() else 0
+            return next((dev for pi, di, dev in candidates if (pi, di) == (p, d)), None)
+    if sel.isdigit():
+        i = int(sel)
+        return candidates[i][2] if i < len(candidates) else None
+    low = sel.lower()
+    return next((dev for _, _, dev in candidates
+                 if low in dev.name.lower() or low in dev.platform.name.lower()), None)
+
+
+def list_devices() -> list[str]:
+    """``"platform:device  name (platform)"`` for every double-precision OpenCL device."""
+    import pyopencl as cl
+
+    try:
+        platforms = cl.get_platforms()
+    except Exception:  # noqa: BLE001 - no platform at all
+        return []
+    return [f"{p}:{d}  {dev.name} ({dev.platform.name})" for p, d, dev in _fp64_devices(platforms)]
+
+
+def select_device(selector: str | None) -> None:
+    """Use the device ``selector`` names from now on (None: the environment's or the first).
+
+    The cached context, programs and kernels are dropped, so the next launch builds anew.
+    """
+    reset()
+    with _lock:
+        _state["device"] = selector
+
+
 def _create_context():
     if os.environ.get("O3DS_DISABLE_OPENCL", "").strip() not in ("", "0"):
         raise OpenCLUnavailableError("OpenCL disabled by O3DS_DISABLE_OPENCL")
@@ -147,19 +213,26 @@ def _create_context():
         platforms = cl.get_platforms()
     except Exception as exc:  # pyopencl raises LogicError/RuntimeError for "no platform"
         raise OpenCLUnavailableError(f"no OpenCL platform found ({exc}); {_INSTALL_HINT}") from exc
-    candidates = []
-    for platform in platforms:
-        try:
-            devices = platform.get_devices()
-        except Exception:  # a platform without devices
-            continue
-        for device in devices:
-            if "cl_khr_fp64" in device.extensions or device.double_fp_config:
-                candidates.append(device)
+    candidates = _fp64_devices(platforms)
     if not candidates:
         raise OpenCLUnavailableError("no OpenCL device with double precision (cl_khr_fp64); "
                                      + _INSTALL_HINT)
-    device = candidates[0]
+    selector = _state["device"]
+    source = "select_device()"
+    if selector is None:
+        for var in (DEVICE_ENV, "PYOPENCL_CTX"):
+            if os.environ.get(var, "").strip():
+                selector, source = os.environ[var], var
+                break
+    if selector is None:
+        device = candidates[0][2]
+    else:
+        device = _match_device(candidates, selector)
+        if device is None:
+            names = "; ".join(f"{p}:{d} {dev.name} ({dev.platform.name})"
+                              for p, d, dev in candidates)
+            raise OpenCLUnavailableError(f"{source}={selector!r} matches no double-precision "
+                                         f"OpenCL device; the devices are: {names}")
     ctx = cl.Context([device])
     log.info("OpenCL device: %s (%s)", device.name, device.platform.name)
     return ctx, cl.CommandQueue(ctx)
@@ -206,16 +279,36 @@ def _build(ctx, name, source, options=("-cl-std=CL1.2",)):
 
 
 def get_kernel(program_name: str, kernel_name: str):
-    """A cached kernel object (retrieving a kernel from a program anew costs a rebuild of it)."""
+    """A cached kernel object (retrieving a kernel from a program anew costs a rebuild of it).
+
+    Launch it through :func:`launch`, not by calling it: a kernel object is not thread-safe.
+    """
+    return _kernel_entry(program_name, kernel_name)[0]
+
+
+def _kernel_entry(program_name: str, kernel_name: str):
     key = (program_name, kernel_name)
-    kern = _state["kernels"].get(key)
-    if kern is None:
+    entry = _state["kernels"].get(key)
+    if entry is None:
         import pyopencl as cl
 
-        kern = cl.Kernel(get_program(program_name), kernel_name)
+        program = get_program(program_name)
         with _lock:
-            _state["kernels"][key] = kern
-    return kern
+            entry = _state["kernels"].get(key)
+            if entry is None:
+                entry = _state["kernels"][key] = (cl.Kernel(program, kernel_name),
+                                                  threading.Lock())
+    return entry
+
+
+def launch(program_name: str, kernel_name: str, queue, global_size, local_size, *args):
+    """Set the arguments of a cached kernel and enqueue it, under that kernel's lock.
+
+    Returns the launch's ``pyopencl.Event``.
+    """
+    kern, lock = _kernel_entry(program_name, kernel_name)
+    with lock:
+        return kern(queue, global_size, local_size, *args)
 
 
 @functools.lru_cache(maxsize=None)
@@ -246,5 +339,5 @@ def resolve_backend(backend: str = "auto") -> str:
 def reset() -> None:
     """Forget the cached context, programs and warnings (tests, forked workers)."""
     with _lock:
-        _state.update(ctx=None, queue=None, programs={}, kernels={}, error=None)
+        _state.update(ctx=None, queue=None, programs={}, kernels={}, error=None)  # keeps "device"
     _warn_once.cache_clear()

@@ -32,12 +32,13 @@ import math
 import numpy as np
 import scipy.sparse as sp
 
-from .opencl import get_context, get_kernel, resolve_backend
+from .opencl import get_context, launch, resolve_backend
 from .topology import Topology, build_topology
 
 __all__ = [
     "POTENTIALS", "OPERATORS", "BANDWIDTH_RULES", "edge_lengths", "bandwidth", "triangle_areas",
     "laplacian", "schrodinger_operator", "cotangent_operator", "cotangent_laplacian",
+    "assemble_cotangent",
     "vertex_gradient_norm", "potential", "diffusivity", "natural_scale",
 ]
 
@@ -102,21 +103,49 @@ def triangle_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return 0.5 * np.sqrt(np.sum(np.cross(e1, e2) ** 2, axis=1))
 
 
+#: Taylor coefficients 1 / j! of :func:`portable_exp` (kernels/laplacian.cl holds the same).
+_EXP_COEFFS = tuple(1.0 / math.factorial(j) for j in range(14))
+
+
+def portable_exp(x: np.ndarray) -> np.ndarray:
+    """``exp(x)`` for ``x <= 0`` by the same IEEE operations as the OpenCL kernel's.
+
+    Parameters
+    ----------
+    x : (p,) float64, ``<= 0``
+
+    Returns
+    -------
+    (p,) float64
+        ``exp(x)`` to about one ulp (0 below -708, where it is subnormal); bit for bit the
+        kernel's ``portable_exp``, which libm's and the device's ``exp`` are not.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    inside = x >= -708.0
+    xs = np.where(inside, x, 0.0)  # the rest gives 0 (and no invalid operations on -inf)
+    k = np.rint(xs * 1.4426950408889634)
+    r = (xs - k * 6.93147180369123816490e-01) - k * 1.90821492927058770002e-10
+    p = np.full_like(xs, _EXP_COEFFS[13])
+    for c in _EXP_COEFFS[12::-1]:
+        p = p * r + c
+    return np.where(inside, np.ldexp(p, k.astype(np.int64)), 0.0)
+
+
 def _laplacian_data_numpy(vertices, triangles, topo: Topology, s, potential):
     areas = triangle_areas(vertices, triangles)
     tri_of = topo.entry_tris.astype(np.int64)
     valid = tri_of >= 0
     contrib = np.where(valid, areas[np.where(valid, tri_of, 0)], 0.0)
     # sequential sums per entry, in the order of entry_tris (the kernel's order)
-    area = np.add.reduceat(contrib, topo.entry_ptr[:-1])
+    area = segment_sums(contrib, topo.entry_ptr)
     rows = np.repeat(np.arange(topo.n), np.diff(topo.indptr))
     cols = topo.indices.astype(np.int64)
     d = vertices[cols] - vertices[rows]
     d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
-    w = area * (1.0 / (4.0 * math.pi * s * s) / 3.0) * np.exp(-d2 * (1.0 / (4.0 * s)))
+    w = area * (1.0 / (4.0 * math.pi * s * s) / 3.0) * portable_exp(-d2 * (1.0 / (4.0 * s)))
     w[topo.diag_pos] = 0.0
     data = -w
-    data[topo.diag_pos] = np.add.reduceat(w, topo.indptr[:-1]) + potential
+    data[topo.diag_pos] = segment_sums(w, topo.indptr) + potential
     return data
 
 
@@ -144,6 +173,41 @@ def _triangle_gradient_numpy(vertices, triangles, intensity):
     return norm, area
 
 
+def segment_sums(values: np.ndarray, ptr: np.ndarray) -> np.ndarray:
+    """``out[s] = values[ptr[s]] + values[ptr[s] + 1] + ...`` left to right, as the kernels' loops.
+
+    Parameters
+    ----------
+    values : (p,) float64
+    ptr : (s + 1,) int, non-decreasing segment bounds into ``values``
+
+    Returns
+    -------
+    (s,) float64
+        Each segment summed in order from 0.0 (empty segments give 0.0). NumPy's ``reduceat``
+        sums long segments pairwise, which differs from a loop in the last bits; this one is
+        bit for bit the kernels' order. Work ``O(p)`` plus one step per element of the
+        longest segment.
+    """
+    ptr = np.asarray(ptr, dtype=np.int64)
+    counts = np.diff(ptr)
+    out = np.zeros(counts.size)
+    if counts.size == 0 or values.size == 0:
+        return out
+    order = np.argsort(-counts, kind="stable")  # longest first: step c touches a prefix
+    starts = ptr[:-1][order]
+    sorted_counts = counts[order]
+    acc = np.zeros(counts.size)
+    longest = int(sorted_counts[0])
+    # how many segments are longer than c, for every c
+    alive = np.searchsorted(-sorted_counts, -np.arange(longest), side="left")
+    for c in range(longest):
+        a = int(alive[c])
+        acc[:a] += values[starts[:a] + c]
+    out[order] = acc
+    return out
+
+
 def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
     norm, area = _triangle_gradient_numpy(vertices, triangles, intensity)
     out = np.zeros(topo.n)
@@ -152,13 +216,9 @@ def _vertex_gradient_numpy(vertices, triangles, intensity, topo: Topology):
     g = norm[topo.vt_tri]
     a = area[topo.vt_tri]
     ok = g >= 0
-    starts = topo.vt_ptr[:-1]
-    # sequential sums in the kernel's order; reduceat repeats a value for empty groups
-    weights = np.add.reduceat(np.append(np.where(ok, a, 0.0), 0.0), starts)
-    sums = np.add.reduceat(np.append(np.where(ok, g * a, 0.0), 0.0), starts)
-    empty = np.diff(topo.vt_ptr) == 0
-    weights = np.where(empty, 0.0, weights)
-    sums = np.where(empty, 0.0, sums)
+    # sequential sums in the kernel's order
+    weights = segment_sums(np.where(ok, a, 0.0), topo.vt_ptr)
+    sums = segment_sums(np.where(ok, g * a, 0.0), topo.vt_ptr)
     return np.where(weights > 0, sums / np.where(weights > 0, weights, 1.0), 0.0)
 
 
@@ -188,33 +248,21 @@ def _triangle_cotangents_numpy(vertices, triangles):
     return half, np.where(ok, 0.5 * twice, 0.0)
 
 
-def _cotangent_data_numpy(vertices, triangles, topo: Topology, potential):
+def _cotangent_data_numpy(vertices, triangles, topo: Topology, potential, intensity=None):
     half, areas = _triangle_cotangents_numpy(vertices, triangles)
-    tri = np.asarray(triangles, dtype=np.int64)
-    counts = np.diff(topo.entry_ptr)
-    rows = np.repeat(np.arange(topo.n), np.diff(topo.indptr))
-    tri_of = topo.entry_tris.astype(np.int64)
-    valid = tri_of >= 0
-    t = np.where(valid, tri_of, 0)
-    i = np.repeat(rows, counts)
-    j = np.repeat(topo.indices.astype(np.int64), counts)
-    tv = tri[t] if len(tri) else np.zeros((t.size, 3), dtype=np.int64)
-    first = (tv[:, 0] != i) & (tv[:, 0] != j)
-    second = (tv[:, 1] != i) & (tv[:, 1] != j)
-    corner = np.where(first, 0, np.where(second, 1, 2))
-    contrib = np.where(valid, half.reshape(-1)[3 * t + corner] if len(tri) else 0.0, 0.0)
-    w = np.add.reduceat(contrib, topo.entry_ptr[:-1])
+    corner = topo.entry_corner.astype(np.int64)
+    valid = corner >= 0
+    contrib = np.where(valid, half.reshape(-1)[np.where(valid, corner, 0)] if len(half) else 0.0,
+                       0.0)
+    w = segment_sums(contrib, topo.entry_ptr)
     w[topo.diag_pos] = 0.0
     data = -w
-    if len(tri):
-        # a trailing zero keeps reduceat in range when the last vertices have no triangle
-        acc = np.add.reduceat(np.append(areas[topo.vt_tri], 0.0), topo.vt_ptr[:-1])
-        acc = np.where(np.diff(topo.vt_ptr) == 0, 0.0, acc)
-    else:
-        acc = np.zeros(topo.n)
+    acc = segment_sums(areas[topo.vt_tri], topo.vt_ptr) if len(half) else np.zeros(topo.n)
     mass = acc / 3.0
-    data[topo.diag_pos] = np.add.reduceat(w, topo.indptr[:-1]) + mass * potential
-    return data, mass
+    data[topo.diag_pos] = segment_sums(w, topo.indptr) + mass * potential
+    grad = None if intensity is None else _vertex_gradient_numpy(vertices, triangles, intensity,
+                                                                 topo)
+    return data, mass, grad
 
 
 # --------------------------------------------------------------------------- OpenCL
@@ -234,7 +282,7 @@ def _topology_buffers(ctx, topo: Topology, triangles):
         tri = topo.triangles if topo.triangles is not None else triangles
         bufs = _buffers(ctx, t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
                         indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
-                        vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri)
+                        ecorner=topo.entry_corner, vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri)
         topo.device.clear()  # one context at a time (opencl.reset() makes a new one)
         cache = topo.device[id(ctx)] = (ctx, bufs)
     return cache[1]
@@ -267,10 +315,9 @@ def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
     areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     data, out = _output(ctx, topo.nnz)
     if m:
-        get_kernel("laplacian", "triangle_areas")(queue, (m,), None, b["v"], tb["t"], np.int32(m),
+        launch("laplacian", "triangle_areas", queue, (m,), None, b["v"], tb["t"], np.int32(m),
                                                   areas)
-    get_kernel("laplacian", "laplacian_rows")(
-        queue, (n,), None, b["v"], areas, tb["indptr"], tb["indices"], tb["eptr"], tb["etri"],
+    launch("laplacian", "laplacian_rows", queue, (n,), None, b["v"], areas, tb["indptr"], tb["indices"], tb["eptr"], tb["etri"],
         b["pot"], np.int32(n), np.float64(1.0 / (4.0 * s)),
         np.float64(1.0 / (4.0 * math.pi * s * s) / 3.0), out)
     return _read_back(queue, data, out, topo.nnz)
@@ -287,32 +334,39 @@ def _vertex_gradient_opencl(vertices, triangles, intensity, topo: Topology):
     tri_norm = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     tri_area = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     out_host, out = _output(ctx, n)
-    get_kernel("gradient", "triangle_gradient_norm")(
-        queue, (max(m, 1),), None, b["v"], tb["t"], b["i"], np.int32(m), tri_norm, tri_area)
-    get_kernel("gradient", "vertex_mean_norm")(
-        queue, (n,), None, tb["vt_ptr"], tb["vt_tri"], tri_norm, tri_area, np.int32(n), out)
+    launch("gradient", "triangle_gradient_norm", queue, (max(m, 1),), None, b["v"], tb["t"], b["i"], np.int32(m), tri_norm, tri_area)
+    launch("gradient", "vertex_mean_norm", queue, (n,), None, tb["vt_ptr"], tb["vt_tri"], tri_norm, tri_area, np.int32(n), out)
     return _read_back(queue, out_host, out, n)
 
 
-def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential):
+def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential, intensity=None):
     import pyopencl as cl
 
     ctx, queue = get_context()
     n, m = topo.n, len(triangles)
     tb = _topology_buffers(ctx, topo, triangles)
+    with_grad = intensity is not None
     b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                 pot=np.ascontiguousarray(potential, dtype=np.float64))
-    half = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * 3 * max(m, 1))
-    areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
+                 pot=np.ascontiguousarray(potential, dtype=np.float64),
+                 i=np.ascontiguousarray(intensity if with_grad else np.zeros(1), dtype=np.float64))
+    rw = cl.mem_flags.READ_WRITE
+    half = cl.Buffer(ctx, rw, size=8 * 3 * max(m, 1))
+    areas = cl.Buffer(ctx, rw, size=8 * max(m, 1))
+    tri_grad = cl.Buffer(ctx, rw, size=8 * (max(m, 1) if with_grad else 1))
+    grad_area = cl.Buffer(ctx, rw, size=8 * (max(m, 1) if with_grad else 1))
     data, out = _output(ctx, topo.nnz)
     mass, mass_out = _output(ctx, n)
+    grad, grad_out = _output(ctx, n if with_grad else 1)
+    flag = np.int32(1 if with_grad else 0)
     if m:
-        get_kernel("cotangent", "triangle_cotangents")(
-            queue, (m,), None, b["v"], tb["t"], np.int32(m), np.float64(DEGENERATE), half, areas)
-    get_kernel("cotangent", "cotangent_rows")(
-        queue, (n,), None, tb["t"], half, areas, tb["indptr"], tb["indices"], tb["eptr"],
-        tb["etri"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n), out, mass_out)
-    return _read_back(queue, data, out, topo.nnz), _read_back(queue, mass, mass_out, n)
+        launch("cotangent", "triangle_cotangents", queue, (m,), None, b["v"], tb["t"],
+               np.int32(m), np.float64(DEGENERATE), flag, b["i"], half, areas, tri_grad,
+               grad_area)
+    launch("cotangent", "cotangent_rows", queue, (n,), None, half, areas, tb["indptr"],
+           tb["indices"], tb["eptr"], tb["ecorner"], tb["vt_ptr"], tb["vt_tri"], b["pot"],
+           np.int32(n), flag, tri_grad, grad_area, out, mass_out, grad_out)
+    return (_read_back(queue, data, out, topo.nnz), _read_back(queue, mass, mass_out, n),
+            _read_back(queue, grad, grad_out, n) if with_grad else None)
 
 
 # --------------------------------------------------------------------------- public stages
@@ -404,13 +458,44 @@ def cotangent_operator(vertices, triangles, potential=None, *, backend="auto",
     >>> mass.round(4).tolist()
     [0.1667, 0.1667, 0.1667]
     """
+    S, mass, _ = assemble_cotangent(vertices, triangles, potential, backend=backend,
+                                    topology=topology)
+    return S, mass
+
+
+def assemble_cotangent(vertices, triangles, potential=None, intensity=None, *, backend="auto",
+                       topology: Topology | None = None):
+    """``S = K + M diag(V)``, the lumped mass ``M`` and, given an intensity, its gradient norm,
+    in one assembly (two kernel passes: triangles, then rows).
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    potential : (n,) array_like of float, optional
+        ``V >= 0`` per vertex (zero when omitted).
+    intensity : (n,) array_like of float, optional
+        The texture ``I`` whose gradient norm to return (as :func:`vertex_gradient_norm`).
+    backend : {"auto", "opencl", "numpy"}
+    topology : Topology, optional
+        The CSR pattern, when the caller has built it from checked arrays.
+
+    Returns
+    -------
+    S : (n, n) scipy.sparse.csr_matrix
+        As :func:`cotangent_operator`.
+    mass : (n,) float64
+    gradient : (n,) float64 or None
+        Bit for bit :func:`vertex_gradient_norm` of ``intensity``; None without an intensity.
+    """
     v, t, topo = _prepare(vertices, triangles, topology)
     pot = np.zeros(len(v)) if potential is None else np.ascontiguousarray(potential, dtype=np.float64)
+    inten = None if intensity is None else np.ascontiguousarray(intensity, dtype=np.float64)
     which = resolve_backend(backend)
     fn = _cotangent_data_opencl if which == "opencl" else _cotangent_data_numpy
-    data, mass = fn(v, t, topo, pot)
-    S = sp.csr_matrix((np.array(data), topo.indices, topo.indptr), shape=(topo.n, topo.n))
-    return S, np.array(mass)
+    data, mass, grad = fn(v, t, topo, pot, inten)  # fresh host arrays: no copies
+    S = sp.csr_matrix((data, topo.indices, topo.indptr), shape=(topo.n, topo.n))
+    return S, mass, grad
 
 
 def cotangent_laplacian(vertices, triangles, *, backend="auto", topology=None):

@@ -31,6 +31,10 @@ class Topology:
         For CSR entry ``k``, ``entry_tris[entry_ptr[k]:entry_ptr[k + 1]]`` are the triangles that
         contain the edge ``(i, indices[k])``, ascending; the diagonal entry holds the single
         value ``-1``.
+    entry_corner : (p,) int32
+        Beside ``entry_tris``: the flat index ``3 t + c`` of the corner ``c`` of triangle ``t``
+        opposite the edge (``-1`` on the diagonal), so the cotangent kernel reads the weight of
+        an edge without looking up its triangles.
     diag_pos : (n,) int64
         Position of each row's diagonal entry in ``indices``.
     vt_ptr, vt_tri, vt_corner : (n + 1,), (3m,), (3m,) int32
@@ -50,6 +54,7 @@ class Topology:
     vt_ptr: np.ndarray
     vt_tri: np.ndarray
     vt_corner: np.ndarray
+    entry_corner: np.ndarray
     triangles: np.ndarray | None = None
     device: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -66,19 +71,21 @@ class Topology:
 
 def _sorted_entries(tri, n, m):
     """Keys ``row * n + col`` of the 6 directed edges of each triangle and of the diagonal, with
-    their triangle (``-1`` on the diagonal), sorted by key, then by triangle."""
+    the flat index ``3 t + c`` of the corner opposite the edge (``-1`` on the diagonal), sorted
+    by key, then by corner (hence by triangle: a triangle has one corner opposite an edge)."""
     ar = np.arange(n, dtype=np.int64)
     pair = (tri[:, [0, 1, 1, 2, 2, 0]] * n + tri[:, [1, 0, 2, 1, 0, 2]]).reshape(-1)
-    span = m + 1  # tag + 1 in [0, m]
+    # edges 01 and 10 face corner 2, edges 12 and 21 corner 0, edges 20 and 02 corner 1
+    opposite = (3 * np.arange(m, dtype=np.int64)[:, None] + np.array([2, 2, 0, 0, 1, 1])).reshape(-1)
+    span = 3 * m + 1  # corner + 1 in [0, 3 m]
     if n * n <= _INT64_MAX // max(span, 1):
-        key = np.concatenate([pair * span + np.repeat(np.arange(1, m + 1, dtype=np.int64), 6),
-                              ar * (n + 1) * span])
+        key = np.concatenate([pair * span + opposite + 1, ar * (n + 1) * span])
         key.sort()
         pair = key // span
         return pair, key - pair * span - 1
     # packed keys would overflow: lexicographic sort (same order)
     pair = np.concatenate([pair, ar * (n + 1)])
-    tags = np.concatenate([np.repeat(np.arange(m, dtype=np.int64), 6), np.full(n, -1, np.int64)])
+    tags = np.concatenate([opposite, np.full(n, -1, np.int64)])
     order = np.lexsort((tags, pair))
     return pair[order], tags[order]
 
@@ -93,7 +100,8 @@ def build_topology(triangles: np.ndarray, n: int) -> Topology:
     """Build the :class:`Topology` of ``n`` vertices and ``(m, 3)`` int ``triangles``."""
     tri = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     m = tri.shape[0]
-    pair, tags = _sorted_entries(tri, n, m)
+    pair, corner_of = _sorted_entries(tri, n, m)
+    tags = np.where(corner_of >= 0, corner_of // 3, -1)
     new = np.empty(pair.size, dtype=bool)
     new[:1] = True
     np.not_equal(pair[1:], pair[:-1], out=new[1:])
@@ -120,5 +128,5 @@ def build_topology(triangles: np.ndarray, n: int) -> Topology:
     np.cumsum(np.bincount(flat, minlength=n), out=vt_ptr[1:])
     arrays = _readonly(indptr, indices, entry_ptr, tags.astype(np.int32), diag_pos, vt_ptr,
                        (pos // 3).astype(np.int32), (pos % 3).astype(np.int32),
-                       np.ascontiguousarray(tri, dtype=np.int32))
+                       corner_of.astype(np.int32), np.ascontiguousarray(tri, dtype=np.int32))
     return Topology(n, *arrays)

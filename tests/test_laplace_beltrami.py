@@ -8,7 +8,8 @@ import pytest
 import scipy.sparse as sp
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.operators import cotangent_laplacian, cotangent_operator
+from o3d_schrodinger.operators import (assemble_cotangent, cotangent_laplacian, cotangent_operator,
+                                       vertex_gradient_norm)
 from o3d_schrodinger.spectrum import eigenpairs
 
 from surfaces import edge_ratio, graded_sphere, harmonics, icosphere, latlong_sphere, principal_angles_deg
@@ -104,8 +105,16 @@ def test_opencl_and_numpy_agree(make, opencl_required):
     V = np.linspace(0.0, 3.0, len(v))
     S_np, m_np = cotangent_operator(v, t, V, backend="numpy")
     S_cl, m_cl = cotangent_operator(v, t, V, backend="opencl")
-    assert (S_np != S_cl).nnz == 0 or abs(S_np - S_cl).max() <= 1e-12 * abs(S_np).max()
-    np.testing.assert_allclose(m_cl, m_np, rtol=1e-12)
+    # the same terms summed in the same order: bit for bit
+    assert np.array_equal(S_np.indptr, S_cl.indptr) and np.array_equal(S_np.indices, S_cl.indices)
+    assert np.array_equal(S_np.data, S_cl.data)
+    assert np.array_equal(m_cl, m_np)
+    # the fused assembly (operator, mass and texture gradient in one pass) gives the same bits
+    intensity = np.cos(3.0 * v[:, 0]) + v[:, 1] ** 2
+    for backend in ("numpy", "opencl"):
+        S, m, g = assemble_cotangent(v, t, V, intensity, backend=backend)
+        assert np.array_equal(S.data, S_np.data) and np.array_equal(m, m_np)
+        assert np.array_equal(g, vertex_gradient_norm(v, t, intensity, backend="numpy"))
 
 
 def test_hand_computed_nonmanifold_fan():

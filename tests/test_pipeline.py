@@ -33,15 +33,17 @@ def test_opencl_matches_numpy(bumpy, opencl_required):
     A = laplacian(v, f, s, backend="opencl")
     B = laplacian(v, f, s, backend="numpy")
     assert (A.indptr == B.indptr).all() and (A.indices == B.indices).all()
-    np.testing.assert_allclose(A.data, B.data, rtol=1e-12, atol=0)
+    # same terms, same order, the same exponential (portable_exp): bit for bit
+    assert np.array_equal(A.data, B.data)
     ga = vertex_gradient_norm(v, f, intensity, backend="opencl")
     gb = vertex_gradient_norm(v, f, intensity, backend="numpy")
-    np.testing.assert_allclose(ga, gb, rtol=1e-12, atol=0)
-    da = describe((v, f, c), backend="opencl", **SMALL)
-    db = describe((v, f, c), backend="numpy", **SMALL)
-    assert da.params["backend"] == "opencl" and db.params["backend"] == "numpy"
-    np.testing.assert_allclose(da.eigenvalues, db.eigenvalues, rtol=1e-9)
-    assert emd_closed_form(da.signature, db.signature) < 1e-6
+    assert np.array_equal(ga, gb)
+    for operator in ("cotangent", "belkin"):
+        da = describe((v, f, c), backend="opencl", operator=operator, **SMALL)
+        db = describe((v, f, c), backend="numpy", operator=operator, **SMALL)
+        assert da.params["backend"] == "opencl" and db.params["backend"] == "numpy"
+        assert np.array_equal(da.eigenvalues, db.eigenvalues), operator
+        assert np.array_equal(da.signature, db.signature), operator
 
 
 def test_rigid_motion_and_permutation_invariance(bumpy):
