@@ -44,6 +44,8 @@ RESIDUAL_RTOL = 1e-7
 #: vectors) accepted after convergence.
 ORTHO_TOL = 1e-8
 PROBES = 4
+#: Eigenvalues closer than this fraction of ``top - shift`` form a cluster (``verify="auto"``).
+CLUSTER_RTOL = 1e-6
 #: The count check looks below the largest eigenvalue found minus this fraction of its distance to
 #: the shift: a tie at the top within this band is not a missed eigenvalue.
 COUNT_BAND = 1e-6
@@ -110,10 +112,25 @@ def _basis_fits(n, k, block):
     return max(int(np.ceil(2.4 * k)), k + 8 * block) + 2 * block <= n
 
 
+def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -> int:
+    """Size of the largest run of consecutive sorted ``vals`` within ``rel (top - shift)``."""
+    v = np.sort(np.asarray(vals, dtype=np.float64))
+    if v.size == 0:
+        return 0
+    gap = np.diff(v) > rel * (float(v[-1]) - shift)
+    bounds = np.r_[0, np.flatnonzero(gap) + 1, v.size]
+    return int(np.diff(bounds).max())
+
+
 def _solve_block(S, k, shift, tol, seed, block, factor, verify):
-    """Block Krylov-Schur; with ``verify``, a count of the eigenvalues below the largest found
-    (:func:`~o3d_schrodinger.krylov.count_below`) proves none was missed, else the block grows
-    (a cluster larger than the block is invisible to a block Krylov space)."""
+    """Block Krylov-Schur; a count of the eigenvalues below the largest found
+    (:func:`~o3d_schrodinger.krylov.count_below`) proves none was missed, else the block grows.
+
+    A block Krylov space of ``block`` random start vectors holds ``min(m, block)`` directions of
+    an eigenspace of multiplicity ``m``: only a cluster of more than ``block`` eigenvalues can
+    lose members, and then ``block`` of them are found. ``verify="auto"`` therefore counts only
+    when a found cluster (within ``CLUSTER_RTOL``) has ``block`` members or more; ``True``
+    always counts; ``False`` never."""
     n = S.shape[0]
     A = (S - shift * sp.eye(n, format="csc")).tocsc()
     solve, name = shift_invert(A, factor=factor)
@@ -136,6 +153,9 @@ def _solve_block(S, k, shift, tol, seed, block, factor, verify):
         vals = shift + 1.0 / theta
         log.debug("block Krylov-Schur (%s, block %d): %s", name, block, info.as_dict())
         if not verify or np.any(theta <= 0):  # count check only for a shift below the spectrum
+            return vals, vecs
+        if verify == "auto" and largest_cluster(vals, shift) < block:
+            log.debug("no cluster of %d found: no eigenvalue can be missing", block)
             return vals, vecs
         top = float(vals.max())
         x = top - COUNT_BAND * (top - shift)
@@ -206,7 +226,7 @@ def _solve_scipy(S, k, shift, tol, seed, maxiter):
 def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
                tol: float = 0.0, threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: str = "auto", block: int = 8,
-               factor: str = "auto", verify: bool = True):
+               factor: str = "auto", verify: bool | str = "auto"):
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
     Parameters
@@ -239,9 +259,11 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     factor : {"auto", "cholmod", "cholespy", "superlu"}
         Sparse factorisation of the block solver (``auto``: scikit-sparse's CHOLMOD when
         installed, else cholespy's, else SuperLU; see :mod:`~o3d_schrodinger.krylov`).
-    verify : bool
+    verify : {"auto", True, False}
         Block solver: count the eigenvalues below the largest one found (one more sparse
-        ``LDL^T``) and grow the block until none is missed.
+        ``LDL^T``) and grow the block until none is missed. ``"auto"`` counts only when a
+        cluster of ``block`` or more eigenvalues was found, the only case in which a block
+        Krylov space can miss one (see ``_solve_block``); ``True`` always counts.
 
     Returns
     -------

@@ -109,13 +109,18 @@ def test_a_missed_eigenvalue_is_detected(bumpy, monkeypatch):
     S, dvals, _ = bumpy
     monkeypatch.setattr(spectrum, "block_krylov_schur", drops_one)
     misses = 1
-    vals, _ = eigenpairs(S, 10, method="block", block=4)
+    vals, _ = eigenpairs(S, 10, method="block", block=4, verify=True)
     np.testing.assert_allclose(vals, dvals[:10], rtol=1e-10)
     assert calls == [4, 8]  # the count found the gap and the block grew
     calls.clear()
     misses = 99
     with pytest.raises(SpectrumError, match="missed"):
-        eigenpairs(S, 10, method="block", block=16)
+        eigenpairs(S, 10, method="block", block=16, verify=True)
+    calls.clear()
+    # no multiple eigenvalue here, so "auto" does not count: a block Krylov space cannot miss
+    # a simple eigenvalue, only this simulated solver can
+    vals, _ = eigenpairs(S, 10, method="block", block=4)
+    assert calls == [4]
     calls.clear()
     vals, _ = eigenpairs(S, 10, method="block", block=4, verify=False)
     assert not np.isclose(vals, dvals[3], rtol=1e-6).any()  # unverified, the gap goes unseen
@@ -286,3 +291,24 @@ def test_converged_pairs_are_checked_against_the_eigen_equation(bumpy, monkeypat
     monkeypatch.setattr(spectrum, "block_krylov_schur", bad_solver)
     with pytest.raises(SpectrumError):
         eigenpairs(S, k, method="block", verify=False)
+
+
+def test_auto_verify_grows_the_block_through_sphere_multiplicities(monkeypatch):
+    """On a round sphere l = 1, 2 have 3 and 5 eigenvalues (icosahedral symmetry keeps them
+    exactly equal): a block of 2 cannot hold them, the found clusters reveal it, the count
+    runs and the block grows until LAPACK's spectrum is matched, multiplicities and all."""
+    import o3d_schrodinger.spectrum as spectrum
+    from o3d_schrodinger.operators import cotangent_laplacian
+
+    v, f = icosphere(3)
+    K, mass = cotangent_laplacian(v, f, backend="numpy")
+    S = sp.diags(mass ** -0.5) @ K @ sp.diags(mass ** -0.5)
+    dense = np.linalg.eigvalsh(S.toarray())
+    counts = []
+    real = spectrum.count_below
+    monkeypatch.setattr(spectrum, "count_below",
+                        lambda *a, **kw: counts.append(1) or real(*a, **kw))
+    vals, _ = eigenpairs(K, 12, mass=mass, method="block", block=2)
+    np.testing.assert_allclose(vals[1:], dense[1:12], rtol=1e-9)
+    assert counts  # the clusters triggered the count
+    assert spectrum.largest_cluster(vals, -1e-3) == 5
