@@ -312,3 +312,71 @@ def test_auto_verify_grows_the_block_through_sphere_multiplicities(monkeypatch):
     np.testing.assert_allclose(vals[1:], dense[1:12], rtol=1e-9)
     assert counts  # the clusters triggered the count
     assert spectrum.largest_cluster(vals, -1e-3) == 5
+
+
+def test_failure_paths_of_the_block_solver(bumpy, monkeypatch, caplog):
+    """Each remedy of _solve_block runs when its failure happens, and gives up with a clear
+    error when it cannot help."""
+    import logging
+
+    import o3d_schrodinger.spectrum as spectrum
+
+    S, dvals, _ = bumpy
+    real = spectrum.block_krylov_schur
+    seen = []
+
+    # 1. no convergence with one Gram-Schmidt pass: retried with full re-orthogonalisation
+    def fails_once(solve, n, k, **kw):
+        seen.append((kw["block"], kw["reorth"]))
+        if len(seen) == 1:
+            raise RuntimeError("no convergence after 60 restarts (9 of 10 pairs converged)")
+        return real(solve, n, k, **kw)
+
+    monkeypatch.setattr(spectrum, "block_krylov_schur", fails_once)
+    with caplog.at_level(logging.INFO, logger="o3d_schrodinger.spectrum"):
+        vals, _ = eigenpairs(S, 10, method="block", block=4)
+    np.testing.assert_allclose(vals, dvals[:10], rtol=1e-10)
+    assert seen == [(4, spectrum.REORTH), (4, 2.0)]
+    assert "full re-orthogonalisation" in caplog.text
+
+    # 2. still stalling with full re-orthogonalisation: the block grows, then gives up
+    seen.clear()
+
+    def always_stalls(solve, n, k, **kw):
+        seen.append((kw["block"], kw["reorth"]))
+        raise RuntimeError("no convergence after 12 restarts (3 of 10 pairs converged)")
+
+    monkeypatch.setattr(spectrum, "block_krylov_schur", always_stalls)
+    with pytest.raises(SpectrumError, match="no convergence"):
+        eigenpairs(S, 10, method="block", block=16)
+    assert seen == [(16, spectrum.REORTH), (16, 2.0), (32, 2.0)]  # block 64 does not fit n = 642
+
+    # 3. spurious pairs: more eigenvalues found below x than the matrix has
+    def duplicates_one(solve, n, k, **kw):
+        theta, X, info = real(solve, n, k, **kw)
+        theta = theta.copy()
+        theta[5] = theta[4]  # the 5th eigenvalue reported twice, the 6th lost
+        return theta, X, info
+
+    monkeypatch.setattr(spectrum, "block_krylov_schur", duplicates_one)
+    monkeypatch.setattr(spectrum, "check_converged", lambda *a, **kw: {})
+    with pytest.raises(SpectrumError, match="spurious"):
+        eigenpairs(S, 10, method="block", block=4, verify=True)
+
+    # 4. a count that cannot be made is logged, and the pairs are kept
+    monkeypatch.setattr(spectrum, "block_krylov_schur", real)
+    monkeypatch.setattr(spectrum, "count_below", lambda *a, **kw: None)
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="o3d_schrodinger.spectrum"):
+        vals, _ = eigenpairs(S, 10, method="block", block=4, verify=True)
+    np.testing.assert_allclose(vals, dvals[:10], rtol=1e-10)
+    assert "could not be made" in caplog.text
+
+
+def test_krylov_stall_is_reported():
+    # a solve that returns noise never converges: the stall rule stops it with the counts
+    rng = np.random.default_rng(0)
+    n = 400
+    with pytest.raises(RuntimeError, match=r"no convergence after \d+ restarts \(\d+ of 10"):
+        block_krylov_schur(lambda B: rng.standard_normal(B.shape), n, 10, block=4,
+                           maxrestart=30)
