@@ -355,7 +355,7 @@ def test_failure_paths_of_the_block_solver(bumpy, monkeypatch, caplog):
     def duplicates_one(solve, n, k, **kw):
         theta, X, info = real(solve, n, k, **kw)
         theta = theta.copy()
-        theta[5] = theta[4]  # the 5th eigenvalue reported twice, the 6th lost
+        theta[-1] = 0.5 * (theta[3] + theta[4])  # a made-up eigenvalue instead of the top one
         return theta, X, info
 
     monkeypatch.setattr(spectrum, "block_krylov_schur", duplicates_one)
