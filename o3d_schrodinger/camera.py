@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-__all__ = ["choose_view", "lambert_shade", "colormap", "VIEW_TILT", "AMBIENT"]
+__all__ = ["choose_view", "axis_index", "eye_direction", "lambert_shade", "colormap", "VIEW_TILT", "AMBIENT"]
 
 #: Degrees added to the principal-axis view so the shape does not look flat.
 VIEW_TILT = (18.0, -32.0)
@@ -24,15 +24,27 @@ FOCUS_TURN = 0.7
 FOCUS_ELEVATION = (-12.0, 35.0)
 
 
-def _axis_index(name):
+def axis_index(name) -> int:
+    """Index 0, 1 or 2 of the axis named ``"x"``, ``"y"`` or ``"z"``."""
     return {"x": 0, "y": 1, "z": 2}[name]
 
 
-def _eye_direction(elev, azim, vertical_axis):
-    """Unit vector from the centre to the camera, in data coordinates (mplot3d's convention)."""
+def eye_direction(elev, azim, vertical_axis) -> np.ndarray:
+    """Unit vector from the centre to the camera, in data coordinates (mplot3d's convention).
+
+    Parameters
+    ----------
+    elev, azim : float
+        Elevation and azimuth in degrees.
+    vertical_axis : {"x", "y", "z"}
+
+    Returns
+    -------
+    (3,) float64
+    """
     e, a = math.radians(elev), math.radians(azim)
     p = np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
-    return np.roll(p, _axis_index(vertical_axis) - 2)
+    return np.roll(p, axis_index(vertical_axis) - 2)
 
 
 def choose_view(vertices, *, tilt=VIEW_TILT, toward=None):
@@ -81,7 +93,7 @@ def choose_view(vertices, *, tilt=VIEW_TILT, toward=None):
     elif d[np.argmax(np.abs(d))] < 0:
         d = -d
     vertical = "y" if abs(d[2]) > 0.8 else "z"
-    up = np.eye(3)[_axis_index(vertical)]
+    up = np.eye(3)[axis_index(vertical)]
     elev_tilt = tilt[0]
     if f is not None:                    # turn towards the point, look from its height
         f_flat = f - (f @ up) * up
@@ -89,7 +101,7 @@ def choose_view(vertices, *, tilt=VIEW_TILT, toward=None):
         d /= np.linalg.norm(d)
         elev_tilt = float(np.clip(math.degrees(math.asin(float(np.clip(f @ up, -1, 1)))),
                                   *FOCUS_ELEVATION))
-    p = np.roll(d, 2 - _axis_index(vertical))           # undo mplot3d's roll
+    p = np.roll(d, 2 - axis_index(vertical))           # undo mplot3d's roll
     elev = math.degrees(math.asin(float(np.clip(p[2], -1.0, 1.0))))
     azim = math.degrees(math.atan2(p[1], p[0]))
     return elev + elev_tilt, azim + (0.0 if f is not None else tilt[1]), vertical

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .camera import _axis_index, _eye_direction, choose_view, colormap, lambert_shade
+from .camera import axis_index, eye_direction, choose_view, colormap, lambert_shade
 
 __all__ = ["distance_matrix_figure", "field_figure", "choose_view", "class_order", "lambert_shade",
            "colormap"]
@@ -354,13 +354,13 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     nrows = row + 1
 
     elev, azim, vertical = _view(view, v, None if focus is None else v[int(focus)])
-    eye = _eye_direction(elev, azim, vertical)
+    eye = eye_direction(elev, azim, vertical)
     points = t.shape[0] == 0
     if points:
         order = np.argsort(v @ eye)                         # far to near
         shade = np.ones((n, 1))
     else:
-        shade = lambert_shade(v, t, eye, up=np.eye(3)[_axis_index(vertical)])[:, None]
+        shade = lambert_shade(v, t, eye, up=np.eye(3)[axis_index(vertical)])[:, None]
         order = np.argsort(v[t].mean(axis=1) @ eye)         # far to near: painter's order
         t, shade = t[order], shade[order]
         verts = v[t]

@@ -25,7 +25,7 @@ from .errors import InvalidMeshError, InvalidTextureError, RepairWarning
 from .meshfile import native_output_captured, read_mesh_file
 
 __all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
-           "read_mesh_file", "native_output_captured", "connected_components"]
+           "read_mesh_file", "native_output_captured", "connected_components", "check_colors"]
 
 log = logging.getLogger(__name__)
 LUMA = np.array([0.299, 0.587, 0.114])
@@ -237,7 +237,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     v, t = validate_arrays(vertices, triangles, source=source)
     n0 = v.shape[0]
     repairs: list[str] = []
-    c = _check_colors(colors, n0, tag, need_colors, repairs)
+    c = check_colors(colors, n0, tag, need_colors, repairs)
     v = _rescale_extreme(v, repairs)
     inverse = np.arange(n0)
 
@@ -353,7 +353,31 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
 COLOR_TOLERANCE = 1e-6
 
 
-def _check_colors(colors, n, tag, need_colors, repairs=None):
+def check_colors(colors, n, tag, need_colors, repairs=None):
+    """Checked per-vertex colours, or None.
+
+    Parameters
+    ----------
+    colors : (n, 3) array_like of float in [0, 1], or None
+    n : int
+        Number of vertices (or points) the colours belong to.
+    tag : str
+        Prefix of every message (``"file.ply: "`` or ``""``).
+    need_colors : bool
+        Raise when there are no colours.
+    repairs : list of str, optional
+        Receives one line when values within :data:`COLOR_TOLERANCE` of ``[0, 1]`` are clipped.
+
+    Returns
+    -------
+    (n, 3) float64 in [0, 1], or None
+
+    Raises
+    ------
+    InvalidTextureError
+        Missing colours (with ``need_colors``), a wrong shape, count or type, NaN/inf values, or
+        values outside ``[0, 1]`` (with a hint when they look 8- or 16-bit).
+    """
     if colors is None or (hasattr(colors, "__len__") and len(colors) == 0):
         if need_colors:
             raise InvalidTextureError(f"{tag}mesh has no vertex colours; the texture potential needs "

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MeshFileError, RepairWarning
-from .plyoff import ply_header, read_off, read_ply
+from .plyoff import PLY_TYPES, read_off, read_ply
 
-__all__ = ["read_mesh_file", "native_output_captured", "mesh_from_arrays"]
+__all__ = ["read_mesh_file", "native_output_captured", "mesh_from_arrays", "check_ply_size"]
 
 log = logging.getLogger(__name__)
 
@@ -292,22 +292,32 @@ def _read_isolated(p: Path):
     return mesh
 
 
-def _ply_declared_counts(path: Path):
-    """Element counts and layout of a PLY header (see :func:`~o3d_schrodinger.plyoff.ply_header`)."""
-    return ply_header(path)
+def check_ply_size(path: Path, size: int, info: dict) -> None:
+    """Refuse a PLY file too short for the element counts its header declares.
 
+    Each record needs at least its scalar sizes in binary, 2 bytes a value in ASCII, so a
+    hostile count cannot make a reader allocate gigabytes.
 
-def _check_ply_size(path: Path, size: int, info: dict) -> None:
-    """The file must be long enough for the element counts its header declares (each record at
-    least its scalar sizes in binary, 2 bytes a value in ASCII)."""
-    from .plyoff import _TYPES
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file, named in the error.
+    size : int
+        Its length in bytes.
+    info : dict
+        Its header, from :func:`~o3d_schrodinger.plyoff.ply_header`.
 
+    Raises
+    ------
+    MeshFileError
+        The file is shorter than its header needs.
+    """
     need = info["_header_len"]
     for _, count, props in info["_elements"]:
         if info.get("_format") == "ascii":
             need += 2 * max(len(props), 1) * count
         else:
-            need += count * sum(np.dtype(_TYPES[prop[2]]).itemsize for prop in props)
+            need += count * sum(np.dtype(PLY_TYPES[prop[2]]).itemsize for prop in props)
     if size < need:
         raise MeshFileError(f"{path}: truncated ({size} bytes, its header needs at least {need})")
 

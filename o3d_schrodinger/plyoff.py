@@ -21,14 +21,15 @@ import numpy as np
 
 from .errors import MeshFileError
 
-__all__ = ["ply_header", "read_ply", "read_off", "triangulate", "MAX_HEADER_BYTES"]
+__all__ = ["ply_header", "read_ply", "read_off", "triangulate", "MAX_HEADER_BYTES", "PLY_TYPES"]
 
 #: A PLY header longer than this is refused (comments of a few MiB are still fine).
 MAX_HEADER_BYTES = 16 << 20
 
-_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-          "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-          "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+#: NumPy type code of each PLY scalar type name.
+PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+             "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+             "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 _COLOR_NAMES = (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue"))
 _FACE_LISTS = ("vertex_indices", "vertex_index")
 
@@ -92,11 +93,11 @@ def ply_header(path) -> dict:
         elif parts[0] == "property":
             if not info["_elements"]:
                 raise bad
-            if len(parts) == 5 and parts[1] == "list" and parts[2] in _TYPES and parts[3] in _TYPES:
-                if _TYPES[parts[2]][0] == "f":
+            if len(parts) == 5 and parts[1] == "list" and parts[2] in PLY_TYPES and parts[3] in PLY_TYPES:
+                if PLY_TYPES[parts[2]][0] == "f":
                     raise bad
                 info["_elements"][-1][2].append(["list", parts[4], parts[2], parts[3]])
-            elif len(parts) == 3 and parts[1] in _TYPES:
+            elif len(parts) == 3 and parts[1] in PLY_TYPES:
                 info["_elements"][-1][2].append(["scalar", parts[2], parts[1]])
             else:
                 raise bad
@@ -109,7 +110,7 @@ def ply_header(path) -> dict:
 
 # --------------------------------------------------------------------------- PLY body
 def _scalar_dtype(props, endian):
-    return np.dtype([(f"p{i}", endian + _TYPES[p[2]]) for i, p in enumerate(props)])
+    return np.dtype([(f"p{i}", endian + PLY_TYPES[p[2]]) for i, p in enumerate(props)])
 
 
 def _read_binary_element(path, data, offset, count, props, endian):
@@ -123,7 +124,7 @@ def _read_binary_element(path, data, offset, count, props, endian):
         arr = np.frombuffer(data, dtype=dt, count=count, offset=offset) if count else np.zeros(0, dt)
         return {p[1]: arr[f"p{i}"] for i, p in enumerate(props)}, offset + dt.itemsize * count
     # the smallest a record can be (every list empty) bounds a hostile count
-    least = sum(np.dtype(_TYPES[p[2]]).itemsize for p in props)
+    least = sum(np.dtype(PLY_TYPES[p[2]]).itemsize for p in props)
     if least * count > left:
         raise MeshFileError(f"{path}: truncated ({count} records declared, {left} bytes left)")
     fields = _fixed_layout(data, offset, props, endian)
@@ -143,11 +144,11 @@ def _fixed_layout(data, offset, props, endian):
     fields, pos = [], offset
     for i, p in enumerate(props):
         if p[0] == "scalar":
-            code = endian + _TYPES[p[2]]
+            code = endian + PLY_TYPES[p[2]]
             fields.append((f"p{i}", code))
             pos += np.dtype(code).itemsize
             continue
-        ccode, icode = endian + _TYPES[p[2]], endian + _TYPES[p[3]]
+        ccode, icode = endian + PLY_TYPES[p[2]], endian + PLY_TYPES[p[3]]
         csize = np.dtype(ccode).itemsize
         if pos + csize > len(data):
             return None
@@ -168,7 +169,7 @@ def _read_binary_loop(path, data, offset, count, props, endian):
     size = len(data)
     for _ in range(count):
         for p in props:
-            code = _TYPES[p[2]]
+            code = PLY_TYPES[p[2]]
             width = np.dtype(code).itemsize
             if offset + width > size:
                 raise MeshFileError(f"{path}: truncated inside element records")
@@ -177,7 +178,7 @@ def _read_binary_loop(path, data, offset, count, props, endian):
             if p[0] == "scalar":
                 out[p[1]].append(value)
                 continue
-            icode = _TYPES[p[3]]
+            icode = PLY_TYPES[p[3]]
             iw = np.dtype(icode).itemsize
             if value < 0 or offset + value * iw > size:
                 raise MeshFileError(f"{path}: corrupt list length {value} in element records")
@@ -219,7 +220,7 @@ def _read_ascii_element(path, tokens, pos, count, props):
         for p in props:
             if pos >= len(tokens):
                 raise MeshFileError(f"{path}: truncated ({count} records declared, fewer values left)")
-            value = num(tokens[pos:pos + 1], "i" if p[0] == "list" else _TYPES[p[2]][0])[0]
+            value = num(tokens[pos:pos + 1], "i" if p[0] == "list" else PLY_TYPES[p[2]][0])[0]
             pos += 1
             if p[0] == "scalar":
                 out[p[1]].append(value)
@@ -272,7 +273,7 @@ def _colors(path, values: dict, types: dict):
         if all(n in values for n in names):
             cols = []
             for n in names:
-                code = _TYPES[types[n]]
+                code = PLY_TYPES[types[n]]
                 a = np.asarray(values[n], dtype=np.float64)
                 if code[0] in "iu":
                     a = a / float(np.iinfo(np.dtype(code)).max)

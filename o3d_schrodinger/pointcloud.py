@@ -45,9 +45,10 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning, SpectrumError
 from .timing import StageClock
-from .mesh import MIN_COMPONENT, MeshData, _check_colors
+from .mesh import MIN_COMPONENT, MeshData, check_colors
 from .signatures import DEFAULT_SIGNATURE
-from .meshfile import _check_ply_size, _ply_declared_counts, native_output_captured
+from .meshfile import check_ply_size, native_output_captured
+from .plyoff import ply_header
 
 __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
            "point_laplacian", "point_gradient_norm", "describe_points", "NEIGHBORS"]
@@ -74,7 +75,7 @@ def is_point_cloud(obj) -> bool:
             return True
         if p.suffix.lower() == ".ply" and p.is_file() and p.stat().st_size > 0:
             try:
-                info = _ply_declared_counts(p)
+                info = ply_header(p)
             except MeshFileError:
                 return False  # the mesh reader reports the bad file
             return info.get("vertex", 0) > 0 and not info.get("face", 0)
@@ -128,8 +129,8 @@ def _check_point_file_size(path: Path, size: int):
     Open3D allocate gigabytes); returns the declared count of a PLY, else None."""
     suffix = path.suffix.lower()
     if suffix == ".ply":
-        info = _ply_declared_counts(path)
-        _check_ply_size(path, size, info)
+        info = ply_header(path)
+        check_ply_size(path, size, info)
         return info.get("vertex")
     with open(path, "rb") as fh:
         head = fh.read(4096).decode("ascii", "replace")
@@ -195,7 +196,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     if bad.size:
         raise InvalidMeshError(f"{tag}{bad.size} points have NaN or infinite coordinates; first "
                                f"indices: {bad[:5].tolist()}")
-    c = _check_colors(colors, n0, tag, need_colors)
+    c = check_colors(colors, n0, tag, need_colors)
     repairs = []
     inverse = np.arange(n0)
     if n0:
