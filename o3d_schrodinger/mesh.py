@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .defects import mesh_defects
+from .checks import validate_arrays
 from .errors import InvalidMeshError, InvalidTextureError, RepairWarning
 from .meshfile import native_output_captured, read_mesh_file
 
@@ -95,11 +96,6 @@ def intensity_from_colors(colors) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- checks and repairs
-def _shape_error(name, arr, expected):
-    return InvalidMeshError(f"{name} must be {expected}, got an array of shape {np.shape(arr)} "
-                            f"and dtype {getattr(arr, 'dtype', type(arr).__name__)}")
-
-
 def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_largest: bool = False,
             min_component: float = 0.0, warn: bool = True) -> MeshData:
     """Turn an Open3D ``TriangleMesh``, a mesh file path, a ``(vertices, triangles[, colors])``
@@ -182,40 +178,6 @@ def _recheck(md: MeshData, **checks) -> MeshData:
                     vertex_map=vertex_map, n_input_vertices=md.n_input_vertices,
                     repairs=tuple(md.repairs) + again.repairs, source=md.source,
                     components=again.components, extra=extra)
-
-
-def validate_arrays(vertices, triangles, *, source: str = "<array>"):
-    """Float64 ``(n, 3)`` vertices and int64 ``(m, 3)`` triangles (copies), or an error.
-
-    :class:`InvalidMeshError` (a ``ValueError``) for wrong shapes or dtypes (the message shows
-    what arrived), no vertices or no triangles, indices outside ``[0, n)`` (the first listed)
-    and NaN/inf coordinates (count and first indices). Nothing is repaired.
-    """
-    tag = f"{source}: " if source != "<array>" else ""
-    v = np.asarray(vertices)
-    if v.ndim != 2 or v.shape[1] != 3 or not np.issubdtype(v.dtype, np.number) or v.dtype == bool:
-        raise _shape_error(f"{tag}vertices", v, "an (n, 3) array of float")
-    t = np.asarray(triangles)
-    if t.size == 0 and t.ndim <= 2:
-        raise InvalidMeshError(f"{tag}mesh has no triangles ({v.shape[0]} vertices): a triangle mesh "
-                               "with at least one triangle is needed")
-    if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
-        raise _shape_error(f"{tag}triangles", t, "an (m, 3) array of int")
-    v = v.astype(np.float64, copy=True)
-    t = t.astype(np.int64, copy=True)
-    n0 = v.shape[0]
-    if n0 == 0:
-        raise InvalidMeshError(f"{tag}mesh is empty (0 vertices)")
-    bad = np.flatnonzero((t < 0).any(axis=1) | (t >= n0).any(axis=1))
-    if bad.size:
-        first = ", ".join(f"{i}:{t[i].tolist()}" for i in bad[:5])
-        raise InvalidMeshError(f"{tag}{bad.size} triangles index outside [0, {n0}) vertices; "
-                               f"first: {first}")
-    nonfinite = np.flatnonzero(~np.isfinite(v).all(axis=1))
-    if nonfinite.size:
-        raise InvalidMeshError(f"{tag}{nonfinite.size} vertices have NaN or infinite coordinates; "
-                               f"first indices: {nonfinite[:5].tolist()}")
-    return v, t
 
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,

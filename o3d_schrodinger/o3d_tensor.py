@@ -131,7 +131,7 @@ def tensor_mesh_arrays(mesh):
     if colors is None and uvs is not None:
         image = _albedo(mesh)
         if image is not None:
-            from .mesh import validate_arrays
+            from .checks import validate_arrays
             from .uvtexture import texture_vertex_colors
 
             v, t = validate_arrays(vertices, triangles, source="<t.geometry.TriangleMesh>")
