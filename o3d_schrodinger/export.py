@@ -64,7 +64,7 @@ def source_vertex(desc, source=None) -> int:
     n_in = md.n_input_vertices
     if not 0 <= source < n_in:
         raise ValueError(f"source must be a vertex index in [0, {n_in}), got {source}")
-    inverse = md.extra.get("inverse")
+    inverse = md.inverse
     if inverse is None:
         return int(source)
     i = int(inverse[source])

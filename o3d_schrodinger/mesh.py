@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import os
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -55,6 +55,14 @@ class MeshData:
         One line per repair made on the copy.
     source : str
         File name or a description of the input.
+    components : int
+        Connected components kept.
+    inverse : (n_input_vertices,) int64, or None
+        Index here of each input vertex (merged duplicates share one), -1 where a repair
+        dropped it; None when ``vertex_map`` alone maps back (nothing merged or dropped).
+    defects : dict of int, or None
+        The accepted topological defects (:func:`~o3d_schrodinger.defects.mesh_defects`) of a
+        triangle mesh; None for a point cloud.
     """
 
     vertices: np.ndarray
@@ -65,7 +73,8 @@ class MeshData:
     repairs: tuple = ()
     source: str = "<array>"
     components: int = 1
-    extra: dict = field(default_factory=dict)
+    inverse: np.ndarray | None = None
+    defects: dict | None = None
 
     @property
     def n(self) -> int:
@@ -81,7 +90,7 @@ class MeshData:
         Merged duplicates all receive the merged vertex's value."""
         values = np.asarray(values)
         out = np.full((self.n_input_vertices,) + values.shape[1:], fill, dtype=np.result_type(values, float))
-        inverse = self.extra.get("inverse")
+        inverse = self.inverse
         if inverse is None:
             out[self.vertex_map] = values
         else:
@@ -166,18 +175,17 @@ def _recheck(md: MeshData, **checks) -> MeshData:
     """A :class:`MeshData` built by hand goes through :func:`check_mesh` like any input; the
     result maps back to ``md``'s own input (``vertex_map`` and ``to_input`` composed)."""
     again = check_mesh(md.vertices, md.triangles, md.colors, source=md.source, **checks)
-    old_inverse = md.extra.get("inverse")
+    old_inverse = md.inverse
     if old_inverse is None:
         old_inverse = np.full(md.n_input_vertices, -1, dtype=np.int64)
         old_inverse[np.asarray(md.vertex_map, dtype=np.int64)] = np.arange(md.n)
-    new_inverse = again.extra["inverse"]
+    new_inverse = again.inverse
     inverse = np.where(old_inverse >= 0, new_inverse[np.clip(old_inverse, 0, None)], -1)
     vertex_map = np.asarray(md.vertex_map, dtype=np.int64)[again.vertex_map]
-    extra = {**md.extra, **again.extra, "inverse": inverse}
     return MeshData(vertices=again.vertices, triangles=again.triangles, colors=again.colors,
                     vertex_map=vertex_map, n_input_vertices=md.n_input_vertices,
                     repairs=tuple(md.repairs) + again.repairs, source=md.source,
-                    components=again.components, extra=extra)
+                    components=again.components, inverse=inverse, defects=again.defects)
 
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
@@ -193,7 +201,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     than ``min_component`` times the total area (floating fragments of a scan) are dropped with
     one repair warning. Non-manifold edges and
     vertices, holes and inconsistently oriented triangles are accepted: counted by
-    :func:`~o3d_schrodinger.defects.mesh_defects` into ``extra["defects"]`` and logged.
+    :func:`~o3d_schrodinger.defects.mesh_defects` into ``MeshData.defects`` and logged.
     """
     tag = f"{source}: " if source != "<array>" else ""
     v, t = validate_arrays(vertices, triangles, source=source)
@@ -308,7 +316,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
                  ", ".join(f"{count} {name.replace('_', ' ')}" for name, count in defects.items() if count))
     return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
-                    extra={"inverse": inverse, "defects": defects})
+                    inverse=inverse, defects=defects)
 
 
 #: Colours this close outside [0, 1] (rounding in a writer) are clipped with a warning.

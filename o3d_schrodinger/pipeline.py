@@ -250,7 +250,7 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
             "smoothing": float(smoothing), "smoothing_tau": tau,
             "texture_scale": float(texture_scale), "texture_length": ell,
             "min_component": float(min_component),
-            "defects": dict(md.extra.get("defects", {}))}
+            "defects": dict(md.defects or {})}
     return signature_from_operator(
         L, v, intensity, grad, mass=mass, vertex_area=vertex_area, unit=unit, length=ell,
         potential=potential, k=k, samples=samples, bins=bins, signature=signature, t0=t0,

@@ -224,7 +224,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
     return MeshData(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
                     vertex_map=vertex_map, n_input_vertices=n0, repairs=tuple(repairs),
-                    source=source, components=1, extra={"inverse": inverse})
+                    source=source, components=1, inverse=inverse)
 
 
 # --------------------------------------------------------------------------- operator and gradient
@@ -492,7 +492,7 @@ def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, sam
 def _subset(md: MeshData, keep, line):
     new_index = np.full(md.n, -1)
     new_index[keep] = np.arange(keep.size)
-    inverse = md.extra["inverse"]
+    inverse = md.inverse
     inverse = np.where(inverse >= 0, new_index[inverse], -1)
     warnings.warn(f"{md.source}: {line}", RepairWarning, stacklevel=3)
     log.info("%s: %s", md.source, line)
@@ -500,4 +500,4 @@ def _subset(md: MeshData, keep, line):
                     colors=None if md.colors is None else md.colors[keep],
                     vertex_map=md.vertex_map[keep], n_input_vertices=md.n_input_vertices,
                     repairs=md.repairs + (line,), source=md.source, components=1,
-                    extra={"inverse": inverse})
+                    inverse=inverse)

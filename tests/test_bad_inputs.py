@@ -158,7 +158,7 @@ def test_non_manifold_holes_and_flips_are_accepted_and_reported(small, caplog):
     assert defects["boundary_edges"] == 3 + 2        # the hole's rim + the fin's two free edges
     assert defects["boundary_loops"] == 2
     assert defects["flipped_triangles"] == 3
-    assert d.mesh.extra["defects"] == defects
+    assert d.mesh.defects == defects
     assert any("accepted with defects" in r.getMessage() for r in caplog.records)
     assert np.all(np.isfinite(d.signature)) and np.all(d.potential >= 0)
 
@@ -167,8 +167,8 @@ def test_non_manifold_vertex_two_tetrahedra_tip_to_tip():
     v = np.vstack([TETRA_V, -TETRA_V[1:]])           # vertex 0 shared
     f = np.vstack([TETRA_F, np.where(TETRA_F == 0, 0, TETRA_F + 3)])
     md = as_mesh((v, f))
-    assert md.extra["defects"]["non_manifold_vertices"] == 1
-    assert md.extra["defects"]["non_manifold_edges"] == 0
+    assert md.defects["non_manifold_vertices"] == 1
+    assert md.defects["non_manifold_edges"] == 0
     assert md.components == 1
 
 
