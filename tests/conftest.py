@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 from pathlib import Path
 
@@ -12,6 +13,19 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Textured TOSCA lives beside the checkout (academic-use data, never committed).
 TOSCA_DIR = Path(os.environ.get("O3DS_TOSCA_DIR", ROOT.parent / "shared" / "data" / "tosca_textured"))
 IN_CI = os.environ.get("CI", "").lower() not in ("", "0", "false")
+
+
+def require_module(name: str, why: str):
+    """``import name``: a failure in CI (where it must run), a skip with ``why`` elsewhere.
+
+    ``pytest.importorskip`` would skip in CI too, and a skipped test passes CI silently."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as exc:
+        message = f"{name} cannot be imported ({exc}): {why}"
+        if IN_CI:
+            pytest.fail(message + " (must run in CI)", pytrace=False)
+        pytest.skip(message)
 
 
 @pytest.fixture(scope="session")

@@ -16,9 +16,8 @@ import pytest
 
 from o3d_schrodinger.cli import main
 
+from conftest import require_module
 from shape_folders import FAST, cli_env, rankings, run_cli, write_folder
-
-pytest.importorskip("distributed")  # a test dependency: dask[distributed]
 
 N_SHAPES = 6
 
@@ -42,6 +41,12 @@ def stop(procs, timeout=10):
 
 
 @pytest.fixture(scope="module")
+def distributed():
+    """Dask's distributed: a test dependency (dask[distributed]); a failure in CI when missing."""
+    return require_module("distributed", "the Dask tests need the test extra dask[distributed]")
+
+
+@pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     f = tmp_path_factory.mktemp("dask_shapes")
     write_folder(f, N_SHAPES)
@@ -59,7 +64,7 @@ def serial_ranking(folder, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def cluster(tmp_path_factory):
+def cluster(distributed, tmp_path_factory):
     """``tcp://127.0.0.1:PORT`` of a running scheduler with two single-threaded workers."""
     logs = tmp_path_factory.mktemp("dask_logs")
     port = free_port()
@@ -124,7 +129,7 @@ def test_scheduler_ranking_equals_serial(folder, serial_ranking, cluster, tmp_pa
     assert rankings(db) == serial_ranking
 
 
-def test_scheduler_unreachable(folder, tmp_path, monkeypatch):
+def test_scheduler_unreachable(distributed, folder, tmp_path, monkeypatch):
     monkeypatch.setenv("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT", "2s")
     res = run_cli("index", folder, "--db", tmp_path / "x.sqlite", "--scheduler",
                   f"tcp://127.0.0.1:{free_port()}", *FAST, timeout=60)
@@ -132,7 +137,7 @@ def test_scheduler_unreachable(folder, tmp_path, monkeypatch):
     assert res.stderr.strip().splitlines()[-1].startswith("error: --scheduler tcp://127.0.0.1:")
 
 
-def test_local_cluster_ranking_equals_serial(folder, serial_ranking, tmp_path):
+def test_local_cluster_ranking_equals_serial(distributed, folder, serial_ranking, tmp_path):
     db = tmp_path / "local.sqlite"
     res = run_cli("index", folder, "--db", db, "--workers", "2", *FAST, timeout=180)
     assert res.returncode == 0, res.stderr

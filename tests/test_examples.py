@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import require_module
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 #: Generous against a busy 2-core machine; each takes a few seconds when quiet.
@@ -80,7 +82,7 @@ def test_opencl_operators(tmp_path, opencl_required):
 
 
 def test_dask_index(tmp_path):
-    pytest.importorskip("dask.distributed")
+    require_module("dask.distributed", "the Dask example needs the test extra dask[distributed]")
     out = tmp_path / "d"
     stdout = run_example("dask_index.py", out)
     assert "2 Dask workers" in stdout
