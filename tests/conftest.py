@@ -28,6 +28,14 @@ def require_module(name: str, why: str):
         pytest.skip(message)
 
 
+def pytest_collection_modifyitems(config, items):
+    """Every test that takes ``tosca_dir`` carries the ``tosca`` marker, so that ``-m "not tosca"``
+    deselects it even where the decorator was forgotten."""
+    for item in items:
+        if "tosca_dir" in getattr(item, "fixturenames", ()) and item.get_closest_marker("tosca") is None:
+            item.add_marker(pytest.mark.tosca)
+
+
 @pytest.fixture(scope="session")
 def tosca_dir() -> Path:
     """The textured TOSCA folder: fails in CI when missing, skips elsewhere."""

@@ -88,6 +88,7 @@ def test_usage_errors_exit_2(ply, tmp_path):
     assert exc.value.code == 2
 
 
+@pytest.mark.tosca
 def test_describe_real_tosca(tosca_dir, tmp_path):
     out = tmp_path / "wolf.npz"
     r = run_cli("describe", str(tosca_dir / "wolf1.ply"), "-o", str(out), "--timings")

@@ -203,6 +203,7 @@ def test_opencl_keeps_topology_on_device(opencl_required):
     assert S.shape == first.shape
 
 
+@pytest.mark.tosca
 def test_wolf_matches_arpack(tosca_dir):
     import open3d as o3d
 

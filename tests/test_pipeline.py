@@ -135,6 +135,7 @@ def test_params_are_complete_and_json(bumpy):
     assert np.all(np.diff(d.eigenvalues) >= 0)
 
 
+@pytest.mark.tosca
 def test_real_tosca_mesh(tosca_dir):
     """A real textured TOSCA mesh (wolf0, 4,344 vertices) through the default pipeline."""
     import open3d as o3d
