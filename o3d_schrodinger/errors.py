@@ -14,6 +14,7 @@ __all__ = [
     "OpenCLUnavailableError",
     "KernelBuildError",
     "WorkerCrashError",
+    "DaskUnavailableError",
     "CacheWarning",
     "RepairWarning",
     "BackendFallbackWarning",
@@ -60,6 +61,10 @@ class KernelBuildError(O3DSchrodingerError, RuntimeError):
 
 class WorkerCrashError(O3DSchrodingerError, RuntimeError):
     """A worker process died (native crash, killed) while computing one task."""
+
+
+class DaskUnavailableError(O3DSchrodingerError, ImportError):
+    """A Dask executor was asked for but ``distributed`` cannot be imported."""
 
 
 class RepairWarning(UserWarning):

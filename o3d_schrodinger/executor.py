@@ -1,22 +1,39 @@
-"""One pool of worker processes for every command that computes signatures in parallel.
+"""Where tasks run: one interface, four places.
 
-Why not :class:`concurrent.futures.ProcessPoolExecutor`: when one of its workers dies (a native
-crash, the OOM killer), every pending future fails with ``BrokenProcessPool`` and nothing says
-which task killed it. Here each worker runs one task at a time and the pool knows which, so a
-dead worker costs exactly its own task (:class:`~o3d_schrodinger.errors.WorkerCrashError`)
-and a fresh worker takes its place.
+Every command and example that computes many signatures hands its tasks to an
+:class:`Executor` and reads ``(index, result or exception)`` pairs back as they end:
+
+========================  ===============================  ==========================================
+mode                      class                            where
+========================  ===============================  ==========================================
+``"serial"``              :class:`SerialExecutor`          this process, one task after the other
+``"processes"``           :class:`WorkerPool`              our own pool of worker processes
+``"dask-local"``          :class:`DaskExecutor`            a Dask ``LocalCluster`` started for it
+``"dask"``                :class:`DaskExecutor`            a running Dask scheduler at an address
+========================  ===============================  ==========================================
+
+:func:`open_executor` picks one. In every mode a task that raises costs only itself: its
+exception comes back in its pair and the other tasks go on.
+
+Why our own pool and not :class:`concurrent.futures.ProcessPoolExecutor`: when one of its
+workers dies (a native crash, the OOM killer), every pending future fails with
+``BrokenProcessPool`` and nothing says which task killed it. Here each worker runs one task at a
+time and the pool knows which, so a dead worker costs exactly its own task
+(:class:`~o3d_schrodinger.errors.WorkerCrashError`) and a fresh worker takes its place.
 
 Workers are plain ``python`` child processes (no ``multiprocessing``, hence no resource
 tracker) that talk to the parent over their stdin/stdout with length-prefixed pickles. They die
 with the parent: on Linux through ``PR_SET_PDEATHSIG`` (SIGKILL when the parent goes, SIGKILL
 of the parent included), elsewhere by a thread that watches the parent's pid, and in any case
-when the parent's end of the pipe closes. :meth:`WorkerPool.close` (also on an exception,
-``KeyboardInterrupt`` and the SIGTERM the CLI turns into one) kills and reaps every worker.
+when the parent's end of the pipe closes. :meth:`Executor.close` (also on an exception,
+``KeyboardInterrupt`` and the SIGTERM the CLI turns into one) kills and reaps every worker, and
+cancels what a Dask cluster still has queued.
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 import os
 import pickle
 import selectors
@@ -26,10 +43,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .errors import WorkerCrashError
+from .errors import DaskUnavailableError, WorkerCrashError
 
-__all__ = ["WorkerPool", "default_workers"]
+__all__ = ["Executor", "SerialExecutor", "WorkerPool", "DaskExecutor", "open_executor",
+           "default_workers", "MODES"]
 
+#: The names :func:`open_executor` takes for ``mode``.
+MODES = ("serial", "processes", "dask-local", "dask")
+
+log = logging.getLogger(__name__)
 _HEADER = struct.Struct("<Q")
 _PACKAGE_PARENT = str(Path(__file__).resolve().parent.parent)
 
@@ -58,6 +80,220 @@ def _recv(fh):
     if len(data) < n:
         return None
     return pickle.loads(data)
+
+
+def _check_workers(workers) -> int:
+    if workers is None:
+        return default_workers()
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
+    return workers
+
+
+def _labels(tasks, labels):
+    return list(labels) if labels is not None else [f"task {i}" for i in range(len(tasks))]
+
+
+class Executor:
+    """Runs ``fn(*args, **kwargs)`` for a list of tasks; use as a context manager.
+
+    Subclasses implement :meth:`run` and, where they hold processes or connections,
+    :meth:`close`. ``mode`` is one of :data:`MODES`; ``workers`` how many tasks run at once.
+    """
+
+    mode = "serial"
+    workers = 1
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        """Release what the executor holds (idempotent)."""
+
+    def run(self, fn, tasks, labels=None):
+        """Run ``fn(*args, **kwargs)`` for each ``(args, kwargs)`` of ``tasks``.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (the process and Dask modes import or pickle it by name).
+        tasks : sequence of (tuple, dict)
+            Positional and keyword arguments of each call.
+        labels : sequence of str, optional
+            A name per task for error messages (default ``"task <i>"``).
+
+        Yields
+        ------
+        index : int
+            Position of the task in ``tasks``.
+        outcome : object or BaseException
+            What ``fn`` returned, or the exception it raised (a crashed worker process gives
+            :class:`~o3d_schrodinger.errors.WorkerCrashError`), in completion order.
+        """
+        raise NotImplementedError
+
+
+class SerialExecutor(Executor):
+    """Every task in this process, in order (``mode="serial"``); an ``Exception`` a task raises
+    is yielded as its outcome, ``KeyboardInterrupt`` and ``SystemExit`` stop the run."""
+
+    mode = "serial"
+    workers = 1
+
+    def run(self, fn, tasks, labels=None):
+        tasks = list(tasks)
+        for i, (args, kwargs) in enumerate(tasks):
+            try:
+                value = fn(*args, **kwargs)
+            except Exception as exc:  # one bad task must not stop the others
+                log.debug("%s failed", _labels(tasks, labels)[i], exc_info=True)
+                value = exc
+            yield i, value
+
+
+class DaskExecutor(Executor):
+    """Tasks on a Dask cluster: a running scheduler (``address``, ``mode="dask"``) or, without
+    one, a ``LocalCluster`` of ``workers`` single-threaded processes started here and shut down
+    by :meth:`close` (``mode="dask-local"``).
+
+    The cluster's workers must import this package and see the task's files under the same
+    paths. Dask logs at INFO on its own handler; unless the root logger is at INFO, its
+    ``distributed`` logger is set to WARNING until :meth:`close`.
+
+    Parameters
+    ----------
+    address : str, optional
+        ``tcp://HOST:PORT`` of a running scheduler (connect timeout: Dask's
+        ``distributed.comm.timeouts.connect``, default 30 s).
+    workers : int, optional
+        Worker processes of the ``LocalCluster`` (default :func:`default_workers`); ignored with
+        ``address``.
+
+    Raises
+    ------
+    DaskUnavailableError
+        ``distributed`` cannot be imported.
+    OSError
+        No scheduler answers at ``address``.
+    """
+
+    def __init__(self, address=None, *, workers=None):
+        try:
+            from distributed import Client
+        except ImportError as exc:
+            raise DaskUnavailableError("Dask is not installed: pip install 'dask[distributed]'") from exc
+        self._dask_log = logging.getLogger("distributed")
+        self._dask_level = self._dask_log.level  # restored by close()
+        if not logging.getLogger().isEnabledFor(logging.INFO):
+            self._dask_log.setLevel(logging.WARNING)
+        self._cluster = None
+        if address is None:
+            from distributed import LocalCluster
+
+            self.mode = "dask-local"
+            n = _check_workers(workers)
+            # no dashboard; the scheduler's HTTP endpoint (health, metrics) on a free port
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                         dashboard_address=None,
+                                         scheduler_kwargs={"dashboard_address": ":0"})
+            address = self._cluster.scheduler_address
+        else:
+            self.mode = "dask"
+        try:
+            self.client = Client(address)
+        except OSError as exc:
+            self.close()
+            detail = " ".join(str(exc).split("\n")[0].split()) or type(exc).__name__
+            raise OSError(f"{address}: cannot connect to a Dask scheduler ({detail})") from exc
+        self.address = address
+        self.workers = n if self._cluster is not None else self._remote_workers()
+
+    def _remote_workers(self) -> int:
+        try:
+            return max(len(self.client.scheduler_info().get("workers", {})), 1)
+        except Exception:  # informative only
+            return 1
+
+    def close(self) -> None:
+        client, self.client = getattr(self, "client", None), None
+        if client is not None:
+            client.close()
+        cluster, self._cluster = getattr(self, "_cluster", None), None
+        if cluster is not None:
+            cluster.close()
+        if hasattr(self, "_dask_level"):
+            self._dask_log.setLevel(self._dask_level)
+
+    def run(self, fn, tasks, labels=None):
+        from distributed import as_completed
+
+        if self.client is None:
+            raise RuntimeError("the Dask executor is closed")
+        tasks = list(tasks)
+        futures = [self.client.submit(fn, *args, pure=False, **kwargs) for args, kwargs in tasks]
+        index_of = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for fut in as_completed(futures):
+                try:
+                    value = fut.result()
+                except Exception as exc:  # the task's own error, or KilledWorker
+                    value = exc
+                finally:
+                    fut.release()
+                yield index_of[fut.key], value
+        finally:  # interrupted: drop what is still queued
+            pending = [f for f in futures if not f.done()]
+            if pending:
+                self.client.cancel(pending)
+
+
+def open_executor(mode=None, *, workers=None, scheduler=None, tasks=None) -> Executor:
+    """The executor for ``mode`` (one of :data:`MODES`), or the one the other arguments imply.
+
+    Parameters
+    ----------
+    mode : str, optional
+        ``"serial"``, ``"processes"``, ``"dask-local"`` or ``"dask"``. Default: ``"dask"``
+        with ``scheduler``, else ``"serial"`` when ``workers == 1`` or there is at most one
+        task, else ``"processes"``.
+    workers : int, optional
+        Processes of the pool or of the ``LocalCluster`` (default :func:`default_workers`).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``mode="dask"``).
+    tasks : int, optional
+        How many tasks will run, when known: a pool never starts more processes than that.
+
+    Returns
+    -------
+    Executor
+        To be closed by the caller (``with open_executor(...) as ex:``).
+    """
+    if mode is None:
+        if scheduler is not None:
+            mode = "dask"
+        elif workers == 1 or (tasks is not None and tasks <= 1):
+            mode = "serial"
+        else:
+            mode = "processes"
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode == "dask":
+        if not scheduler:
+            raise ValueError("mode 'dask' needs the scheduler address")
+        return DaskExecutor(scheduler)
+    if scheduler is not None:
+        raise ValueError(f"a scheduler address is for mode 'dask', not {mode!r}")
+    if mode == "dask-local":
+        return DaskExecutor(workers=workers)
+    if mode == "serial":
+        return SerialExecutor()
+    n = _check_workers(workers)
+    if tasks is not None:
+        n = max(1, min(n, int(tasks)))
+    return WorkerPool(n)
 
 
 class _Worker:
@@ -103,8 +339,8 @@ def _describe_exit(code) -> str:
     return f"exited with status {code}"
 
 
-class WorkerPool:
-    """``workers`` single-task worker processes (use as a context manager).
+class WorkerPool(Executor):
+    """``workers`` single-task worker processes (``mode="processes"``; a context manager).
 
     Parameters
     ----------
@@ -113,21 +349,13 @@ class WorkerPool:
         there are tasks at a time.
     """
 
+    mode = "processes"
+
     def __init__(self, workers=None):
-        if workers is None:
-            workers = default_workers()
-        if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-            raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
-        self.workers = workers
+        self.workers = _check_workers(workers)
         self._idle: list[_Worker] = []
         self._all: list[_Worker] = []
         self._closed = False
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
     def close(self) -> None:
         """Kill and reap every worker (idempotent)."""
@@ -151,7 +379,7 @@ class WorkerPool:
 
     def run(self, fn, tasks, labels=None):
         """Run ``fn(*args, **kwargs)`` for each ``(args, kwargs)`` of ``tasks``; yield
-        ``(index, result or exception)`` as each ends (in completion order).
+        ``(index, result or exception)`` as each ends (see :meth:`Executor.run`).
 
         ``fn`` must be importable by its module and name. An exception raised by ``fn`` comes
         back as that exception (or a ``RuntimeError`` with its text when it cannot be pickled);
@@ -161,7 +389,7 @@ class WorkerPool:
         if self._closed:
             raise RuntimeError("the worker pool is closed")
         tasks = list(tasks)
-        labels = list(labels) if labels is not None else [f"task {i}" for i in range(len(tasks))]
+        labels = _labels(tasks, labels)
         target = (fn.__module__, fn.__qualname__)
         pending = list(range(len(tasks)))[::-1]
         busy: dict[int, _Worker] = {}
