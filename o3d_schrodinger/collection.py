@@ -9,13 +9,15 @@ Folder contract
 
 Cache
 -----
-One ``.npz`` per (file content, parameters): ``<cache>/<params_key>/<sha256 of the file>.npz``.
-Renaming or copying a file reuses its entry; changing one byte of it, or any signature
-parameter, or the package version, computes it anew. Files are written to a temporary name,
-flushed to disk (``fsync``) and moved into place with ``os.replace``, so an interrupted run or a
-crash never leaves a partial entry; an entry that cannot be read all the same (cut short, not a
-zip) is a miss with one :class:`~o3d_schrodinger.errors.CacheWarning`, and is written anew.
-The default folder is ``$XDG_CACHE_HOME/o3d_schrodinger`` (``~/.cache/o3d_schrodinger``).
+One ``.npz`` per (file content, parameters): ``<cache>/<params_key>/<sha256 of the file>.npz``
+(:class:`~o3d_schrodinger.cache.SignatureCache`). Renaming or copying a file reuses its entry;
+changing one byte of it, or any signature parameter, or the package version, computes it anew.
+Files are written to a temporary name, flushed to disk (``fsync``) and moved into place with
+``os.replace``, so an interrupted run or a crash never leaves a partial entry; an entry that
+cannot be read all the same (cut short, not a zip) is a miss with one
+:class:`~o3d_schrodinger.errors.CacheWarning`, and is written anew. The default folder is
+``$XDG_CACHE_HOME/o3d_schrodinger`` (``~/.cache/o3d_schrodinger``); after each run that wrote
+entries the folder is trimmed to ``O3DS_CACHE_MAX_MB`` (:func:`~o3d_schrodinger.cache.evict`).
 """
 
 from __future__ import annotations
@@ -27,23 +29,21 @@ import json
 import logging
 import os
 import sys
-import tempfile
 import time
 import warnings
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from .errors import CacheWarning
-from .executor import WorkerPool, default_workers
-from .opencl import ensure_pocl_cache
 from ._version import __version__
+from .cache import SignatureCache, default_cache_dir, evict, json_default
+from .executor import Executor, WorkerPool, default_workers, open_executor
+from .opencl import ensure_pocl_cache
 from .pipeline import describe
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
            "params_key", "normalize_params", "signature_task", "compute_signatures",
-           "default_cache_dir", "worker_pool"]
+           "default_cache_dir", "worker_pool", "Progress", "rewarn"]
 
 log = logging.getLogger(__name__)
 
@@ -176,14 +176,6 @@ def normalize_params(params) -> dict:
     return {k: v for k, v in full.items() if k not in _NOT_IN_KEY}
 
 
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"parameter value {obj!r} of type {type(obj).__name__} is not JSON-able")
-
-
 def params_key(params: dict) -> str:
     """Stable hash (16 hex digits of SHA-256) of the signature parameters.
 
@@ -192,7 +184,7 @@ def params_key(params: dict) -> str:
     default or a new version gives a new key.
     """
     payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT}
-    text = json.dumps(payload, sort_keys=True, default=_json_default)
+    text = json.dumps(payload, sort_keys=True, default=json_default)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
@@ -227,97 +219,45 @@ def signature_task(path: str, params: dict) -> dict:
             "warnings": [(w.category, str(w.message)) for w in caught]}
 
 
-# --------------------------------------------------------------------------- cache
-def default_cache_dir() -> Path:
-    """``$XDG_CACHE_HOME/o3d_schrodinger``, or ``~/.cache/o3d_schrodinger``."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "o3d_schrodinger"
-
-
-def _cache_path(cache_dir: Path, pkey: str, digest: str) -> Path:
-    return cache_dir / pkey / f"{digest}.npz"
-
-
-def _cache_load(path: Path):
-    if not path.is_file():
-        return None
-    try:
-        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-            return {"signature": z["signature"].copy(), "params": json.loads(str(z["params"])),
-                    "timings": json.loads(str(z["timings"])),
-                    "warnings": [(_category(c), m) for c, m in json.loads(str(z["warnings"]))]}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
-        warnings.warn(f"unreadable signature cache entry {path} ({type(exc).__name__}: "
-                      f"{' '.join(str(exc).split())[:120]}): computing it again", CacheWarning,
-                      stacklevel=3)
-        return None
-
-
-def _category(name: str):
-    """The warning class named ``module.Class`` (``UserWarning`` when it cannot be found)."""
-    import importlib
-
-    module, _, qual = name.rpartition(".")
-    try:
-        cls = getattr(importlib.import_module(module), qual)
-    except (ImportError, AttributeError, ValueError):
-        return UserWarning
-    return cls if isinstance(cls, type) and issubclass(cls, Warning) else UserWarning
-
-
-def _cache_store(path: Path, result: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, signature=result["signature"],
-                     params=np.array(json.dumps(result["params"], default=_json_default)),
-                     timings=np.array(json.dumps(result["timings"])),
-                     warnings=np.array(json.dumps([[f"{c.__module__}.{c.__qualname__}", m]
-                                                   for c, m in result.get("warnings", ())])))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (where the platform allows opening folders)."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 # --------------------------------------------------------------------------- driver
-class _Progress:
-    def __init__(self, total, enabled):
+class Progress:
+    """A one-line progress bar on stderr: ``step()`` per finished item, ``close()`` at the end.
+
+    Parameters
+    ----------
+    total : int
+        How many items.
+    enabled : bool, optional
+        Draw it; ``None``: only when stderr is a terminal.
+    label : str
+        The word before the bar.
+    """
+
+    def __init__(self, total, enabled=None, label="signatures"):
+        if enabled is None:
+            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.label = label
         self.total, self.enabled, self.done, self.cached = total, enabled, 0, 0
         self.start = time.perf_counter()
 
     def step(self, cached=False):
+        """One more item done (``cached``: read from the cache)."""
         self.done += 1
         self.cached += bool(cached)
         if self.enabled:
             width = 30
             fill = int(width * self.done / max(self.total, 1))
-            sys.stderr.write(f"\rsignatures [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}"
+            sys.stderr.write(f"\r{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}"
                              f" ({self.cached} cached, {time.perf_counter() - self.start:.0f} s)")
             sys.stderr.flush()
 
+    def break_line(self):
+        """End the bar's line so that a message can follow on its own line."""
+        if self.enabled:
+            sys.stderr.write("\n")
+
     def close(self):
+        """End the bar's line."""
         if self.enabled and self.total:
             sys.stderr.write("\n")
             sys.stderr.flush()
@@ -331,25 +271,43 @@ def _worker_count(workers):
     return int(workers)
 
 
-def _rewarn(path: Path, caught) -> None:
-    for category, message in caught:
-        warnings.warn(message if path.name in message else f"{path.name}: {message}", category,
-                      stacklevel=4)
+def rewarn(result: dict, stacklevel: int = 2) -> None:
+    """Raise again here the warnings :func:`signature_task` caught, naming the file.
+
+    Parameters
+    ----------
+    result : dict
+        A result of :func:`signature_task` (or :func:`compute_signatures`): its ``file`` and
+        ``warnings`` (list of ``(category, message)``) are read.
+    stacklevel : int
+        As for :func:`warnings.warn`, counted from the caller of this function.
+    """
+    name = result["file"]
+    for category, message in result.get("warnings", ()):
+        warnings.warn(message if name in message else f"{name}: {message}", category,
+                      stacklevel=stacklevel + 1)
 
 
 def worker_pool(workers=None) -> WorkerPool:
     """A :class:`~o3d_schrodinger.executor.WorkerPool` of ``workers`` processes (default: the
-    usable CPUs), to share between several :func:`compute_signatures` calls (``executor=``)."""
+    usable CPUs), to share between several :func:`compute_signatures` calls (``executor=``).
+
+    Returns
+    -------
+    WorkerPool
+        To be closed by the caller (a context manager).
+    """
     return WorkerPool(_worker_count(workers))
 
 
 def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
                        executor=None) -> list[dict]:
-    """Signatures of many mesh files: one file per process, cached on disk.
+    """Signatures of many mesh files: one file per task, cached on disk.
 
     Parameters
     ----------
     paths : sequence of str or path-like
+        ``N`` mesh files.
     params : dict
         Keywords of :func:`~o3d_schrodinger.describe` (``{}`` for the defaults).
     workers : int, optional
@@ -357,19 +315,23 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
         this process may use. ``1`` computes in this process. Never more processes than files
         to compute.
     cache_dir : path-like, None or False
-        Cache folder; ``None``: :func:`default_cache_dir`; ``False``: no cache.
+        Cache folder; ``None``: :func:`default_cache_dir`; ``False``: no cache. After a run that
+        wrote entries the folder is trimmed to its size limit
+        (:func:`~o3d_schrodinger.cache.evict`).
     progress : bool, optional
         Progress bar on stderr; ``None``: only when stderr is a terminal.
-    executor : WorkerPool, optional
-        A pool to reuse (see :func:`worker_pool`) instead of starting one; ``workers`` is then
-        ignored.
+    executor : Executor, optional
+        Where to compute (any :class:`~o3d_schrodinger.executor.Executor`: a pool to reuse, see
+        :func:`worker_pool`, or a Dask one) instead of an executor opened for this call;
+        ``workers`` is then ignored. The first task that fails raises its exception here.
 
     Returns
     -------
     list of dict
-        In the order of ``paths``: the keys of :func:`signature_task` plus ``path`` (str) and
-        ``cached`` (bool). Warnings caught in the workers (repairs, for example) are stored with
-        the cache entry and raised again here on every run, naming their file.
+        ``N`` dicts in the order of ``paths``: the keys of :func:`signature_task` (``signature``
+        a ``(bins,)`` ndarray) plus ``path`` (str) and ``cached`` (bool). Warnings caught in the
+        workers (repairs, for example) are stored with the cache entry and raised again here on
+        every run, naming their file.
     """
     paths = [Path(os.fspath(p)) for p in paths]
     for p in paths:
@@ -378,50 +340,48 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
     params = dict(params or {})
     pkey = params_key(params)                       # also validates the names
     nworkers = _worker_count(workers)
-    cache = None if cache_dir is False else Path(os.fspath(cache_dir)) if cache_dir is not None \
-        else default_cache_dir()
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    bar = _Progress(len(paths), progress)
+    if executor is not None and not isinstance(executor, Executor):
+        raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
+    cache = None if cache_dir is False else SignatureCache(cache_dir)
+    bar = Progress(len(paths), progress)
 
     results: list[dict | None] = [None] * len(paths)
     todo = []
     for i, p in enumerate(paths):
         if cache is not None:
             digest = file_digest(p)
-            hit = _cache_load(_cache_path(cache, pkey, digest))
+            hit = cache.load(pkey, digest)
             if hit is not None:
-                _rewarn(p, hit["warnings"])
                 results[i] = {"file": p.name, "digest": digest, **hit, "path": str(p), "cached": True}
+                rewarn(results[i])
                 bar.step(cached=True)
                 continue
         todo.append(i)
     log.info("%d of %d signatures cached, %d to compute (params key %s)",
              len(paths) - len(todo), len(paths), len(todo), pkey)
 
-    def finish(i, res):
-        if cache is not None:
-            _cache_store(_cache_path(cache, pkey, res["digest"]), res)
-        _rewarn(paths[i], res["warnings"])
-        results[i] = {**res, "path": str(paths[i]), "cached": False}
-        bar.step()
-
+    written = 0
     try:
-        if executor is None and (nworkers == 1 or len(todo) <= 1):
-            for i in todo:
-                finish(i, signature_task(str(paths[i]), params))
-        elif todo:
+        if todo:
             own = executor is None
-            pool = worker_pool(min(nworkers, len(todo))) if own else executor
+            ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
             try:
                 tasks = [((str(paths[i]), params), {}) for i in todo]
-                for j, outcome in pool.run(signature_task, tasks, [str(paths[i]) for i in todo]):
+                for j, outcome in ex.run(signature_task, tasks, [str(paths[i]) for i in todo]):
                     if isinstance(outcome, BaseException):
                         raise outcome
-                    finish(todo[j], outcome)
+                    i = todo[j]
+                    if cache is not None:
+                        cache.store(pkey, outcome["digest"], outcome)
+                        written += 1
+                    results[i] = {**outcome, "path": str(paths[i]), "cached": False}
+                    rewarn(results[i])
+                    bar.step()
             finally:
                 if own:
-                    pool.close()
+                    ex.close()
     finally:
         bar.close()
+        if written:
+            evict(cache.root)
     return results
