@@ -1,7 +1,7 @@
 """Table 1 of Iglesias & Kimmel on the textured TOSCA set: V = 0 against the texture potential.
 
-Runs the code of ``o3d-schrodinger evaluate DIR --compare`` and prints our numbers next to the
-paper's. The data (academic use only, never copied into the repository) is looked for in
+Runs the library code of ``o3d-schrodinger evaluate DIR --compare``
+(:mod:`o3d_schrodinger.evaluation`) and prints our numbers next to the paper's. The data (academic use only, never copied into the repository) is looked for in
 ``shared/data/tosca_textured`` beside the checkout, or wherever ``--data`` points::
 
     python examples/tosca_table1.py                       # all 76 shapes: takes a while
@@ -17,8 +17,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from o3d_schrodinger.commands.common import add_signature_options
-from o3d_schrodinger.commands.evaluate import add_run_options, compare_and_report, format_table
+from o3d_schrodinger.evaluation import (evaluate_folder, format_table, results_document,
+                                        write_figure, write_json)
+from o3d_schrodinger.options import add_run_options, add_signature_options, run_kwargs, signature_kwargs
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
 
@@ -51,9 +52,18 @@ def main(argv=None) -> int:
     if args.potential == "none":
         print("error: choose a texture --potential to compare with V = 0", file=sys.stderr)
         return 1
-    results = compare_and_report(args.data, args.data / "labels.csv", args,
-                                 title="textured TOSCA: EMD distances", json_path=args.json,
-                                 figure_path=args.figure)
+    results, main = evaluate_folder(args.data, signature_kwargs(args),
+                                    labels_csv=args.data / "labels.csv", compare=True,
+                                    **run_kwargs(args))
+    first = next(iter(results.values()))
+    print(f"{args.data}: {len(first['files'])} meshes, {len(set(first['labels']))} classes")
+    print(format_table(results))
+    if args.json:
+        write_json(results_document(results, main), args.json)
+        print(f"wrote {args.json}")
+    if args.figure:
+        write_figure(results, args.figure, title="textured TOSCA: EMD distances")
+        print(f"wrote {args.figure}")
     columns = {"paper V=0": PAPER["paper V=0"], "ours V=0": results["none"],
                "paper texture": PAPER["paper texture"], f"ours {args.potential}": results[args.potential]}
     print("\nnext to the paper's Table 1:")

@@ -1,12 +1,29 @@
-"""Options shared by several commands."""
+"""The keywords of :func:`~o3d_schrodinger.describe` and of a collection run as ``argparse``
+options, for the command line and for scripts (``examples/tosca_table1.py``).
+
+:func:`add_signature_options` / :func:`signature_kwargs` turn the describe keywords into options
+and back; :func:`add_run_options` / :func:`run_kwargs` do the same for how a collection is
+computed (workers, cache, EMD solver: the keywords of
+:func:`~o3d_schrodinger.evaluation.evaluate_potentials`).
+"""
 
 from __future__ import annotations
+
+__all__ = ["POTENTIAL_CHOICES", "add_signature_options", "signature_kwargs", "add_run_options",
+           "run_kwargs"]
 
 POTENTIAL_CHOICES = ["none", "log-gradient", "gradient", "intensity", "log-intensity"]
 
 
 def add_signature_options(p, *, potential_default="log-gradient"):
-    """The parameters of :func:`o3d_schrodinger.describe` as options."""
+    """Add the parameters of :func:`o3d_schrodinger.describe` to ``p`` as options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    potential_default : str
+        Default of ``--potential``.
+    """
     p.add_argument("--potential", choices=POTENTIAL_CHOICES, default=potential_default,
                    help="potential V (default: %(default)s; 'none' is plain heat diffusion)")
     p.add_argument("--k", type=int, default=100, help="eigenpairs (default: %(default)s)")
@@ -40,6 +57,11 @@ def add_signature_options(p, *, potential_default="log-gradient"):
 
 
 def signature_kwargs(args) -> dict:
+    """The :func:`~o3d_schrodinger.describe` keywords of parsed :func:`add_signature_options`.
+
+    Options left at ``None`` (``--smoothing``, ``--min-component``, ``--texture-scale``) are
+    left out, so that the library's defaults apply; a numeric ``--bandwidth`` becomes a float.
+    """
     bw = args.bandwidth
     try:
         bw = float(bw)
@@ -56,3 +78,30 @@ def signature_kwargs(args) -> dict:
     if getattr(args, "texture_scale", None) is not None:
         kwargs["texture_scale"] = args.texture_scale
     return kwargs
+
+
+def add_run_options(p):
+    """Add ``--workers``, ``--cache``, ``--no-cache``, ``--emd`` to ``p``: how the signatures of
+    a collection are computed and compared.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+    """
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes, one shape each (default: the usable CPUs, as for "
+                        "index; 1 = in this process)")
+    p.add_argument("--cache", metavar="DIR", default=None,
+                   help="signature cache folder (default: $XDG_CACHE_HOME/o3d_schrodinger)")
+    p.add_argument("--no-cache", action="store_true", help="compute every signature anew, store nothing")
+    p.add_argument("--emd", choices=["closed-form", "pyemd"], default="closed-form",
+                   help="EMD solver (default: %(default)s; both give the same numbers)")
+
+
+def run_kwargs(args) -> dict:
+    """Keywords of :func:`~o3d_schrodinger.evaluation.evaluate_potentials` (``workers``,
+    ``cache_dir``, ``method``) from parsed :func:`add_run_options`."""
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    cache = False if args.no_cache else (args.cache if args.cache is not None else None)
+    return dict(workers=args.workers, cache_dir=cache, method=args.emd)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .common import add_signature_options, signature_kwargs
-from .evaluate import add_run_options, compare_and_report
+from ..options import add_run_options, add_signature_options, signature_kwargs
+from .evaluate import compare_and_report
 
 #: Multiples of the signature's diffusion time shown in the heat-kernel panels.
 HEAT_TIMES = (0.5, 2.0, 8.0)

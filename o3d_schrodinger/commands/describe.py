@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import add_signature_options, signature_kwargs
+from ..options import add_signature_options, signature_kwargs
 
 
 def add_parser(sub):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .common import add_signature_options, signature_kwargs
+from ..options import add_signature_options, signature_kwargs
 
 FIELDS = ["texture", "potential", "distance", "kernel"]
 #: Multiples of t0 the kernel is shown at when --t is not given.
