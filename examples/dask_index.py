@@ -3,12 +3,14 @@
     python examples/dask_index.py DIR --db INDEX.sqlite [--workers N] [--query MESH]
     python examples/dask_index.py --small --out DIR          # the embedded data set, for CI
 
-Starts a Dask ``LocalCluster`` of N single-threaded worker processes and runs
-``o3d-schrodinger index DIR --db INDEX.sqlite --scheduler ADDRESS`` against it: one shape per
-task, every finished shape committed to SQLite by this process as it arrives (an interrupted
-run loses nothing and a rerun skips what is done). Give ``--scheduler tcp://HOST:PORT`` to use
-a running cluster instead (its workers must see the files at the same paths). Then it ranks
-the index against one mesh (``o3d-schrodinger query``) and writes ``query.json``.
+Starts a Dask ``LocalCluster`` of N single-threaded worker processes
+(``open_executor("dask-local")``) and runs :func:`o3d_schrodinger.index.index_folder` on it, the
+library code of ``o3d-schrodinger index DIR --db INDEX.sqlite --scheduler ADDRESS``: one shape
+per task, every finished shape committed to SQLite by this process as it arrives (an
+interrupted run loses nothing and a rerun skips what is done). Give
+``--scheduler tcp://HOST:PORT`` to use a running cluster instead (its workers must see the
+files at the same paths). Then it ranks the index against one mesh (what
+``o3d-schrodinger query`` does) and writes ``query.json``.
 
 With ``--small`` the folder is the embedded data set with two poses per class (12 shapes) and
 the signatures use k = 30 eigenpairs, so the whole run takes seconds.
@@ -17,15 +19,15 @@ the signatures use k = 30 eigenpairs, so the whole run takes seconds.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import sys
 import time
 from pathlib import Path
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.cli import main as cli
+from o3d_schrodinger.collection import signature_task
+from o3d_schrodinger.executor import open_executor
+from o3d_schrodinger.index import index_folder, open_index
 
 
 def main(argv=None) -> int:
@@ -47,29 +49,25 @@ def main(argv=None) -> int:
             ap.error("give a DIR, or --small for the embedded data set")
         folder = o3s.write_dataset(out / "data", poses=2)
     db = Path(args.db) if args.db else out / "index.sqlite"
-    options = ["--k", "30", "--samples", "20"] if args.small else []
+    params = {"k": 30, "samples": 20} if args.small else {}
 
     start = time.perf_counter()
-    with contextlib.ExitStack() as stack:
-        address = args.scheduler
-        if address is None:
-            from dask.distributed import LocalCluster
-
-            cluster = stack.enter_context(LocalCluster(n_workers=args.workers, threads_per_worker=1,
-                                                       processes=True, dashboard_address=None))
-            address = cluster.scheduler_address
-        status = cli(["index", str(folder), "--db", str(db), "--scheduler", address, *options])
-    if status:
-        return status
+    mode = "dask" if args.scheduler else "dask-local"
+    with open_executor(mode, workers=args.workers, scheduler=args.scheduler) as executor:
+        summary = index_folder(folder, db, params, executor=executor)
+        workers = executor.workers
+    if summary.failed:
+        for name, message in summary.failed:
+            print(f"failed: {name}: {message}", file=sys.stderr)
+        return 1
+    print(f"{db}: {summary.added} added, {summary.replaced} replaced, {summary.skipped} skipped; "
+          f"{summary.total} shapes indexed")
     elapsed = time.perf_counter() - start
     query = args.query or str(sorted(p for p in folder.iterdir() if p.suffix == ".ply")[0])
-    buffer = io.StringIO()
-    with contextlib.redirect_stdout(buffer):
-        status = cli(["query", query, "--db", str(db), "-k", "5", "--json"])
-    if status:
-        return status
-    results = json.loads(buffer.getvalue())["results"]
-    print(f"indexed {folder} with {args.workers} Dask workers in {elapsed:.1f} s; "
+    with open_index(db) as index:
+        index.check_current()
+        results = index.query(signature_task(query, index.params)["signature"], 5)
+    print(f"indexed {folder} with {workers} Dask workers in {elapsed:.1f} s; "
           f"nearest to {Path(query).name}:")
     for r in results:
         print(f"  {r['distance']:8.3f}  {r['class'] or '-':12s} {r['file']}")

@@ -20,9 +20,8 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..collection import signature_task
+    from ..collection import rewarn, signature_task
     from ..index import SignatureIndex
-    from .index import rewarn
 
     if args.k < 1:
         raise ValueError(f"-k must be a positive integer, got {args.k}")
