@@ -1,8 +1,13 @@
 """Command line: ``o3d-schrodinger COMMAND ...``.
 
 Each command lives in ``o3d_schrodinger/commands/<name>.py`` with ``add_parser(subparsers)``
-and ``run(args) -> int``; heavy imports happen inside ``run``. Exit status: 0 on success, 1 on
-bad input (one line ``error: ...`` on stderr, no traceback), 2 on usage errors.
+and ``run(args) -> int``; it parses, calls the library and prints, and heavy imports happen
+inside ``run``. Exit status: 0 on success, 1 on bad input (one line ``error: ...`` on stderr, no
+traceback), 2 on usage errors, 130 on Ctrl-C, 143 on SIGTERM.
+
+:func:`main` leaves no process-wide state behind: warnings are printed as ``warning: ...``
+inside a :func:`warnings.catch_warnings` block around the command, its stderr log handler is
+removed and the root logger's level and the SIGTERM handler are restored when it returns.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ import warnings
 __all__ = ["main", "COMMANDS"]
 
 #: Command modules, in the order ``--help`` lists them.
-COMMANDS = ["describe", "evaluate", "demo", "render", "index", "query"]
+COMMANDS = ["describe", "evaluate", "demo", "render", "index", "query", "cache"]
 
 
 def _build_parser():
@@ -106,7 +111,35 @@ def _check_usage(parser, args) -> None:
             _check_output(parser, option, value, folder_ok=args.command == "describe")
 
 
+def _print_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {message}", file=sys.stderr)
+
+
+def _log_handler(verbose):
+    """A stderr handler on the root logger when it has none (as ``logging.basicConfig``), and
+    the root level; returns what :func:`_restore_logging` needs to undo both."""
+    root = logging.getLogger()
+    handler = None
+    if not root.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        root.addHandler(handler)
+    level = root.level
+    root.setLevel(logging.INFO if verbose else logging.WARNING)
+    return handler, level
+
+
+def _restore_logging(state) -> None:
+    handler, level = state
+    root = logging.getLogger()
+    root.setLevel(level)
+    if handler is not None:
+        root.removeHandler(handler)
+        handler.close()
+
+
 def main(argv=None) -> int:
+    """Run ``o3d-schrodinger ARGV`` (default ``sys.argv[1:]``) and return the exit status."""
     import signal
 
     parser = _build_parser()
@@ -116,15 +149,11 @@ def main(argv=None) -> int:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread
         previous = None
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
-
-    def _warn(message, category, filename, lineno, file=None, line=None):
-        print(f"warning: {message}", file=sys.stderr)
-
-    warnings.showwarning = _warn
+    logs = _log_handler(args.verbose)
     try:
-        return int(args.run(args) or 0)
+        with warnings.catch_warnings():  # restores showwarning and the filters on the way out
+            warnings.showwarning = _print_warning
+            return int(args.run(args) or 0)
     except Terminated:
         print("error: terminated (SIGTERM)", file=sys.stderr)
         return 143
@@ -139,6 +168,7 @@ def main(argv=None) -> int:
         print(f"error: {text}", file=sys.stderr)
         return 1
     finally:
+        _restore_logging(logs)
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 
