@@ -385,6 +385,7 @@ def _cli(path, out):
 SUBPROCESS = ("truncated.ply", "image.obj", "huge.pcd")
 
 
+@pytest.mark.slow
 def test_bad_files_give_one_line_error_naming_the_file(tmp_path, small, capfd):
     from o3d_schrodinger.cli import main
 

@@ -19,6 +19,9 @@ from o3d_schrodinger.cli import main
 from conftest import require_module
 from shape_folders import FAST, cli_env, rankings, run_cli, write_folder
 
+#: a real scheduler, workers and process pools: tens of seconds each
+pytestmark = pytest.mark.slow
+
 N_SHAPES = 6
 
 

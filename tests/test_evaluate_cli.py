@@ -46,6 +46,7 @@ def horse_zebra_confusions(D, labels):
                if {mine, got} == {"horse", "zebra"})
 
 
+@pytest.mark.slow
 def test_json_has_every_key_for_both_runs(evaluated):
     _, _, rc, doc, _ = evaluated
     assert rc == 0
@@ -66,6 +67,7 @@ def test_json_has_every_key_for_both_runs(evaluated):
         assert res["mean_within"] < res["mean_between"]
 
 
+@pytest.mark.slow
 def test_texture_separates_horse_from_zebra_where_v0_cannot(evaluated):
     _, _, _, doc, _ = evaluated
     labels = doc["labels"]
@@ -82,6 +84,7 @@ def test_texture_separates_horse_from_zebra_where_v0_cannot(evaluated):
     assert doc["nearest_correct"] > doc["compare"]["none"]["nearest_correct"]
 
 
+@pytest.mark.slow
 def test_table_and_figure(evaluated, capsys):
     root, argv, _, doc, fig = evaluated
     assert fig.is_file() and fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -81,6 +81,7 @@ def test_opencl_operators(tmp_path, opencl_required):
         assert (out / name).stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_dask_index(tmp_path):
     require_module("dask.distributed", "the Dask example needs the test extra dask[distributed]")
     out = tmp_path / "d"

@@ -47,6 +47,7 @@ def test_a_worker_crash_costs_only_its_own_task():
         assert again == {0: 9}
 
 
+@pytest.mark.slow
 def test_a_failing_file_never_removes_another_files_entry(tmp_path, cli):
     folder, db = tmp_path / "m", tmp_path / "i.sqlite"
     write_folder(folder, 4)
@@ -141,6 +142,7 @@ def test_same_names_in_two_folders_and_prune(tmp_path, cli):
 
 
 # ---------------------------------------------------------------- 15. concurrency, read-only
+@pytest.mark.slow
 def test_concurrent_creation_of_one_new_index(tmp_path):
     db = tmp_path / "new.sqlite"
     code = ("import sys; from o3d_schrodinger.index import SignatureIndex; "
@@ -177,6 +179,7 @@ def test_unwritable_pocl_cache_falls_back_with_a_warning(tmp_path, monkeypatch):
 
 
 # ---------------------------------------------------------------- 14, 17. CLI
+@pytest.mark.slow
 def test_usage_errors_exit_2_before_any_work(tmp_path):
     mesh = tmp_path / "absent.ply"  # never read: the usage check comes first
     for args in (["describe", mesh, "-o", tmp_path / "x.npz", "--k", "0"],

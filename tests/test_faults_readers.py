@@ -256,6 +256,7 @@ def test_texture_is_sampled_from_the_8bit_image():
 
 
 # ---------------------------------------------------------------- fuzzing, small
+@pytest.mark.slow
 def test_fuzz_thirty_mutations_no_crash_no_traceback():
     from fuzz_files import fuzz
 

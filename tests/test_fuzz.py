@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from o3d_schrodinger import describe
@@ -85,6 +86,7 @@ def test_random_meshes_never_crash(mesh, potential, k):
     _check_description(d)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.integers(1, 60), st.integers(0, 2 ** 32 - 1), st.booleans(), st.booleans())
 def test_random_point_clouds_never_crash(n, seed, duplicates, nan):

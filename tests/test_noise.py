@@ -1,6 +1,7 @@
 """Colour noise: the paper's first-derivative potential is less sensitive than a second-derivative one."""
 
 import numpy as np
+import pytest
 
 from o3d_schrodinger import describe
 from o3d_schrodinger.operators import bandwidth, diffusivity, edge_lengths, laplacian, vertex_gradient_norm
@@ -57,6 +58,7 @@ def test_default_smoothing_reduces_the_potentials_noise():
     assert errors[None] < 0.75 * errors[0.0], errors
 
 
+@pytest.mark.slow
 def test_noisy_embedded_retrieval_stays_at_least_as_good_as_heat_diffusion():
     """Issue contract: sigma = 0.08 colour noise on the embedded set, the same defaults as for
     clean data, and the texture potential still retrieves at least as well as V = 0."""
