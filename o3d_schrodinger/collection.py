@@ -37,7 +37,7 @@ import numpy as np
 
 from ._version import __version__
 from .cache import SignatureCache, default_cache_dir, evict, json_default
-from .executor import Executor, WorkerPool, default_workers, open_executor
+from .executor import Executor, WorkerPool, open_executor, resolve_workers
 from .opencl import ensure_pocl_cache
 from .pipeline import describe
 
@@ -263,14 +263,6 @@ class Progress:
             sys.stderr.flush()
 
 
-def _worker_count(workers):
-    if workers is None:
-        return default_workers()
-    if not isinstance(workers, (int, np.integer)) or isinstance(workers, bool) or workers < 1:
-        raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
-    return int(workers)
-
-
 def rewarn(result: dict, stacklevel: int = 2) -> None:
     """Raise again here the warnings :func:`signature_task` caught, naming the file.
 
@@ -297,7 +289,7 @@ def worker_pool(workers=None) -> WorkerPool:
     WorkerPool
         To be closed by the caller (a context manager).
     """
-    return WorkerPool(_worker_count(workers))
+    return WorkerPool(resolve_workers(workers))
 
 
 def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
@@ -339,7 +331,7 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
             raise FileNotFoundError(f"{p}: no such mesh file")
     params = dict(params or {})
     pkey = params_key(params)                       # also validates the names
-    nworkers = _worker_count(workers)
+    nworkers = resolve_workers(workers)
     if executor is not None and not isinstance(executor, Executor):
         raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
     cache = None if cache_dir is False else SignatureCache(cache_dir)

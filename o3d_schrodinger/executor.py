@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import numbers
 import os
 import pickle
 import selectors
@@ -46,7 +47,7 @@ from pathlib import Path
 from .errors import DaskUnavailableError, WorkerCrashError
 
 __all__ = ["Executor", "SerialExecutor", "WorkerPool", "DaskExecutor", "open_executor",
-           "default_workers", "MODES"]
+           "default_workers", "resolve_workers", "MODES"]
 
 #: The names :func:`open_executor` takes for ``mode``.
 MODES = ("serial", "processes", "dask-local", "dask")
@@ -82,12 +83,19 @@ def _recv(fh):
     return pickle.loads(data)
 
 
-def _check_workers(workers) -> int:
+def resolve_workers(workers) -> int:
+    """``workers`` as a count: ``None`` gives :func:`default_workers`.
+
+    Raises
+    ------
+    ValueError
+        Not a positive integer (``bool`` included) nor ``None``.
+    """
     if workers is None:
         return default_workers()
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+    if not isinstance(workers, numbers.Integral) or isinstance(workers, bool) or workers < 1:
         raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
-    return workers
+    return int(workers)
 
 
 def _labels(tasks, labels):
@@ -194,7 +202,7 @@ class DaskExecutor(Executor):
             from distributed import LocalCluster
 
             self.mode = "dask-local"
-            n = _check_workers(workers)
+            n = resolve_workers(workers)
             # no dashboard; the scheduler's HTTP endpoint (health, metrics) on a free port
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                          dashboard_address=None,
@@ -290,7 +298,7 @@ def open_executor(mode=None, *, workers=None, scheduler=None, tasks=None) -> Exe
         return DaskExecutor(workers=workers)
     if mode == "serial":
         return SerialExecutor()
-    n = _check_workers(workers)
+    n = resolve_workers(workers)
     if tasks is not None:
         n = max(1, min(n, int(tasks)))
     return WorkerPool(n)
@@ -352,7 +360,7 @@ class WorkerPool(Executor):
     mode = "processes"
 
     def __init__(self, workers=None):
-        self.workers = _check_workers(workers)
+        self.workers = resolve_workers(workers)
         self._idle: list[_Worker] = []
         self._all: list[_Worker] = []
         self._closed = False
