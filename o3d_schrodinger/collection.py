@@ -39,7 +39,7 @@ from ._version import __version__
 from .cache import SignatureCache, default_cache_dir, evict, json_default
 from .executor import Executor, WorkerPool, open_executor, resolve_workers
 from .opencl import ensure_pocl_cache
-from .pipeline import describe
+from .pipeline import describe, resolve_parameters
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
            "params_key", "normalize_params", "signature_task", "compute_signatures",
@@ -53,6 +53,7 @@ MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 #: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
 _NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
 _CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
+_DESCRIBE = describe
 
 
 def list_meshes(folder) -> list[Path]:
@@ -146,9 +147,7 @@ def file_digest(path) -> str:
 
 
 def _describe_defaults() -> dict:
-    from . import pipeline
-
-    sig = inspect.signature(pipeline.describe)
+    sig = inspect.signature(_DESCRIBE)  # the real one, also while a test wraps ``describe``
     return {name: p.default for name, p in sig.parameters.items()
             if p.kind is inspect.Parameter.KEYWORD_ONLY}
 
@@ -157,8 +156,6 @@ def normalize_params(params) -> dict:
     """``params`` with every :func:`~o3d_schrodinger.describe` default filled in, the dimensionless
     constants resolved (``t0=None`` becomes the current default value) and the keywords that
     change no signature left out; ``TypeError`` for a name ``describe`` does not take."""
-    from .pipeline import resolve_parameters
-
     if params is None:
         params = {}
     if not isinstance(params, dict):
