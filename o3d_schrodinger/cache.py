@@ -68,6 +68,10 @@ def default_cache_dir() -> Path:
     return Path(base) / "o3d_schrodinger"
 
 
+def _folder(root) -> Path:
+    return Path(os.fspath(root)) if root is not None else default_cache_dir()
+
+
 def max_cache_bytes() -> int | None:
     """The size limit of the cache folder from ``O3DS_CACHE_MAX_MB``.
 
@@ -138,7 +142,7 @@ class SignatureCache:
     """
 
     def __init__(self, root=None):
-        self.root = Path(os.fspath(root)) if root is not None else default_cache_dir()
+        self.root = _folder(root)
 
     def path(self, pkey: str, digest: str) -> Path:
         """Where the entry of parameters key ``pkey`` and file digest ``digest`` lives."""
@@ -295,7 +299,7 @@ def cache_entries(root=None) -> list:
         Signature entries, leftover temporary files and PoCL slots, oldest first. Other files in
         the folder are not listed and never removed.
     """
-    root = Path(os.fspath(root)) if root is not None else default_cache_dir()
+    root = _folder(root)
     out = []
     try:
         children = list(root.iterdir())
@@ -370,7 +374,7 @@ def evict(root=None, max_bytes=None) -> list:
         What was removed, oldest first. PoCL slots that a running process holds, and temporary
         files younger than an hour (a writer may still be busy with them), are kept.
     """
-    root = Path(os.fspath(root)) if root is not None else default_cache_dir()
+    root = _folder(root)
     limit = max_cache_bytes() if max_bytes is None else int(max_bytes)
     entries = cache_entries(root)
     now = time.time()
@@ -398,12 +402,7 @@ def evict(root=None, max_bytes=None) -> list:
 
 
 def cache_info(root=None) -> dict:
-    """What the cache folder holds.
-
-    Parameters
-    ----------
-    root : path-like, optional
-        The cache folder (default :func:`default_cache_dir`).
+    """What the cache folder ``root`` (default :func:`default_cache_dir`) holds.
 
     Returns
     -------
@@ -413,7 +412,7 @@ def cache_info(root=None) -> dict:
         also has ``in_use`` (slots a running process holds). ``oldest`` and ``newest``: the
         times of the oldest and newest entry (seconds since the epoch, or None when empty).
     """
-    root = Path(os.fspath(root)) if root is not None else default_cache_dir()
+    root = _folder(root)
     entries = cache_entries(root)
     info = {"folder": str(root), "limit_bytes": max_cache_bytes(),
             "bytes": sum(e.bytes for e in entries),
@@ -427,12 +426,8 @@ def cache_info(root=None) -> dict:
 
 
 def clear_cache(root=None) -> dict:
-    """Delete every signature entry and every PoCL slot no running process holds.
-
-    Parameters
-    ----------
-    root : path-like, optional
-        The cache folder (default :func:`default_cache_dir`).
+    """Delete every signature entry and every PoCL slot no running process holds in the cache
+    folder ``root`` (default :func:`default_cache_dir`).
 
     Returns
     -------
@@ -440,7 +435,7 @@ def clear_cache(root=None) -> dict:
         ``removed`` (entries deleted), ``bytes`` (their size), ``kept`` (PoCL slots in use and
         temporary files a writer may still be busy with). Files the cache does not own stay.
     """
-    root = Path(os.fspath(root)) if root is not None else default_cache_dir()
+    root = _folder(root)
     now = time.time()
     removed = freed = kept = 0
     for e in cache_entries(root):
