@@ -26,7 +26,8 @@ from .errors import InvalidMeshError, InvalidTextureError, RepairWarning
 from .meshfile import native_output_captured, read_mesh_file
 
 __all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
-           "read_mesh_file", "native_output_captured", "connected_components", "check_colors"]
+           "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
+           "merge_duplicate_points", "components_to_keep"]
 
 log = logging.getLogger(__name__)
 LUMA = np.array([0.299, 0.587, 0.114])
@@ -209,25 +210,11 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     repairs: list[str] = []
     c = check_colors(colors, n0, tag, need_colors, repairs)
     v = _rescale_extreme(v, repairs)
-    inverse = np.arange(n0)
 
     # exact duplicate vertices (texture seams): merge, average colours
-    uniq, first_idx, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
-    inv = inv.reshape(-1)
-    if uniq.shape[0] < n0:
-        order = np.argsort(first_idx)              # keep first-occurrence order
-        rank = np.empty_like(order)
-        rank[order] = np.arange(order.size)
-        inv = rank[inv]
-        merged = n0 - uniq.shape[0]
-        newv = v[first_idx[order]]
-        if c is not None:
-            sums = np.zeros((newv.shape[0], 3))
-            np.add.at(sums, inv, c)
-            c = sums / np.bincount(inv, minlength=newv.shape[0])[:, None]
-        t = inv[t]
-        inverse = inv
-        v = newv
+    v, c, inverse, merged = merge_duplicate_points(v, c)
+    if merged:
+        t = inverse[t]
         repairs.append(f"merged {merged} duplicated vertices (colours averaged)")
 
     # degenerate triangles: repeated index or (numerically) zero area
@@ -269,11 +256,8 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     if ncomp > 1 and (keep_largest or min_component > 0):
         areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
         comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
-        if keep_largest:
-            keep_comp = np.zeros(ncomp, dtype=bool)
-            keep_comp[int(np.argmax(comp_area))] = True
-        else:
-            keep_comp = comp_area >= min_component * comp_area.sum()
+        keep_comp = components_to_keep(comp_area, keep_largest=keep_largest,
+                                       min_component=min_component)
         if not keep_comp.all():
             keepv = np.flatnonzero(keep_comp[labels])
             new_index = np.full(v.shape[0], -1)
@@ -317,6 +301,66 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
                     inverse=inverse, defects=defects)
+
+
+def merge_duplicate_points(points, colors=None):
+    """Merge exactly repeated points, in first-occurrence order, averaging their colours.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    colors : (n, 3) float64, or None
+
+    Returns
+    -------
+    points : (p, 3) float64
+        The distinct points (``points`` itself when nothing repeats).
+    colors : (p, 3) float64, or None
+    inverse : (n,) int
+        Index in the result of each input point.
+    merged : int
+        ``n - p``.
+    """
+    n0 = points.shape[0]
+    if n0 == 0:
+        return points, colors, np.arange(0), 0
+    uniq, first, inv = np.unique(points, axis=0, return_index=True, return_inverse=True)
+    if uniq.shape[0] == n0:
+        return points, colors, np.arange(n0), 0
+    order = np.argsort(first)                      # keep first-occurrence order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    inverse = rank[inv.reshape(-1)]
+    merged = points[first[order]]
+    if colors is not None:
+        sums = np.zeros((merged.shape[0], 3))
+        np.add.at(sums, inverse, colors)
+        colors = sums / np.bincount(inverse, minlength=merged.shape[0])[:, None]
+    return merged, colors, inverse, n0 - merged.shape[0]
+
+
+def components_to_keep(comp_area, *, keep_largest: bool, min_component: float) -> np.ndarray:
+    """Which connected components a repair keeps.
+
+    Parameters
+    ----------
+    comp_area : (c,) float64
+        Area of each component.
+    keep_largest : bool
+        Keep the largest only.
+    min_component : float
+        Otherwise keep those of at least this fraction of the total area.
+
+    Returns
+    -------
+    (c,) bool
+    """
+    comp_area = np.asarray(comp_area, dtype=np.float64)
+    if keep_largest:
+        keep = np.zeros(comp_area.shape[0], dtype=bool)
+        keep[int(np.argmax(comp_area))] = True
+        return keep
+    return comp_area >= min_component * comp_area.sum()
 
 
 #: Colours this close outside [0, 1] (rounding in a writer) are clipped with a warning.
