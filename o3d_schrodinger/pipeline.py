@@ -1,4 +1,13 @@
-"""mesh -> operator -> spectrum -> distances -> signature: :func:`describe`.
+"""input -> discretisation -> intensity -> potential -> spectrum -> distances -> signature.
+
+:func:`describe` is the one entry point, for meshes and point clouds alike: it checks the
+options (:func:`resolve_options`), builds the input's
+:class:`~o3d_schrodinger.discretization.Discretization` (:func:`discretize`: a triangle mesh by
+:func:`~o3d_schrodinger.triangle_mesh.mesh_discretization`, a point cloud by
+:func:`~o3d_schrodinger.pointcloud.point_discretization`) and runs the stages every
+discretisation shares (:func:`describe_discretization`): the intensity, denoised by a short heat
+diffusion, its gradient, the potential, the eigenpairs, the diffusion distances and the
+signature, with one ``params`` record.
 
 Defaults, chosen once for every data set and invariant to uniform scaling
 -------------------------------------------------------------------------
@@ -34,26 +43,29 @@ values serves every data set.
 from __future__ import annotations
 
 import json
-import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
+from .checks import check_bandwidth, check_histogram_upper
 from .diffusion import diffusion_distances, farthest_point_sampling, source_areas
-from .errors import DisconnectedOperatorWarning, SpectrumError
-from .mesh import MIN_COMPONENT, MeshData, as_mesh
-from .opencl import resolve_backend
-from .operators import (OPERATORS, POTENTIALS, bandwidth as bandwidth_of, cotangent_laplacian,
-                        diffusivity, edge_lengths, laplacian, potential as potential_of,
-                        triangle_areas, vertex_gradient_norm)
+from .discretization import BuildOptions, Discretizable, Discretization
+from .errors import DisconnectedOperatorWarning, InvalidMeshError, InvalidTextureError
+from .mesh import MIN_COMPONENT, MeshData
+from .opencl import BACKENDS
+from .operators import OPERATORS, POTENTIALS, potential as potential_of
+from .pointcloud import Points, is_point_cloud, point_discretization
 from .signatures import (DEFAULT_SIGNATURE, SIGNATURES, distance_histogram, rms_distance,
                          spectrum_signature)
 from .smoothing import TEXTURE_SCALE, heat_smooth, smoothing_time, texture_length
 from .spectrum import eigenpairs
 from .timing import StageClock
-from .topology import build_topology
+from .triangle_mesh import mesh_discretization
 
-__all__ = ["describe", "Description", "DEFAULTS", "resolve_parameters", "signature_from_operator"]
+__all__ = ["describe", "describe_points", "describe_discretization", "discretize", "Description",
+           "DEFAULTS", "Options", "resolve_options", "resolve_parameters"]
 
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale.
 T0 = 0.01
@@ -107,6 +119,19 @@ class Description:
 
 
 def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
+    """The dimensionless time, potential strength and gradient scale, defaults filled in.
+
+    Parameters
+    ----------
+    potential : str
+        One of :data:`~o3d_schrodinger.operators.POTENTIALS` (checked here).
+    t0, alpha0, beta0 : float, optional
+        None gives :data:`T0`, :data:`ALPHA0`, :data:`BETA0`.
+
+    Returns
+    -------
+    t0, alpha0, beta0 : float
+    """
     if potential not in POTENTIALS:
         raise ValueError(f"potential must be one of {POTENTIALS}, got {potential!r}")
     return (T0 if t0 is None else float(t0), ALPHA0 if alpha0 is None else float(alpha0),
@@ -127,6 +152,74 @@ def _check_choice(name, value, choices):
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
 
 
+#: ``params["intensity_rule"]``: how colours become the intensity (:mod:`~o3d_schrodinger.mesh`).
+INTENSITY_RULE = "BT.601 luma 0.299 r + 0.587 g + 0.114 b"
+
+
+@dataclass(frozen=True)
+class Options:
+    """The checked options of one :func:`describe` call (each documented there), made by
+    :func:`resolve_options`; ``t0``, ``alpha0`` and ``beta0`` are resolved to numbers."""
+
+    potential: str
+    k: int
+    samples: int
+    bins: int
+    backend: str
+    operator: str
+    signature: str
+    bandwidth: object
+    t0: float
+    alpha0: float
+    beta0: float
+    histogram: str
+    histogram_upper: float
+    keep_largest: bool
+    min_component: float
+    threads: int | None
+    keep_eigenvectors: bool
+    smoothing: float
+    texture_scale: float
+
+    def build_options(self) -> BuildOptions:
+        """What a discretisation builder reads of these options."""
+        return BuildOptions(operator=self.operator, bandwidth=self.bandwidth, backend=self.backend,
+                            need_colors=self.potential != "none", min_vertices=self.k + 2,
+                            keep_largest=self.keep_largest, min_component=self.min_component)
+
+
+def resolve_options(*, potential, k, samples, bins, backend, operator, signature, bandwidth, t0,
+                    alpha0, beta0, histogram, histogram_upper, keep_largest, min_component,
+                    threads, keep_eigenvectors, smoothing, texture_scale) -> Options:
+    """Check :func:`describe`'s options before any work and resolve the defaults.
+
+    Each error names the option, what was expected and what arrived: ``ValueError`` for an
+    unknown ``operator``, ``signature``, ``backend`` or ``potential``, a ``k``, ``samples`` or
+    ``bins`` that is not a positive integer, a ``min_component`` outside ``[0, 1]``; ``TypeError``
+    or ``ValueError`` for a bad ``bandwidth`` or ``histogram_upper``
+    (:mod:`~o3d_schrodinger.checks`). ``smoothing`` and ``texture_scale`` are checked where they
+    are used (:mod:`~o3d_schrodinger.smoothing`).
+
+    Returns
+    -------
+    Options
+    """
+    _check_choice("operator", operator, OPERATORS)
+    _check_choice("signature", signature, SIGNATURES)
+    bandwidth, histogram_upper = check_bandwidth(bandwidth), check_histogram_upper(histogram_upper)
+    _check_choice("backend", backend, BACKENDS)
+    t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
+    for name, val in (("k", k), ("samples", samples), ("bins", bins)):
+        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < 1:
+            raise ValueError(f"{name} must be a positive integer, got {val!r}")
+    return Options(potential=potential, k=k, samples=samples, bins=bins, backend=backend,
+                   operator=operator, signature=signature, bandwidth=bandwidth, t0=t0,
+                   alpha0=alpha0, beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
+                   keep_largest=keep_largest, min_component=check_fraction("min_component", min_component),
+                   threads=threads, keep_eigenvectors=keep_eigenvectors, smoothing=smoothing,
+                   texture_scale=texture_scale)
+
+
 def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
              bins: int = 120, backend: str = "auto", operator: str = "cotangent",
              signature: str = DEFAULT_SIGNATURE, bandwidth="robust", t0: float | None = None,
@@ -135,12 +228,18 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
              min_component: float = MIN_COMPONENT, threads: int | None = 1,
              keep_eigenvectors: bool = True, smoothing: float = SMOOTHING0,
              texture_scale: float = TEXTURE_SCALE) -> Description:
-    """Schrodinger diffusion signature of a textured mesh.
+    """Schrodinger diffusion signature of a textured mesh or a coloured point cloud.
 
     Parameters
     ----------
-    mesh : open3d.geometry.TriangleMesh, path, (vertices, triangles[, colors]) or MeshData
-        Vertex colours in ``[0, 1]`` are needed for every potential except ``"none"``.
+    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor API), path, tuple, MeshData, Points, Discretizable or Discretization
+        A triangle mesh (object, file, ``(vertices, triangles[, colors])`` or
+        :class:`~o3d_schrodinger.mesh.MeshData`), a point cloud (object, a file that holds
+        points and no faces, or :class:`~o3d_schrodinger.pointcloud.Points` to choose its
+        neighbour count), any other input with a ``discretize(options, clock)`` method, or a
+        ready :class:`~o3d_schrodinger.discretization.Discretization` (used as it is: its
+        operator, bandwidth and repairs are its own). Vertex colours in ``[0, 1]`` are needed
+        for every potential except ``"none"``.
     potential : {"none", "log-gradient", "gradient", "intensity", "log-intensity"}
     k : int
         Number of eigenpairs (the mesh needs ``k + 2`` vertices).
@@ -161,16 +260,23 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         retrieved at least as well as the histogram on every fair benchmark (README).
     bandwidth : {"robust", "paper"} or float
         Gaussian bandwidth of ``operator="belkin"``, see
-        :func:`~o3d_schrodinger.operators.bandwidth`; ignored by the cotangent operator.
+        :func:`~o3d_schrodinger.discretization.gaussian_bandwidth`; ignored by the cotangent
+        operator.
     t0, alpha0, beta0 : float, optional
         Dimensionless time, potential strength and gradient scale (module docstring).
     histogram : {"rms", "max"}
         Binning rule, see :mod:`~o3d_schrodinger.signatures`.
+    histogram_upper : float
+        The histogram covers ``[0, histogram_upper]`` in units of its scale.
     keep_largest : bool
         Keep only the largest connected component.
     min_component : float
         Drop connected components smaller than this fraction of the total area (floating
         fragments of a scan), with one repair warning; 0 keeps every component.
+    threads : int or None
+        BLAS threads of the eigen-solver.
+    keep_eigenvectors : bool
+        Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
         intensity before its gradient, see :mod:`~o3d_schrodinger.smoothing`; 0 turns it off.
@@ -182,104 +288,76 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     Returns
     -------
     Description
+        For ``n`` kept vertices: ``signature`` ``(d,)``, ``eigenvalues`` ``(k,)``,
+        ``eigenvectors`` ``(n, k)`` (or None), ``samples`` ``(samples,)``, ``potential``,
+        ``intensity`` and ``gradient`` ``(n,)``, ``params``, ``timings`` and ``mesh``.
 
     Notes
     -----
-    An ``open3d.geometry.PointCloud``, or a file that holds points and no faces, goes to
-    :func:`~o3d_schrodinger.pointcloud.describe_points` with the same options.
+    Every option is checked before any work (:func:`resolve_options`); the input becomes a
+    :class:`~o3d_schrodinger.discretization.Discretization` (:func:`discretize`) and
+    :func:`describe_discretization` runs the stages after the operator.
     """
-    from .pointcloud import describe_points, is_point_cloud
-
-    _check_choice("operator", operator, OPERATORS)
-    _check_choice("signature", signature, SIGNATURES)
-    from .checks import check_bandwidth, check_histogram_upper  # checked before any work
-    bandwidth, histogram_upper = check_bandwidth(bandwidth), check_histogram_upper(histogram_upper)
-    if is_point_cloud(mesh):
-        return describe_points(
-            mesh, potential=potential, k=k, samples=samples, bins=bins, backend=backend,
-            operator=operator, signature=signature, bandwidth=bandwidth, t0=t0, alpha0=alpha0,
-            beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
-            keep_largest=keep_largest, min_component=min_component, threads=threads,
-            keep_eigenvectors=keep_eigenvectors, smoothing=smoothing, texture_scale=texture_scale)
+    options = resolve_options(
+        potential=potential, k=k, samples=samples, bins=bins, backend=backend, operator=operator,
+        signature=signature, bandwidth=bandwidth, t0=t0, alpha0=alpha0, beta0=beta0,
+        histogram=histogram, histogram_upper=histogram_upper, keep_largest=keep_largest,
+        min_component=min_component, threads=threads, keep_eigenvectors=keep_eigenvectors,
+        smoothing=smoothing, texture_scale=texture_scale)
     clock = StageClock()
-    timings, lap = clock.timings, clock.lap
-
-    t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
-    for name, val in (("k", k), ("samples", samples), ("bins", bins)):
-        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < 1:
-            raise ValueError(f"{name} must be a positive integer, got {val!r}")
-    md = as_mesh(mesh, need_colors=potential != "none", min_vertices=k + 2, keep_largest=keep_largest,
-                 min_component=check_fraction("min_component", min_component))
-    which = resolve_backend(backend)
-    lap("mesh")
-    v, tri = md.vertices, md.triangles
-    topo = build_topology(tri, md.n)
-    lengths = edge_lengths(v, tri)
-    h = float(np.median(lengths))
-    area = float(triangle_areas(v, tri).sum())
-    lap("topology")
-    L, mass, s = triangle_operator(v, tri, operator=operator, bandwidth=bandwidth, backend=which,
-                                   topology=topo, lengths=lengths)
-    kappa = diffusivity(L, v, mass)
-    if not (kappa > 0 and math.isfinite(kappa)):
-        raise SpectrumError(
-            f"{md.source}: the operator is zero everywhere (all Gaussian weights underflow); "
-            "use bandwidth='robust'")
-    unit = kappa / area
-    vertex_area = mass if mass is not None else lumped_areas(v, tri, md.n)
-    op_components = _numerical_components(L, topo.diag_pos)
-    lap("operator")
-    # gradient stage: the intensity, denoised by a short heat diffusion with L (smoothing.py)
-    intensity = md.intensity if md.colors is not None else np.zeros(md.n)
-    ell = texture_length(area, h, texture_scale)
-    tau = smoothing_time(smoothing, kappa=kappa, length=ell)
-    if potential in ("log-gradient", "gradient"):
-        grad = vertex_gradient_norm(v, tri, heat_smooth(L, intensity, tau, mass=mass),
-                                    backend=which, topology=topo)
-    else:
-        grad = np.zeros(md.n)
-    lap("gradient")
-    base = {"operator": operator, "bandwidth": s,
-            "bandwidth_rule": (bandwidth if isinstance(bandwidth, str) else "explicit")
-            if operator == "belkin" else None,
-            "diffusivity": kappa, "area": area, "median_edge": h, "n_vertices": md.n,
-            "n_triangles": int(len(tri)), "n_input_vertices": md.n_input_vertices,
-            "mesh_components": int(md.components), "operator_components": int(op_components),
-            "repairs": list(md.repairs), "source": md.source,
-            "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b", "backend": which,
-            "smoothing": float(smoothing), "smoothing_tau": tau,
-            "texture_scale": float(texture_scale), "texture_length": ell,
-            "min_component": float(min_component),
-            "defects": dict(md.defects or {})}
-    return signature_from_operator(
-        L, v, intensity, grad, mass=mass, vertex_area=vertex_area, unit=unit, length=ell,
-        potential=potential, k=k, samples=samples, bins=bins, signature=signature, t0=t0,
-        alpha0=alpha0, beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
-        threads=threads, keep_eigenvectors=keep_eigenvectors, base_params=base, timings=timings,
-        mesh=md, components=md.components)
+    disc = discretize(mesh, options.build_options(), clock=clock)
+    return describe_discretization(disc, options, clock=clock)
 
 
-def triangle_operator(vertices, triangles, *, operator="cotangent", bandwidth="robust",
-                      backend="auto", topology=None, lengths=None):
-    """The operator of a triangulated surface: ``(L, mass, s)``.
+def describe_points(cloud, *, neighbors: int | None = None, **options) -> Description:
+    """:func:`describe` of a point cloud with ``neighbors`` (``K``) neighbours.
 
-    ``operator="cotangent"``: the stiffness ``K``, its lumped mass and ``s = None``;
-    ``"belkin"``: the one-ring ``-Delta_s``, ``None`` (no mass: a standard eigenproblem) and the
-    bandwidth ``s`` of the rule ``bandwidth``.
+    Parameters
+    ----------
+    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+        ``points`` ``(n, 3)``, ``colors`` ``(n, 3)`` in ``[0, 1]``.
+    neighbors : int, optional
+        Default :data:`~o3d_schrodinger.pointcloud.NEIGHBORS` for the cotangent operator,
+        :data:`~o3d_schrodinger.pointcloud.BELKIN_NEIGHBORS` for Belkin's.
+    **options
+        Those of :func:`describe`.
+
+    Returns
+    -------
+    Description
+        Its ``mesh`` has no triangles.
     """
-    _check_choice("operator", operator, OPERATORS)
-    if operator == "cotangent":
-        K, mass = cotangent_laplacian(vertices, triangles, backend=backend, topology=topology)
-        return K, mass, None
-    s = bandwidth_of(vertices, triangles, bandwidth, lengths=lengths)
-    return laplacian(vertices, triangles, s, backend=backend, topology=topology), None, s
+    return describe(Points(cloud, neighbors=neighbors), **options)
 
 
-def lumped_areas(vertices, triangles, n: int) -> np.ndarray:
-    """``(n,)`` area each vertex stands for: a third of each incident triangle's area."""
-    a = triangle_areas(vertices, triangles) / 3.0
-    t = np.asarray(triangles, dtype=np.int64)
-    return np.bincount(t.reshape(-1), weights=np.repeat(a, 3), minlength=n)
+def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discretization:
+    """The :class:`~o3d_schrodinger.discretization.Discretization` of an input of :func:`describe`.
+
+    Parameters
+    ----------
+    obj
+        A :class:`~o3d_schrodinger.discretization.Discretization` (returned as it is), an input
+        with a ``discretize(options, clock)`` method
+        (:class:`~o3d_schrodinger.discretization.Discretizable`), a point cloud
+        (:func:`~o3d_schrodinger.pointcloud.is_point_cloud`:
+        :func:`~o3d_schrodinger.pointcloud.point_discretization`) or a triangle mesh
+        (:func:`~o3d_schrodinger.triangle_mesh.mesh_discretization`).
+    options : BuildOptions, optional
+    clock : StageClock, optional
+        Given to the builder, which laps its input stages.
+
+    Returns
+    -------
+    Discretization
+    """
+    options = BuildOptions() if options is None else options
+    if isinstance(obj, Discretization):
+        return obj
+    if isinstance(obj, Discretizable):
+        return obj.discretize(options, clock)
+    if is_point_cloud(obj):
+        return point_discretization(obj, clock=clock, **options.as_dict())
+    return mesh_discretization(obj, clock=clock, **options.as_dict())
 
 
 #: Shift of the shift-invert solve below ``min(V)``, in eigenvalue units (``lambda_2`` of a
@@ -288,45 +366,56 @@ def lumped_areas(vertices, triangles, n: int) -> np.ndarray:
 SHIFT_UNITS = 0.1
 
 
-def signature_from_operator(L, points, intensity, gradient, *, unit: float, length: float,
-                            potential: str, k: int, samples: int, bins: int, t0: float,
-                            alpha0: float, beta0: float, mass=None, vertex_area=None,
-                            signature: str = "histogram", histogram: str = "rms",
-                            histogram_upper: float = 3.0, threads: int | None = 1,
-                            keep_eigenvectors: bool = True, base_params: dict | None = None,
-                            timings: dict | None = None, mesh=None, components: int = 1) -> Description:
-    """The stages after the operator, shared by meshes and point clouds.
+def describe_discretization(disc: Discretization, options: Options, *, clock=None) -> Description:
+    """The stages every discretisation shares, and the one ``params`` record.
+
+    intensity -> heat smoothing -> ``|grad I|`` -> potential ``V`` -> the lowest ``k`` eigenpairs
+    of ``K + M diag(V)`` (``M``-orthonormal; ``K + diag(V)`` without a mass) -> diffusion
+    distances from farthest-point sources -> signature. Only the common fields of ``disc`` are
+    read, so every discretisation gets the same stages and the same ``params`` keys (plus its
+    own ``disc.record``).
 
     Parameters
     ----------
-    L : (n, n) sparse, symmetric positive semi-definite
-        ``K`` of a weak-form discretisation (with ``mass``) or a pointwise ``-Delta``.
-    points : (n, 3) positions, for farthest-point sampling
-    intensity, gradient : (n,) texture and its gradient norm (1 / length)
-    unit : float
-        Eigenvalue unit ``kappa / area`` of ``L`` (1 / squared length).
-    length : float
-        The texture length (:func:`~o3d_schrodinger.smoothing.texture_length`):
-        ``beta = beta0 * length``.
-    mass : (n,) array_like, optional
-        Lumped mass of ``L``: the problem is then ``(L + M diag(V)) phi = lambda M phi``.
-    vertex_area : (n,) array_like, optional
-        The area each vertex stands for, weighting the histogram and the RMS scale (``mass``
-        when omitted; equal weights when both are).
-    signature : {"histogram", "spectrum", "both"}
+    disc : Discretization
+        ``n`` vertices; at least ``options.k + 2``, with colours unless the potential is
+        ``"none"``.
+    options : Options
+        From :func:`resolve_options`.
+    clock : StageClock, optional
+        Continues the laps of the builder (``timings``).
+
+    Returns
+    -------
+    Description
     """
-    import warnings
-
-    import scipy.sparse as sp
-
-    _check_choice("signature", signature, SIGNATURES)
-    clock = StageClock(timings)
+    clock = StageClock() if clock is None else clock
     timings, lap = clock.timings, clock.lap
+    md, n = disc.data, disc.n
+    potential, k = options.potential, options.k
+    if n < k + 2:
+        raise InvalidMeshError(f"{disc.source}: {n} vertices, at least {k + 2} are needed (k "
+                               "eigenpairs need k + 2 vertices)")
+    if potential != "none" and md.colors is None:
+        raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
+                                  "(use potential='none' for geometry only)")
+    kappa = disc.diffusivity
+    unit = kappa / disc.area
+    lap("operator")
+    # gradient stage: the intensity, denoised by a short heat diffusion (smoothing.py)
+    intensity = md.intensity if md.colors is not None else np.zeros(n)
+    ell = texture_length(disc.area, disc.spacing, options.texture_scale)
+    tau = smoothing_time(options.smoothing, kappa=kappa, length=ell)
+    if potential in ("log-gradient", "gradient"):
+        grad = disc.gradient_norm(heat_smooth(disc.stiffness, intensity, tau, mass=disc.mass))
+    else:
+        grad = np.zeros(n)
+    lap("gradient")
 
-    alpha = alpha0 * unit
-    beta = beta0 * length
-    V = potential_of(potential, gradient=gradient, intensity=intensity, alpha=alpha, beta=beta)
-    weight = vertex_area if vertex_area is not None else mass
+    alpha = options.alpha0 * unit
+    beta = options.beta0 * ell
+    V = potential_of(potential, gradient=grad, intensity=intensity, alpha=alpha, beta=beta)
+    L, mass = disc.stiffness, disc.mass
     if mass is None:
         S = (sp.csr_matrix(L) + sp.diags(V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
         shift = None
@@ -335,67 +424,58 @@ def signature_from_operator(L, points, intensity, gradient, *, unit: float, leng
         S = (sp.csr_matrix(L) + sp.diags(mass * V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
         shift = float(V.min()) - SHIFT_UNITS * unit
     lap("potential")
-    vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=threads)
+    vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads)
     lap("eigen")
-    t = t0 / unit
+    t = options.t0 / unit
     # lambda_2 / unit is 0.4-3.5 on TOSCA (a tube of length/radius 300 still has ~0.2); an
     # operator that falls apart shows extra eigenvalues below 0.01 units (TOSCA, paper's rule).
     # With a potential, a symmetric shape may have a repeated lowest eigenvalue, so there the
     # graph of the weights (operator_components) is the evidence, not the count.
     near_zero = int(np.sum((vals - vals[0]) / unit < NEAR_ZERO))
-    op_components = int((base_params or {}).get("operator_components", components))
+    op_components, components = int(disc.operator_components), int(disc.components)
     pieces = max(op_components, near_zero if potential == "none" else 0)
     if pieces > components:
-        warnings.warn(f"{(base_params or {}).get('source', '<input>')}: the operator falls apart "
+        warnings.warn(f"{disc.source}: the operator falls apart "
                       f"({near_zero} near-zero eigenvalues, {op_components} numerical components) "
                       f"but the input has {components} connected component(s): the Gaussian "
                       "weights of long edges vanish with this bandwidth; use bandwidth='robust'",
                       DisconnectedOperatorWarning, stacklevel=3)
-    area = float((base_params or {}).get("area", np.sum(weight) if weight is not None else 1.0))
+    weight = disc.vertex_area
     parts = []
     info = None
-    src = farthest_point_sampling(points, samples)
-    if signature in ("histogram", "both"):
+    src = farthest_point_sampling(disc.points, options.samples)
+    if options.signature in ("histogram", "both"):
         D = diffusion_distances(vals, vecs, src, t)
         lap("distances")
         scale = rms_distance(vals, vecs, t, weights=weight)
-        cells = source_areas(points, src, weight) if weight is not None else None
-        hist, info = distance_histogram(D, bins=bins, rule=histogram, scale=scale,
-                                        upper=histogram_upper, weights=weight, source_weights=cells)
+        cells = source_areas(disc.points, src, weight)
+        hist, info = distance_histogram(D, bins=options.bins, rule=options.histogram, scale=scale,
+                                        upper=options.histogram_upper, weights=weight,
+                                        source_weights=cells)
         parts.append(hist)
         lap("histogram")
-    if signature in ("spectrum", "both"):
-        parts.append(spectrum_signature(vals, area / kappa_of(base_params)))
-    params = dict(base_params or {})
-    params.update({
-        "potential": potential, "k": int(k), "samples": int(len(src)), "bins": int(bins),
-        "signature": signature,
-        "alpha": alpha, "beta": beta, "t": t, "alpha0": alpha0, "beta0": beta0, "t0": t0,
-        "eigenvalue_unit": unit, "histogram": info.as_dict() if info is not None else None,
+    if options.signature in ("spectrum", "both"):
+        parts.append(spectrum_signature(vals, disc.area / kappa))
+    params = {
+        "operator": disc.operator, "bandwidth": disc.bandwidth,
+        "bandwidth_rule": disc.bandwidth_rule, "diffusivity": kappa, "area": disc.area,
+        "median_edge": disc.spacing, "n_vertices": n, "n_triangles": int(disc.n_triangles),
+        "n_input_vertices": md.n_input_vertices, "mesh_components": components,
+        "operator_components": op_components, "repairs": list(md.repairs), "source": md.source,
+        "intensity_rule": INTENSITY_RULE, "backend": disc.backend,
+        "smoothing": float(options.smoothing), "smoothing_tau": tau,
+        "texture_scale": float(options.texture_scale), "texture_length": ell,
+        **disc.record,
+        "potential": potential, "k": int(k), "samples": int(len(src)), "bins": int(options.bins),
+        "signature": options.signature,
+        "alpha": alpha, "beta": beta, "t": t, "alpha0": options.alpha0, "beta0": options.beta0,
+        "t0": options.t0, "eigenvalue_unit": unit,
+        "histogram": info.as_dict() if info is not None else None,
         "near_zero_eigenvalues": near_zero, "generalized": mass is not None,
         "ground_distance": "|i - j| in bins" if info is not None else None,
-    })
+    }
     return Description(signature=np.concatenate(parts), eigenvalues=vals,
-                       eigenvectors=vecs if keep_eigenvectors else None,
+                       eigenvectors=vecs if options.keep_eigenvectors else None,
                        samples=src, potential=V, intensity=np.asarray(intensity, dtype=np.float64),
-                       gradient=np.asarray(gradient, dtype=np.float64), params=params, timings=timings,
-                       mesh=mesh)
-
-
-def kappa_of(base_params) -> float:
-    """The operator's diffusivity recorded in ``base_params`` (1 when absent)."""
-    return float((base_params or {}).get("diffusivity", 1.0))
-
-
-def _numerical_components(L, diag_pos, rel=1e-12):
-    """Components of the graph of off-diagonal weights above ``rel`` times the largest."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
-    W = L.copy()
-    W.data = np.abs(W.data)  # cotangent weights of obtuse triangles are negative: still edges
-    W.data[diag_pos] = 0.0
-    top = W.data.max() if W.nnz else 0.0
-    W.data[W.data <= rel * top] = 0.0
-    W.eliminate_zeros()
-    return connected_components(sp.csr_matrix(W), directed=False)[0]
+                       gradient=np.asarray(grad, dtype=np.float64), params=params, timings=timings,
+                       mesh=md)

@@ -1,8 +1,10 @@
-"""Coloured point clouds through the same pipeline: a k-nearest-neighbour Gaussian Laplacian.
+"""Coloured point clouds as a :class:`~o3d_schrodinger.discretization.Discretization`.
 
-A point cloud has no triangles, so the two mesh stages are replaced and every later stage
-(potential, eigenpairs, distances, histogram) is
-:func:`~o3d_schrodinger.pipeline.signature_from_operator`, exactly as for meshes.
+A point cloud has no triangles, so :func:`point_discretization` builds its operator from the
+points' neighbourhoods; every later stage (intensity, smoothing, gradient, potential,
+eigenpairs, distances, signature) is the one :func:`~o3d_schrodinger.pipeline.describe` runs for
+meshes. The default operator is the cotangent operator of the points' local Delaunay
+triangulations (:func:`cloud_operator`); ``operator="belkin"`` is the Gaussian operator below.
 
 Operator (Belkin & Niyogi's Gaussian Laplacian with local areas)
 -----------------------------------------------------------------
@@ -14,8 +16,9 @@ graph (``i ~ j`` when either is among the other's ``K`` nearest) the weights are
     ``w_ij = (a_i + a_j) / 2 * exp(-|p_i - p_j|^2 / (4 s))``, ``L = diag(W 1) - W``,
 
 symmetric and positive semi-definite, the analogue of the mesh operator's
-``sum_tau A(tau) / 3 exp(-|v_i - v_j|^2 / (4 s))``. The bandwidth rule ``"robust"`` is
-``s = h^2`` with ``h`` the median spacing (the median edge on a mesh), ``"paper"`` is ``h / 5``.
+``sum_tau A(tau) / 3 exp(-|v_i - v_j|^2 / (4 s))``. The bandwidth is the rule of
+:func:`~o3d_schrodinger.discretization.gaussian_bandwidth` with ``h`` the median spacing (the
+median edge on a mesh) and no edge floor: ``"robust"`` is ``s = h^2``, ``"paper"`` is ``h / 5``.
 The eigenvalue unit is ``kappa / area`` (``kappa`` measured by
 :func:`~o3d_schrodinger.operators.diffusivity`, ``area = sum a_i``), ``beta = beta0 * h``: the
 same dimensionless defaults serve meshes and point clouds, and uniform scaling changes nothing.
@@ -37,26 +40,30 @@ import logging
 import math
 import os
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning, SpectrumError
-from .timing import StageClock
-from .mesh import MIN_COMPONENT, MeshData, check_colors
-from .signatures import DEFAULT_SIGNATURE
+from .discretization import BuildOptions, Discretization, bandwidth_rule_name, gaussian_bandwidth
+from .errors import DisconnectedOperatorWarning, InvalidMeshError, MeshFileError, RepairWarning
+from .mesh import MIN_COMPONENT, MeshData, check_colors, components_to_keep, merge_duplicate_points
 from .meshfile import check_ply_size, native_output_captured
+from .opencl import resolve_backend
+from .operators import OPERATORS, cotangent_laplacian
 from .plyoff import ply_header
+from .topology import build_topology
+from .triangle_mesh import TriangleGradient
 
 __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
-           "point_laplacian", "point_gradient_norm", "describe_points", "NEIGHBORS"]
+           "point_laplacian", "point_gradient_norm", "local_triangulation", "cloud_operator",
+           "point_discretization", "Points", "PointGradient", "NEIGHBORS", "BELKIN_NEIGHBORS"]
 
 log = logging.getLogger(__name__)
 #: File types that hold points only (a ``.ply`` counts when its header declares no faces).
 POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
-#: Default number of neighbours ``K``.
 #: Default number of neighbours ``K`` of the cotangent operator's local triangulations: fewer
 #: miss Delaunay neighbours of unevenly sampled points (uniform random points on the unit
 #: sphere: 16 neighbours recover 93 % of its area, 30 recover 100.01 %, as robust-laplacian's
@@ -198,20 +205,9 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
                                f"indices: {bad[:5].tolist()}")
     c = check_colors(colors, n0, tag, need_colors)
     repairs = []
-    inverse = np.arange(n0)
-    if n0:
-        uniq, first, inv = np.unique(p, axis=0, return_index=True, return_inverse=True)
-        if uniq.shape[0] < n0:
-            order = np.argsort(first)
-            rank = np.empty_like(order)
-            rank[order] = np.arange(order.size)
-            inverse = rank[inv.reshape(-1)]
-            p = p[first[order]]
-            if c is not None:
-                sums = np.zeros((p.shape[0], 3))
-                np.add.at(sums, inverse, c)
-                c = sums / np.bincount(inverse, minlength=p.shape[0])[:, None]
-            repairs.append(f"merged {n0 - p.shape[0]} duplicated points (colours averaged)")
+    p, c, inverse, merged = merge_duplicate_points(p, c)
+    if merged:
+        repairs.append(f"merged {merged} duplicated points (colours averaged)")
     need = max(int(min_points), int(neighbors) + 1)
     if p.shape[0] < need:
         raise InvalidMeshError(f"{tag}point cloud has {p.shape[0]} distinct points, at least {need} "
@@ -262,16 +258,7 @@ def point_laplacian(points, *, neighbors: int = BELKIN_NEIGHBORS, bandwidth="rob
     dist, idx = knn if knn is not None else _neighbours(p, neighbors)
     areas = math.pi * dist[:, -1] ** 2 / dist.shape[1]
     spacing = float(np.median(np.sqrt(2.0 * areas / math.sqrt(3.0))))
-    if isinstance(bandwidth, (int, float)) and not isinstance(bandwidth, bool):
-        s = float(bandwidth)
-        if not (s > 0 and math.isfinite(s)):
-            raise ValueError(f"bandwidth must be a positive finite number, got {bandwidth!r}")
-    elif bandwidth == "robust":
-        s = spacing * spacing
-    elif bandwidth == "paper":
-        s = spacing / 5.0
-    else:
-        raise ValueError(f"bandwidth rule must be 'robust', 'paper' or a number, got {bandwidth!r}")
+    s = gaussian_bandwidth(bandwidth, spacing)
     rows = np.repeat(np.arange(n), dist.shape[1])
     cols = idx.reshape(-1)
     A = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n)).tocsr()
@@ -330,9 +317,6 @@ def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=No
         :func:`local_triangulation`, from which ``K`` and ``mass`` are built.
     topology : Topology
     """
-    from .operators import cotangent_laplacian
-    from .topology import build_topology
-
     tri = local_triangulation(points, neighbors=neighbors, knn=knn)
     topo = build_topology(tri, len(points))
     K, mass = cotangent_laplacian(np.asarray(points, dtype=np.float64), tri, backend=backend,
@@ -368,125 +352,152 @@ def point_gradient_norm(points, intensity, *, neighbors: int = BELKIN_NEIGHBORS,
     return np.where(ok, np.hypot(g0, g1), 0.0)
 
 
-# --------------------------------------------------------------------------- pipeline
-def describe_points(cloud, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
-                    bins: int = 120, backend: str = "auto", operator: str = "cotangent",
-                    signature: str = DEFAULT_SIGNATURE, bandwidth="robust", t0=None, alpha0=None,
-                    beta0=None, histogram: str = "rms", histogram_upper: float = 3.0,
-                    keep_largest: bool = False, min_component: float = MIN_COMPONENT,
-                    threads: int | None = 1,
-                    keep_eigenvectors: bool = True, smoothing: float | None = None,
-                    texture_scale: float | None = None, neighbors: int | None = None):
-    """Schrodinger diffusion signature of a coloured point cloud.
+# --------------------------------------------------------------------------- discretisation
+@dataclass(frozen=True, eq=False)
+class PointGradient:
+    """``|grad I|`` of Belkin's point-cloud operator (:func:`point_gradient_norm`).
 
-    Takes the options of :func:`~o3d_schrodinger.pipeline.describe` and ``neighbors`` (``K``;
-    default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS` for Belkin's).
+    Attributes
+    ----------
+    points : (n, 3) float64
+    s : float
+        Bandwidth of the Gaussian weights.
+    knn : (dist, idx)
+        ``(n, K)`` neighbour distances and indices.
+    """
+
+    points: np.ndarray
+    s: float
+    knn: tuple
+
+    def __call__(self, intensity: np.ndarray) -> np.ndarray:
+        """``(n,)`` intensity -> ``(n,)`` float64 gradient norm (intensity per unit length)."""
+        return point_gradient_norm(self.points, intensity, s=self.s, knn=self.knn)
+
+
+def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robust",
+                         backend: str = "auto", need_colors: bool = False, min_vertices: int = 3,
+                         keep_largest: bool = False, min_component: float = MIN_COMPONENT,
+                         neighbors: int | None = None, clock=None) -> Discretization:
+    """The discretisation of a coloured point cloud.
+
     ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
     local Delaunay triangulations (:func:`cloud_operator`), the same operator family as a
     mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
-    Gaussian ``K``-NN Laplacian of the module docstring (NumPy only).
-    Returns a :class:`~o3d_schrodinger.pipeline.Description` whose ``mesh`` has no triangles.
+    Gaussian ``K``-NN Laplacian of the module docstring (NumPy only). Components of the
+    neighbour graph are dropped or kept as
+    :func:`~o3d_schrodinger.triangle_mesh.mesh_discretization` does with a mesh's.
+
+    Parameters
+    ----------
+    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+        Anything :func:`as_points` takes.
+    operator : {"cotangent", "belkin"}
+    bandwidth : {"robust", "paper"} or float
+        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.gaussian_bandwidth`
+        with the median spacing).
+    backend : {"auto", "opencl", "numpy"}
+        Of the cotangent operator and its gradient (Belkin's is NumPy only).
+    need_colors : bool
+    min_vertices : int
+        Fewest distinct points.
+    keep_largest : bool
+        Keep only the largest component of the neighbour graph.
+    min_component : float
+        Drop components under this fraction of the area.
+    neighbors : int, optional
+        ``K``; default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS`
+        for Belkin's.
+    clock : StageClock, optional
+        Laps ``"mesh"`` (input checked).
+
+    Returns
+    -------
+    Discretization
+        ``n`` points: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's operator);
+        ``data.triangles`` is empty; ``record`` holds ``neighbors`` and ``input``.
     """
-    from .opencl import resolve_backend
-    from .operators import diffusivity, vertex_gradient_norm
-    from .pipeline import SMOOTHING0, resolve_parameters, signature_from_operator
-    from .smoothing import TEXTURE_SCALE, heat_smooth, smoothing_time, texture_length
-
-    if backend not in ("auto", "opencl", "numpy"):
-        raise ValueError(f"backend must be one of ('auto', 'opencl', 'numpy'), got {backend!r}")
-    clock = StageClock()
-    timings, lap = clock.timings, clock.lap
-
-    t0, alpha0, beta0 = resolve_parameters(potential=potential, t0=t0, alpha0=alpha0, beta0=beta0)
+    if operator not in OPERATORS:
+        raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
     if neighbors is None:
         neighbors = NEIGHBORS if operator == "cotangent" else BELKIN_NEIGHBORS
-    for name, val in (("k", k), ("samples", samples), ("bins", bins), ("neighbors", neighbors)):
-        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < 1:
-            raise ValueError(f"{name} must be a positive integer, got {val!r}")
+    if not isinstance(neighbors, (int, np.integer)) or isinstance(neighbors, bool) or neighbors < 1:
+        raise ValueError(f"neighbors must be a positive integer, got {neighbors!r}")
     if neighbors < 3:
         raise ValueError(f"neighbors must be at least 3 (a tangent plane needs them), got {neighbors}")
-    smoothing = SMOOTHING0 if smoothing is None else smoothing
-    md = as_points(cloud, need_colors=potential != "none", min_points=k + 2, neighbors=neighbors)
-    lap("mesh")
-    knn = _neighbours(md.vertices, neighbors)
+    which = resolve_backend(backend) if operator == "cotangent" else "numpy"
+    md = as_points(cloud, need_colors=need_colors, min_points=min_vertices, neighbors=neighbors)
+    if clock is not None:
+        clock.lap("mesh")
 
-    def build(md, knn):
+    def build(md):
+        knn = _neighbours(md.vertices, neighbors)
         if operator == "cotangent":
-            K, mass, tri, topo = cloud_operator(md.vertices, neighbors=neighbors, backend=backend,
+            K, mass, tri, topo = cloud_operator(md.vertices, neighbors=neighbors, backend=which,
                                                 knn=knn)
             spacing = float(np.median(np.sqrt(2.0 * mass / math.sqrt(3.0))))
-            return K, mass, spacing, None, tri, topo
-        L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth, knn=knn)
-        return L, areas, h, s, None, None
+            return K, mass, spacing, None, TriangleGradient(md.vertices, tri, which, topo)
+        L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth,
+                                         knn=knn)
+        return L, areas, h, s, PointGradient(md.vertices, s, knn)
 
-    L, areas, h, s, tri, topo = build(md, knn)
+    L, areas, h, s, gradient = build(md)
     ncomp, labels = connected_components(L, directed=False)
-    if ncomp > 1 and keep_largest:
-        big = int(np.argmax(np.bincount(labels, weights=areas)))
-        keep = np.flatnonzero(labels == big)
-        md = _subset(md, keep, f"kept the largest of {ncomp} neighbour-graph components "
-                               f"({keep.size} of {labels.size} points)")
-        if md.n < max(k + 2, neighbors + 1):
-            raise InvalidMeshError(f"{md.source}: the largest component has {md.n} points, at "
-                                   f"least {max(k + 2, neighbors + 1)} are needed")
-        knn = _neighbours(md.vertices, neighbors)
-        L, areas, h, s, tri, topo = build(md, knn)
-        ncomp = 1
-    elif ncomp > 1 and min_component > 0:
+    if ncomp > 1 and (keep_largest or min_component > 0):
         comp_area = np.bincount(labels, weights=areas, minlength=ncomp)
-        big = comp_area >= min_component * comp_area.sum()
-        if not big.all():
-            keep = np.flatnonzero(big[labels])
-            md = _subset(md, keep, f"dropped {int((~big).sum())} floating fragment(s) of {ncomp} "
-                                   f"neighbour-graph components ({keep.size} of {labels.size} "
-                                   f"points kept)")
-            knn = _neighbours(md.vertices, neighbors)
-            L, areas, h, s, tri, topo = build(md, knn)
-            ncomp = int(big.sum())
+        keep_comp = components_to_keep(comp_area, keep_largest=keep_largest,
+                                       min_component=min_component)
+        if not keep_comp.all():
+            keep = np.flatnonzero(keep_comp[labels])
+            if keep_largest:
+                line = (f"kept the largest of {ncomp} neighbour-graph components "
+                        f"({keep.size} of {labels.size} points)")
+            else:
+                line = (f"dropped {int((~keep_comp).sum())} floating fragment(s) of {ncomp} "
+                        f"neighbour-graph components ({keep.size} of {labels.size} points kept)")
+            md = _subset(md, keep, line)
+            if keep_largest and md.n < max(min_vertices, neighbors + 1):
+                raise InvalidMeshError(f"{md.source}: the largest component has {md.n} points, at "
+                                       f"least {max(min_vertices, neighbors + 1)} are needed")
+            L, areas, h, s, gradient = build(md)
+            ncomp = int(keep_comp.sum())
     if ncomp > 1 and not keep_largest:
         warnings.warn(f"{md.source}: the neighbour graph of the point cloud has {ncomp} connected "
                       "components; each adds a zero eigenvalue (use keep_largest=True / "
-                      "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=2)
+                      "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=3)
     if operator == "cotangent" and np.any(areas <= 0):
         lone = int(np.sum(areas <= 0))
         areas = np.where(areas > 0, areas, areas[areas > 0].min())
         log.info("%s: %d points lie in no local triangle; given the smallest local area", md.source, lone)
-    mass = areas if operator == "cotangent" else None
-    area = float(areas.sum())
-    kappa = diffusivity(L, md.vertices, mass)
-    if not (kappa > 0 and math.isfinite(kappa)):
-        raise SpectrumError(f"{md.source}: the point-cloud operator is zero everywhere")
-    unit = kappa / area
-    lap("operator")
-    intensity = md.intensity if md.colors is not None else np.zeros(md.n)
-    texture_scale = TEXTURE_SCALE if texture_scale is None else texture_scale
-    ell = texture_length(area, h, texture_scale)
-    tau = smoothing_time(smoothing, kappa=kappa, length=ell)
-    if potential in ("log-gradient", "gradient"):
-        smooth = heat_smooth(L, intensity, tau, mass=mass)
-        if operator == "cotangent":
-            grad = vertex_gradient_norm(md.vertices, tri, smooth, backend=backend, topology=topo)
-        else:
-            grad = point_gradient_norm(md.vertices, smooth, s=s, knn=knn)
-    else:
-        grad = np.zeros(md.n)
-    lap("gradient")
-    base = {"operator": operator, "bandwidth": s,
-            "bandwidth_rule": (bandwidth if isinstance(bandwidth, str) else "explicit")
-            if operator == "belkin" else None,
-            "diffusivity": kappa, "area": area, "median_edge": h, "n_vertices": md.n,
-            "n_triangles": 0, "n_input_vertices": md.n_input_vertices, "neighbors": int(neighbors),
-            "mesh_components": int(ncomp), "operator_components": int(ncomp),
-            "repairs": list(md.repairs), "source": md.source, "input": "point cloud",
-            "intensity_rule": "BT.601 luma 0.299 r + 0.587 g + 0.114 b",
-            "backend": resolve_backend(backend) if operator == "cotangent" else "numpy",
-            "smoothing": float(smoothing), "smoothing_tau": tau,
-            "texture_scale": float(texture_scale), "texture_length": ell}
-    return signature_from_operator(
-        L, md.vertices, intensity, grad, mass=mass, vertex_area=areas, unit=unit, length=ell,
-        potential=potential, k=k, samples=samples, bins=bins, signature=signature, t0=t0, alpha0=alpha0, beta0=beta0, histogram=histogram,
-        histogram_upper=histogram_upper, threads=threads, keep_eigenvectors=keep_eigenvectors,
-        base_params=base, timings=timings, mesh=md, components=ncomp)
+    return Discretization(
+        data=md, stiffness=L, mass=areas if operator == "cotangent" else None, vertex_area=areas,
+        gradient_norm=gradient, area=float(areas.sum()), spacing=h, operator=operator,
+        backend=which, components=int(ncomp), operator_components=int(ncomp), bandwidth=s,
+        bandwidth_rule=bandwidth_rule_name(bandwidth) if operator == "belkin" else None,
+        n_triangles=0, record={"neighbors": int(neighbors), "input": "point cloud"})
+
+
+@dataclass(frozen=True)
+class Points:
+    """A point cloud with its own options, as an input of :func:`~o3d_schrodinger.describe`.
+
+    ``describe(Points(cloud, neighbors=8), **options)`` describes ``cloud`` with ``K = 8``
+    neighbours; ``describe(cloud)`` uses the default ``K``.
+
+    Attributes
+    ----------
+    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+    neighbors : int, optional
+        ``K`` (default :data:`NEIGHBORS`, or :data:`BELKIN_NEIGHBORS` for Belkin's operator).
+    """
+
+    cloud: object
+    neighbors: int | None = None
+
+    def discretize(self, options: BuildOptions, clock=None) -> Discretization:
+        """:func:`point_discretization` of the cloud with ``describe``'s ``options``."""
+        return point_discretization(self.cloud, neighbors=self.neighbors, clock=clock,
+                                    **options.as_dict())
 
 
 def _subset(md: MeshData, keep, line):
@@ -494,7 +505,7 @@ def _subset(md: MeshData, keep, line):
     new_index[keep] = np.arange(keep.size)
     inverse = md.inverse
     inverse = np.where(inverse >= 0, new_index[inverse], -1)
-    warnings.warn(f"{md.source}: {line}", RepairWarning, stacklevel=3)
+    warnings.warn(f"{md.source}: {line}", RepairWarning, stacklevel=4)
     log.info("%s: %s", md.source, line)
     return MeshData(vertices=md.vertices[keep], triangles=md.triangles,
                     colors=None if md.colors is None else md.colors[keep],

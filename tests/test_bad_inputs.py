@@ -19,7 +19,8 @@ from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperator
                                     KernelBuildError, OpenCLUnavailableError, RepairWarning)
 from o3d_schrodinger.mesh import as_mesh
 from o3d_schrodinger.operators import laplacian, vertex_gradient_norm
-from o3d_schrodinger.pointcloud import as_points, describe_points
+from o3d_schrodinger.pipeline import describe_points
+from o3d_schrodinger.pointcloud import as_points
 
 from conftest import icosphere, striped_colors
 

@@ -90,7 +90,7 @@ def test_random_meshes_never_crash(mesh, potential, k):
 @FUZZ
 @given(st.integers(1, 60), st.integers(0, 2 ** 32 - 1), st.booleans(), st.booleans())
 def test_random_point_clouds_never_crash(n, seed, duplicates, nan):
-    from o3d_schrodinger.pointcloud import describe_points
+    from o3d_schrodinger.pipeline import describe_points
 
     rng = np.random.default_rng(seed)
     p = rng.standard_normal((n, 3)) * 10.0 ** rng.integers(-3, 4)
