@@ -193,6 +193,27 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
                keep_largest=False, min_component=0.0, source="<array>", warn=True) -> MeshData:
     """Check arrays and repair a copy.
 
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    colors : (n, 3) array_like of float in [0, 1], optional
+    need_colors : bool
+    min_vertices : int
+        Fewest vertices left after the repairs.
+    keep_largest : bool
+    min_component : float
+    source : str
+        Named in every message.
+    warn : bool
+        Issue the repair warnings (they are logged either way).
+
+    Returns
+    -------
+    MeshData
+
+    Notes
+    -----
     Errors (:class:`InvalidMeshError` / :class:`InvalidTextureError`, both ``ValueError``):
     wrong shapes or dtypes, indices out of range, NaN/inf coordinates, too few vertices, bad
     colours. Repairs (one :class:`RepairWarning` each): exact duplicate vertices merged (colours

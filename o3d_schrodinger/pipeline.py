@@ -85,7 +85,25 @@ DEFAULTS = dict(potential="log-gradient", k=100, samples=100, bins=120, backend=
 
 @dataclass
 class Description:
-    """Everything :func:`describe` computed for one shape."""
+    """Everything :func:`describe` computed for one shape.
+
+    Attributes
+    ----------
+    signature : (d,) float64
+        The histogram (``bins``), the spectrum signature (``k``) or both concatenated.
+    eigenvalues : (k,) float64
+    eigenvectors : (n, k) float64, or None
+        ``M``-orthonormal; None with ``keep_eigenvectors=False``.
+    samples : (samples,) int
+        Farthest-point sources, indices into ``mesh``.
+    potential, intensity, gradient : (n,) float64
+    params : dict
+        JSON-able record of every choice and derived constant.
+    timings : dict
+        Seconds per stage.
+    mesh : MeshData
+        The checked input the indices refer to (no triangles for a point cloud).
+    """
 
     signature: np.ndarray
     eigenvalues: np.ndarray
@@ -139,7 +157,25 @@ def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
 
 
 def check_fraction(name, value) -> float:
-    """``value`` as a float in ``[0, 1]``, or ``ValueError`` naming ``name``."""
+    """``value`` as a float in ``[0, 1]``.
+
+    Parameters
+    ----------
+    name : str
+        The option, named in the error.
+    value : float
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    TypeError
+        Not a number.
+    ValueError
+        Outside ``[0, 1]``.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a number in [0, 1], got {type(value).__name__}")
     if not 0.0 <= float(value) <= 1.0:

@@ -168,10 +168,28 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
               warn: bool = True) -> MeshData:
     """A checked point cloud as :class:`~o3d_schrodinger.mesh.MeshData` with no triangles.
 
-    ``obj`` is an ``open3d.geometry.PointCloud``, a point-cloud file, or ``(points[, colors])``.
     Errors (``ValueError`` subclasses): wrong shapes, NaN/inf points, bad colours, fewer points
     than ``neighbors + 1`` or ``min_points``. Repair (one :class:`RepairWarning`): exact duplicate
-    points merged, colours averaged.
+    points merged, colours averaged
+    (:func:`~o3d_schrodinger.mesh.merge_duplicate_points`).
+
+    Parameters
+    ----------
+    obj : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+        ``points`` ``(n, 3)``, ``colors`` ``(n, 3)`` in ``[0, 1]``.
+    need_colors : bool
+    min_points : int
+        Fewest distinct points.
+    neighbors : int
+        ``K``: at least ``K + 1`` distinct points are needed.
+    warn : bool
+        Issue the repair warnings (they are logged either way).
+
+    Returns
+    -------
+    MeshData
+        ``p`` distinct points: ``vertices`` ``(p, 3)``, ``triangles`` ``(0, 3)``, ``inverse``
+        ``(n,)``.
     """
     source = "<array>"
     if isinstance(obj, (str, os.PathLike)):
@@ -307,6 +325,15 @@ def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.n
 
 def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=None):
     """Cotangent stiffness and lumped mass of a point cloud, on its local triangulations.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float, distinct
+    neighbors : int
+        ``K`` of the local triangulations.
+    backend : {"auto", "opencl", "numpy"}
+    knn : (dist, idx), optional
+        ``(n, K)`` neighbour distances and indices, when already computed.
 
     Returns
     -------
