@@ -16,16 +16,18 @@ from __future__ import annotations
 import logging
 import os
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .defects import mesh_defects
+from .checks import validate_arrays
 from .errors import InvalidMeshError, InvalidTextureError, RepairWarning
 from .meshfile import native_output_captured, read_mesh_file
 
 __all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
-           "read_mesh_file", "native_output_captured", "connected_components"]
+           "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
+           "merge_duplicate_points", "components_to_keep"]
 
 log = logging.getLogger(__name__)
 LUMA = np.array([0.299, 0.587, 0.114])
@@ -54,6 +56,14 @@ class MeshData:
         One line per repair made on the copy.
     source : str
         File name or a description of the input.
+    components : int
+        Connected components kept.
+    inverse : (n_input_vertices,) int64, or None
+        Index here of each input vertex (merged duplicates share one), -1 where a repair
+        dropped it; None when ``vertex_map`` alone maps back (nothing merged or dropped).
+    defects : dict of int, or None
+        The accepted topological defects (:func:`~o3d_schrodinger.defects.mesh_defects`) of a
+        triangle mesh; None for a point cloud.
     """
 
     vertices: np.ndarray
@@ -64,7 +74,8 @@ class MeshData:
     repairs: tuple = ()
     source: str = "<array>"
     components: int = 1
-    extra: dict = field(default_factory=dict)
+    inverse: np.ndarray | None = None
+    defects: dict | None = None
 
     @property
     def n(self) -> int:
@@ -80,7 +91,7 @@ class MeshData:
         Merged duplicates all receive the merged vertex's value."""
         values = np.asarray(values)
         out = np.full((self.n_input_vertices,) + values.shape[1:], fill, dtype=np.result_type(values, float))
-        inverse = self.extra.get("inverse")
+        inverse = self.inverse
         if inverse is None:
             out[self.vertex_map] = values
         else:
@@ -95,11 +106,6 @@ def intensity_from_colors(colors) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- checks and repairs
-def _shape_error(name, arr, expected):
-    return InvalidMeshError(f"{name} must be {expected}, got an array of shape {np.shape(arr)} "
-                            f"and dtype {getattr(arr, 'dtype', type(arr).__name__)}")
-
-
 def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_largest: bool = False,
             min_component: float = 0.0, warn: bool = True) -> MeshData:
     """Turn an Open3D ``TriangleMesh``, a mesh file path, a ``(vertices, triangles[, colors])``
@@ -170,58 +176,44 @@ def _recheck(md: MeshData, **checks) -> MeshData:
     """A :class:`MeshData` built by hand goes through :func:`check_mesh` like any input; the
     result maps back to ``md``'s own input (``vertex_map`` and ``to_input`` composed)."""
     again = check_mesh(md.vertices, md.triangles, md.colors, source=md.source, **checks)
-    old_inverse = md.extra.get("inverse")
+    old_inverse = md.inverse
     if old_inverse is None:
         old_inverse = np.full(md.n_input_vertices, -1, dtype=np.int64)
         old_inverse[np.asarray(md.vertex_map, dtype=np.int64)] = np.arange(md.n)
-    new_inverse = again.extra["inverse"]
+    new_inverse = again.inverse
     inverse = np.where(old_inverse >= 0, new_inverse[np.clip(old_inverse, 0, None)], -1)
     vertex_map = np.asarray(md.vertex_map, dtype=np.int64)[again.vertex_map]
-    extra = {**md.extra, **again.extra, "inverse": inverse}
     return MeshData(vertices=again.vertices, triangles=again.triangles, colors=again.colors,
                     vertex_map=vertex_map, n_input_vertices=md.n_input_vertices,
                     repairs=tuple(md.repairs) + again.repairs, source=md.source,
-                    components=again.components, extra=extra)
-
-
-def validate_arrays(vertices, triangles, *, source: str = "<array>"):
-    """Float64 ``(n, 3)`` vertices and int64 ``(m, 3)`` triangles (copies), or an error.
-
-    :class:`InvalidMeshError` (a ``ValueError``) for wrong shapes or dtypes (the message shows
-    what arrived), no vertices or no triangles, indices outside ``[0, n)`` (the first listed)
-    and NaN/inf coordinates (count and first indices). Nothing is repaired.
-    """
-    tag = f"{source}: " if source != "<array>" else ""
-    v = np.asarray(vertices)
-    if v.ndim != 2 or v.shape[1] != 3 or not np.issubdtype(v.dtype, np.number) or v.dtype == bool:
-        raise _shape_error(f"{tag}vertices", v, "an (n, 3) array of float")
-    t = np.asarray(triangles)
-    if t.size == 0 and t.ndim <= 2:
-        raise InvalidMeshError(f"{tag}mesh has no triangles ({v.shape[0]} vertices): a triangle mesh "
-                               "with at least one triangle is needed")
-    if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
-        raise _shape_error(f"{tag}triangles", t, "an (m, 3) array of int")
-    v = v.astype(np.float64, copy=True)
-    t = t.astype(np.int64, copy=True)
-    n0 = v.shape[0]
-    if n0 == 0:
-        raise InvalidMeshError(f"{tag}mesh is empty (0 vertices)")
-    bad = np.flatnonzero((t < 0).any(axis=1) | (t >= n0).any(axis=1))
-    if bad.size:
-        first = ", ".join(f"{i}:{t[i].tolist()}" for i in bad[:5])
-        raise InvalidMeshError(f"{tag}{bad.size} triangles index outside [0, {n0}) vertices; "
-                               f"first: {first}")
-    nonfinite = np.flatnonzero(~np.isfinite(v).all(axis=1))
-    if nonfinite.size:
-        raise InvalidMeshError(f"{tag}{nonfinite.size} vertices have NaN or infinite coordinates; "
-                               f"first indices: {nonfinite[:5].tolist()}")
-    return v, t
+                    components=again.components, inverse=inverse, defects=again.defects)
 
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
                keep_largest=False, min_component=0.0, source="<array>", warn=True) -> MeshData:
     """Check arrays and repair a copy.
 
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    colors : (n, 3) array_like of float in [0, 1], optional
+    need_colors : bool
+    min_vertices : int
+        Fewest vertices left after the repairs.
+    keep_largest : bool
+    min_component : float
+    source : str
+        Named in every message.
+    warn : bool
+        Issue the repair warnings (they are logged either way).
+
+    Returns
+    -------
+    MeshData
+
+    Notes
+    -----
     Errors (:class:`InvalidMeshError` / :class:`InvalidTextureError`, both ``ValueError``):
     wrong shapes or dtypes, indices out of range, NaN/inf coordinates, too few vertices, bad
     colours. Repairs (one :class:`RepairWarning` each): exact duplicate vertices merged (colours
@@ -231,33 +223,19 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     than ``min_component`` times the total area (floating fragments of a scan) are dropped with
     one repair warning. Non-manifold edges and
     vertices, holes and inconsistently oriented triangles are accepted: counted by
-    :func:`~o3d_schrodinger.defects.mesh_defects` into ``extra["defects"]`` and logged.
+    :func:`~o3d_schrodinger.defects.mesh_defects` into ``MeshData.defects`` and logged.
     """
     tag = f"{source}: " if source != "<array>" else ""
     v, t = validate_arrays(vertices, triangles, source=source)
     n0 = v.shape[0]
     repairs: list[str] = []
-    c = _check_colors(colors, n0, tag, need_colors, repairs)
+    c = check_colors(colors, n0, tag, need_colors, repairs)
     v = _rescale_extreme(v, repairs)
-    inverse = np.arange(n0)
 
     # exact duplicate vertices (texture seams): merge, average colours
-    uniq, first_idx, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
-    inv = inv.reshape(-1)
-    if uniq.shape[0] < n0:
-        order = np.argsort(first_idx)              # keep first-occurrence order
-        rank = np.empty_like(order)
-        rank[order] = np.arange(order.size)
-        inv = rank[inv]
-        merged = n0 - uniq.shape[0]
-        newv = v[first_idx[order]]
-        if c is not None:
-            sums = np.zeros((newv.shape[0], 3))
-            np.add.at(sums, inv, c)
-            c = sums / np.bincount(inv, minlength=newv.shape[0])[:, None]
-        t = inv[t]
-        inverse = inv
-        v = newv
+    v, c, inverse, merged = merge_duplicate_points(v, c)
+    if merged:
+        t = inverse[t]
         repairs.append(f"merged {merged} duplicated vertices (colours averaged)")
 
     # degenerate triangles: repeated index or (numerically) zero area
@@ -299,11 +277,8 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     if ncomp > 1 and (keep_largest or min_component > 0):
         areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
         comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
-        if keep_largest:
-            keep_comp = np.zeros(ncomp, dtype=bool)
-            keep_comp[int(np.argmax(comp_area))] = True
-        else:
-            keep_comp = comp_area >= min_component * comp_area.sum()
+        keep_comp = components_to_keep(comp_area, keep_largest=keep_largest,
+                                       min_component=min_component)
         if not keep_comp.all():
             keepv = np.flatnonzero(keep_comp[labels])
             new_index = np.full(v.shape[0], -1)
@@ -346,14 +321,98 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
                  ", ".join(f"{count} {name.replace('_', ' ')}" for name, count in defects.items() if count))
     return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
-                    extra={"inverse": inverse, "defects": defects})
+                    inverse=inverse, defects=defects)
+
+
+def merge_duplicate_points(points, colors=None):
+    """Merge exactly repeated points, in first-occurrence order, averaging their colours.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+    colors : (n, 3) float64, or None
+
+    Returns
+    -------
+    points : (p, 3) float64
+        The distinct points (``points`` itself when nothing repeats).
+    colors : (p, 3) float64, or None
+    inverse : (n,) int
+        Index in the result of each input point.
+    merged : int
+        ``n - p``.
+    """
+    n0 = points.shape[0]
+    if n0 == 0:
+        return points, colors, np.arange(0), 0
+    uniq, first, inv = np.unique(points, axis=0, return_index=True, return_inverse=True)
+    if uniq.shape[0] == n0:
+        return points, colors, np.arange(n0), 0
+    order = np.argsort(first)                      # keep first-occurrence order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    inverse = rank[inv.reshape(-1)]
+    merged = points[first[order]]
+    if colors is not None:
+        sums = np.zeros((merged.shape[0], 3))
+        np.add.at(sums, inverse, colors)
+        colors = sums / np.bincount(inverse, minlength=merged.shape[0])[:, None]
+    return merged, colors, inverse, n0 - merged.shape[0]
+
+
+def components_to_keep(comp_area, *, keep_largest: bool, min_component: float) -> np.ndarray:
+    """Which connected components a repair keeps.
+
+    Parameters
+    ----------
+    comp_area : (c,) float64
+        Area of each component.
+    keep_largest : bool
+        Keep the largest only.
+    min_component : float
+        Otherwise keep those of at least this fraction of the total area.
+
+    Returns
+    -------
+    (c,) bool
+    """
+    comp_area = np.asarray(comp_area, dtype=np.float64)
+    if keep_largest:
+        keep = np.zeros(comp_area.shape[0], dtype=bool)
+        keep[int(np.argmax(comp_area))] = True
+        return keep
+    return comp_area >= min_component * comp_area.sum()
 
 
 #: Colours this close outside [0, 1] (rounding in a writer) are clipped with a warning.
 COLOR_TOLERANCE = 1e-6
 
 
-def _check_colors(colors, n, tag, need_colors, repairs=None):
+def check_colors(colors, n, tag, need_colors, repairs=None):
+    """Checked per-vertex colours, or None.
+
+    Parameters
+    ----------
+    colors : (n, 3) array_like of float in [0, 1], or None
+    n : int
+        Number of vertices (or points) the colours belong to.
+    tag : str
+        Prefix of every message (``"file.ply: "`` or ``""``).
+    need_colors : bool
+        Raise when there are no colours.
+    repairs : list of str, optional
+        Receives one line when values within :data:`COLOR_TOLERANCE` of ``[0, 1]`` are clipped.
+
+    Returns
+    -------
+    (n, 3) float64 in [0, 1], or None
+
+    Raises
+    ------
+    InvalidTextureError
+        Missing colours (with ``need_colors``), a wrong shape, count or type, NaN/inf values, or
+        values outside ``[0, 1]`` (with a hint when they look 8- or 16-bit).
+    """
     if colors is None or (hasattr(colors, "__len__") and len(colors) == 0):
         if need_colors:
             raise InvalidTextureError(f"{tag}mesh has no vertex colours; the texture potential needs "

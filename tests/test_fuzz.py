@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from o3d_schrodinger import describe
@@ -85,10 +86,11 @@ def test_random_meshes_never_crash(mesh, potential, k):
     _check_description(d)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.integers(1, 60), st.integers(0, 2 ** 32 - 1), st.booleans(), st.booleans())
 def test_random_point_clouds_never_crash(n, seed, duplicates, nan):
-    from o3d_schrodinger.pointcloud import describe_points
+    from o3d_schrodinger.pipeline import describe_points
 
     rng = np.random.default_rng(seed)
     p = rng.standard_normal((n, 3)) * 10.0 ** rng.integers(-3, 4)
