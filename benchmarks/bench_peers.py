@@ -41,10 +41,10 @@ import scipy
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from o3d_schrodinger.krylov import factor_choice
-from o3d_schrodinger.operators import cotangent_operator, triangle_areas
+from o3d_schrodinger.spectral.krylov import factor_choice
+from o3d_schrodinger.discretization.operators import cotangent_operator, triangle_areas
 from o3d_schrodinger.pipeline import describe
-from o3d_schrodinger.spectrum import blas_threads, eigenpairs
+from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
 

@@ -7,7 +7,7 @@ edge midpoints (210k), one run measures
 * on the same generalised problem ``(K + M diag(V)) phi = lambda M phi`` (the default cotangent
   operator): scipy ``eigsh`` shift-invert with ``M`` and its defaults and no thread limit, scipy
   ``eigsh`` with one BLAS thread, and the block solver of
-  :func:`~o3d_schrodinger.spectrum.eigenpairs` (CHOLMOD when installed, and SuperLU), with the
+  :func:`~o3d_schrodinger.spectral.spectrum.eigenpairs` (CHOLMOD when installed, and SuperLU), with the
   largest eigenvalue difference and eigenspace angle against ARPACK;
 * the assembly: topology tables, cotangent stiffness + mass + gradient norm with the NumPy and
   OpenCL backends.
@@ -36,11 +36,11 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from o3d_schrodinger.krylov import cholmod_available
-from o3d_schrodinger.operators import cotangent_operator, vertex_gradient_norm
+from o3d_schrodinger.spectral.krylov import cholmod_available
+from o3d_schrodinger.discretization.operators import cotangent_operator, vertex_gradient_norm
 from o3d_schrodinger.pipeline import describe
-from o3d_schrodinger.spectrum import blas_threads, eigenpairs
-from o3d_schrodinger.topology import build_topology
+from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
+from o3d_schrodinger.discretization.topology import build_topology
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
 

@@ -10,7 +10,7 @@ the checkout; nothing is written into the repository):
 * ``twins`` (c): the ``patterns`` set plus the 20 michael poses painted with a second kind,
   as a class of their own: the same geometries in two classes that only texture separates;
 * ``scanlike``: every shape at its own resolution (as ``mixres``) with holes, floating
-  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.fairsets.scan_like`).
+  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.retrieval.fairsets.scan_like`).
 
 For each set and each potential (``none``, ``log-gradient``) it computes ``signature="both"`` once
 and scores the histogram, the spectrum and both; beside them D2 shape distributions, RGB
@@ -58,7 +58,8 @@ def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | No
     decimated to at most ``max_vertices``, for quick parameter studies)."""
     import open3d as o3d
 
-    from o3d_schrodinger.fairsets import decimate, mixed_resolution_counts, paint_pattern, scan_like
+    from o3d_schrodinger.retrieval.fairsets import (decimate, mixed_resolution_counts,
+                                                    paint_pattern, scan_like)
 
     entries = load_labels(folder)
     rng = np.random.default_rng(seed)
@@ -98,7 +99,7 @@ def _describe(args):
 
 def _baselines(args):
     name, (v, t, c) = args
-    from o3d_schrodinger.baselines import d2_histogram, rgb_histogram
+    from o3d_schrodinger.retrieval.baselines import d2_histogram, rgb_histogram
 
     return name, d2_histogram(v, t), rgb_histogram(v, t, c)
 
@@ -119,7 +120,7 @@ def _shapedna(args):
 
 
 def score(D, labels):
-    from o3d_schrodinger.retrieval import retrieval_metrics
+    from o3d_schrodinger.retrieval.metrics import retrieval_metrics
 
     m = retrieval_metrics(D, labels)
     return {k: m[k] for k in ("nearest_correct", "second_nearest_correct", "mean_within",
@@ -128,8 +129,8 @@ def score(D, labels):
 
 def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
             potentials=("none", "log-gradient"), baselines=True):
-    from o3d_schrodinger.baselines import l1_matrix
-    from o3d_schrodinger.retrieval import signature_distance_matrix
+    from o3d_schrodinger.retrieval.baselines import l1_matrix
+    from o3d_schrodinger.retrieval.metrics import signature_distance_matrix
 
     shapes = build_shapes(folder, which, max_vertices=max_vertices)
     names = [s[0] for s in shapes]

@@ -1,8 +1,8 @@
 """Benchmark (not a test): one query against 1,000,000 signatures, and all pairs of 1,000.
 
-Both use the exact closed-form 1-D EMD of :mod:`o3d_schrodinger.emd`. Targets: a query in
+Both use the exact closed-form 1-D EMD of :mod:`o3d_schrodinger.signature.emd`. Targets: a query in
 under 1 s and the 1,000 x 1,000 matrix in under 1 s. Also times loading signatures from an
-SQLite index (:mod:`o3d_schrodinger.index`) and a ranked :func:`~o3d_schrodinger.index.query`.
+SQLite index (:mod:`o3d_schrodinger.retrieval.index`) and a ranked :func:`~o3d_schrodinger.retrieval.index.query`.
 
 Run::
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.emd import emd_to_many, pairwise_emd
+from o3d_schrodinger.signature.emd import emd_to_many, pairwise_emd
 
 
 def random_signatures(n, bins, rng):
@@ -65,7 +65,7 @@ def bench_pairs(n, bins, rng, repeat):
 
 
 def bench_sqlite(n, bins, rng):
-    from o3d_schrodinger.index import SignatureIndex
+    from o3d_schrodinger.retrieval.index import SignatureIndex
 
     H = random_signatures(n, bins, rng)
     with tempfile.TemporaryDirectory() as tmp:

@@ -32,11 +32,11 @@ import open3d as o3d
 import scipy.sparse as sp
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.camera import colormap
-from o3d_schrodinger.opencl import resolve_backend
-from o3d_schrodinger.operators import diffusivity, triangle_areas
-from o3d_schrodinger.smoothing import heat_smooth
-from o3d_schrodinger.topology import build_topology
+from o3d_schrodinger.viz.camera import colormap
+from o3d_schrodinger.discretization.opencl import resolve_backend
+from o3d_schrodinger.discretization.operators import diffusivity, triangle_areas
+from o3d_schrodinger.discretization.smoothing import heat_smooth
+from o3d_schrodinger.discretization.topology import build_topology
 
 
 def best_of(repeat, fn):

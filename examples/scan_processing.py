@@ -31,8 +31,8 @@ import numpy as np
 import open3d as o3d
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.collection import signature_task
-from o3d_schrodinger.index import open_index
+from o3d_schrodinger.retrieval.collection import signature_task
+from o3d_schrodinger.retrieval.index import open_index
 
 
 def make_scan(path, *, seed=0):
@@ -59,7 +59,7 @@ def clean(mesh, *, min_fraction=0.05, triangles=None):
     """Cleaned, defragmented, decimated copy of an Open3D mesh (the input is not modified)."""
     m = o3d.geometry.TriangleMesh(mesh)
     if not m.has_vertex_colors() and m.has_triangle_uvs() and len(m.textures):
-        from o3d_schrodinger.uvtexture import texture_vertex_colors
+        from o3d_schrodinger.io.uvtexture import texture_vertex_colors
 
         m.vertex_colors = o3d.utility.Vector3dVector(texture_vertex_colors(m))
     m.remove_duplicated_vertices()

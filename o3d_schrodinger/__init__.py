@@ -1,28 +1,32 @@
 """o3d-schrodinger: Schrodinger diffusion signatures and retrieval for textured Open3D meshes.
 
-Pipeline (one module per stage, data flowing one way)::
+One pipeline (``pipeline.describe``), data flowing one way, a subpackage per stage::
 
-    mesh -> operators -> spectrum -> diffusion -> signatures -> emd -> retrieval
+    io -> discretization -> spectral -> signature -> retrieval
+    (files, checks)  (K, M, gradient)  (eigenpairs, diffusion)  (histograms, EMD)  (rankings)
 
-Reference: R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture".
+``viz`` draws, ``cli`` parses arguments and prints. Reference: R. Iglesias, R. Kimmel,
+"Schrodinger Diffusion for Shape Analysis with Texture".
 """
 
-from ._version import __version__
-from .collection import compute_signatures
-from .datasets import embedded_dataset, write_dataset
-from .diffusion import diffusion_distances, farthest_point_sampling, heat_kernel
-from .emd import emd, emd_closed_form, emd_pyemd, pairwise_emd
-from .errors import (BackendFallbackWarning, DisconnectedOperatorWarning, InvalidHistogramError,
-                     InvalidMeshError, InvalidTextureError, KernelBuildError, MeshFileError,
-                     OpenCLUnavailableError, RepairWarning, SpectrumError)
-from .mesh import MeshData, as_mesh, intensity_from_colors
-from .operators import (bandwidth, laplacian, potential, schrodinger_operator,
-                        vertex_gradient_norm)
-from .pipeline import DEFAULTS, Description, describe
-from .retrieval import (compare, distance_matrix, ranking, retrieval_metrics,
-                        signature_distance_matrix)
-from .signatures import distance_histogram
-from .spectrum import eigenpairs
+from o3d_schrodinger._version import __version__
+from o3d_schrodinger.retrieval.collection import compute_signatures
+from o3d_schrodinger.retrieval.datasets import embedded_dataset, write_dataset
+from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
+                                                heat_kernel)
+from o3d_schrodinger.signature.emd import emd, emd_closed_form, emd_pyemd, pairwise_emd
+from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperatorWarning,
+                                    InvalidHistogramError, InvalidMeshError, InvalidTextureError,
+                                    KernelBuildError, MeshFileError, OpenCLUnavailableError,
+                                    RepairWarning, SpectrumError)
+from o3d_schrodinger.io.mesh import MeshData, as_mesh, intensity_from_colors
+from o3d_schrodinger.discretization.operators import (bandwidth, laplacian, potential,
+                                                      schrodinger_operator, vertex_gradient_norm)
+from o3d_schrodinger.pipeline import DEFAULTS, Description, describe
+from o3d_schrodinger.retrieval.metrics import (compare, distance_matrix, ranking,
+                                               retrieval_metrics, signature_distance_matrix)
+from o3d_schrodinger.signature.descriptors import distance_histogram
+from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 
 __all__ = [

@@ -2,9 +2,9 @@
 
 :func:`describe` is the one entry point, for meshes and point clouds alike: it checks the
 options (:func:`resolve_options`), builds the input's
-:class:`~o3d_schrodinger.discretization.Discretization` (:func:`discretize`: a triangle mesh by
-:func:`~o3d_schrodinger.triangle_mesh.mesh_discretization`, a point cloud by
-:func:`~o3d_schrodinger.pointcloud.point_discretization`) and runs the stages every
+:class:`~o3d_schrodinger.discretization.base.Discretization` (:func:`discretize`: a triangle mesh by
+:func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization`, a point cloud by
+:func:`~o3d_schrodinger.discretization.pointcloud.point_discretization`) and runs the stages every
 discretisation shares (:func:`describe_discretization`): the intensity, denoised by a short heat
 diffusion, its gradient, the potential, the eigenpairs, the diffusion distances and the
 signature, with one ``params`` record.
@@ -18,7 +18,7 @@ changes no signature beyond discretisation error:
 * the eigenvalue unit ``lambda_u = kappa / area``. For the cotangent operator ``kappa = 1``
   exactly (the eigenvalues are in 1 / length^2) and ``lambda_j / lambda_u = lambda_j area``
   follows Weyl's law ``~ 4 pi j`` (on the unit sphere exactly ``4 pi l(l+1)``); for Belkin's
-  operator ``kappa`` is its measured diffusivity (:func:`~o3d_schrodinger.operators.diffusivity`);
+  operator ``kappa`` is its measured diffusivity (:func:`~o3d_schrodinger.discretization.operators.diffusivity`);
 * time ``t = T0 / lambda_u`` with ``T0 = 0.01``: the expansion with k = 100 terms has converged
   (``lambda_100`` is about 1250 units, so the last mode's weight ``exp(-2 lambda_100 t)`` is
   about ``e^-25``) while the first modes keep weights above 0.6;
@@ -28,7 +28,7 @@ changes no signature beyond discretisation error:
   the earlier default) a fresh paint instance of the same pattern kind moved a signature more
   than a change of class did (fair benchmarks in the README);
 * ``beta = BETA0 * ell`` with ``BETA0 = 1`` and ``ell`` the texture length
-  (:func:`~o3d_schrodinger.smoothing.texture_length`, ``max(0.05 sqrt(area), median edge)``):
+  (:func:`~o3d_schrodinger.discretization.smoothing.texture_length`, ``max(0.05 sqrt(area), median edge)``):
   ``beta |grad I|`` is the intensity change over ``ell``, whatever the resolution;
 * smoothing ``SMOOTHING0 = 2``: before its gradient the intensity is diffused over ``2 ell``
   (``0.1 sqrt(area)``), a length every mesh of 2k vertices or more resolves, so a mesh, its
@@ -49,20 +49,26 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .checks import check_bandwidth, check_histogram_upper
-from .diffusion import diffusion_distances, farthest_point_sampling, source_areas
-from .discretization import BuildOptions, Discretizable, Discretization
-from .errors import DisconnectedOperatorWarning, InvalidMeshError, InvalidTextureError
-from .mesh import MIN_COMPONENT, MeshData
-from .opencl import BACKENDS
-from .operators import OPERATORS, POTENTIALS, potential as potential_of
-from .pointcloud import Points, is_point_cloud, point_discretization
-from .signatures import (DEFAULT_SIGNATURE, SIGNATURES, distance_histogram, rms_distance,
-                         spectrum_signature)
-from .smoothing import TEXTURE_SCALE, heat_smooth, smoothing_time, texture_length
-from .spectrum import eigenpairs
-from .timing import StageClock
-from .triangle_mesh import mesh_discretization
+from o3d_schrodinger.io.checks import check_bandwidth, check_histogram_upper
+from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
+                                                source_areas)
+from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
+from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError,
+                                    InvalidTextureError)
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData
+from o3d_schrodinger.discretization.opencl import BACKENDS
+from o3d_schrodinger.discretization.operators import (OPERATORS, POTENTIALS,
+                                                      potential as potential_of)
+from o3d_schrodinger.discretization.pointcloud import Points, is_point_cloud, point_discretization
+from o3d_schrodinger.signature.descriptors import (DEFAULT_SIGNATURE, SIGNATURES,
+                                                   distance_histogram, rms_distance,
+                                                   spectrum_signature)
+from o3d_schrodinger.discretization.smoothing import (TEXTURE_SCALE, heat_smooth, smoothing_time,
+                                                      texture_length)
+from o3d_schrodinger.spectral.krylov import factor_choice
+from o3d_schrodinger.spectral.spectrum import eigenpairs, solver_threads
+from o3d_schrodinger.timing import StageClock
+from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
 __all__ = ["describe", "describe_points", "describe_discretization", "discretize", "Description",
            "DEFAULTS", "Options", "resolve_options", "resolve_parameters"]
@@ -118,8 +124,8 @@ class Description:
 
     def to_open3d(self, field: str = "texture", **options):
         """An Open3D mesh or point cloud coloured by ``field`` ("texture", "potential",
-        "kernel", "distance", "sources"); see :func:`o3d_schrodinger.export.to_open3d`."""
-        from .export import to_open3d
+        "kernel", "distance", "sources"); see :func:`o3d_schrodinger.io.export.to_open3d`."""
+        from o3d_schrodinger.io.export import to_open3d
 
         return to_open3d(self, field, **options)
 
@@ -142,7 +148,7 @@ def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
     Parameters
     ----------
     potential : str
-        One of :data:`~o3d_schrodinger.operators.POTENTIALS` (checked here).
+        One of :data:`~o3d_schrodinger.discretization.operators.POTENTIALS` (checked here).
     t0, alpha0, beta0 : float, optional
         None gives :data:`T0`, :data:`ALPHA0`, :data:`BETA0`.
 
@@ -188,7 +194,7 @@ def _check_choice(name, value, choices):
         raise ValueError(f"{name} must be one of {choices}, got {value!r}")
 
 
-#: ``params["intensity_rule"]``: how colours become the intensity (:mod:`~o3d_schrodinger.mesh`).
+#: ``params["intensity_rule"]``: how colours become the intensity (:mod:`~o3d_schrodinger.io.mesh`).
 INTENSITY_RULE = "BT.601 luma 0.299 r + 0.587 g + 0.114 b"
 
 
@@ -233,8 +239,8 @@ def resolve_options(*, potential, k, samples, bins, backend, operator, signature
     unknown ``operator``, ``signature``, ``backend`` or ``potential``, a ``k``, ``samples`` or
     ``bins`` that is not a positive integer, a ``min_component`` outside ``[0, 1]``; ``TypeError``
     or ``ValueError`` for a bad ``bandwidth`` or ``histogram_upper``
-    (:mod:`~o3d_schrodinger.checks`). ``smoothing`` and ``texture_scale`` are checked where they
-    are used (:mod:`~o3d_schrodinger.smoothing`).
+    (:mod:`~o3d_schrodinger.io.checks`). ``smoothing`` and ``texture_scale`` are checked where they
+    are used (:mod:`~o3d_schrodinger.discretization.smoothing`).
 
     Returns
     -------
@@ -252,8 +258,8 @@ def resolve_options(*, potential, k, samples, bins, backend, operator, signature
                    operator=operator, signature=signature, bandwidth=bandwidth, t0=t0,
                    alpha0=alpha0, beta0=beta0, histogram=histogram, histogram_upper=histogram_upper,
                    keep_largest=keep_largest, min_component=check_fraction("min_component", min_component),
-                   threads=threads, keep_eigenvectors=keep_eigenvectors, smoothing=smoothing,
-                   texture_scale=texture_scale)
+                   threads=solver_threads(threads), keep_eigenvectors=keep_eigenvectors,
+                   smoothing=smoothing, texture_scale=texture_scale)
 
 
 def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: int = 100,
@@ -261,7 +267,7 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
              signature: str = DEFAULT_SIGNATURE, bandwidth="robust", t0: float | None = None,
              alpha0: float | None = None, beta0: float | None = None, histogram: str = "rms",
              histogram_upper: float = 3.0, keep_largest: bool = False,
-             min_component: float = MIN_COMPONENT, threads: int | None = 1,
+             min_component: float = MIN_COMPONENT, threads: int | str | None = "auto",
              keep_eigenvectors: bool = True, smoothing: float = SMOOTHING0,
              texture_scale: float = TEXTURE_SCALE) -> Description:
     """Schrodinger diffusion signature of a textured mesh or a coloured point cloud.
@@ -270,10 +276,10 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     ----------
     mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor API), path, tuple, MeshData, Points, Discretizable or Discretization
         A triangle mesh (object, file, ``(vertices, triangles[, colors])`` or
-        :class:`~o3d_schrodinger.mesh.MeshData`), a point cloud (object, a file that holds
-        points and no faces, or :class:`~o3d_schrodinger.pointcloud.Points` to choose its
+        :class:`~o3d_schrodinger.io.mesh.MeshData`), a point cloud (object, a file that holds
+        points and no faces, or :class:`~o3d_schrodinger.discretization.pointcloud.Points` to choose its
         neighbour count), any other input with a ``discretize(options, clock)`` method, or a
-        ready :class:`~o3d_schrodinger.discretization.Discretization` (used as it is: its
+        ready :class:`~o3d_schrodinger.discretization.base.Discretization` (used as it is: its
         operator, bandwidth and repairs are its own). Vertex colours in ``[0, 1]`` are needed
         for every potential except ``"none"``.
     potential : {"none", "log-gradient", "gradient", "intensity", "log-intensity"}
@@ -287,21 +293,21 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     operator : {"cotangent", "belkin"}
         ``"cotangent"`` (default): cotangent stiffness with lumped mass, the generalised problem
         ``(K + M diag(V)) phi = lambda M phi``. ``"belkin"``: the paper's Gaussian one-ring
-        operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.operators`.
+        operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.discretization.operators`.
     signature : {"spectrum", "histogram", "both"}
         ``"spectrum"`` (default): the area-normalised, reweighted eigenvalues of the
-        Schrodinger operator (:func:`~o3d_schrodinger.signatures.spectrum_signature`), compared
+        Schrodinger operator (:func:`~o3d_schrodinger.signature.descriptors.spectrum_signature`), compared
         by Euclidean distance; ``"histogram"``: the paper's histogram of diffusion distances,
         compared by EMD; ``"both"``: the two concatenated (histogram first). The spectrum
         retrieved at least as well as the histogram on every fair benchmark (README).
     bandwidth : {"robust", "paper"} or float
         Gaussian bandwidth of ``operator="belkin"``, see
-        :func:`~o3d_schrodinger.discretization.gaussian_bandwidth`; ignored by the cotangent
+        :func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`; ignored by the cotangent
         operator.
     t0, alpha0, beta0 : float, optional
         Dimensionless time, potential strength and gradient scale (module docstring).
     histogram : {"rms", "max"}
-        Binning rule, see :mod:`~o3d_schrodinger.signatures`.
+        Binning rule, see :mod:`~o3d_schrodinger.signature.descriptors`.
     histogram_upper : float
         The histogram covers ``[0, histogram_upper]`` in units of its scale.
     keep_largest : bool
@@ -309,17 +315,20 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     min_component : float
         Drop connected components smaller than this fraction of the total area (floating
         fragments of a scan), with one repair warning; 0 keeps every component.
-    threads : int or None
-        BLAS threads of the eigen-solver.
+    threads : "auto", int or None
+        BLAS threads inside the eigen-solve only (a thread-pool limit around it, never set
+        process-wide): ``"auto"`` is the cores per worker (``O3DS_THREADS``, which the process
+        pool sets, else this process's cores); None leaves BLAS as it is. Recorded in
+        ``params["threads"]``.
     keep_eigenvectors : bool
         Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
-        intensity before its gradient, see :mod:`~o3d_schrodinger.smoothing`; 0 turns it off.
+        intensity before its gradient, see :mod:`~o3d_schrodinger.discretization.smoothing`; 0 turns it off.
     texture_scale : float
         The texture length ``ell = max(texture_scale * sqrt(area), median edge)`` over which
         colours are smoothed and with which ``beta = beta0 * ell``
-        (:func:`~o3d_schrodinger.smoothing.texture_length`); 0 gives the median edge.
+        (:func:`~o3d_schrodinger.discretization.smoothing.texture_length`); 0 gives the median edge.
 
     Returns
     -------
@@ -331,7 +340,7 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     Notes
     -----
     Every option is checked before any work (:func:`resolve_options`); the input becomes a
-    :class:`~o3d_schrodinger.discretization.Discretization` (:func:`discretize`) and
+    :class:`~o3d_schrodinger.discretization.base.Discretization` (:func:`discretize`) and
     :func:`describe_discretization` runs the stages after the operator.
     """
     options = resolve_options(
@@ -353,8 +362,8 @@ def describe_points(cloud, *, neighbors: int | None = None, **options) -> Descri
     cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
         ``points`` ``(n, 3)``, ``colors`` ``(n, 3)`` in ``[0, 1]``.
     neighbors : int, optional
-        Default :data:`~o3d_schrodinger.pointcloud.NEIGHBORS` for the cotangent operator,
-        :data:`~o3d_schrodinger.pointcloud.BELKIN_NEIGHBORS` for Belkin's.
+        Default :data:`~o3d_schrodinger.discretization.pointcloud.NEIGHBORS` for the cotangent operator,
+        :data:`~o3d_schrodinger.discretization.pointcloud.BELKIN_NEIGHBORS` for Belkin's.
     **options
         Those of :func:`describe`.
 
@@ -367,17 +376,17 @@ def describe_points(cloud, *, neighbors: int | None = None, **options) -> Descri
 
 
 def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discretization:
-    """The :class:`~o3d_schrodinger.discretization.Discretization` of an input of :func:`describe`.
+    """The :class:`~o3d_schrodinger.discretization.base.Discretization` of an input of :func:`describe`.
 
     Parameters
     ----------
     obj
-        A :class:`~o3d_schrodinger.discretization.Discretization` (returned as it is), an input
+        A :class:`~o3d_schrodinger.discretization.base.Discretization` (returned as it is), an input
         with a ``discretize(options, clock)`` method
-        (:class:`~o3d_schrodinger.discretization.Discretizable`), a point cloud
-        (:func:`~o3d_schrodinger.pointcloud.is_point_cloud`:
-        :func:`~o3d_schrodinger.pointcloud.point_discretization`) or a triangle mesh
-        (:func:`~o3d_schrodinger.triangle_mesh.mesh_discretization`).
+        (:class:`~o3d_schrodinger.discretization.base.Discretizable`), a point cloud
+        (:func:`~o3d_schrodinger.discretization.pointcloud.is_point_cloud`:
+        :func:`~o3d_schrodinger.discretization.pointcloud.point_discretization`) or a triangle mesh
+        (:func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization`).
     options : BuildOptions, optional
     clock : StageClock, optional
         Given to the builder, which laps its input stages.
@@ -509,6 +518,7 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         "histogram": info.as_dict() if info is not None else None,
         "near_zero_eigenvalues": near_zero, "generalized": mass is not None,
         "ground_distance": "|i - j| in bins" if info is not None else None,
+        "threads": options.threads, "factorisation": factor_choice("auto", n),
     }
     return Description(signature=np.concatenate(parts), eigenvalues=vals,
                        eigenvectors=vecs if options.keep_eigenvectors else None,

@@ -79,7 +79,7 @@ def textured_sphere():
 def opencl_required():
     """In CI the OpenCL path must run: a missing device is a failure there, a skip elsewhere."""
     from o3d_schrodinger.errors import OpenCLUnavailableError
-    from o3d_schrodinger.opencl import get_context
+    from o3d_schrodinger.discretization.opencl import get_context
 
     try:
         get_context()
@@ -102,7 +102,7 @@ def cli(monkeypatch, capsys):
     """``o3d-schrodinger ARGS`` in this process -> (exit status, stdout, stderr)."""
     import warnings
 
-    from o3d_schrodinger.cli import main
+    from o3d_schrodinger.cli.main import main
 
     monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)  # main() replaces it
 

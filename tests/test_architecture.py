@@ -98,7 +98,7 @@ def test_the_checker_sees_a_cycle_behind_a_function_level_import(tmp_path):
 
 def test_no_import_cycles():
     modules = _modules()
-    assert f"{NAME}.pipeline" in modules and f"{NAME}.discretization" in modules
+    assert f"{NAME}.pipeline" in modules and f"{NAME}.discretization.base" in modules
     assert _cycles(_graph(modules)) == []
 
 
@@ -112,5 +112,6 @@ def test_no_private_names_imported_across_modules():
 def test_discretisations_do_not_import_the_orchestrator():
     """A discretisation is built without the pipeline: pipeline imports them, never back."""
     graph = _graph(_modules())
-    for module in ("discretization", "triangle_mesh", "pointcloud", "mesh"):
+    for module in ("discretization.base", "discretization.triangle_mesh",
+                   "discretization.pointcloud", "io.mesh"):
         assert f"{NAME}.pipeline" not in graph[f"{NAME}.{module}"], module

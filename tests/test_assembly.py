@@ -9,10 +9,10 @@ import threading
 import numpy as np
 import pytest
 
-from o3d_schrodinger import opencl
+from o3d_schrodinger.discretization.base import opencl
 from o3d_schrodinger.errors import OpenCLUnavailableError
-from o3d_schrodinger.operators import (assemble_cotangent, cotangent_operator, portable_exp,
-                                       segment_sums)
+from o3d_schrodinger.discretization.operators import (assemble_cotangent, cotangent_operator,
+                                                      portable_exp, segment_sums)
 
 from surfaces import graded_sphere
 
@@ -48,7 +48,7 @@ def test_portable_exp_is_libm_to_one_ulp():
 
 def test_portable_exp_matches_the_kernel(opencl_required):
     # Belkin's operator is the only kernel with an exponential: equal data means equal exp
-    from o3d_schrodinger.operators import laplacian
+    from o3d_schrodinger.discretization.operators import laplacian
 
     v, t = graded_sphere(2, 6.0)
     for s in (0.01, 0.05, 0.3):  # weights from ~1 down to underflow

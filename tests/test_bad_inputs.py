@@ -12,15 +12,16 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from o3d_schrodinger import describe, opencl
-from o3d_schrodinger.emd import check_histogram, emd, emd_closed_form, pairwise_emd
+from o3d_schrodinger import describe
+from o3d_schrodinger.discretization.base import opencl
+from o3d_schrodinger.signature.emd import check_histogram, emd, emd_closed_form, pairwise_emd
 from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperatorWarning,
                                     InvalidHistogramError, InvalidMeshError, InvalidTextureError,
                                     KernelBuildError, OpenCLUnavailableError, RepairWarning)
-from o3d_schrodinger.mesh import as_mesh
-from o3d_schrodinger.operators import laplacian, vertex_gradient_norm
+from o3d_schrodinger.io.mesh import as_mesh
+from o3d_schrodinger.discretization.operators import laplacian, vertex_gradient_norm
 from o3d_schrodinger.pipeline import describe_points
-from o3d_schrodinger.pointcloud import as_points
+from o3d_schrodinger.discretization.pointcloud import as_points
 
 from conftest import icosphere, striped_colors
 
@@ -152,7 +153,7 @@ def test_non_manifold_holes_and_flips_are_accepted_and_reported(small, caplog):
     v2 = np.vstack([v, apex])
     f2 = np.vstack([f, [[f[10, 0], f[10, 1], len(v)]]])
     c2 = np.vstack([c, c[:1]])
-    with caplog.at_level(logging.INFO, logger="o3d_schrodinger.mesh"):
+    with caplog.at_level(logging.INFO, logger="o3d_schrodinger.io.mesh"):
         d = describe((v2, f2, c2), **FAST)
     defects = d.params["defects"]
     assert defects["non_manifold_edges"] == 1
@@ -388,7 +389,7 @@ SUBPROCESS = ("truncated.ply", "image.obj", "huge.pcd")
 
 @pytest.mark.slow
 def test_bad_files_give_one_line_error_naming_the_file(tmp_path, small, capfd):
-    from o3d_schrodinger.cli import main
+    from o3d_schrodinger.cli.main import main
 
     names = _write_bad_files(tmp_path, small)
     procs = {name: subprocess.Popen(

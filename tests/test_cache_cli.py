@@ -11,9 +11,10 @@ import warnings
 import numpy as np
 import pytest
 
-from o3d_schrodinger.cache import (DEFAULT_MAX_MB, ENV_MAX_MB, SignatureCache, cache_entries,
-                                   cache_info, clear_cache, evict, max_cache_bytes)
-from o3d_schrodinger.collection import compute_signatures, list_meshes
+from o3d_schrodinger.retrieval.cache import (DEFAULT_MAX_MB, ENV_MAX_MB, SignatureCache,
+                                             cache_entries, cache_info, clear_cache, evict,
+                                             max_cache_bytes)
+from o3d_schrodinger.retrieval.collection import compute_signatures, list_meshes
 from o3d_schrodinger.errors import CacheWarning
 from shape_folders import write_folder
 
@@ -113,7 +114,7 @@ def test_clear_keeps_a_pocl_slot_a_process_holds(tmp_path):
 
 
 def test_main_leaves_no_process_wide_state(tmp_path, capsys, monkeypatch):
-    from o3d_schrodinger.cli import main
+    from o3d_schrodinger.cli.main import main
 
     monkeypatch.setattr(logging.getLogger(), "handlers", [])  # as in a fresh interpreter
     before = (warnings.showwarning, list(warnings.filters), list(logging.getLogger().handlers),

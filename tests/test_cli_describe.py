@@ -8,7 +8,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from o3d_schrodinger.cli import main
+from o3d_schrodinger.cli.main import main
 
 from conftest import icosphere, striped_colors
 

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 import o3d_schrodinger
-from o3d_schrodinger.cli import main
+from o3d_schrodinger.cli.main import main
 
 
 def test_version_flag_prints_the_package_version(capsys):

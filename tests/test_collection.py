@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import icosphere, striped_colors
-from o3d_schrodinger import collection, opencl
-from o3d_schrodinger.collection import (compute_signatures, default_cache_dir, file_digest,
-                                        labels_from_names, list_meshes, params_key, read_labels,
-                                        signature_task)
+from o3d_schrodinger.retrieval.metrics import collection
+from o3d_schrodinger.discretization.base import opencl
+from o3d_schrodinger.retrieval.collection import (compute_signatures, default_cache_dir,
+                                                  file_digest, labels_from_names, list_meshes,
+                                                  params_key, read_labels, signature_task)
 from o3d_schrodinger.errors import MeshFileError, RepairWarning
 
 PARAMS = {"k": 10, "samples": 10, "bins": 16, "backend": "numpy", "signature": "histogram"}

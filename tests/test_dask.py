@@ -14,7 +14,7 @@ import warnings
 
 import pytest
 
-from o3d_schrodinger.cli import main
+from o3d_schrodinger.cli.main import main
 
 from conftest import require_module
 from shape_folders import FAST, cli_env, rankings, run_cli, write_folder

@@ -10,8 +10,8 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from o3d_schrodinger.datasets import CLASSES, Shape, embedded_dataset, write_dataset
-from o3d_schrodinger.mesh import as_mesh
+from o3d_schrodinger.retrieval.datasets import CLASSES, Shape, embedded_dataset, write_dataset
+from o3d_schrodinger.io.mesh import as_mesh
 
 
 @pytest.fixture(scope="module")

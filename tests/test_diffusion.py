@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from o3d_schrodinger.diffusion import (diffusion_distances, farthest_point_sampling, heat_kernel,
-                                       spectral_weights)
-from o3d_schrodinger.operators import bandwidth, laplacian, natural_scale
-from o3d_schrodinger.spectrum import eigenpairs
+from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
+                                                heat_kernel, spectral_weights)
+from o3d_schrodinger.discretization.operators import bandwidth, laplacian, natural_scale
+from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 from conftest import icosphere
 

@@ -9,12 +9,12 @@ import pytest
 
 from conftest import icosphere, striped_colors
 from o3d_schrodinger import describe
-from o3d_schrodinger.discretization import (BuildOptions, Discretizable, Discretization,
-                                            gaussian_bandwidth)
+from o3d_schrodinger.discretization.base import (BuildOptions, Discretizable, Discretization,
+                                                 gaussian_bandwidth)
 from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError
 from o3d_schrodinger.pipeline import describe_points, discretize
-from o3d_schrodinger.pointcloud import Points, point_discretization
-from o3d_schrodinger.triangle_mesh import mesh_discretization
+from o3d_schrodinger.discretization.pointcloud import Points, point_discretization
+from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
 KW = dict(k=12, samples=10, bins=16, backend="numpy", signature="both")
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from o3d_schrodinger.emd import (emd, emd_closed_form, emd_pyemd, emd_to_many, ground_distance,
-                                 pairwise_emd, quantize)
+from o3d_schrodinger.signature.emd import (emd, emd_closed_form, emd_pyemd, emd_to_many,
+                                           ground_distance, pairwise_emd, quantize)
 from o3d_schrodinger.errors import InvalidHistogramError
 
 

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from o3d_schrodinger.cli import main
-from o3d_schrodinger.datasets import write_dataset
+from o3d_schrodinger.cli.main import main
+from o3d_schrodinger.retrieval.datasets import write_dataset
 
 FAST = ["--k", "30", "--samples", "30", "--workers", "1"]
 KEYS = {"n", "nearest_correct", "second_nearest_correct", "mean_within", "mean_between",
@@ -114,7 +114,7 @@ def test_compare_needs_a_texture_potential(tmp_path, capsys):
 
 
 def test_demo_writes_results_and_figures(tmp_path, monkeypatch, capsys):
-    import o3d_schrodinger.figures as figures
+    import o3d_schrodinger.viz.figures as figures
 
     seen = {}
     real = figures.field_figure

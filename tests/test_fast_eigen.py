@@ -8,13 +8,15 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger import krylov
-from o3d_schrodinger.krylov import (block_krylov_schur, cholespy_available, cholmod_available,
-                                    count_below, qdldl_available, shift_invert)
-from o3d_schrodinger.operators import (bandwidth, edge_lengths, laplacian, natural_scale, potential,
-                                       vertex_gradient_norm)
-from o3d_schrodinger.spectrum import check_converged, default_shift, eigenpairs
-from o3d_schrodinger.topology import build_topology
+from o3d_schrodinger.spectral import krylov
+from o3d_schrodinger.spectral.krylov import (block_krylov_schur, cholespy_available,
+                                             cholmod_available, count_below, qdldl_available,
+                                             shift_invert)
+from o3d_schrodinger.discretization.operators import (bandwidth, edge_lengths, laplacian,
+                                                      natural_scale, potential,
+                                                      vertex_gradient_norm)
+from o3d_schrodinger.spectral.spectrum import check_converged, default_shift, eigenpairs
+from o3d_schrodinger.discretization.topology import build_topology
 
 from conftest import icosphere
 
@@ -93,7 +95,7 @@ def test_multiplicity_larger_than_block_is_found():
 
 
 def test_a_missed_eigenvalue_is_detected(bumpy, monkeypatch):
-    import o3d_schrodinger.spectrum as spectrum
+    import o3d_schrodinger.spectral.spectrum as spectrum
 
     real = spectrum.block_krylov_schur
     calls = []
@@ -215,7 +217,7 @@ def test_opencl_keeps_topology_on_device(opencl_required):
 def test_wolf_matches_arpack(tosca_dir):
     import open3d as o3d
 
-    from o3d_schrodinger.mesh import intensity_from_colors
+    from o3d_schrodinger.io.mesh import intensity_from_colors
 
     with open(tosca_dir / "labels.csv", newline="") as fh:
         rows = {r["file"]: r for r in csv.DictReader(fh)}
@@ -281,7 +283,7 @@ def test_converged_pairs_are_checked_against_the_eigen_equation(bumpy, monkeypat
     with pytest.raises(SpectrumError, match="orthonormal"):
         check_converged(S, dvals[:k], skewed, residual_rtol=1.0)
     # a solver returning such pairs is caught by eigenpairs itself
-    from o3d_schrodinger import spectrum
+    from o3d_schrodinger.spectral import spectrum
 
     def bad_solver(solve, n, kk, **kw):
         theta, X, info = krylov.block_krylov_schur(solve, n, kk, **kw)
@@ -298,8 +300,8 @@ def test_auto_verify_grows_the_block_through_sphere_multiplicities(monkeypatch):
     """On a round sphere l = 1, 2 have 3 and 5 eigenvalues (icosahedral symmetry keeps them
     exactly equal): a block of 2 cannot hold them, the found clusters reveal it, the count
     runs and the block grows until LAPACK's spectrum is matched, multiplicities and all."""
-    import o3d_schrodinger.spectrum as spectrum
-    from o3d_schrodinger.operators import cotangent_laplacian
+    import o3d_schrodinger.spectral.spectrum as spectrum
+    from o3d_schrodinger.discretization.operators import cotangent_laplacian
 
     v, f = icosphere(3)
     K, mass = cotangent_laplacian(v, f, backend="numpy")
@@ -320,7 +322,7 @@ def test_failure_paths_of_the_block_solver(bumpy, monkeypatch, caplog):
     error when it cannot help."""
     import logging
 
-    import o3d_schrodinger.spectrum as spectrum
+    import o3d_schrodinger.spectral.spectrum as spectrum
 
     S, dvals, _ = bumpy
     real = spectrum.block_krylov_schur
@@ -334,7 +336,7 @@ def test_failure_paths_of_the_block_solver(bumpy, monkeypatch, caplog):
         return real(solve, n, k, **kw)
 
     monkeypatch.setattr(spectrum, "block_krylov_schur", fails_once)
-    with caplog.at_level(logging.INFO, logger="o3d_schrodinger.spectrum"):
+    with caplog.at_level(logging.INFO, logger="o3d_schrodinger.spectral.spectrum"):
         vals, _ = eigenpairs(S, 10, method="block", block=4)
     np.testing.assert_allclose(vals, dvals[:10], rtol=1e-10)
     assert seen == [(4, spectrum.REORTH), (4, 2.0)]
@@ -368,7 +370,7 @@ def test_failure_paths_of_the_block_solver(bumpy, monkeypatch, caplog):
     monkeypatch.setattr(spectrum, "block_krylov_schur", real)
     monkeypatch.setattr(spectrum, "count_below", lambda *a, **kw: None)
     caplog.clear()
-    with caplog.at_level(logging.WARNING, logger="o3d_schrodinger.spectrum"):
+    with caplog.at_level(logging.WARNING, logger="o3d_schrodinger.spectral.spectrum"):
         vals, _ = eigenpairs(S, 10, method="block", block=4, verify=True)
     np.testing.assert_allclose(vals, dvals[:10], rtol=1e-10)
     assert "could not be made" in caplog.text

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from o3d_schrodinger.collection import compute_signatures, params_key, read_labels
+from o3d_schrodinger.retrieval.collection import compute_signatures, params_key, read_labels
 from o3d_schrodinger.errors import CacheWarning, WorkerCrashError
-from o3d_schrodinger.executor import WorkerPool, _probe
-from o3d_schrodinger.index import IndexFileError, SignatureIndex
+from o3d_schrodinger.retrieval.executor import WorkerPool, _probe
+from o3d_schrodinger.retrieval.index import IndexFileError, SignatureIndex
 from shape_folders import FAST, cli_command, cli_env, write_folder, write_shape
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -145,7 +145,7 @@ def test_same_names_in_two_folders_and_prune(tmp_path, cli):
 @pytest.mark.slow
 def test_concurrent_creation_of_one_new_index(tmp_path):
     db = tmp_path / "new.sqlite"
-    code = ("import sys; from o3d_schrodinger.index import SignatureIndex; "
+    code = ("import sys; from o3d_schrodinger.retrieval.index import SignatureIndex; "
             f"SignatureIndex(sys.argv[1], {PARAMS!r}).close()")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(db)], env=cli_env(),
                               stderr=subprocess.PIPE, text=True) for _ in range(6)]
@@ -165,7 +165,7 @@ def test_query_side_opens_read_only(tmp_path, monkeypatch):
 
 
 def test_unwritable_pocl_cache_falls_back_with_a_warning(tmp_path, monkeypatch):
-    from o3d_schrodinger import opencl
+    from o3d_schrodinger.discretization.base import opencl
 
     blocker = tmp_path / "file"
     blocker.write_text("x")
@@ -209,14 +209,14 @@ def test_small_defects(tmp_path, cli, monkeypatch):
     with pytest.raises(ValueError, match=r"labels\.csv: not UTF-8"):
         read_labels(bad)
     assert params_key({"backend": "numpy"}) == params_key({"backend": "opencl"})
-    from o3d_schrodinger.commands import evaluate
+    from o3d_schrodinger.cli.commands import evaluate
 
     monkeypatch.setattr(evaluate, "compare_and_report", lambda *a, **k: None)
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         code, _, err = cli("evaluate", tmp_path, "--bins", "1")
     assert code == 0 and err.startswith("warning: --bins 1") and "mean nothing" in err
-    from o3d_schrodinger.commands.index import add_parser as index_parser
+    from o3d_schrodinger.cli.commands.index import add_parser as index_parser
     import argparse
 
     sub = argparse.ArgumentParser().add_subparsers()

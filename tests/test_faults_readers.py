@@ -13,10 +13,11 @@ import pytest
 
 from conftest import ROOT, icosphere
 from o3d_schrodinger import describe
-from o3d_schrodinger.emd import emd
-from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, MeshFileError, RepairWarning
-from o3d_schrodinger.mesh import MeshData, as_mesh, check_mesh
-from o3d_schrodinger.meshfile import read_mesh_file
+from o3d_schrodinger.signature.emd import emd
+from o3d_schrodinger.errors import (InvalidMeshError, InvalidTextureError, MeshFileError,
+                                    RepairWarning)
+from o3d_schrodinger.io.mesh import MeshData, as_mesh, check_mesh
+from o3d_schrodinger.io.meshfile import read_mesh_file
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from shape_folders import cli_command, cli_env  # noqa: E402  (tests dir is on sys.path)
@@ -244,7 +245,7 @@ def test_emd_of_huge_masses():
 
 # ---------------------------------------------------------------- 16. texture memory
 def test_texture_is_sampled_from_the_8bit_image():
-    from o3d_schrodinger.uvtexture import _as_float_image, _as_image, sample_image
+    from o3d_schrodinger.io.uvtexture import _as_float_image, _as_image, sample_image
 
     rng = np.random.default_rng(1)
     img = rng.integers(0, 256, (64, 48, 3), dtype=np.uint8)

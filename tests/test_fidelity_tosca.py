@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.fairsets import decimate
+from o3d_schrodinger.retrieval.fairsets import decimate
 
 pytestmark = [pytest.mark.tosca, pytest.mark.slow]
 
@@ -26,7 +26,7 @@ def _describe(obj, **kw):
 
 def _distance(a, b, kind):
     """EMD (bins) between the histogram parts, or Euclidean distance between the spectra."""
-    from o3d_schrodinger.signatures import split_signature
+    from o3d_schrodinger.signature.descriptors import split_signature
 
     ha, sa = split_signature(a.signature, "both", a.params["bins"])
     hb, sb = split_signature(b.signature, "both", b.params["bins"])

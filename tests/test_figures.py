@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from conftest import icosphere, striped_colors
-from o3d_schrodinger.cli import main
-from o3d_schrodinger.figures import (choose_view, class_order, colormap, distance_matrix_figure,
-                                     field_figure, lambert_shade)
+from o3d_schrodinger.cli.main import main
+from o3d_schrodinger.viz.figures import (choose_view, class_order, colormap,
+                                         distance_matrix_figure, field_figure, lambert_shade)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

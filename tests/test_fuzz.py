@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from o3d_schrodinger import describe
 from o3d_schrodinger.errors import (DisconnectedOperatorWarning, O3DSchrodingerError,
                                     RepairWarning, SpectrumError)
-from o3d_schrodinger.mesh import as_mesh
+from o3d_schrodinger.io.mesh import as_mesh
 
 #: What bad input may raise: our ValueError / TypeError subclasses, and SpectrumError.
 DOCUMENTED = (O3DSchrodingerError, TypeError)

@@ -46,7 +46,7 @@ def test_importing_every_module_has_no_side_effects(tmp_path):
     printed, _, report = r.stdout.rpartition("\n")
     result = json.loads(report)
     assert len(result["modules"]) >= 10                   # the walk really found the package
-    assert "o3d_schrodinger.cli" in result["modules"]
+    assert "o3d_schrodinger.cli.main" in result["modules"]
     assert result["changed"] == []
     assert printed == "" and r.stderr == ""               # nothing printed on import
     assert list(tmp_path.iterdir()) == []                 # nothing written to the working directory

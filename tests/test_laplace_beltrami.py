@@ -8,9 +8,9 @@ import pytest
 import scipy.sparse as sp
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.operators import (assemble_cotangent, cotangent_laplacian, cotangent_operator,
-                                       vertex_gradient_norm)
-from o3d_schrodinger.spectrum import eigenpairs
+from o3d_schrodinger.discretization.operators import (assemble_cotangent, cotangent_laplacian,
+                                                      cotangent_operator, vertex_gradient_norm)
+from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 from surfaces import edge_ratio, graded_sphere, harmonics, icosphere, latlong_sphere, principal_angles_deg
 
@@ -80,7 +80,7 @@ def test_matrices_equal_robust_laplacian_on_a_delaunay_mesh():
         L, M = robust_laplacian.mesh_laplacian(v, t, mollify_factor=0.0)
         for backend in ("numpy", "opencl"):
             if backend == "opencl":
-                from o3d_schrodinger.opencl import resolve_backend
+                from o3d_schrodinger.discretization.opencl import resolve_backend
 
                 if resolve_backend("auto") != "opencl":
                     continue
@@ -152,7 +152,7 @@ def test_degenerate_triangle_adds_nothing():
 
 
 def test_cotangent_diffusivity_is_exactly_one():
-    from o3d_schrodinger.operators import diffusivity
+    from o3d_schrodinger.discretization.operators import diffusivity
 
     v, t = graded_sphere(3, 4.0)
     K, mass = cotangent_laplacian(3.7 * v, t, backend="numpy")
@@ -179,7 +179,7 @@ def _random_sphere_points(n=3000, seed=0):
 def test_point_cloud_operator_has_the_sphere_spectrum_and_area():
     """Uniform random points (no mesh): the local-triangulation operator recovers the unit
     sphere's area and its first eigenvalues, as robust-laplacian's point-cloud operator does."""
-    from o3d_schrodinger.pointcloud import cloud_operator
+    from o3d_schrodinger.discretization.pointcloud import cloud_operator
 
     p = _random_sphere_points()
     K, mass, _, _ = cloud_operator(p, backend="numpy")
@@ -199,7 +199,7 @@ def test_point_cloud_signature_matches_its_mesh():
     the same surface with another texture pattern is."""
     import open3d as o3d
 
-    from o3d_schrodinger.fairsets import paint_pattern
+    from o3d_schrodinger.retrieval.fairsets import paint_pattern
 
     v, t = icosphere(5)                       # 10k vertices
     v = v * [1.0, 0.8, 0.6]
@@ -213,6 +213,6 @@ def test_point_cloud_signature_matches_its_mesh():
     dc = describe(cloud, **kw)
     other = describe((v, t, paint_pattern(v, t, "spots", rng=2)), **kw)
     np.testing.assert_allclose(dc.eigenvalues[1:], dm.eigenvalues[1:], rtol=0.1)
-    from o3d_schrodinger import emd
+    from o3d_schrodinger.signature import emd
 
     assert emd(dc.signature, dm.signature) < 0.5 * emd(other.signature, dm.signature)

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.operators import bandwidth, diffusivity, edge_lengths, laplacian, vertex_gradient_norm
+from o3d_schrodinger.discretization.operators import (bandwidth, diffusivity, edge_lengths,
+                                                      laplacian, vertex_gradient_norm)
 
 from conftest import icosphere
 
@@ -62,9 +63,9 @@ def test_default_smoothing_reduces_the_potentials_noise():
 def test_noisy_embedded_retrieval_stays_at_least_as_good_as_heat_diffusion():
     """Issue contract: sigma = 0.08 colour noise on the embedded set, the same defaults as for
     clean data, and the texture potential still retrieves at least as well as V = 0."""
-    from o3d_schrodinger.datasets import embedded_dataset
-    from o3d_schrodinger.emd import pairwise_emd
-    from o3d_schrodinger.retrieval import retrieval_metrics
+    from o3d_schrodinger.retrieval.datasets import embedded_dataset
+    from o3d_schrodinger.signature.emd import pairwise_emd
+    from o3d_schrodinger.retrieval.metrics import retrieval_metrics
 
     shapes = embedded_dataset()
     labels = [s.label for s in shapes]

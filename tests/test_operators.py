@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from o3d_schrodinger.operators import (bandwidth, diffusivity, laplacian, potential,
-                                       schrodinger_operator, vertex_gradient_norm)
+from o3d_schrodinger.discretization.operators import (bandwidth, diffusivity, laplacian,
+                                                      potential, schrodinger_operator,
+                                                      vertex_gradient_norm)
 
 from conftest import icosphere
 

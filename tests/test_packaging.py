@@ -13,7 +13,7 @@ from conftest import IN_CI, ROOT
 
 def test_kernel_sources_found_outside_the_checkout(tmp_path):
     """Imported from another working directory, the package still finds its .cl sources."""
-    code = ("import pathlib, o3d_schrodinger as pkg, o3d_schrodinger.opencl as o; d = o.kernel_dir(); "
+    code = ("import pathlib, o3d_schrodinger as pkg, o3d_schrodinger.discretization.opencl as o; d = o.kernel_dir(); "
             "print(pathlib.Path(pkg.__file__).resolve().parent); print(d); "
             "print(sorted(p.name for p in d.glob('*.cl')))")
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
@@ -44,7 +44,7 @@ def test_installed_kernels_are_the_checkout_sources(tmp_path):
 
     Asked from outside the checkout: inside it the test process imports the checkout, whose
     ``kernel_dir()`` is ``kernels/`` itself, and the comparison would be a file with itself."""
-    code = "import o3d_schrodinger.opencl as o; print(o.kernel_dir().resolve())"
+    code = "import o3d_schrodinger.discretization.opencl as o; print(o.kernel_dir().resolve())"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
                        env=env, timeout=120)

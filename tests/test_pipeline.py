@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.emd import emd_closed_form
+from o3d_schrodinger.signature.emd import emd_closed_form
 from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidTextureError
-from o3d_schrodinger.operators import laplacian, vertex_gradient_norm, bandwidth
+from o3d_schrodinger.discretization.operators import laplacian, vertex_gradient_norm, bandwidth
 
 from conftest import icosphere, striped_colors
 

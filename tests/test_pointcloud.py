@@ -8,10 +8,11 @@ import pytest
 import scipy.sparse as sp
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.emd import emd_closed_form
+from o3d_schrodinger.signature.emd import emd_closed_form
 from o3d_schrodinger.errors import DisconnectedOperatorWarning, MeshFileError, RepairWarning
 from o3d_schrodinger.pipeline import describe_points
-from o3d_schrodinger.pointcloud import is_point_cloud, point_gradient_norm, point_laplacian
+from o3d_schrodinger.discretization.pointcloud import (is_point_cloud, point_gradient_norm,
+                                                       point_laplacian)
 
 from conftest import icosphere
 

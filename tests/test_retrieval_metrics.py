@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from o3d_schrodinger.retrieval import (METRIC_KEYS, distance_matrix, nearest, ranking,
-                                       retrieval_metrics)
+from o3d_schrodinger.retrieval.metrics import (METRIC_KEYS, distance_matrix, nearest, ranking,
+                                               retrieval_metrics)
 
 
 def sym(n, pairs):

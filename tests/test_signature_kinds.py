@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.retrieval import signature_distance_matrix
+from o3d_schrodinger.retrieval.metrics import signature_distance_matrix
 
 from shape_folders import write_folder
 
@@ -83,7 +83,8 @@ def test_evaluate_json_with_spectrum(tmp_path, cli):
 
 
 def test_compare_uses_the_kinds_distance():
-    from o3d_schrodinger import compare, emd
+    from o3d_schrodinger import compare
+    from o3d_schrodinger.signature import emd
 
     v, t = graded_sphere(2, 3.0)
     kw = dict(potential="none", k=12, samples=10, backend="numpy")

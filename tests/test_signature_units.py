@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
-from o3d_schrodinger.signatures import distance_histogram, rms_distance
+from o3d_schrodinger.signature.descriptors import distance_histogram, rms_distance
 
 
 # --------------------------------------------------------------------------- distance_histogram
@@ -166,9 +166,9 @@ def test_rms_distance_with_area_weights(spectrum, t):
 def test_rms_distance_matches_a_pair_mean_of_diffusion_distances_on_a_mesh():
     """On a real spectrum, the mean over all vertex pairs of the squared distances the library's
     ``diffusion_distances`` gives (an independent formula: |Psi_s|^2 + |Psi_x|^2 - 2 Psi_s . Psi_x)."""
-    from o3d_schrodinger.diffusion import diffusion_distances
-    from o3d_schrodinger.operators import cotangent_operator
-    from o3d_schrodinger.spectrum import eigenpairs
+    from o3d_schrodinger.spectral.diffusion import diffusion_distances
+    from o3d_schrodinger.discretization.operators import cotangent_operator
+    from o3d_schrodinger.spectral.spectrum import eigenpairs
 
     from conftest import icosphere
 

@@ -15,8 +15,9 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.operators import bandwidth, cotangent_operator, laplacian, natural_scale
-from o3d_schrodinger.spectrum import eigenpairs
+from o3d_schrodinger.discretization.operators import (bandwidth, cotangent_operator, laplacian,
+                                                      natural_scale)
+from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 from conftest import icosphere
 

@@ -10,9 +10,9 @@ import scipy.sparse as sp
 
 from o3d_schrodinger import describe
 from o3d_schrodinger.errors import RepairWarning
-from o3d_schrodinger.mesh import as_mesh
-from o3d_schrodinger.smoothing import heat_smooth, smoothing_time
-from o3d_schrodinger.uvtexture import barycentric_grid, sample_image
+from o3d_schrodinger.io.mesh import as_mesh
+from o3d_schrodinger.discretization.smoothing import heat_smooth, smoothing_time
+from o3d_schrodinger.io.uvtexture import barycentric_grid, sample_image
 
 from conftest import icosphere
 
@@ -112,7 +112,7 @@ def test_uv_texture_gives_nearly_the_per_vertex_potential(tmp_path):
 # --------------------------------------------------------------------------- smoothing
 def test_heat_smooth_keeps_constants_mean_and_range():
     v, f = icosphere(2)
-    from o3d_schrodinger.operators import laplacian
+    from o3d_schrodinger.discretization.operators import laplacian
 
     L = laplacian(v, f, 0.05, backend="numpy")
     rng = np.random.default_rng(0)

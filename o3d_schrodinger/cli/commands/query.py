@@ -1,0 +1,41 @@
+"""``o3d-schrodinger query MESH --db FILE.sqlite``: the indexed shapes nearest to MESH."""
+
+from __future__ import annotations
+
+import json
+
+
+def add_parser(sub):
+    p = sub.add_parser("query", help="rank indexed shapes by EMD to a mesh's signature",
+                       description="Compute the signature of MESH with the parameters FILE.sqlite "
+                                   "was built with and list the K nearest indexed shapes by "
+                                   "closed-form EMD (in bins), nearest first.")
+    p.add_argument("mesh", metavar="MESH", help="mesh file Open3D reads (PLY, OBJ, OFF, ...)")
+    p.add_argument("--db", metavar="FILE.sqlite", required=True, help="index built by `index`")
+    p.add_argument("-k", type=int, default=10, help="how many shapes (default: %(default)s; "
+                                                    "all when K exceeds the index size)")
+    p.add_argument("--json", action="store_true",
+                   help='print {"results": [{"file", "class", "distance"}, ...]}')
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from o3d_schrodinger.retrieval.collection import rewarn, signature_task
+    from o3d_schrodinger.retrieval.index import SignatureIndex
+
+    if args.k < 1:
+        raise ValueError(f"-k must be a positive integer, got {args.k}")
+    with SignatureIndex(args.db) as idx:
+        idx.check_current()
+        result = signature_task(str(args.mesh), idx.params)
+        rewarn(result)
+        ranked = idx.query(result["signature"], args.k)
+    if args.json:
+        print(json.dumps({"results": ranked}))
+        return 0
+    width = max(len("file"), *(len(r["file"]) for r in ranked))
+    cwidth = max(len("class"), *(len(str(r["class"] or "-")) for r in ranked))
+    print(f"{'rank':>4}  {'file':<{width}}  {'class':<{cwidth}}  {'EMD (bins)':>10}")
+    for i, r in enumerate(ranked, 1):
+        print(f"{i:>4}  {r['file']:<{width}}  {str(r['class'] or '-'):<{cwidth}}  {r['distance']:>10.4f}")
+    return 0

@@ -1,0 +1,545 @@
+"""Coloured point clouds as a :class:`~o3d_schrodinger.discretization.base.Discretization`.
+
+A point cloud has no triangles, so :func:`point_discretization` builds its operator from the
+points' neighbourhoods; every later stage (intensity, smoothing, gradient, potential,
+eigenpairs, distances, signature) is the one :func:`~o3d_schrodinger.pipeline.describe` runs for
+meshes. The default operator is the cotangent operator of the points' local Delaunay
+triangulations (:func:`cloud_operator`); ``operator="belkin"`` is the Gaussian operator below.
+
+Operator (Belkin & Niyogi's Gaussian Laplacian with local areas)
+-----------------------------------------------------------------
+Each point ``i`` gets a local area ``a_i = pi r_i^2 / K`` from the distance ``r_i`` to its
+``K``-th neighbour (the disc that holds ``K`` points), and a spacing ``h_i = sqrt(2 a_i / sqrt 3)``,
+the edge length of a regular triangulation of the same density. On the symmetrised ``K``-NN
+graph (``i ~ j`` when either is among the other's ``K`` nearest) the weights are
+
+    ``w_ij = (a_i + a_j) / 2 * exp(-|p_i - p_j|^2 / (4 s))``, ``L = diag(W 1) - W``,
+
+symmetric and positive semi-definite, the analogue of the mesh operator's
+``sum_tau A(tau) / 3 exp(-|v_i - v_j|^2 / (4 s))``. The bandwidth is the rule of
+:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth` with ``h`` the median spacing (the
+median edge on a mesh) and no edge floor: ``"robust"`` is ``s = h^2``, ``"paper"`` is ``h / 5``.
+The eigenvalue unit is ``kappa / area`` (``kappa`` measured by
+:func:`~o3d_schrodinger.discretization.operators.diffusivity`, ``area = sum a_i``), ``beta = beta0 * h``: the
+same dimensionless defaults serve meshes and point clouds, and uniform scaling changes nothing.
+
+Texture gradient: in each point's tangent plane (normal by PCA of its neighbourhood), the
+intensity differences to the ``K`` neighbours are fitted by a plane, weighted by the same
+Gaussian; ``|grad I|`` is the norm of the fitted slope (intensity per unit length).
+
+References
+----------
+M. Belkin, P. Niyogi, "Towards a theoretical foundation for Laplacian-based manifold methods",
+COLT 2005. M. Belkin, J. Sun, Y. Wang, "Constructing Laplace operator from point clouds in R^d",
+SODA 2009.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from o3d_schrodinger.discretization.base import (BuildOptions, Discretization,
+                                                 bandwidth_rule_name, gaussian_bandwidth)
+from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError, MeshFileError,
+                                    RepairWarning)
+from o3d_schrodinger.io.mesh import (MIN_COMPONENT, MeshData, check_colors, components_to_keep,
+                                     merge_duplicate_points)
+from o3d_schrodinger.io.meshfile import check_ply_size, native_output_captured
+from o3d_schrodinger.discretization.opencl import resolve_backend
+from o3d_schrodinger.discretization.operators import OPERATORS, cotangent_laplacian
+from o3d_schrodinger.io.plyoff import ply_header
+from o3d_schrodinger.discretization.topology import build_topology
+from o3d_schrodinger.discretization.triangle_mesh import TriangleGradient
+
+__all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
+           "point_laplacian", "point_gradient_norm", "local_triangulation", "cloud_operator",
+           "point_discretization", "Points", "PointGradient", "NEIGHBORS", "BELKIN_NEIGHBORS"]
+
+log = logging.getLogger(__name__)
+#: File types that hold points only (a ``.ply`` counts when its header declares no faces).
+POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+#: Default number of neighbours ``K`` of the cotangent operator's local triangulations: fewer
+#: miss Delaunay neighbours of unevenly sampled points (uniform random points on the unit
+#: sphere: 16 neighbours recover 93 % of its area, 30 recover 100.01 %, as robust-laplacian's
+#: default).
+NEIGHBORS = 30
+#: Default ``K`` of the Gaussian ``operator="belkin"`` (its k-NN graph).
+BELKIN_NEIGHBORS = 12
+
+
+# --------------------------------------------------------------------------- input
+def is_point_cloud(obj) -> bool:
+    """True for an ``open3d.geometry.PointCloud`` or a file that holds points and no faces."""
+    if isinstance(obj, (str, os.PathLike)):
+        p = Path(os.fspath(obj))
+        if p.suffix.lower() in POINT_SUFFIXES:
+            return True
+        if p.suffix.lower() == ".ply" and p.is_file() and p.stat().st_size > 0:
+            try:
+                info = ply_header(p)
+            except MeshFileError:
+                return False  # the mesh reader reports the bad file
+            return info.get("vertex", 0) > 0 and not info.get("face", 0)
+        return False
+    try:
+        import open3d as o3d
+    except ImportError:  # pragma: no cover - open3d is a dependency
+        return False
+    from o3d_schrodinger.io.o3d_tensor import is_tensor_point_cloud
+
+    return isinstance(obj, o3d.geometry.PointCloud) or is_tensor_point_cloud(obj)
+
+
+def read_point_cloud_file(path):
+    """Read a point-cloud file (PLY by :func:`~o3d_schrodinger.io.plyoff.read_ply`, others by
+    Open3D); :class:`MeshFileError` naming the file when it is missing, empty, unreadable, holds
+    no points or fewer than its PLY header declares."""
+    import open3d as o3d
+
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise MeshFileError(f"{p}: no such file")
+    if p.stat().st_size == 0:
+        raise MeshFileError(f"{p}: file is empty")
+    declared = _check_point_file_size(p, p.stat().st_size)
+    if p.suffix.lower() == ".ply":  # our reader: colours scaled by their stored type
+        from o3d_schrodinger.io.plyoff import read_ply
+
+        data = read_ply(p)
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(data["vertices"]))
+        if data["colors"] is not None:
+            cloud.colors = o3d.utility.Vector3dVector(data["colors"])
+        if len(cloud.points) == 0:
+            raise MeshFileError(f"{p}: not a point cloud (0 points)")
+        return cloud
+    with native_output_captured():
+        try:
+            cloud = o3d.io.read_point_cloud(str(p))
+        except Exception as exc:  # Open3D raises RuntimeError for unknown formats
+            raise MeshFileError(f"{p}: cannot be read as a point cloud ({exc})") from exc
+    if len(cloud.points) == 0:
+        raise MeshFileError(f"{p}: not a point cloud, or unreadable (Open3D read 0 points)")
+    if declared is not None and len(cloud.points) != declared:
+        raise MeshFileError(f"{p}: truncated or corrupt (header declares {declared} points, "
+                            f"file holds {len(cloud.points)})")
+    return cloud
+
+
+def _check_point_file_size(path: Path, size: int):
+    """Refuse headers that declare more points than the file can hold (a hostile count would make
+    Open3D allocate gigabytes); returns the declared count of a PLY, else None."""
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
+        info = ply_header(path)
+        check_ply_size(path, size, info)
+        return info.get("vertex")
+    with open(path, "rb") as fh:
+        head = fh.read(4096).decode("ascii", "replace")
+    lines = head.splitlines()
+    declared, need = None, 0
+    if suffix == ".pts" and lines and lines[0].strip().isdigit():
+        declared = int(lines[0].strip())
+        need = 6 * declared                       # "0 0 0\n" per point at least
+    elif suffix == ".pcd":
+        fields = {ln.split()[0].upper(): ln.split()[1:] for ln in lines if ln.split()}
+        try:
+            declared = int(fields.get("POINTS", ["0"])[0])
+            data = fields.get("DATA", ["ascii"])[0].lower()
+            if data == "ascii":
+                need = 2 * len(fields.get("FIELDS", ["x"])) * declared
+            elif data == "binary":
+                sizes = [int(a) * int(b) for a, b in zip(fields.get("SIZE", []), fields.get("COUNT", []))]
+                need = sum(sizes) * declared
+        except ValueError:
+            raise MeshFileError(f"{path}: corrupt PCD header") from None
+    if need > size:
+        raise MeshFileError(f"{path}: truncated or corrupt ({size} bytes cannot hold the "
+                            f"{declared} points its header declares)")
+    return None
+
+
+def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors: int = NEIGHBORS,
+              warn: bool = True) -> MeshData:
+    """A checked point cloud as :class:`~o3d_schrodinger.io.mesh.MeshData` with no triangles.
+
+    Errors (``ValueError`` subclasses): wrong shapes, NaN/inf points, bad colours, fewer points
+    than ``neighbors + 1`` or ``min_points``. Repair (one :class:`RepairWarning`): exact duplicate
+    points merged, colours averaged
+    (:func:`~o3d_schrodinger.io.mesh.merge_duplicate_points`).
+
+    Parameters
+    ----------
+    obj : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+        ``points`` ``(n, 3)``, ``colors`` ``(n, 3)`` in ``[0, 1]``.
+    need_colors : bool
+    min_points : int
+        Fewest distinct points.
+    neighbors : int
+        ``K``: at least ``K + 1`` distinct points are needed.
+    warn : bool
+        Issue the repair warnings (they are logged either way).
+
+    Returns
+    -------
+    MeshData
+        ``p`` distinct points: ``vertices`` ``(p, 3)``, ``triangles`` ``(0, 3)``, ``inverse``
+        ``(n,)``.
+    """
+    source = "<array>"
+    if isinstance(obj, (str, os.PathLike)):
+        source = str(obj)
+        obj = read_point_cloud_file(obj)
+    import open3d as o3d
+
+    from o3d_schrodinger.io.o3d_tensor import (class_path, is_tensor_point_cloud,
+                                               tensor_point_arrays)
+
+    if is_tensor_point_cloud(obj):                # Open3D's tensor API: same checks as arrays
+        obj, source = tensor_point_arrays(obj), "<t.geometry.PointCloud>"
+    if isinstance(obj, o3d.geometry.PointCloud):
+        points = np.asarray(obj.points, dtype=np.float64).copy()
+        colors = np.asarray(obj.colors, dtype=np.float64).copy() if obj.has_colors() else None
+        source = "<PointCloud>" if source == "<array>" else source
+    elif isinstance(obj, (tuple, list)) and len(obj) in (1, 2):
+        points, colors = obj[0], (obj[1] if len(obj) == 2 else None)
+    else:
+        raise TypeError("expected an open3d.geometry.PointCloud, an open3d.t.geometry.PointCloud, "
+                        f"a point-cloud file or a (points[, colors]) tuple, got {class_path(obj)}")
+    tag = f"{source}: " if source != "<array>" else ""
+    p = np.asarray(points)
+    if p.ndim != 2 or p.shape[1] != 3 or not np.issubdtype(p.dtype, np.number) or p.dtype == bool:
+        raise InvalidMeshError(f"{tag}points must be an (n, 3) array of float, got shape {p.shape} "
+                               f"and dtype {p.dtype}")
+    p = p.astype(np.float64, copy=True)
+    n0 = p.shape[0]
+    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
+    if bad.size:
+        raise InvalidMeshError(f"{tag}{bad.size} points have NaN or infinite coordinates; first "
+                               f"indices: {bad[:5].tolist()}")
+    c = check_colors(colors, n0, tag, need_colors)
+    repairs = []
+    p, c, inverse, merged = merge_duplicate_points(p, c)
+    if merged:
+        repairs.append(f"merged {merged} duplicated points (colours averaged)")
+    need = max(int(min_points), int(neighbors) + 1)
+    if p.shape[0] < need:
+        raise InvalidMeshError(f"{tag}point cloud has {p.shape[0]} distinct points, at least {need} "
+                               f"are needed ({neighbors} neighbours each, k + 2 for k eigenpairs)")
+    for line in repairs:
+        log.info("%s%s", tag, line)
+        if warn:
+            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+    vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
+    vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
+    return MeshData(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
+                    vertex_map=vertex_map, n_input_vertices=n0, repairs=tuple(repairs),
+                    source=source, components=1, inverse=inverse)
+
+
+# --------------------------------------------------------------------------- operator and gradient
+def _neighbours(points, neighbors):
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(points).query(points, k=neighbors + 1)
+    return dist[:, 1:], idx[:, 1:]               # no duplicates: column 0 is the point itself
+
+
+def point_laplacian(points, *, neighbors: int = BELKIN_NEIGHBORS, bandwidth="robust", knn=None):
+    """The symmetric PSD Gaussian Laplacian of a point cloud (module docstring).
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float, distinct
+    neighbors : int
+        ``K``.
+    bandwidth : {"robust", "paper"} or float
+    knn : (dist, idx), optional
+        ``(n, K)`` neighbour distances and indices, when already computed.
+
+    Returns
+    -------
+    L : (n, n) scipy.sparse.csr_matrix
+    areas : (n,) float64
+        Local areas ``a_i``.
+    spacing : float
+        Median ``h_i``.
+    s : float
+        The bandwidth used (squared length).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n = p.shape[0]
+    dist, idx = knn if knn is not None else _neighbours(p, neighbors)
+    areas = math.pi * dist[:, -1] ** 2 / dist.shape[1]
+    spacing = float(np.median(np.sqrt(2.0 * areas / math.sqrt(3.0))))
+    s = gaussian_bandwidth(bandwidth, spacing)
+    rows = np.repeat(np.arange(n), dist.shape[1])
+    cols = idx.reshape(-1)
+    A = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n)).tocsr()
+    A = ((A + A.T) > 0).tocoo()                 # symmetrised K-NN graph
+    i, j = A.row, A.col
+    d2 = np.sum((p[i] - p[j]) ** 2, axis=1)
+    w = 0.5 * (areas[i] + areas[j]) * np.exp(-d2 / (4.0 * s))
+    W = sp.csr_matrix((w, (i, j)), shape=(n, n))
+    L = (sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W).tocsr()
+    L.sort_indices()
+    return L, areas, spacing, s
+
+
+def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.ndarray:
+    """Triangles of every point's local Delaunay one-ring (Sharp & Crane's point-cloud Laplacian).
+
+    Each point's ``neighbors`` nearest points are projected to its tangent plane (normal by PCA);
+    the 2-D Delaunay triangles of the point and its neighbours that contain the point are kept.
+    The union over all points covers the surface about three times (each triangle is found
+    from each of its corners, where the local triangulations agree), so an operator built on it
+    is three times the surface's: :func:`cloud_operator` divides by 3.
+
+    Returns
+    -------
+    (m, 3) int64
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    p = np.asarray(points, dtype=np.float64)
+    dist, idx = knn if knn is not None else _neighbours(p, neighbors)
+    d = p[idx] - p[:, None, :]                    # (n, K, 3)
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    uv = np.einsum("nki,nij->nkj", d, vecs[:, :, 1:])
+    local = np.concatenate([np.zeros((len(p), 1, 2)), uv], axis=1)
+    ids = np.concatenate([np.arange(len(p))[:, None], idx], axis=1)
+    out = []
+    for i in range(len(p)):
+        try:
+            simplices = Delaunay(local[i]).simplices
+        except QhullError:                        # neighbours on a line: no triangle here
+            continue
+        ring = simplices[(simplices == 0).any(axis=1)]
+        out.append(ids[i][ring])
+    return np.concatenate(out).astype(np.int64) if out else np.zeros((0, 3), dtype=np.int64)
+
+
+def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=None):
+    """Cotangent stiffness and lumped mass of a point cloud, on its local triangulations.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float, distinct
+    neighbors : int
+        ``K`` of the local triangulations.
+    backend : {"auto", "opencl", "numpy"}
+    knn : (dist, idx), optional
+        ``(n, K)`` neighbour distances and indices, when already computed.
+
+    Returns
+    -------
+    K : (n, n) scipy.sparse.csr_matrix
+    mass : (n,) float64
+        Local areas (sum: the surface area).
+    triangles : (m, 3) int64
+        :func:`local_triangulation`, from which ``K`` and ``mass`` are built.
+    topology : Topology
+    """
+    tri = local_triangulation(points, neighbors=neighbors, knn=knn)
+    topo = build_topology(tri, len(points))
+    K, mass = cotangent_laplacian(np.asarray(points, dtype=np.float64), tri, backend=backend,
+                                  topology=topo)
+    return K / 3.0, mass / 3.0, tri, topo
+
+
+def point_gradient_norm(points, intensity, *, neighbors: int = BELKIN_NEIGHBORS, s=None, knn=None):
+    """``|grad I|`` per point by weighted least squares in the PCA tangent plane.
+
+    Returns ``(n,)`` float64 in intensity per unit length; a point whose neighbours do not span
+    a plane gets 0.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    inten = np.asarray(intensity, dtype=np.float64)
+    dist, idx = knn if knn is not None else _neighbours(p, neighbors)
+    if s is None:
+        s = float(np.median(dist[:, 0])) ** 2
+    d = p[idx] - p[:, None, :]                   # (n, K, 3)
+    C = np.einsum("nki,nkj->nij", d, d)
+    _, vecs = np.linalg.eigh(C)                  # ascending: vecs[..., 0] is the normal
+    u = np.einsum("nki,nij->nkj", d, vecs[:, :, 1:])   # tangent coordinates (n, K, 2)
+    w = np.exp(-dist ** 2 / (4.0 * s))
+    dI = inten[idx] - inten[:, None]
+    M = np.einsum("nk,nki,nkj->nij", w, u, u)
+    b = np.einsum("nk,nki,nk->ni", w, u, dI)
+    det = M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0]
+    scale = np.einsum("nii->n", M) ** 2
+    ok = det > 1e-10 * np.maximum(scale, 1e-300)
+    safe = np.where(ok, det, 1.0)
+    g0 = (M[:, 1, 1] * b[:, 0] - M[:, 0, 1] * b[:, 1]) / safe
+    g1 = (M[:, 0, 0] * b[:, 1] - M[:, 1, 0] * b[:, 0]) / safe
+    return np.where(ok, np.hypot(g0, g1), 0.0)
+
+
+# --------------------------------------------------------------------------- discretisation
+@dataclass(frozen=True, eq=False)
+class PointGradient:
+    """``|grad I|`` of Belkin's point-cloud operator (:func:`point_gradient_norm`).
+
+    Attributes
+    ----------
+    points : (n, 3) float64
+    s : float
+        Bandwidth of the Gaussian weights.
+    knn : (dist, idx)
+        ``(n, K)`` neighbour distances and indices.
+    """
+
+    points: np.ndarray
+    s: float
+    knn: tuple
+
+    def __call__(self, intensity: np.ndarray) -> np.ndarray:
+        """``(n,)`` intensity -> ``(n,)`` float64 gradient norm (intensity per unit length)."""
+        return point_gradient_norm(self.points, intensity, s=self.s, knn=self.knn)
+
+
+def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robust",
+                         backend: str = "auto", need_colors: bool = False, min_vertices: int = 3,
+                         keep_largest: bool = False, min_component: float = MIN_COMPONENT,
+                         neighbors: int | None = None, clock=None) -> Discretization:
+    """The discretisation of a coloured point cloud.
+
+    ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
+    local Delaunay triangulations (:func:`cloud_operator`), the same operator family as a
+    mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
+    Gaussian ``K``-NN Laplacian of the module docstring (NumPy only). Components of the
+    neighbour graph are dropped or kept as
+    :func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization` does with a mesh's.
+
+    Parameters
+    ----------
+    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+        Anything :func:`as_points` takes.
+    operator : {"cotangent", "belkin"}
+    bandwidth : {"robust", "paper"} or float
+        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`
+        with the median spacing).
+    backend : {"auto", "opencl", "numpy"}
+        Of the cotangent operator and its gradient (Belkin's is NumPy only).
+    need_colors : bool
+    min_vertices : int
+        Fewest distinct points.
+    keep_largest : bool
+        Keep only the largest component of the neighbour graph.
+    min_component : float
+        Drop components under this fraction of the area.
+    neighbors : int, optional
+        ``K``; default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS`
+        for Belkin's.
+    clock : StageClock, optional
+        Laps ``"mesh"`` (input checked).
+
+    Returns
+    -------
+    Discretization
+        ``n`` points: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's operator);
+        ``data.triangles`` is empty; ``record`` holds ``neighbors`` and ``input``.
+    """
+    if operator not in OPERATORS:
+        raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
+    if neighbors is None:
+        neighbors = NEIGHBORS if operator == "cotangent" else BELKIN_NEIGHBORS
+    if not isinstance(neighbors, (int, np.integer)) or isinstance(neighbors, bool) or neighbors < 1:
+        raise ValueError(f"neighbors must be a positive integer, got {neighbors!r}")
+    if neighbors < 3:
+        raise ValueError(f"neighbors must be at least 3 (a tangent plane needs them), got {neighbors}")
+    which = resolve_backend(backend) if operator == "cotangent" else "numpy"
+    md = as_points(cloud, need_colors=need_colors, min_points=min_vertices, neighbors=neighbors)
+    if clock is not None:
+        clock.lap("mesh")
+
+    def build(md):
+        knn = _neighbours(md.vertices, neighbors)
+        if operator == "cotangent":
+            K, mass, tri, topo = cloud_operator(md.vertices, neighbors=neighbors, backend=which,
+                                                knn=knn)
+            spacing = float(np.median(np.sqrt(2.0 * mass / math.sqrt(3.0))))
+            return K, mass, spacing, None, TriangleGradient(md.vertices, tri, which, topo)
+        L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth,
+                                         knn=knn)
+        return L, areas, h, s, PointGradient(md.vertices, s, knn)
+
+    L, areas, h, s, gradient = build(md)
+    ncomp, labels = connected_components(L, directed=False)
+    if ncomp > 1 and (keep_largest or min_component > 0):
+        comp_area = np.bincount(labels, weights=areas, minlength=ncomp)
+        keep_comp = components_to_keep(comp_area, keep_largest=keep_largest,
+                                       min_component=min_component)
+        if not keep_comp.all():
+            keep = np.flatnonzero(keep_comp[labels])
+            if keep_largest:
+                line = (f"kept the largest of {ncomp} neighbour-graph components "
+                        f"({keep.size} of {labels.size} points)")
+            else:
+                line = (f"dropped {int((~keep_comp).sum())} floating fragment(s) of {ncomp} "
+                        f"neighbour-graph components ({keep.size} of {labels.size} points kept)")
+            md = _subset(md, keep, line)
+            if keep_largest and md.n < max(min_vertices, neighbors + 1):
+                raise InvalidMeshError(f"{md.source}: the largest component has {md.n} points, at "
+                                       f"least {max(min_vertices, neighbors + 1)} are needed")
+            L, areas, h, s, gradient = build(md)
+            ncomp = int(keep_comp.sum())
+    if ncomp > 1 and not keep_largest:
+        warnings.warn(f"{md.source}: the neighbour graph of the point cloud has {ncomp} connected "
+                      "components; each adds a zero eigenvalue (use keep_largest=True / "
+                      "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=3)
+    if operator == "cotangent" and np.any(areas <= 0):
+        lone = int(np.sum(areas <= 0))
+        areas = np.where(areas > 0, areas, areas[areas > 0].min())
+        log.info("%s: %d points lie in no local triangle; given the smallest local area", md.source, lone)
+    return Discretization(
+        data=md, stiffness=L, mass=areas if operator == "cotangent" else None, vertex_area=areas,
+        gradient_norm=gradient, area=float(areas.sum()), spacing=h, operator=operator,
+        backend=which, components=int(ncomp), operator_components=int(ncomp), bandwidth=s,
+        bandwidth_rule=bandwidth_rule_name(bandwidth) if operator == "belkin" else None,
+        n_triangles=0, record={"neighbors": int(neighbors), "input": "point cloud"})
+
+
+@dataclass(frozen=True)
+class Points:
+    """A point cloud with its own options, as an input of :func:`~o3d_schrodinger.describe`.
+
+    ``describe(Points(cloud, neighbors=8), **options)`` describes ``cloud`` with ``K = 8``
+    neighbours; ``describe(cloud)`` uses the default ``K``.
+
+    Attributes
+    ----------
+    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
+    neighbors : int, optional
+        ``K`` (default :data:`NEIGHBORS`, or :data:`BELKIN_NEIGHBORS` for Belkin's operator).
+    """
+
+    cloud: object
+    neighbors: int | None = None
+
+    def discretize(self, options: BuildOptions, clock=None) -> Discretization:
+        """:func:`point_discretization` of the cloud with ``describe``'s ``options``."""
+        return point_discretization(self.cloud, neighbors=self.neighbors, clock=clock,
+                                    **options.as_dict())
+
+
+def _subset(md: MeshData, keep, line):
+    new_index = np.full(md.n, -1)
+    new_index[keep] = np.arange(keep.size)
+    inverse = md.inverse
+    inverse = np.where(inverse >= 0, new_index[inverse], -1)
+    warnings.warn(f"{md.source}: {line}", RepairWarning, stacklevel=4)
+    log.info("%s: %s", md.source, line)
+    return MeshData(vertices=md.vertices[keep], triangles=md.triangles,
+                    colors=None if md.colors is None else md.colors[keep],
+                    vertex_map=md.vertex_map[keep], n_input_vertices=md.n_input_vertices,
+                    repairs=md.repairs + (line,), source=md.source, components=1,
+                    inverse=inverse)

@@ -1,0 +1,189 @@
+"""Triangle meshes as a :class:`~o3d_schrodinger.discretization.base.Discretization`.
+
+:func:`mesh_discretization` checks and repairs the input (:func:`~o3d_schrodinger.io.mesh.as_mesh`),
+builds its topology and the operator of :func:`triangle_operator`: the cotangent stiffness with
+its lumped mass (default), or Belkin's Gaussian one-ring operator (a standard eigenproblem,
+to reproduce the paper; see :mod:`~o3d_schrodinger.discretization.operators`). The texture gradient is the
+paper's per-triangle formula averaged over each one-ring (:class:`TriangleGradient`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_name,
+                                                 gaussian_bandwidth)
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, as_mesh
+from o3d_schrodinger.discretization.opencl import resolve_backend
+from o3d_schrodinger.discretization.operators import (OPERATORS, cotangent_laplacian,
+                                                      edge_lengths, laplacian, triangle_areas,
+                                                      vertex_gradient_norm)
+from o3d_schrodinger.discretization.topology import Topology, build_topology
+
+__all__ = ["mesh_discretization", "triangle_operator", "lumped_areas", "numerical_components",
+           "TriangleGradient"]
+
+
+@dataclass(frozen=True, eq=False)
+class TriangleGradient:
+    """``|grad I|`` on triangles (:func:`~o3d_schrodinger.discretization.operators.vertex_gradient_norm`).
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int
+    backend : {"opencl", "numpy"}
+    topology : Topology
+        Of ``triangles`` on ``n`` vertices.
+    """
+
+    vertices: np.ndarray
+    triangles: np.ndarray
+    backend: str
+    topology: Topology
+
+    def __call__(self, intensity: np.ndarray) -> np.ndarray:
+        """``(n,)`` intensity -> ``(n,)`` float64 gradient norm (intensity per unit length)."""
+        return vertex_gradient_norm(self.vertices, self.triangles, intensity, backend=self.backend,
+                                    topology=self.topology)
+
+
+def mesh_discretization(mesh, *, operator: str = "cotangent", bandwidth="robust",
+                        backend: str = "auto", need_colors: bool = False, min_vertices: int = 3,
+                        keep_largest: bool = False, min_component: float = MIN_COMPONENT,
+                        clock=None) -> Discretization:
+    """The discretisation of a triangle mesh.
+
+    Parameters
+    ----------
+    mesh : open3d.geometry.TriangleMesh, path, (vertices, triangles[, colors]) or MeshData
+        Anything :func:`~o3d_schrodinger.io.mesh.as_mesh` takes.
+    operator : {"cotangent", "belkin"}
+    bandwidth : {"robust", "paper"} or float
+        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`).
+    backend : {"auto", "opencl", "numpy"}
+    need_colors : bool
+        Raise when the input has no vertex colours.
+    min_vertices : int
+        Fewest vertices left after the repairs.
+    keep_largest : bool
+        Keep only the largest connected component.
+    min_component : float
+        Drop components under this fraction of the area.
+    clock : StageClock, optional
+        Laps ``"mesh"`` (input checked) and ``"topology"``.
+
+    Returns
+    -------
+    Discretization
+        ``n`` vertices: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's
+        operator); ``record`` holds ``min_component`` and ``defects``.
+    """
+    if operator not in OPERATORS:
+        raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
+    md = as_mesh(mesh, need_colors=need_colors, min_vertices=min_vertices, keep_largest=keep_largest,
+                 min_component=min_component)
+    which = resolve_backend(backend)
+    if clock is not None:
+        clock.lap("mesh")
+    v, tri = md.vertices, md.triangles
+    topo = build_topology(tri, md.n)
+    lengths = edge_lengths(v, tri)
+    h = float(np.median(lengths))
+    area = float(triangle_areas(v, tri).sum())
+    if clock is not None:
+        clock.lap("topology")
+    K, mass, s = triangle_operator(v, tri, operator=operator, bandwidth=bandwidth, backend=which,
+                                   topology=topo, lengths=lengths)
+    return Discretization(
+        data=md, stiffness=K, mass=mass,
+        vertex_area=mass if mass is not None else lumped_areas(v, tri, md.n),
+        gradient_norm=TriangleGradient(v, tri, which, topo), area=area, spacing=h,
+        operator=operator, backend=which, components=int(md.components),
+        operator_components=int(numerical_components(K, topo.diag_pos)), bandwidth=s,
+        bandwidth_rule=bandwidth_rule_name(bandwidth) if operator == "belkin" else None,
+        n_triangles=int(len(tri)),
+        record={"min_component": float(min_component), "defects": dict(md.defects or {})})
+
+
+def triangle_operator(vertices, triangles, *, operator="cotangent", bandwidth="robust",
+                      backend="auto", topology=None, lengths=None):
+    """The operator of a triangulated surface.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int
+    operator : {"cotangent", "belkin"}
+    bandwidth : {"robust", "paper"} or float
+        Of ``"belkin"``, by :func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth` with the
+        median and the longest edge.
+    backend : {"auto", "opencl", "numpy"}
+    topology : Topology, optional
+    lengths : (e,) float64, optional
+        The unique edges' lengths (:func:`~o3d_schrodinger.discretization.operators.edge_lengths`).
+
+    Returns
+    -------
+    L : (n, n) scipy.sparse.csr_matrix
+        ``"cotangent"``: the stiffness ``K``; ``"belkin"``: the one-ring ``-Delta_s``.
+    mass : (n,) float64, or None
+        The lumped mass of ``K``; None for ``"belkin"`` (a standard eigenproblem).
+    s : float, or None
+        The bandwidth of ``"belkin"``; None for ``"cotangent"``.
+    """
+    if operator not in OPERATORS:
+        raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
+    if operator == "cotangent":
+        K, mass = cotangent_laplacian(vertices, triangles, backend=backend, topology=topology)
+        return K, mass, None
+    if lengths is None:
+        lengths = edge_lengths(vertices, triangles)
+    s = gaussian_bandwidth(bandwidth, float(np.median(lengths)), float(lengths.max()))
+    return laplacian(vertices, triangles, s, backend=backend, topology=topology), None, s
+
+
+def lumped_areas(vertices, triangles, n: int) -> np.ndarray:
+    """The area each vertex stands for: a third of each incident triangle's area.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int
+    n : int
+
+    Returns
+    -------
+    (n,) float64
+    """
+    a = triangle_areas(vertices, triangles) / 3.0
+    t = np.asarray(triangles, dtype=np.int64)
+    return np.bincount(t.reshape(-1), weights=np.repeat(a, 3), minlength=n)
+
+
+def numerical_components(L, diag_pos, rel: float = 1e-12) -> int:
+    """Components of the graph of off-diagonal weights above ``rel`` times the largest.
+
+    Parameters
+    ----------
+    L : (n, n) scipy.sparse.csr_matrix
+        With the sparsity pattern of a :class:`~o3d_schrodinger.discretization.topology.Topology`.
+    diag_pos : (n,) int
+        Positions of the diagonal entries in ``L.data`` (``Topology.diag_pos``).
+    rel : float
+
+    Returns
+    -------
+    int
+    """
+    W = L.copy()
+    W.data = np.abs(W.data)  # cotangent weights of obtuse triangles are negative: still edges
+    W.data[diag_pos] = 0.0
+    top = W.data.max() if W.nnz else 0.0
+    W.data[W.data <= rel * top] = 0.0
+    W.eliminate_zeros()
+    return int(connected_components(sp.csr_matrix(W), directed=False)[0])

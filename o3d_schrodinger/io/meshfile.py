@@ -1,0 +1,365 @@
+"""Mesh files: PLY and OFF read by :mod:`~o3d_schrodinger.io.plyoff`, other formats by Open3D
+after a check of the file against itself.
+
+Open3D crashes on PLY/OFF polygon faces with out-of-range indices, divides float colours by
+255, reads a binary PLY cut in half without complaint and prints its warnings on the C-level
+stderr. So PLY and OFF never reach Open3D's reader; OBJ face, texture-coordinate and normal
+indices are checked before it reads the file; STL sizes are checked against their triangle
+count; glTF/GLB (whose reader has no such check) is read in a child process, so a crash there
+is an error for that file and not for this process. Every failure is a
+:class:`~o3d_schrodinger.errors.MeshFileError` naming the file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from o3d_schrodinger.errors import MeshFileError, RepairWarning
+from o3d_schrodinger.io.plyoff import PLY_TYPES, read_off, read_ply
+
+__all__ = ["read_mesh_file", "native_output_captured", "mesh_from_arrays", "check_ply_size"]
+
+log = logging.getLogger(__name__)
+
+
+def read_mesh_file(path) -> "object":
+    """Read a mesh file into an ``open3d.geometry.TriangleMesh``, checking it first.
+
+    Raises
+    ------
+    MeshFileError
+        Naming the file: missing, empty, unreadable, truncated, an index outside the vertices,
+        no triangles, colours on only some OBJ vertices, or a reader crash (glTF/GLB).
+
+    Notes
+    -----
+    PLY/OFF polygons (quads and larger) are triangulated as fans with one
+    :class:`~o3d_schrodinger.errors.RepairWarning`; so are OBJ polygons when the OBJ has no
+    texture (with a texture, a polygon OBJ is refused with the hint to triangulate it).
+    """
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise MeshFileError(f"{p}: no such file")
+    size = p.stat().st_size
+    if size == 0:
+        raise MeshFileError(f"{p}: file is empty")
+    suffix = p.suffix.lower()
+    if suffix in (".ply", ".off"):
+        data = read_ply(p) if suffix == ".ply" else read_off(p)
+        if data["triangles"].shape[0] == 0:
+            raise MeshFileError(f"{p}: not a triangle mesh ({data['vertices'].shape[0]} vertices "
+                                "and no faces)")
+        _note_polygons(p, data["polygons"])
+        return mesh_from_arrays(data["vertices"], data["triangles"], data["colors"])
+    if suffix == ".obj":
+        obj = _check_obj(p)
+        if obj["polygons"] and not obj["mtllib"]:
+            _note_polygons(p, obj["polygons"])
+            return mesh_from_arrays(obj["vertices"], obj["triangles"], obj["colors"])
+    elif suffix == ".stl":
+        _check_stl(p, size)
+    elif suffix in (".glb", ".gltf"):
+        return _read_isolated(p)
+    mesh = _open3d_read(p)
+    if suffix == ".obj" and obj["mtllib"] and not len(mesh.vertex_colors):
+        _check_textures(p, obj["mtllib"], mesh)
+    if suffix == ".obj" and obj["polygons"]:
+        raise MeshFileError(f"{p}: {obj['polygons']} faces have 4 or more vertices, which the "
+                            "textured-OBJ reader skips; triangulate the OBJ (e.g. in Blender or "
+                            "with trimesh) and read it again")
+    return mesh
+
+
+def _note_polygons(p, polygons):
+    if polygons:
+        warnings.warn(f"{p}: triangulated {polygons} polygon faces (4 or more vertices) as fans",
+                      RepairWarning, stacklevel=4)
+
+
+def mesh_from_arrays(vertices, triangles, colors=None):
+    """An ``open3d.geometry.TriangleMesh`` from checked arrays (colours stored as given)."""
+    import open3d as o3d
+
+    mesh = o3d.geometry.TriangleMesh()
+    mesh.vertices = o3d.utility.Vector3dVector(np.ascontiguousarray(vertices, dtype=np.float64))
+    mesh.triangles = o3d.utility.Vector3iVector(np.ascontiguousarray(triangles, dtype=np.int32))
+    if colors is not None:
+        mesh.vertex_colors = o3d.utility.Vector3dVector(np.ascontiguousarray(colors, dtype=np.float64))
+    return mesh
+
+
+def _open3d_read(p: Path):
+    import open3d as o3d
+
+    with native_output_captured() as native:
+        try:
+            mesh = o3d.io.read_triangle_mesh(str(p))
+        except Exception as exc:  # Open3D raises RuntimeError for unknown formats
+            raise MeshFileError(f"{p}: cannot be read as a mesh ({exc})") from exc
+    reader_said = _first_line(native.text)
+    if len(mesh.vertices) == 0 or len(mesh.triangles) == 0:
+        raise MeshFileError(f"{p}: not a triangle mesh, or unreadable (Open3D read "
+                            f"{len(mesh.vertices)} vertices and {len(mesh.triangles)} triangles"
+                            + (f"; reader: {reader_said}" if reader_said else "") + ")")
+    n = len(mesh.vertices)
+    t = np.asarray(mesh.triangles)
+    if t.size and (t.min() < 0 or t.max() >= n):
+        raise MeshFileError(f"{p}: the reader returned triangles with indices outside [0, {n})")
+    return mesh
+
+
+# --------------------------------------------------------------------------- OBJ
+def _obj_index(tok: bytes, count: int, what: str, p: Path, line: int) -> int:
+    try:
+        i = int(tok)
+    except ValueError:
+        raise MeshFileError(f"{p}, line {line}: {what} index {tok[:20]!r} is not an integer") from None
+    j = i - 1 if i > 0 else count + i
+    if i == 0 or not 0 <= j < count:
+        raise MeshFileError(f"{p}, line {line}: {what} index {i} outside the {count} {what}s "
+                            "defined so far")
+    return j
+
+
+def _check_obj(p: Path) -> dict:
+    """Check every OBJ face's vertex, texture-coordinate and normal index (Open3D reads them
+    unchecked), count polygons, and refuse colours on only some vertices.
+
+    Returns the vertices, fan triangles and colours too (used when the OBJ has polygons and no
+    material library, so Open3D's reader, which drops polygons, is not needed)."""
+    counts = {b"v": 0, b"vt": 0, b"vn": 0}
+    verts, cols, faces = [], [], []
+    coloured = polygons = 0
+    mtllib = []
+    with open(p, "rb") as fh:
+        for number, raw in enumerate(fh, 1):
+            parts = raw.split(b"#", 1)[0].split()
+            if not parts:
+                continue
+            key = parts[0]
+            if key in counts:
+                counts[key] += 1
+                if key == b"v":
+                    try:
+                        vals = [float(x) for x in parts[1:7]]
+                    except ValueError:
+                        raise MeshFileError(f"{p}, line {number}: vertex with a value that is not "
+                                            "a number") from None
+                    if len(vals) < 3:
+                        raise MeshFileError(f"{p}, line {number}: vertex with fewer than 3 coordinates")
+                    verts.append(vals[:3])
+                    if len(vals) >= 6:
+                        coloured += 1
+                        cols.append(vals[3:6])
+                    else:
+                        cols.append([0.0, 0.0, 0.0])
+            elif key == b"f":
+                if len(parts) < 4:
+                    raise MeshFileError(f"{p}, line {number}: face with fewer than 3 vertices")
+                face = []
+                for tok in parts[1:]:
+                    fields = tok.split(b"/")
+                    if len(fields) > 3:
+                        raise MeshFileError(f"{p}, line {number}: corrupt face corner {tok[:20]!r}")
+                    face.append(_obj_index(fields[0], counts[b"v"], "vertex", p, number))
+                    for f, what, kind in zip(fields[1:], ("texture coordinate", "normal"), (b"vt", b"vn")):
+                        if f:
+                            _obj_index(f, counts[kind], what, p, number)
+                polygons += len(face) > 3
+                faces.append(face)
+            elif key == b"mtllib":
+                mtllib = mtllib or []
+                mtllib.append(raw.split(b"#", 1)[0].strip()[6:].strip().decode("utf-8", "replace"))
+    if coloured and coloured != counts[b"v"]:
+        raise MeshFileError(f"{p}: {coloured} of {counts[b'v']} vertices have colours; give every "
+                            "vertex a colour (v x y z r g b) or none")
+    from o3d_schrodinger.io.plyoff import triangulate
+
+    triangles, _ = (triangulate(p, faces, len(verts)) if polygons else (None, 0))
+    return {"polygons": polygons, "mtllib": mtllib, "vertices": np.asarray(verts, dtype=np.float64),
+            "triangles": triangles, "colors": np.asarray(cols) if coloured else None}
+
+
+_IMAGE_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff", b"BM", b"GIF8", b"II*\x00", b"MM\x00*")
+
+
+def _check_textures(p: Path, mtllibs, mesh) -> None:
+    """The OBJ names a material library but Open3D loaded no usable texture image: name the
+    image and the MTL (missing, unreadable or corrupt) instead of "no vertex colours"."""
+    loaded = any(np.asarray(img).ndim >= 2 and np.asarray(img).size for img in getattr(mesh, "textures", []))
+    if loaded and mesh.has_triangle_uvs():
+        return
+    for name in mtllibs:
+        mtl = p.parent / name
+        if not mtl.is_file():
+            raise MeshFileError(f"{p}: its material library {mtl} is missing, so the texture "
+                                "image cannot be found")
+        try:
+            lines = mtl.read_bytes().decode("utf-8", "replace").splitlines()
+        except OSError as exc:
+            raise MeshFileError(f"{p}: material library {mtl} is unreadable ({exc})") from exc
+        for line in lines:
+            parts = line.split("#", 1)[0].split()
+            if not parts or parts[0].lower() not in ("map_kd", "map_ka"):
+                continue
+            img = mtl.parent / parts[-1]
+            if not img.is_file():
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is missing")
+            try:
+                with open(img, "rb") as fh:
+                    head = fh.read(8)
+            except OSError as exc:
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is unreadable "
+                                    f"({exc.strerror})") from exc
+            if not head.startswith(_IMAGE_MAGIC):
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is not a "
+                                    "PNG/JPEG/BMP image or is corrupt")
+            if not loaded:
+                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) could not be "
+                                    "decoded (corrupt or truncated)")
+
+
+# --------------------------------------------------------------------------- STL, glTF
+def _check_stl(p: Path, size: int) -> None:
+    with open(p, "rb") as fh:
+        head = fh.read(84)
+    if head[:5].lower() == b"solid" and b"facet" in p.read_bytes()[:4096]:
+        return  # ASCII STL
+    if len(head) < 84:
+        raise MeshFileError(f"{p}: truncated STL ({size} bytes, a binary STL needs at least 84)")
+    n = int.from_bytes(head[80:84], "little")
+    if n == 0 or 84 + 50 * n > size:
+        raise MeshFileError(f"{p}: truncated or corrupt binary STL ({size} bytes cannot hold the "
+                            f"{n} triangles its header declares)")
+
+
+_CHILD = r"""
+import sys, numpy as np, open3d as o3d
+o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+m = o3d.io.read_triangle_mesh(sys.argv[1])
+out = dict(vertices=np.asarray(m.vertices), triangles=np.asarray(m.triangles))
+if m.has_vertex_colors():
+    out["colors"] = np.asarray(m.vertex_colors)
+if m.has_triangle_uvs() and len(m.textures):
+    out["uvs"] = np.asarray(m.triangle_uvs)
+    out["ids"] = np.asarray(m.triangle_material_ids)
+    for i, img in enumerate(m.textures):
+        out[f"texture{i}"] = np.asarray(img)
+np.savez(sys.argv[2], **out)
+"""
+
+
+def _read_isolated(p: Path):
+    """Read with Open3D in a child process: a reader crash becomes a :class:`MeshFileError`."""
+    import open3d as o3d
+
+    with tempfile.TemporaryDirectory(prefix="o3ds-read-") as tmp:
+        out = Path(tmp) / "mesh.npz"
+        proc = subprocess.run([sys.executable, "-c", _CHILD, str(p), str(out)],
+                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, timeout=600)
+        if proc.returncode != 0 or not out.is_file():
+            why = (f"the reader crashed (signal {-proc.returncode})" if proc.returncode < 0
+                   else "the reader failed")
+            said = _first_line(proc.stderr.decode("utf-8", "replace").splitlines()[-1]
+                               if proc.stderr.strip() else "")
+            raise MeshFileError(f"{p}: cannot be read as a mesh ({why}{': ' + said if said else ''})")
+        with np.load(out) as z:
+            got = {k: z[k] for k in z.files}
+    v, t = got["vertices"], got["triangles"]
+    if len(v) == 0 or len(t) == 0:
+        raise MeshFileError(f"{p}: not a triangle mesh, or unreadable (read {len(v)} vertices and "
+                            f"{len(t)} triangles)")
+    if t.min() < 0 or t.max() >= len(v):
+        raise MeshFileError(f"{p}: the reader returned triangles with indices outside [0, {len(v)})")
+    mesh = mesh_from_arrays(v, t, got.get("colors"))
+    if "uvs" in got:
+        mesh.triangle_uvs = o3d.utility.Vector2dVector(got["uvs"])
+        mesh.triangle_material_ids = o3d.utility.IntVector(got["ids"].astype(np.int32))
+        mesh.textures = [o3d.geometry.Image(np.ascontiguousarray(got[k]))
+                         for k in sorted((k for k in got if k.startswith("texture")),
+                                         key=lambda k: int(k[7:]))]
+    return mesh
+
+
+def check_ply_size(path: Path, size: int, info: dict) -> None:
+    """Refuse a PLY file too short for the element counts its header declares.
+
+    Each record needs at least its scalar sizes in binary, 2 bytes a value in ASCII, so a
+    hostile count cannot make a reader allocate gigabytes.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file, named in the error.
+    size : int
+        Its length in bytes.
+    info : dict
+        Its header, from :func:`~o3d_schrodinger.io.plyoff.ply_header`.
+
+    Raises
+    ------
+    MeshFileError
+        The file is shorter than its header needs.
+    """
+    need = info["_header_len"]
+    for _, count, props in info["_elements"]:
+        if info.get("_format") == "ascii":
+            need += 2 * max(len(props), 1) * count
+        else:
+            need += count * sum(np.dtype(PLY_TYPES[prop[2]]).itemsize for prop in props)
+    if size < need:
+        raise MeshFileError(f"{path}: truncated ({size} bytes, its header needs at least {need})")
+
+
+class _Captured:
+    text = ""
+
+
+@contextlib.contextmanager
+def native_output_captured(*, open3d: bool = True):
+    """Silence the C-level stderr (RPly, OpenCL compilers print there) and, with ``open3d``,
+    Open3D's logger inside the block.
+
+    What was written is kept in ``.text`` of the yielded object (and logged at debug level), so
+    a bad file gives one clear error instead of native chatter.
+    """
+    got = _Captured()
+    if open3d:
+        import open3d as o3d
+
+        quiet = o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error)
+    else:
+        quiet = contextlib.nullcontext()
+    with quiet, tempfile.TemporaryFile(mode="w+b") as tmp:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):  # no usable fd 2 (embedded interpreters)
+            yield got
+            return
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield got
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            got.text = tmp.read(65536).decode("utf-8", "replace")
+            if got.text.strip():
+                log.debug("reader output: %s", got.text.strip())
+
+
+def _first_line(text: str) -> str:
+    lines = [re.sub(r"\x1b\[[0-9;]*m", "", ln).strip() for ln in text.splitlines()]
+    return next((ln for ln in lines if ln), "")

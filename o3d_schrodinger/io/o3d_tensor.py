@@ -1,0 +1,162 @@
+"""Open3D's tensor API at the edge: ``open3d.t.geometry`` meshes and point clouds -> arrays.
+
+Open3D has two geometry APIs: the legacy ``open3d.geometry`` classes and the tensor classes of
+``open3d.t.geometry`` that Open3D recommends for new code. :func:`~o3d_schrodinger.io.mesh.as_mesh`
+and :func:`~o3d_schrodinger.discretization.pointcloud.as_points` accept both; this module turns a tensor
+geometry into the plain arrays those functions check, and nothing else.
+
+What is read
+------------
+* ``TriangleMesh``: ``vertex.positions`` ``(n, 3)``, ``triangle.indices`` ``(m, 3)`` and, when
+  present, ``vertex.colors`` ``(n, 3)``. Without vertex colours, a UV texture (per-corner
+  ``triangle.texture_uvs`` ``(m, 3, 2)`` and the material's ``albedo`` map, as
+  ``open3d.t.io.read_triangle_mesh`` loads an OBJ + MTL + image) becomes vertex colours by the
+  same Voronoi-region means as for legacy meshes (:mod:`~o3d_schrodinger.io.uvtexture`).
+* ``PointCloud``: ``point.positions`` ``(n, 3)`` and, when present, ``point.colors``.
+
+Colours stored as integers (``UInt8``, ``UInt16``) are divided by their type's maximum; float
+colours are taken as they are (and must lie in ``[0, 1]``). Tensors on another device are
+copied to the CPU. The caller's geometry is never modified: every array is a copy.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from o3d_schrodinger.errors import InvalidMeshError
+
+__all__ = ["class_path", "is_tensor_mesh", "is_tensor_point_cloud", "tensor_mesh_arrays",
+           "tensor_point_arrays"]
+
+
+def class_path(obj) -> str:
+    """Full class path of ``obj``, e.g. ``"open3d.cpu.pybind.t.geometry.TriangleMesh"``.
+
+    Error messages use it so that the legacy and the tensor ``TriangleMesh`` (same short name)
+    are told apart."""
+    cls = type(obj)
+    module = getattr(cls, "__module__", None)
+    return f"{module}.{cls.__qualname__}" if module and module != "builtins" else cls.__qualname__
+
+
+def _tensor_types():
+    try:
+        import open3d as o3d
+        return o3d.t.geometry.TriangleMesh, o3d.t.geometry.PointCloud
+    except (ImportError, AttributeError):  # pragma: no cover - open3d >= 0.18 is a dependency
+        return (), ()
+
+
+def is_tensor_mesh(obj) -> bool:
+    """True for an ``open3d.t.geometry.TriangleMesh``."""
+    mesh_type, _ = _tensor_types()
+    return bool(mesh_type) and isinstance(obj, mesh_type)
+
+
+def is_tensor_point_cloud(obj) -> bool:
+    """True for an ``open3d.t.geometry.PointCloud``."""
+    _, cloud_type = _tensor_types()
+    return bool(cloud_type) and isinstance(obj, cloud_type)
+
+
+def _cpu(geometry):
+    if getattr(geometry, "is_cpu", True):
+        return geometry
+    import open3d as o3d
+
+    return geometry.to(o3d.core.Device("CPU:0"))
+
+
+def _numpy(tensor_map, key):
+    """``tensor_map[key]`` as a NumPy copy, or None when the attribute is absent."""
+    if key not in tensor_map:
+        return None
+    return np.array(tensor_map[key].numpy(), copy=True)
+
+
+def _colors(raw, what):
+    if raw is None:
+        return None
+    if np.issubdtype(raw.dtype, np.integer):
+        return raw.astype(np.float64) / float(np.iinfo(raw.dtype).max)
+    if not np.issubdtype(raw.dtype, np.floating):
+        raise InvalidMeshError(f"{what} must be float in [0, 1] or an integer type, got dtype "
+                               f"{raw.dtype}")
+    return raw.astype(np.float64)
+
+
+def _albedo(mesh):
+    """The material's albedo image ``(H, W, C)`` with row 0 at ``v = 0``, or None."""
+    material = mesh.material
+    if not material.is_valid() or "albedo" not in material.texture_maps:
+        return None
+    image = np.asarray(material.texture_maps["albedo"].as_tensor().numpy())
+    if image.ndim < 2 or image.size == 0:
+        return None
+    # open3d.t.io keeps the file's row order (row 0 = top = v 1); the legacy reader flips it
+    return np.ascontiguousarray(image[::-1])
+
+
+def tensor_mesh_arrays(mesh):
+    """``(vertices, triangles, colors)`` copies of an ``open3d.t.geometry.TriangleMesh``.
+
+    Parameters
+    ----------
+    mesh : open3d.t.geometry.TriangleMesh
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int64, or the raw indices if they have another shape (the checks in
+        :func:`~o3d_schrodinger.io.mesh.check_mesh` then name it)
+    colors : (n, 3) float64 or None
+        ``vertex.colors``, else the UV texture's Voronoi means, else None.
+
+    Raises
+    ------
+    InvalidMeshError
+        No ``positions``, or colours of a non-numeric type.
+    """
+    mesh = _cpu(mesh)
+    vertices = _numpy(mesh.vertex, "positions")
+    if vertices is None:
+        raise InvalidMeshError("open3d.t.geometry.TriangleMesh has no vertex.positions")
+    triangles = _numpy(mesh.triangle, "indices")
+    if triangles is None:
+        triangles = np.zeros((0, 3), dtype=np.int64)
+    colors = _colors(_numpy(mesh.vertex, "colors"), "vertex.colors")
+    uvs = _numpy(mesh.triangle, "texture_uvs")
+    if colors is None and uvs is not None:
+        image = _albedo(mesh)
+        if image is not None:
+            from o3d_schrodinger.io.checks import validate_arrays
+            from o3d_schrodinger.io.uvtexture import texture_vertex_colors
+
+            v, t = validate_arrays(vertices, triangles, source="<t.geometry.TriangleMesh>")
+            legacy_like = SimpleNamespace(vertices=v, triangles=t, textures=[image],
+                                          triangle_uvs=uvs.reshape(-1, 2),
+                                          triangle_material_ids=np.zeros(len(t), dtype=np.int64))
+            colors = texture_vertex_colors(legacy_like)
+    return vertices.astype(np.float64, copy=False), triangles, colors
+
+
+def tensor_point_arrays(cloud):
+    """``(points, colors)`` copies of an ``open3d.t.geometry.PointCloud``.
+
+    Parameters
+    ----------
+    cloud : open3d.t.geometry.PointCloud
+
+    Returns
+    -------
+    points : (n, 3) float64
+    colors : (n, 3) float64 or None
+    """
+    cloud = _cpu(cloud)
+    points = _numpy(cloud.point, "positions")
+    if points is None:
+        points = np.zeros((0, 3))
+    colors = _colors(_numpy(cloud.point, "colors"), "point.colors")
+    return points.astype(np.float64, copy=False), colors

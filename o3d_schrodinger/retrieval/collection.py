@@ -1,0 +1,374 @@
+"""Folders of meshes: listing, labels, and signatures computed in parallel with an on-disk cache.
+
+Folder contract
+---------------
+* Meshes are the files directly in the folder (not in sub-folders) whose suffix is one of
+  :data:`MESH_SUFFIXES` (case-insensitive), sorted by name.
+* ``labels.csv`` (optional): a header row with at least the columns ``file`` and ``class``
+  (other columns are ignored); ``file`` is the mesh's file name inside the folder.
+
+Cache
+-----
+One ``.npz`` per (file content, parameters): ``<cache>/<params_key>/<sha256 of the file>.npz``
+(:class:`~o3d_schrodinger.retrieval.cache.SignatureCache`). Renaming or copying a file reuses its entry;
+changing one byte of it, or any signature parameter, or the package version, computes it anew.
+Files are written to a temporary name, flushed to disk (``fsync``) and moved into place with
+``os.replace``, so an interrupted run or a crash never leaves a partial entry; an entry that
+cannot be read all the same (cut short, not a zip) is a miss with one
+:class:`~o3d_schrodinger.errors.CacheWarning`, and is written anew. The default folder is
+``$XDG_CACHE_HOME/o3d_schrodinger`` (``~/.cache/o3d_schrodinger``); after each run that wrote
+entries the folder is trimmed to ``O3DS_CACHE_MAX_MB`` (:func:`~o3d_schrodinger.retrieval.cache.evict`).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import inspect
+import json
+import logging
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from o3d_schrodinger._version import __version__
+from o3d_schrodinger.retrieval.cache import SignatureCache, default_cache_dir, evict, json_default
+from o3d_schrodinger.retrieval.executor import Executor, WorkerPool, open_executor, resolve_workers
+from o3d_schrodinger.discretization.opencl import ensure_pocl_cache
+from o3d_schrodinger.pipeline import describe, resolve_parameters
+
+__all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
+           "params_key", "normalize_params", "signature_task", "compute_signatures",
+           "default_cache_dir", "worker_pool", "Progress", "rewarn"]
+
+log = logging.getLogger(__name__)
+
+#: File suffixes Open3D reads as triangle meshes.
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
+#: describe() keywords that change no signature and are left out of the cache key.
+#: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
+_NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
+_CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
+_DESCRIBE = describe
+
+
+def list_meshes(folder) -> list[Path]:
+    """Mesh files directly inside ``folder``, sorted by name.
+
+    Raises
+    ------
+    NotADirectoryError
+        ``folder`` is not a directory.
+    FileNotFoundError
+        It holds no file with a suffix of :data:`MESH_SUFFIXES`.
+    """
+    folder = Path(os.fspath(folder))
+    if not folder.is_dir():
+        raise NotADirectoryError(f"{folder}: not a directory")
+    paths = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES),
+                   key=lambda p: p.name)
+    if not paths:
+        raise FileNotFoundError(f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)})")
+    return paths
+
+
+def read_labels(csv_path) -> dict[str, str]:
+    """``{file name: class}`` from a CSV with the columns ``file`` and ``class``.
+
+    Other columns are ignored; surrounding spaces are stripped. Blank lines are skipped.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        Missing header or columns, an empty ``file`` or ``class`` cell, or a file listed twice;
+        the message names the CSV file and the line.
+    """
+    csv_path = Path(os.fspath(csv_path))
+    if not csv_path.is_file():
+        raise FileNotFoundError(f"{csv_path}: no such labels file")
+    try:
+        return _read_labels(csv_path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{csv_path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save the "
+                         "labels file as UTF-8") from None
+
+
+def _read_labels(csv_path: Path) -> dict[str, str]:
+    with open(csv_path, newline="", encoding="utf-8-sig") as fh:
+        reader = csv.DictReader(fh)
+        fields = [f.strip() for f in (reader.fieldnames or [])]
+        missing = [c for c in ("file", "class") if c not in fields]
+        if missing:
+            raise ValueError(f"{csv_path}: the header must name the columns 'file' and 'class', "
+                             f"got {fields or 'no header'}")
+        reader.fieldnames = fields
+        labels: dict[str, str] = {}
+        for row in reader:
+            line = reader.line_num
+            if not any((v or "").strip() for v in row.values() if isinstance(v, str)):
+                continue
+            name = (row.get("file") or "").strip()
+            cls = (row.get("class") or "").strip()
+            if not name or not cls:
+                raise ValueError(f"{csv_path}, line {line}: empty 'file' or 'class' cell "
+                                 f"(file={name!r}, class={cls!r})")
+            if name in labels:
+                raise ValueError(f"{csv_path}, line {line}: {name!r} is listed twice")
+            labels[name] = cls
+    if not labels:
+        raise ValueError(f"{csv_path}: no label rows")
+    return labels
+
+
+def labels_from_names(paths) -> list[str]:
+    """Class of each file guessed from its name: the stem without trailing digits, ``_`` or ``-``
+    (``cat10.ply`` -> ``cat``, ``horse_3.obj`` -> ``horse``)."""
+    out = []
+    for p in paths:
+        stem = Path(p).stem
+        cls = stem.rstrip("0123456789").rstrip("_-") or stem
+        out.append(cls)
+    return out
+
+
+def file_digest(path) -> str:
+    """SHA-256 of the file's bytes, as 64 hex digits."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _describe_defaults() -> dict:
+    sig = inspect.signature(_DESCRIBE)  # the real one, also while a test wraps ``describe``
+    return {name: p.default for name, p in sig.parameters.items()
+            if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+def normalize_params(params) -> dict:
+    """``params`` with every :func:`~o3d_schrodinger.describe` default filled in, the dimensionless
+    constants resolved (``t0=None`` becomes the current default value) and the keywords that
+    change no signature left out; ``TypeError`` for a name ``describe`` does not take."""
+    if params is None:
+        params = {}
+    if not isinstance(params, dict):
+        raise TypeError(f"params must be a dict of describe() keywords, got {type(params).__name__}")
+    defaults = _describe_defaults()
+    unknown = sorted(set(params) - set(defaults))
+    if unknown:
+        raise TypeError(f"params has names describe() does not take: {unknown}; "
+                        f"expected some of {sorted(defaults)}")
+    full = {**defaults, **params}
+    full["t0"], full["alpha0"], full["beta0"] = resolve_parameters(
+        potential=full["potential"], t0=full["t0"], alpha0=full["alpha0"], beta0=full["beta0"])
+    if full["potential"] not in ("log-gradient", "gradient"):
+        full["smoothing"] = 0.0  # smoothing acts on the gradient only: same signature, same key
+    return {k: v for k, v in full.items() if k not in _NOT_IN_KEY}
+
+
+def params_key(params: dict) -> str:
+    """Stable hash (16 hex digits of SHA-256) of the signature parameters.
+
+    The hashed text is the JSON (sorted keys) of :func:`normalize_params` plus the package
+    version, so ``{}`` and ``{"k": 100}`` give the same key while the default is 100, and a new
+    default or a new version gives a new key.
+    """
+    payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT}
+    text = json.dumps(payload, sort_keys=True, default=json_default)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def signature_task(path: str, params: dict) -> dict:
+    """Signature of one mesh file: the unit of work of :func:`compute_signatures` (picklable).
+
+    Sets a private ``POCL_CACHE_DIR`` when unset (see
+    :func:`~o3d_schrodinger.discretization.opencl.ensure_pocl_cache`), and calls
+    ``describe(path, **params)``. Warnings raised inside are caught and returned (a worker's
+    stderr is not the user's).
+
+    Returns
+    -------
+    dict
+        ``file`` (name), ``digest`` (:func:`file_digest`), ``signature`` ``(bins,)`` ndarray,
+        ``params`` (``Description.params``), ``timings`` (seconds per stage, plus ``total``) and
+        ``warnings`` (list of ``(category, message)``).
+    """
+    ensure_pocl_cache()
+    path = os.fspath(path)
+    digest = file_digest(path)
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        desc = describe(path, **(params or {}))
+    timings = dict(desc.timings)
+    timings["total"] = time.perf_counter() - start
+    return {"file": Path(path).name, "digest": digest, "signature": np.asarray(desc.signature),
+            "params": desc.params, "timings": timings,
+            "warnings": [(w.category, str(w.message)) for w in caught]}
+
+
+# --------------------------------------------------------------------------- driver
+class Progress:
+    """A one-line progress bar on stderr: ``step()`` per finished item, ``close()`` at the end.
+
+    Parameters
+    ----------
+    total : int
+        How many items.
+    enabled : bool, optional
+        Draw it; ``None``: only when stderr is a terminal.
+    label : str
+        The word before the bar.
+    """
+
+    def __init__(self, total, enabled=None, label="signatures"):
+        if enabled is None:
+            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.label = label
+        self.total, self.enabled, self.done, self.cached = total, enabled, 0, 0
+        self.start = time.perf_counter()
+
+    def step(self, cached=False):
+        """One more item done (``cached``: read from the cache)."""
+        self.done += 1
+        self.cached += bool(cached)
+        if self.enabled:
+            width = 30
+            fill = int(width * self.done / max(self.total, 1))
+            sys.stderr.write(f"\r{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}"
+                             f" ({self.cached} cached, {time.perf_counter() - self.start:.0f} s)")
+            sys.stderr.flush()
+
+    def break_line(self):
+        """End the bar's line so that a message can follow on its own line."""
+        if self.enabled:
+            sys.stderr.write("\n")
+
+    def close(self):
+        """End the bar's line."""
+        if self.enabled and self.total:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def rewarn(result: dict, stacklevel: int = 2) -> None:
+    """Raise again here the warnings :func:`signature_task` caught, naming the file.
+
+    Parameters
+    ----------
+    result : dict
+        A result of :func:`signature_task` (or :func:`compute_signatures`): its ``file`` and
+        ``warnings`` (list of ``(category, message)``) are read.
+    stacklevel : int
+        As for :func:`warnings.warn`, counted from the caller of this function.
+    """
+    name = result["file"]
+    for category, message in result.get("warnings", ()):
+        warnings.warn(message if name in message else f"{name}: {message}", category,
+                      stacklevel=stacklevel + 1)
+
+
+def worker_pool(workers=None) -> WorkerPool:
+    """A :class:`~o3d_schrodinger.retrieval.executor.WorkerPool` of ``workers`` processes (default: the
+    usable CPUs), to share between several :func:`compute_signatures` calls (``executor=``).
+
+    Returns
+    -------
+    WorkerPool
+        To be closed by the caller (a context manager).
+    """
+    return WorkerPool(resolve_workers(workers))
+
+
+def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
+                       executor=None) -> list[dict]:
+    """Signatures of many mesh files: one file per task, cached on disk.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        ``N`` mesh files.
+    params : dict
+        Keywords of :func:`~o3d_schrodinger.describe` (``{}`` for the defaults).
+    workers : int, optional
+        Worker processes (:class:`~o3d_schrodinger.retrieval.executor.WorkerPool`); default: the CPUs
+        this process may use. ``1`` computes in this process. Never more processes than files
+        to compute.
+    cache_dir : path-like, None or False
+        Cache folder; ``None``: :func:`default_cache_dir`; ``False``: no cache. After a run that
+        wrote entries the folder is trimmed to its size limit
+        (:func:`~o3d_schrodinger.retrieval.cache.evict`).
+    progress : bool, optional
+        Progress bar on stderr; ``None``: only when stderr is a terminal.
+    executor : Executor, optional
+        Where to compute (any :class:`~o3d_schrodinger.retrieval.executor.Executor`: a pool to reuse, see
+        :func:`worker_pool`, or a Dask one) instead of an executor opened for this call;
+        ``workers`` is then ignored. The first task that fails raises its exception here.
+
+    Returns
+    -------
+    list of dict
+        ``N`` dicts in the order of ``paths``: the keys of :func:`signature_task` (``signature``
+        a ``(bins,)`` ndarray) plus ``path`` (str) and ``cached`` (bool). Warnings caught in the
+        workers (repairs, for example) are stored with the cache entry and raised again here on
+        every run, naming their file.
+    """
+    paths = [Path(os.fspath(p)) for p in paths]
+    for p in paths:
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no such mesh file")
+    params = dict(params or {})
+    pkey = params_key(params)                       # also validates the names
+    nworkers = resolve_workers(workers)
+    if executor is not None and not isinstance(executor, Executor):
+        raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
+    cache = None if cache_dir is False else SignatureCache(cache_dir)
+    bar = Progress(len(paths), progress)
+
+    results: list[dict | None] = [None] * len(paths)
+    todo = []
+    for i, p in enumerate(paths):
+        if cache is not None:
+            digest = file_digest(p)
+            hit = cache.load(pkey, digest)
+            if hit is not None:
+                results[i] = {"file": p.name, "digest": digest, **hit, "path": str(p), "cached": True}
+                rewarn(results[i])
+                bar.step(cached=True)
+                continue
+        todo.append(i)
+    log.info("%d of %d signatures cached, %d to compute (params key %s)",
+             len(paths) - len(todo), len(paths), len(todo), pkey)
+
+    written = 0
+    try:
+        if todo:
+            own = executor is None
+            ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
+            try:
+                tasks = [((str(paths[i]), params), {}) for i in todo]
+                for j, outcome in ex.run(signature_task, tasks, [str(paths[i]) for i in todo]):
+                    if isinstance(outcome, BaseException):
+                        raise outcome
+                    i = todo[j]
+                    if cache is not None:
+                        cache.store(pkey, outcome["digest"], outcome)
+                        written += 1
+                    results[i] = {**outcome, "path": str(paths[i]), "cached": False}
+                    rewarn(results[i])
+                    bar.step()
+            finally:
+                if own:
+                    ex.close()
+    finally:
+        bar.close()
+        if written:
+            evict(cache.root)
+    return results

@@ -1,0 +1,401 @@
+"""Block Krylov-Schur eigen-solver for the shift-inverted operator, and its sparse factorisation.
+
+:func:`eigenpairs <o3d_schrodinger.spectral.spectrum.eigenpairs>` needs the ``k`` eigenvalues of a sparse
+symmetric positive semi-definite ``S`` nearest a shift ``sigma`` below its spectrum, i.e. the
+``k`` largest eigenvalues ``theta = 1 / (lambda - sigma)`` of ``T = (S - sigma I)^-1``.
+ARPACK's implicitly restarted Lanczos spends most of its time in level-2 BLAS
+(re-orthogonalisation one vector at a time) and in one-column triangular solves. Here:
+
+* the Krylov space grows by blocks of ``block`` columns, so each step is one multi-right-hand-side
+  sparse solve and a few level-3 BLAS products;
+* one classical Gram-Schmidt pass against the whole basis, a second only when a column lost more
+  than ``1 - REORTH`` of its norm (the Daniel-Gragg-Kaufman-Stewart criterion), and a Cholesky
+  QR (twice) inside the block, with a pivoted QR and fresh random directions when the block is
+  rank deficient;
+* thick restarts (Krylov-Schur, Stewart 2001): the best Ritz vectors are kept, the converged
+  leading ones are locked (no longer rotated), the rest of the basis is rebuilt;
+* convergence when every wanted Ritz pair has ``||T x - theta x|| <= tol * |theta|``, read off the
+  Krylov relation ``T Q = Q H + Q_next B`` (no extra solve).
+
+The factorisation (``factor=``) is a sparse Cholesky where one is installed: CHOLMOD through
+scikit-sparse (``cholmod``; needs SuiteSparse from the system), else CHOLMOD inside cholespy's
+self-contained wheels (``cholespy``, a plain pip dependency); else SuperLU (scipy, symmetric mode,
+minimum degree on ``A + A^T``). An indefinite shifted matrix falls back to SuperLU with partial
+pivoting. All give the same eigenpairs to round-off (``tests/test_fast_eigen.py``).
+
+Sylvester counts (:func:`count_below`) need an ``LDL^T`` of an indefinite matrix: scikit-sparse's
+simplicial CHOLMOD gives one; cholespy gives only ``LL^T``, so without scikit-sparse the count
+is QDLDL's (``qdldl``, pip wheels), else SuperLU's.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as la
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+__all__ = ["FACTORS", "shift_invert", "count_below", "block_krylov_schur", "KrylovInfo",
+           "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice"]
+
+log = logging.getLogger(__name__)
+FACTORS = ("auto", "cholmod", "cholespy", "superlu")
+#: Second Gram-Schmidt pass when a column keeps less than this fraction of its norm. One pass
+#: holds the Ritz residuals down to ~1e-12 relative on the operators measured (TOSCA, spheres);
+#: ``reorth > 1`` makes it classical Gram-Schmidt twice, needed for tighter tolerances.
+REORTH = 0.1
+#: Give up when no further pair converged in this many restarts.
+STALL = 12
+_ROW_CHUNK = 8192  # rows per step of the in-place basis rotation at a restart
+
+
+def cholmod_available() -> bool:
+    """True when ``sksparse.cholmod`` (scikit-sparse on SuiteSparse) imports."""
+    try:
+        import sksparse.cholmod  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cholespy_available() -> bool:
+    """True when ``cholespy`` (CHOLMOD in a self-contained wheel) imports."""
+    try:
+        import cholespy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def factor_choice(factor: str = "auto") -> str:
+    """The factorisation ``factor`` resolves to here: ``cholmod``, ``cholespy`` or ``superlu``.
+
+    ``auto`` takes the first installed of scikit-sparse's CHOLMOD, cholespy, SuperLU.
+    """
+    if factor not in FACTORS:
+        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
+    if factor != "auto":
+        return factor
+    if cholmod_available():
+        return "cholmod"
+    return "cholespy" if cholespy_available() else "superlu"
+
+
+class _CholespySolve:
+    """``solve(B)`` with a cholespy factor (C-ordered right-hand sides and result)."""
+
+    def __init__(self, A: sp.csc_matrix):
+        from cholespy import CholeskySolverD, MatrixType
+
+        self.n = A.shape[0]
+        self._factor = CholeskySolverD(self.n, A.indptr.astype(np.int32),
+                                       A.indices.astype(np.int32),
+                                       np.ascontiguousarray(A.data, dtype=np.float64),
+                                       MatrixType.CSC)
+
+    def __call__(self, B):
+        B = np.ascontiguousarray(B, dtype=np.float64)
+        X = np.empty_like(B)
+        self._factor.solve(B, X)
+        return X
+
+
+def _is_positive_definite_hint(A: sp.csc_matrix) -> bool:
+    """A cheap necessary condition for positive definiteness: a positive diagonal."""
+    return bool(np.all(A.diagonal() > 0))
+
+
+def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
+    """Factorise the symmetric ``A`` (``S - sigma I``) once; return ``(solve, name)``.
+
+    Parameters
+    ----------
+    A : (n, n) sparse symmetric matrix
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+        ``auto``: see :func:`factor_choice`; a Cholesky that finds ``A`` not positive definite
+        falls back to SuperLU.
+
+    Returns
+    -------
+    solve : callable
+        ``solve(B)`` returns ``A^-1 B`` for ``B`` of shape ``(n,)`` or ``(n, m)``.
+    name : str
+        Which factorisation ran (``cholmod``, ``cholespy``, ``superlu-symmetric`` or
+        ``superlu``).
+
+    Raises
+    ------
+    RuntimeError
+        ``A`` is exactly singular (SuperLU) or CHOLMOD was requested but is missing.
+    """
+    if factor not in FACTORS:
+        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
+    A = sp.csc_matrix(A)
+    A.sort_indices()
+    if factor == "cholespy" or (factor == "auto" and factor_choice() == "cholespy"):
+        if not cholespy_available():
+            raise RuntimeError("factor='cholespy' needs cholespy (pip install cholespy)")
+        if _is_positive_definite_hint(A):
+            try:
+                return _CholespySolve(A), "cholespy"
+            except (RuntimeError, ValueError) as exc:  # not positive definite
+                log.info("cholespy failed (%s): SuperLU with pivoting", exc)
+    elif factor in ("auto", "cholmod"):
+        if cholmod_available():
+            from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
+
+            try:
+                F = cholesky(A, mode="simplicial", ordering_method="amd")
+                return F, "cholmod"
+            except CholmodNotPositiveDefiniteError:
+                log.info("shifted operator is not positive definite: SuperLU with pivoting")
+        elif factor == "cholmod":
+            raise RuntimeError("factor='cholmod' needs scikit-sparse (pip install scikit-sparse) "
+                               "built on SuiteSparse (e.g. apt-get install libsuitesparse-dev)")
+    try:
+        lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options=dict(SymmetricMode=True))
+        if np.all(lu.U.diagonal() > 0):  # a positive definite matrix: the no-pivot LU is stable
+            return lu.solve, "superlu-symmetric"
+    except RuntimeError:
+        pass
+    lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A")
+    return lu.solve, "superlu"
+
+
+def qdldl_available() -> bool:
+    """True when ``qdldl`` (a sparse ``LDL^T`` without pivoting, pip wheels) imports."""
+    try:
+        import qdldl  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def count_below(S: sp.spmatrix, x: float, *, factor: str = "auto") -> int | None:
+    """Number of eigenvalues of the symmetric ``S`` below ``x`` (Sylvester's law of inertia).
+
+    The negative pivots of an ``LDL^T`` factorisation of ``S - x I`` without pivoting, from the
+    first that is installed of CHOLMOD's simplicial ``LDL^T`` (scikit-sparse), QDLDL (``qdldl``)
+    and SuperLU in symmetric mode (whose ``U`` diagonal is ``D``). ``factor="superlu"`` uses
+    SuperLU only.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+    x : float
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+
+    Returns
+    -------
+    int or None
+        The count, or None when no symmetric factorisation could be made (e.g. ``x`` is an
+        eigenvalue, or a zero pivot without pivoting).
+    """
+    A = sp.csc_matrix(S - x * sp.eye(S.shape[0], format="csc"))
+    A.sort_indices()
+    if factor in ("auto", "cholmod") and cholmod_available():
+        from sksparse.cholmod import CholmodError, cholesky
+
+        try:
+            d = cholesky(A, mode="simplicial", ordering_method="amd").D()
+            if np.all(np.isfinite(d)) and np.all(d != 0):
+                return int(np.count_nonzero(d < 0))
+        except CholmodError:
+            pass
+    if factor != "superlu" and qdldl_available():
+        import qdldl
+
+        try:
+            d = qdldl.Solver(sp.triu(A, format="csc"), upper=True).factors()[1]
+            if np.all(np.isfinite(d)) and np.all(d != 0):
+                return int(np.count_nonzero(d < 0))
+        except (ValueError, RuntimeError):  # a zero pivot
+            pass
+    try:
+        lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options=dict(SymmetricMode=True))
+    except RuntimeError:
+        return None
+    if not np.array_equal(lu.perm_r, lu.perm_c):  # a row exchange: U's diagonal is not D
+        return None
+    d = lu.U.diagonal()
+    return int(np.count_nonzero(d < 0)) if np.all(np.isfinite(d)) else None
+
+
+@dataclass
+class KrylovInfo:
+    """Work done by :func:`block_krylov_schur`."""
+
+    solves: int = 0
+    restarts: int = 0
+    second_passes: int = 0
+    steps: int = 0
+    converged: int = 0
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _orthonormalise(W, Q, rng, gram=None):
+    """``W = Qn R`` with orthonormal ``Qn`` also orthogonal to ``Q`` (already projected out).
+
+    Cholesky QR twice (``gram``: ``W^T W`` when already known) when ``W`` is well conditioned;
+    otherwise a pivoted QR in which directions lost to round-off are replaced by random ones
+    orthogonal to ``Q`` (their rows of ``R`` are 0).
+    """
+    try:
+        R1 = la.cholesky(W.T @ W if gram is None else gram)
+        d = np.abs(np.diag(R1))
+        if d.min() > 1e-5 * d.max():  # kappa(W) < ~1e5: the triangular inverses are accurate
+            Q1 = W @ la.solve_triangular(R1, np.eye(len(R1)))
+            R2 = la.cholesky(Q1.T @ Q1)
+            Qn = Q1 @ la.solve_triangular(R2, np.eye(len(R2)))
+            return np.asfortranarray(Qn), R2 @ R1
+    except la.LinAlgError:
+        pass
+    Qn, Rp, piv = la.qr(W, mode="economic", pivoting=True)
+    R = np.empty_like(Rp)
+    R[:, piv] = Rp
+    d = np.abs(np.diag(Rp))
+    bad = np.flatnonzero(d <= 1e-10 * max(d.max(), np.finfo(float).tiny))
+    if bad.size:
+        good = np.setdiff1d(np.arange(W.shape[1]), bad)
+        Z = rng.standard_normal((W.shape[0], bad.size))
+        for _ in range(2):
+            for basis in (Q, Qn[:, good]):
+                Z -= basis @ (basis.T @ Z)
+        Qn[:, bad] = la.qr(Z, mode="economic")[0]
+        for _ in range(2):  # keep the random block orthogonal to the kept part of Qn too
+            Qn[:, bad] -= Qn[:, good] @ (Qn[:, good].T @ Qn[:, bad])
+            Qn[:, bad] = la.qr(Qn[:, bad], mode="economic")[0]
+        R[bad, :] = 0.0
+    return np.asfortranarray(Qn), R
+
+
+def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | None = None,
+                       tol: float = 1e-10, seed: int = 0, maxrestart: int = 60,
+                       reorth: float = REORTH):
+    """The ``k`` eigenpairs of largest ``|theta|`` of the symmetric ``T``, given ``solve(X) = T X``.
+
+    Parameters
+    ----------
+    solve : callable
+        ``(n, block)`` float64 array -> ``(n, block)`` array, the operator ``T``.
+    n, k : int
+        Size of ``T`` and number of wanted eigenpairs.
+    block : int
+        Columns added per step.
+    basis : int, optional
+        Largest basis before a restart, rounded up to whole blocks (default ``2.4 k``, at least
+        ``k + 8 block``).
+    tol : float
+        Relative residual ``||T x - theta x|| / |theta|`` each wanted pair must reach.
+    seed : int
+        Seed of the random start block (the result is deterministic for a fixed seed).
+    maxrestart : int
+        Restarts before giving up (also after ``STALL`` restarts without a newly converged pair).
+    reorth : float
+        Second Gram-Schmidt pass when a column keeps less than this fraction of its norm after
+        the first (``> 1``: always).
+
+    Returns
+    -------
+    theta : (k,) float64, by decreasing ``|theta|``
+    X : (n, k) float64 (Fortran order), orthonormal Ritz vectors
+    info : KrylovInfo
+
+    Raises
+    ------
+    RuntimeError
+        No convergence within ``maxrestart`` restarts (or a stall), or the basis does not fit
+        (``n`` too small for ``basis + block`` columns).
+    """
+    b = int(block)
+    m_max = int(basis) if basis is not None else max(int(np.ceil(2.4 * k)), k + 8 * b)
+    m_max = -(-m_max // b) * b
+    M = m_max + b
+    if M > n:
+        raise RuntimeError(f"Krylov basis of {M} columns does not fit n = {n}")
+    rng = np.random.default_rng(seed)
+    Q = np.zeros((n, M), order="F")
+    H = np.zeros((M, M))
+    Q[:, :b] = la.qr(rng.standard_normal((n, b)), mode="economic")[0]
+    info = KrylovInfo()
+    locked = 0              # leading basis columns that are converged, fixed Ritz vectors
+    best, best_at = 0, 0    # most pairs converged so far, and at which restart
+    applied, ncol = 0, b    # columns T has been applied to; columns in the basis
+    while True:
+        while ncol + b <= M:  # expand by whole blocks
+            a = applied
+            W = np.array(solve(Q[:, a:a + b]), dtype=np.float64, order="F")
+            info.solves += b
+            info.steps += 1
+            if not np.all(np.isfinite(W)):
+                raise RuntimeError("the shift-invert solve returned non-finite values")
+            Qc = Q[:, :ncol]
+            C = Qc.T @ W
+            W -= Qc @ C
+            gram = W.T @ W
+            kept = np.diag(gram)  # |w - Q C|^2 against |w|^2 = |C|^2 + |w - Q C|^2
+            if np.any(kept < reorth ** 2 * (kept + np.einsum("ij,ij->j", C, C))):
+                info.second_passes += 1
+                C2 = Qc.T @ W
+                W -= Qc @ C2
+                C += C2
+                gram = None
+            Qn, R = _orthonormalise(W, Qc, rng, gram)
+            Q[:, ncol:ncol + b] = Qn
+            C[:locked] = 0.0  # locked pairs are deflated: their couplings are round-off
+            H[:ncol, a:a + b] = C
+            H[ncol:ncol + b, a:a + b] = R
+            applied += b
+            ncol += b
+        m = applied
+        Ha = H[locked:m, locked:m]
+        theta, Y = la.eigh(0.5 * (Ha + Ha.T))
+        order = np.argsort(-np.abs(theta), kind="stable")
+        theta, Y = theta[order], Y[:, order]
+        BY = H[m:m + b, locked:m] @ Y
+        res = np.linalg.norm(BY, axis=0)
+        want = k - locked
+        conv = res <= tol * np.abs(theta)
+        if conv[:want].all():
+            X = np.empty((n, k), order="F")
+            X[:, :locked] = Q[:, :locked]
+            X[:, locked:] = Q[:, locked:m] @ Y[:, :want]
+            thetas = np.r_[np.diag(H)[:locked], theta[:want]]
+            info.converged = k
+            order = np.argsort(-np.abs(thetas), kind="stable")
+            return thetas[order], X[:, order], info
+        done = locked + int(conv[:want].sum())
+        if done > best:
+            best, best_at = done, info.restarts
+        if info.restarts >= maxrestart or info.restarts - best_at >= STALL:
+            raise RuntimeError(f"no convergence after {info.restarts} restarts "
+                               f"({done} of {k} pairs converged)")
+        info.restarts += 1
+        # thick restart: keep the best p Ritz vectors, lock the converged leading ones
+        p = min(k + ((m - k) // 2) // b * b, m - b)
+        p = max(p, locked + b)
+        newly = 0
+        while newly < want and conv[newly]:
+            newly += 1
+        keep = p - locked
+        Yk = Y[:, :keep]
+        for r0 in range(0, n, _ROW_CHUNK):
+            rows = slice(r0, r0 + _ROW_CHUNK)
+            Q[rows, locked:p] = Q[rows, locked:m] @ Yk
+        Q[:, p:p + b] = Q[:, m:m + b]
+        locked_theta = np.diag(H)[:locked].copy()
+        H[:] = 0.0
+        H[np.arange(locked), np.arange(locked)] = locked_theta
+        H[np.arange(locked, p), np.arange(locked, p)] = theta[:keep]
+        H[p:p + b, locked:p] = BY[:, :keep]
+        H[p:p + b, locked:locked + newly] = 0.0
+        locked += newly
+        applied, ncol = p, p + b
+        info.converged = locked

@@ -1,0 +1,428 @@
+"""The k smallest eigenpairs of the Schrodinger operator ``S``.
+
+Both solvers work on the shift-inverted operator ``(S - sigma I)^-1`` with the shift below the
+spectrum: scipy's ``eigsh`` with ``sigma = 0`` fails on a Laplacian ("Factor is exactly
+singular"), so ``sigma = min(V) - lambda_unit`` where ``S - min(V) I`` is positive semi-definite
+and ``lambda_unit`` is the operator's natural small eigenvalue scale.
+
+``method="block"`` (the default for all but tiny operators) is the block Krylov-Schur solver of
+:mod:`~o3d_schrodinger.spectral.krylov`: level-3 BLAS and multi-right-hand-side solves, with CHOLMOD when
+scikit-sparse or cholespy is installed. ``method="scipy"`` is ARPACK through ``scipy.sparse.linalg.eigsh``,
+kept as the reference; ``method="dense"`` is LAPACK on the dense matrix. The start vectors are
+fixed, so repeated calls return the same eigenvectors even for repeated eigenvalues. BLAS runs
+with one thread unless told otherwise: on two cores OpenBLAS's default threading makes ARPACK
+several times slower.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+
+from o3d_schrodinger.errors import SpectrumError
+from o3d_schrodinger.spectral.krylov import (FACTORS, REORTH, block_krylov_schur, count_below,
+                                             shift_invert)
+
+__all__ = ["eigenpairs", "blas_threads", "solver_threads", "THREADS_ENV", "check_operator", "check_converged", "default_shift",
+           "METHODS"]
+
+log = logging.getLogger(__name__)
+METHODS = ("auto", "block", "scipy", "dense")
+#: ``method="auto"`` solves operators up to this size densely (LAPACK is exact and fast there).
+DENSE_MAX = 1000
+#: Residual tolerance of the block solver when ``tol=0`` (eigenvalues to ~1e-14 relative).
+BLOCK_TOL = 1e-10
+#: Largest block the solver grows to when a cluster is larger than the block (missed pairs).
+BLOCK_MAX = 64
+#: Largest true residual ``||S x - lambda x||`` accepted after convergence, relative to the
+#: operator's norm (the solver's own tolerance gives ~1e-10 of ``||S - sigma I||``).
+RESIDUAL_RTOL = 1e-7
+#: Largest departure from orthonormality ``||X^T X - I||`` (estimated on ``PROBES`` random
+#: vectors) accepted after convergence.
+ORTHO_TOL = 1e-8
+PROBES = 4
+#: Eigenvalues closer than this fraction of ``top - shift`` form a cluster (``verify="auto"``).
+CLUSTER_RTOL = 1e-6
+#: The count check looks below the largest eigenvalue found minus this fraction of its distance to
+#: the shift: a tie at the top within this band is not a missed eigenvalue.
+COUNT_BAND = 1e-6
+
+
+#: Environment variable giving the BLAS threads of a solve (``threads="auto"``); the process
+#: pool sets it to its cores per worker.
+THREADS_ENV = "O3DS_THREADS"
+
+
+def solver_threads(threads="auto") -> int | None:
+    """The BLAS threads a solve runs with: ``"auto"`` is ``O3DS_THREADS`` when set, else the
+    cores this process may use; an int is taken as is; None leaves BLAS as it is.
+
+    Parameters
+    ----------
+    threads : "auto", int >= 1 or None
+
+    Returns
+    -------
+    int or None
+    """
+    if threads is None:
+        return None
+    if threads == "auto":
+        env = os.environ.get(THREADS_ENV, "").strip()
+        if env:
+            try:
+                value = int(env)
+            except ValueError:
+                raise ValueError(f"{THREADS_ENV} must be a positive integer, got {env!r}") from None
+            if value < 1:
+                raise ValueError(f"{THREADS_ENV} must be a positive integer, got {env!r}")
+            return value
+        try:
+            return max(len(os.sched_getaffinity(0)), 1)
+        except AttributeError:  # pragma: no cover - not Linux
+            return os.cpu_count() or 1
+    if not isinstance(threads, (int, np.integer)) or isinstance(threads, bool) or threads < 1:
+        raise ValueError(f"threads must be 'auto', a positive integer or None, got {threads!r}")
+    return int(threads)
+
+
+@contextlib.contextmanager
+def blas_threads(n: int = 1):
+    """Limit BLAS/OpenMP threads inside the ``with`` block only (threadpoolctl).
+
+    Parameters
+    ----------
+    n : int
+        Threads inside the block; the previous limits come back when it ends.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        yield
+        return
+    with threadpool_limits(limits=n):
+        yield
+
+
+def check_operator(S: sp.spmatrix, *, rtol: float = 1e-12) -> None:
+    """Raise :class:`SpectrumError` unless ``S`` is square, finite and symmetric.
+
+    Parameters
+    ----------
+    S : (n, n) sparse matrix
+    rtol : float
+        Largest ``|S - S^T|`` accepted, relative to ``max |S|``.
+
+    Raises
+    ------
+    SpectrumError
+        Not square, a NaN or infinite entry, or asymmetric beyond ``rtol``.
+    """
+    if S.shape[0] != S.shape[1]:
+        raise SpectrumError(f"operator must be square, got shape {S.shape}")
+    S = sp.csr_matrix(S)
+    if not np.all(np.isfinite(S.data)):
+        bad = int((~np.isfinite(S.data)).sum())
+        raise SpectrumError(f"operator has {bad} NaN or infinite entries")
+    scale = float(np.abs(S.data).max()) if S.nnz else 0.0
+    asym = abs(S - S.T)
+    if asym.nnz and float(asym.max()) > rtol * max(scale, 1e-300):
+        raise SpectrumError(f"operator is not symmetric (max |S - S^T| = {float(asym.max()):.3g}, "
+                            f"max |S| = {scale:.3g})")
+
+
+def default_shift(S: sp.spmatrix) -> float:
+    """A shift strictly below the spectrum of ``S`` (Gershgorin), suited to ``S = L + diag(V)``.
+
+    For ``S = L + diag(V)``: ``V = diag - (sum of |off-diagonal|)`` per row and ``S - min(V) I``
+    is PSD. The shift steps below ``min(V)`` by the Laplacian's own small scale (mean weighted
+    degree / n), so the shifted matrix is positive definite and the lowest eigenvalues stay well
+    separated from the shift.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+
+    Returns
+    -------
+    float
+    """
+    S = sp.csr_matrix(S)
+    n = S.shape[0]
+    diag = S.diagonal()
+    offdiag = np.asarray(abs(S).sum(axis=1)).ravel() - np.abs(diag)
+    vmin = float(np.min(diag - offdiag))
+    step = float(np.mean(offdiag)) / n
+    return vmin - (step if step > 0 else max(abs(vmin), 1.0) * 1e-12)
+
+
+def _resolve_method(method: str, n: int, k: int, block: int) -> str:
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if method == "block" and not _basis_fits(n, k, block):
+        raise SpectrumError(f"method='block' needs more vertices than n = {n} for k = {k}, "
+                            f"block = {block}; use method='auto'")
+    if method != "auto":
+        return method
+    if n <= DENSE_MAX:
+        return "dense"
+    return "block" if _basis_fits(n // 2, k, block) else ("dense" if n <= 4000 else "scipy")
+
+
+def _basis_fits(n, k, block):
+    return max(int(np.ceil(2.4 * k)), k + 8 * block) + 2 * block <= n
+
+
+def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -> int:
+    """Size of the largest run of consecutive sorted ``vals`` within ``rel (top - shift)``.
+
+    Parameters
+    ----------
+    vals : (k,) array_like of float
+    shift : float
+        The solver's shift, below ``vals``.
+    rel : float
+        Neighbours closer than ``rel * (max(vals) - shift)`` belong to one cluster.
+
+    Returns
+    -------
+    int
+        0 for no values.
+    """
+    v = np.sort(np.asarray(vals, dtype=np.float64))
+    if v.size == 0:
+        return 0
+    gap = np.diff(v) > rel * (float(v[-1]) - shift)
+    bounds = np.r_[0, np.flatnonzero(gap) + 1, v.size]
+    return int(np.diff(bounds).max())
+
+
+def _solve_block(S, k, shift, tol, seed, block, factor, verify):
+    """Block Krylov-Schur; a count of the eigenvalues below the largest found
+    (:func:`~o3d_schrodinger.spectral.krylov.count_below`) proves none was missed, else the block grows.
+
+    A block Krylov space of ``block`` random start vectors holds ``min(m, block)`` directions of
+    an eigenspace of multiplicity ``m``: only a cluster of more than ``block`` eigenvalues can
+    lose members, and then ``block`` of them are found. ``verify="auto"`` therefore counts only
+    when a found cluster (within ``CLUSTER_RTOL``) has ``block`` members or more; ``True``
+    always counts; ``False`` never."""
+    n = S.shape[0]
+    A = (S - shift * sp.eye(n, format="csc")).tocsc()
+    solve, name = shift_invert(A, factor=factor)
+    reorth = REORTH
+    while True:
+        try:
+            theta, vecs, info = block_krylov_schur(solve, n, k, block=block, seed=seed,
+                                                   tol=tol if tol > 0 else BLOCK_TOL,
+                                                   reorth=reorth)
+        except RuntimeError as exc:
+            if reorth <= 1.0:  # first remedy: Gram-Schmidt twice (a residual floor)
+                log.info("block solver: %s; retrying with full re-orthogonalisation", exc)
+                reorth = 2.0
+                continue
+            if block * 2 > BLOCK_MAX or not _basis_fits(n, k, block * 2):
+                raise
+            log.info("block solver did not converge with block %d: trying %d", block, block * 2)
+            block *= 2
+            continue
+        vals = shift + 1.0 / theta
+        log.debug("block Krylov-Schur (%s, block %d): %s", name, block, info.as_dict())
+        if not verify or np.any(theta <= 0):  # count check only for a shift below the spectrum
+            return vals, vecs
+        if verify == "auto" and largest_cluster(vals, shift) < block:
+            log.debug("no cluster of %d found: no eigenvalue can be missing", block)
+            return vals, vecs
+        top = float(vals.max())
+        x = top - COUNT_BAND * (top - shift)
+        below = count_below(S, x, factor=factor)
+        found = int(np.count_nonzero(vals < x))
+        if below is None:
+            log.warning("eigen-solver: the eigenvalue count below %.6g could not be made (no "
+                        "LDL^T without pivoting): missed eigenvalues are not ruled out", x)
+        if below is None or below == found:
+            return vals, vecs
+        if below < found:
+            raise RuntimeError(f"{found} eigenvalues found below {x:.6g} but the matrix has "
+                               f"{below} (spurious eigenpairs)")
+        if block * 2 > BLOCK_MAX or not _basis_fits(n, k, block * 2):
+            raise RuntimeError(f"{below - found} eigenvalue(s) below {x:.6g} were missed with "
+                               f"block {block}")
+        log.info("%d eigenvalue(s) missed with block %d (a larger cluster): trying %d",
+                 below - found, block, block * 2)
+        block *= 2
+
+
+def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed: int = 0,
+                    residual_rtol: float = RESIDUAL_RTOL, ortho_tol: float = ORTHO_TOL) -> dict:
+    """Check computed eigenpairs of the symmetric ``S`` against the eigen-equation itself.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+    vals : (k,) float
+    vecs : (n, k) float, meant to be orthonormal
+    seed : int
+        Seed of the random probes of the orthonormality estimate.
+    residual_rtol, ortho_tol : float
+        Accepted ``max_j ||S x_j - lambda_j x_j|| / ||S||_1`` and ``||X^T X - I||`` (estimated
+        as the largest ``||(X^T X - I) g|| / ||g||`` over ``PROBES`` Gaussian ``g``: ``k n``
+        work a probe instead of ``k^2 n`` for the whole Gram matrix).
+
+    Returns
+    -------
+    dict
+        ``residual`` and ``orthonormality``, the two measured values.
+
+    Raises
+    ------
+    SpectrumError
+        A check fails: the eigenpairs are wrong, whatever the solver reported.
+    """
+    norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
+    R = S @ vecs - vecs * vals
+    residual = float(np.linalg.norm(R, axis=0).max()) / max(norm, np.finfo(float).tiny)
+    G = np.random.default_rng(seed).standard_normal((vecs.shape[1], PROBES))
+    D = vecs.T @ (vecs @ G) - G
+    ortho = float((np.linalg.norm(D, axis=0) / np.linalg.norm(G, axis=0)).max())
+    if not residual <= residual_rtol:
+        raise SpectrumError(f"eigenpairs fail the eigen-equation: max ||S x - lambda x|| is "
+                            f"{residual:.2e} of ||S|| (accepted {residual_rtol:.0e})")
+    if not ortho <= ortho_tol:
+        raise SpectrumError(f"eigenvectors are not orthonormal: ||X^T X - I|| >= {ortho:.2e} "
+                            f"(accepted {ortho_tol:.0e})")
+    return {"residual": residual, "orthonormality": ortho}
+
+
+def _solve_scipy(S, k, shift, tol, seed, maxiter):
+    v0 = np.random.default_rng(seed).standard_normal(S.shape[0])
+    return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
+
+
+def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
+               tol: float = 0.0, threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8,
+               maxiter: int = 1000, method: str = "auto", block: int = 8,
+               factor: str = "auto", verify: bool | str = "auto"):
+    """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric positive semi-definite matrix
+    mass : (n,) array_like of float, optional
+        The positive diagonal of a lumped mass matrix ``M`` (identity when omitted). The
+        generalised problem is solved exactly as the standard problem of
+        ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors ``psi`` give
+        ``phi = M^-1/2 psi``.
+    k : int
+        Number of eigenpairs; ``k + 2 <= n`` is required.
+    shift : float, optional
+        Shift-invert point, below the smallest eigenvalue (default: :func:`default_shift`).
+    tol : float
+        ``scipy``: ARPACK's tolerance; ``block``: the relative residual of the shift-inverted
+        pairs (0: machine precision for ARPACK, ``BLOCK_TOL`` for the block solver).
+    threads : int or None
+        BLAS threads during the solve (None: leave as is).
+    seed : int
+        Seed of the fixed start vector(s).
+    maxiter : int
+        ARPACK restarts before giving up with :class:`SpectrumError` (shift-invert converges in a
+        handful on a healthy operator; a numerically disconnected one can stall).
+    method : {"auto", "block", "scipy", "dense"}
+        ``auto``: ``dense`` up to ``DENSE_MAX`` vertices, else ``block`` (``dense`` or ``scipy``
+        when the Krylov basis would not fit).
+    block : int
+        Block size of the block solver.
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+        Sparse factorisation of the block solver (``auto``: scikit-sparse's CHOLMOD when
+        installed, else cholespy's, else SuperLU; see :mod:`~o3d_schrodinger.spectral.krylov`).
+    verify : {"auto", True, False}
+        Block solver: count the eigenvalues below the largest one found (one more sparse
+        ``LDL^T``) and grow the block until none is missed. ``"auto"`` counts only when a
+        cluster of ``block`` or more eigenvalues was found, the only case in which a block
+        Krylov space can miss one (see ``_solve_block``); ``True`` always counts.
+
+    Returns
+    -------
+    eigenvalues : (k,) float64, ascending, ``>= 0`` (round-off below zero is clipped)
+    eigenvectors : (n, k) float64, ``M``-orthonormal columns (``phi^T M phi = I``), the
+        largest-magnitude entry of each positive
+
+    Raises
+    ------
+    SpectrumError
+        Asymmetric or non-finite ``S``, ``k`` too large, solver failure, a clearly negative
+        eigenvalue (``S`` not PSD), or pairs that fail :func:`check_converged` (the true
+        residual and orthonormality, checked after every iterative solve).
+    """
+    n = S.shape[0]
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+        raise ValueError(f"k must be a positive integer, got {k!r}")
+    if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
+        raise ValueError(f"block must be a positive integer, got {block!r}")
+    if factor not in FACTORS:
+        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
+    if k + 2 > n:
+        raise SpectrumError(f"k = {k} eigenpairs need at least k + 2 = {k + 2} vertices, the "
+                            f"operator has {n}")
+    which = _resolve_method(method, n, k, int(block))
+    check_operator(S)
+    S = sp.csc_matrix(S)
+    scale = None
+    if mass is not None:
+        mass = np.asarray(mass, dtype=np.float64).reshape(-1)
+        if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
+            bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
+            raise SpectrumError(f"mass must be {n} positive finite values, got shape "
+                                f"{mass.shape} with {bad} bad value(s)")
+        scale = 1.0 / np.sqrt(mass)
+        D = sp.diags(scale, format="csc")
+        S = sp.csc_matrix(D @ S @ D)
+        S = (S + S.T) * 0.5  # exact symmetry after the scaling's round-off
+    diag = S.diagonal()
+    if shift is None:
+        shift = default_shift(S)
+        if scale is not None:
+            # Gershgorin is loose for cotangent operators (obtuse triangles give positive
+            # off-diagonals): S is PSD, so a small negative shift lies below the spectrum too
+            shift = max(shift, -1e-3 * float(np.abs(S.diagonal()).mean()))
+    ctx = blas_threads(threads) if threads else contextlib.nullcontext()
+    try:
+        with ctx:
+            if which == "dense":
+                vals, vecs = np.linalg.eigh(S.toarray())
+                near = np.argsort(np.abs(vals - shift), kind="stable")[:k]
+                vals, vecs = vals[near], vecs[:, near]
+            elif which == "block":
+                vals, vecs = _solve_block(S, k, shift, tol, seed, int(block), factor, verify)
+            else:
+                vals, vecs = _solve_scipy(S, k, shift, tol, seed, maxiter)
+    except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError, np.linalg.LinAlgError) as exc:
+        raise SpectrumError(f"eigen-solver ({which}) failed for k={k}, n={n}, "
+                            f"shift={shift:.3g}: {exc}") from exc
+    order = np.argsort(vals, kind="stable")
+    vals = vals[order]
+    vecs = vecs[:, order]
+    if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
+        raise SpectrumError("eigen-solver returned non-finite eigenpairs")
+    if which != "dense":  # LAPACK is backward stable; the iterative solvers are checked
+        checks = check_converged(S, vals, vecs, seed=seed)
+        log.debug("eigen-solver (%s) checks: %s", which, checks)
+    # round-off in the eigenvalues is relative to the operator's norm, not to the eigenvalues
+    # computed (which may all be tiny when the operator falls apart)
+    tol = max(psd_rtol * abs(float(vals[-1])), 1e-12 * float(np.abs(diag).max()))
+    if vals[0] < -tol:
+        raise SpectrumError(f"operator is not positive semi-definite: smallest eigenvalue "
+                            f"{vals[0]:.3g} (largest computed {vals[-1]:.3g})")
+    vals = np.maximum(vals, 0.0)
+    if scale is not None:
+        vecs = vecs * scale[:, None]
+    # fix each eigenvector's sign: largest-magnitude entry positive (deterministic output)
+    vecs = np.ascontiguousarray(vecs)
+    idx = np.argmax(np.abs(vecs), axis=0)
+    signs = np.sign(vecs[idx, np.arange(vecs.shape[1])])
+    signs[signs == 0] = 1.0
+    return vals, vecs * signs

@@ -1,0 +1,1 @@
+"""Pictures: ``figures`` (distance matrices, fields on shapes) and ``camera`` (a fixed view)."""
