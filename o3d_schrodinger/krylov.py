@@ -70,18 +70,31 @@ def cholespy_available() -> bool:
     return True
 
 
-def factor_choice(factor: str = "auto") -> str:
+#: ``factor="auto"`` with both CHOLMODs installed: scikit-sparse's simplicial factor below this
+#: many rows (it factorises 3x faster at 20k-50k), cholespy's supernodal one from here (its
+#: multi-right-hand-side solves are 1.6x faster at 210k; bench: benchmarks/bench_peers.py).
+CHOLESPY_MIN = 100_000
+
+
+def factor_choice(factor: str = "auto", n: int = 0) -> str:
     """The factorisation ``factor`` resolves to here: ``cholmod``, ``cholespy`` or ``superlu``.
 
-    ``auto`` takes the first installed of scikit-sparse's CHOLMOD, cholespy, SuperLU.
+    Parameters
+    ----------
+    factor : {"auto", "cholmod", "cholespy", "superlu"}
+    n : int
+        Rows of the matrix: ``auto`` with both installed takes scikit-sparse's CHOLMOD below
+        ``CHOLESPY_MIN`` rows and cholespy from there; with one installed, that one; SuperLU
+        with none.
     """
     if factor not in FACTORS:
         raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
     if factor != "auto":
         return factor
-    if cholmod_available():
-        return "cholmod"
-    return "cholespy" if cholespy_available() else "superlu"
+    sks, chs = cholmod_available(), cholespy_available()
+    if sks and chs:
+        return "cholespy" if n >= CHOLESPY_MIN else "cholmod"
+    return "cholmod" if sks else ("cholespy" if chs else "superlu")
 
 
 class _CholespySolve:
@@ -135,7 +148,9 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
         raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
     A = sp.csc_matrix(A)
     A.sort_indices()
-    if factor == "cholespy" or (factor == "auto" and factor_choice() == "cholespy"):
+    if factor == "auto":
+        factor = factor_choice("auto", A.shape[0])
+    if factor == "cholespy":
         if not cholespy_available():
             raise RuntimeError("factor='cholespy' needs cholespy (pip install cholespy)")
         if _is_positive_definite_hint(A):
@@ -143,7 +158,7 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
                 return _CholespySolve(A), "cholespy"
             except (RuntimeError, ValueError) as exc:  # not positive definite
                 log.info("cholespy failed (%s): SuperLU with pivoting", exc)
-    elif factor in ("auto", "cholmod"):
+    elif factor == "cholmod":
         if cholmod_available():
             from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
 
@@ -152,7 +167,7 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
                 return F, "cholmod"
             except CholmodNotPositiveDefiniteError:
                 log.info("shifted operator is not positive definite: SuperLU with pivoting")
-        elif factor == "cholmod":
+        else:
             raise RuntimeError("factor='cholmod' needs scikit-sparse (pip install scikit-sparse) "
                                "built on SuiteSparse (e.g. apt-get install libsuitesparse-dev)")
     try:
