@@ -246,5 +246,15 @@ def gaussian_bandwidth(rule, spacing: float, longest: float = 0.0) -> float:
 
 def bandwidth_rule_name(rule) -> str:
     """``params["bandwidth_rule"]`` of a Gaussian operator: the rule's name, or
-    ``"explicit"`` for a number."""
+    ``"explicit"`` for a number.
+
+    Parameters
+    ----------
+    rule : str or float
+        The bandwidth rule (``"robust"``, ``"paper"``) or an explicit bandwidth.
+
+    Returns
+    -------
+    str
+    """
     return rule if isinstance(rule, str) else "explicit"

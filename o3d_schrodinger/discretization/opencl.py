@@ -63,7 +63,22 @@ def kernel_dir() -> Path:
 
 
 def kernel_source(name: str) -> str:
-    """Text of ``kernels/<name>.cl``; :class:`KernelBuildError` when it is missing."""
+    """Text of ``kernels/<name>.cl``; :class:`KernelBuildError` when it is missing.
+
+    Parameters
+    ----------
+    name : str
+        The kernel file's stem (no ``.cl``).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    KernelBuildError
+        No ``kernels/`` folder, or the file cannot be read.
+    """
     path = kernel_dir() / f"{name}.cl"
     try:
         return path.read_text()
@@ -195,6 +210,14 @@ def select_device(selector: str | None) -> None:
     """Use the device ``selector`` names from now on (None: the environment's or the first).
 
     The cached context, programs and kernels are dropped, so the next launch builds anew.
+
+    Parameters
+    ----------
+    selector : str or None
+        ``"platform:device"`` indices, a bare device index or a substring of the device or
+        platform name (module docstring); None goes back to ``O3DS_OPENCL_DEVICE`` /
+        ``PYOPENCL_CTX`` or the first double-precision device. A selector that matches nothing
+        raises :class:`OpenCLUnavailableError` at the next launch, not here.
     """
     reset()
     with _lock:
@@ -253,7 +276,25 @@ def get_context():
 
 
 def get_program(name: str):
-    """Build ``kernels/<name>.cl`` once per context and cache it."""
+    """Build ``kernels/<name>.cl`` once per context and cache it.
+
+    Parameters
+    ----------
+    name : str
+        The kernel file's stem (no ``.cl``).
+
+    Returns
+    -------
+    pyopencl.Program
+        The built program.
+
+    Raises
+    ------
+    OpenCLUnavailableError
+        No usable OpenCL device.
+    KernelBuildError
+        The source is missing or fails to build (log attached).
+    """
     ctx, _ = get_context()
     with _lock:
         program = _state["programs"].get(name)
@@ -282,6 +323,24 @@ def get_kernel(program_name: str, kernel_name: str):
     """A cached kernel object (retrieving a kernel from a program anew costs a rebuild of it).
 
     Launch it through :func:`launch`, not by calling it: a kernel object is not thread-safe.
+
+    Parameters
+    ----------
+    program_name : str
+        The kernel file's stem (no ``.cl``).
+    kernel_name : str
+        The ``__kernel`` function in it.
+
+    Returns
+    -------
+    pyopencl.Kernel
+
+    Raises
+    ------
+    OpenCLUnavailableError
+        No usable OpenCL device.
+    KernelBuildError
+        The source is missing or fails to build.
     """
     return _kernel_entry(program_name, kernel_name)[0]
 
@@ -305,6 +364,31 @@ def launch(program_name: str, kernel_name: str, queue, global_size, local_size, 
     """Set the arguments of a cached kernel and enqueue it, under that kernel's lock.
 
     Returns the launch's ``pyopencl.Event``.
+
+    Parameters
+    ----------
+    program_name : str
+        The kernel file's stem (no ``.cl``).
+    kernel_name : str
+        The ``__kernel`` function in it.
+    queue : pyopencl.CommandQueue
+    global_size : tuple of int
+        The NDRange.
+    local_size : tuple of int or None
+        The work-group size (None: the driver's choice).
+    *args
+        The kernel's arguments (buffers and NumPy scalars), in its order.
+
+    Returns
+    -------
+    pyopencl.Event
+
+    Raises
+    ------
+    OpenCLUnavailableError
+        No usable OpenCL device.
+    KernelBuildError
+        The source is missing or fails to build.
     """
     kern, lock = _kernel_entry(program_name, kernel_name)
     with lock:
@@ -321,6 +405,21 @@ def resolve_backend(backend: str = "auto") -> str:
 
     ``opencl`` raises :class:`OpenCLUnavailableError` (with the fix) when no device exists;
     ``auto`` then warns once (:class:`BackendFallbackWarning`) and returns ``"numpy"``.
+
+    Parameters
+    ----------
+    backend : {"auto", "opencl", "numpy"}
+
+    Returns
+    -------
+    {"opencl", "numpy"}
+
+    Raises
+    ------
+    ValueError
+        ``backend`` is not one of :data:`BACKENDS`.
+    OpenCLUnavailableError
+        ``backend="opencl"`` and no usable device.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")

@@ -79,6 +79,8 @@ def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust", *,
 
     Parameters
     ----------
+    vertices : (n, 3) ndarray of float
+    triangles : (m, 3) array_like of int
     rule : {"robust", "paper"} or float
         ``"paper"``: ``s = h / 5`` with ``h`` the median edge length, as in Iglesias & Kimmel.
         It is not scale-aware (``s`` is a length where the exponent needs a squared length) and on
@@ -87,8 +89,18 @@ def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust", *,
         factor of at least ``exp(-1/4)`` and no edge one below ``exp(-4)`` (2 %), so long edges
         are down-weighted but never cut, and ``s`` scales with the square of the mesh size.
         A float is used as given.
-    lengths : array_like, optional
+    lengths : (e,) ndarray of float, optional
         The unique edges' lengths (:func:`edge_lengths`), when the caller has them already.
+
+    Returns
+    -------
+    float
+        ``s``, a squared length (for ``"paper"``, a length; see above).
+
+    Raises
+    ------
+    ValueError
+        An unknown rule, or a number that is not positive and finite.
     """
     if isinstance(rule, (int, float)) and not isinstance(rule, bool):
         s = float(rule)

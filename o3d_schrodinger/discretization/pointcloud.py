@@ -78,7 +78,19 @@ BELKIN_NEIGHBORS = 12
 
 # --------------------------------------------------------------------------- input
 def is_point_cloud(obj) -> bool:
-    """True for an ``open3d.geometry.PointCloud`` or a file that holds points and no faces."""
+    """True for an ``open3d.geometry.PointCloud`` or a file that holds points and no faces.
+
+    Parameters
+    ----------
+    obj : str, os.PathLike or object
+        A file name (point-cloud suffixes, or a PLY whose header declares vertices and no faces),
+        a legacy ``open3d.geometry.PointCloud`` or a tensor ``open3d.t.geometry.PointCloud``.
+
+    Returns
+    -------
+    bool
+        False for anything else, an unreadable PLY header included.
+    """
     if isinstance(obj, (str, os.PathLike)):
         p = Path(os.fspath(obj))
         if p.suffix.lower() in POINT_SUFFIXES:
@@ -102,7 +114,22 @@ def is_point_cloud(obj) -> bool:
 def read_point_cloud_file(path):
     """Read a point-cloud file (PLY by :func:`~o3d_schrodinger.io.plyoff.read_ply`, others by
     Open3D); :class:`MeshFileError` naming the file when it is missing, empty, unreadable, holds
-    no points or fewer than its PLY header declares."""
+    no points or fewer than its PLY header declares.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.PointCloud
+        The points, with their colours when the file has them.
+
+    Raises
+    ------
+    MeshFileError
+        As above, and for a header that declares more points than the file can hold.
+    """
     import open3d as o3d
 
     p = Path(os.fspath(path))
@@ -303,9 +330,20 @@ def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.n
     from each of its corners, where the local triangulations agree), so an operator built on it
     is three times the surface's: :func:`cloud_operator` divides by 3.
 
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    neighbors : int
+        ``K``, the neighbours of each point (ignored when ``knn`` is given).
+    knn : (dist, idx), optional
+        ``(n, K)`` neighbour distances and indices (the point itself excluded), when already
+        computed.
+
     Returns
     -------
     (m, 3) int64
+        Point indices; no triangle is dropped for appearing more than once. ``(0, 3)`` when no
+        point's neighbours span a plane.
     """
     from scipy.spatial import Delaunay, QhullError
 
@@ -360,6 +398,23 @@ def point_gradient_norm(points, intensity, *, neighbors: int = BELKIN_NEIGHBORS,
 
     Returns ``(n,)`` float64 in intensity per unit length; a point whose neighbours do not span
     a plane gets 0.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    intensity : (n,) array_like of float
+    neighbors : int
+        ``K``, the neighbours of each point (ignored when ``knn`` is given).
+    s : float, optional
+        Bandwidth of the Gaussian weights (squared length); the squared median distance to the
+        nearest neighbour when omitted.
+    knn : (dist, idx), optional
+        ``(n, K)`` neighbour distances and indices (the point itself excluded), when already
+        computed.
+
+    Returns
+    -------
+    (n,) float64
     """
     p = np.asarray(points, dtype=np.float64)
     inten = np.asarray(intensity, dtype=np.float64)

@@ -43,6 +43,27 @@ def texture_length(area: float, spacing: float, scale: float = TEXTURE_SCALE) ->
     detail finer than the coarsest mesh is lost there, and smoothing over ``ell`` or more
     removes it from the finer one too). ``scale = 0``
     gives the resolution-bound rule (one spacing: the median edge).
+
+    Parameters
+    ----------
+    area : float
+        The surface area.
+    spacing : float
+        The median edge (a mesh) or median spacing (a point cloud).
+    scale : float
+        Fraction of ``sqrt(area)``, finite and >= 0 (default :data:`TEXTURE_SCALE`).
+
+    Returns
+    -------
+    float
+        ``ell``, a length.
+
+    Raises
+    ------
+    TypeError
+        ``scale`` is not a number (a bool included).
+    ValueError
+        ``scale`` is negative or not finite.
     """
     if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating, np.integer)):
         raise TypeError(f"texture_scale must be a number >= 0, got {type(scale).__name__}")
@@ -54,7 +75,29 @@ log = logging.getLogger(__name__)
 
 
 def smoothing_time(smoothing: float, *, kappa: float, length: float) -> float:
-    """``tau = smoothing * length^2 / kappa``; raises ``ValueError`` for a bad ``smoothing``."""
+    """``tau = smoothing * length^2 / kappa``; raises ``ValueError`` for a bad ``smoothing``.
+
+    Parameters
+    ----------
+    smoothing : float
+        The dimensionless ``kappa tau / ell^2``, finite and >= 0.
+    kappa : float
+        The operator's diffusivity (:func:`~o3d_schrodinger.discretization.operators.diffusivity`).
+    length : float
+        The texture length ``ell`` (:func:`texture_length`).
+
+    Returns
+    -------
+    float
+        ``tau`` (0.0 when ``smoothing`` is 0).
+
+    Raises
+    ------
+    TypeError
+        ``smoothing`` is not a number (a bool included).
+    ValueError
+        ``smoothing`` is negative or not finite.
+    """
     if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float, np.floating, np.integer)):
         raise TypeError(f"smoothing must be a number >= 0, got {type(smoothing).__name__}")
     smoothing = float(smoothing)

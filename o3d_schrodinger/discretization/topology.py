@@ -97,7 +97,20 @@ def _readonly(*arrays):
 
 
 def build_topology(triangles: np.ndarray, n: int) -> Topology:
-    """Build the :class:`Topology` of ``n`` vertices and ``(m, 3)`` int ``triangles``."""
+    """Build the :class:`Topology` of ``n`` vertices and ``(m, 3)`` int ``triangles``.
+
+    Parameters
+    ----------
+    triangles : (m, 3) array_like of int
+        Vertex indices in ``[0, n)`` (not checked here).
+    n : int
+        Number of vertices.
+
+    Returns
+    -------
+    Topology
+        Read-only tables; ``triangles`` holds an int32 copy of the input.
+    """
     tri = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     m = tri.shape[0]
     pair, corner_of = _sorted_entries(tri, n, m)
