@@ -27,7 +27,25 @@ def _real(value, name):
 
 def check_bandwidth(bandwidth):
     """``"robust"``, ``"paper"`` or a float (any real type, ``np.float32`` included) in
-    :data:`BANDWIDTH_LIMITS`; returns the value to use."""
+    :data:`BANDWIDTH_LIMITS`; returns the value to use.
+
+    Parameters
+    ----------
+    bandwidth : str or real number
+        A rule name (passed through unchecked) or an explicit bandwidth (a squared length).
+
+    Returns
+    -------
+    str or float
+        The string as given, or the number as a Python float.
+
+    Raises
+    ------
+    TypeError
+        Neither a string nor a real number (a bool included).
+    ValueError
+        A number that is not finite or lies outside :data:`BANDWIDTH_LIMITS`.
+    """
     if isinstance(bandwidth, str):
         return bandwidth
     s = _real(bandwidth, "bandwidth")
@@ -42,7 +60,23 @@ def check_bandwidth(bandwidth):
 
 
 def check_histogram_upper(upper):
-    """A positive finite float (the histogram's range ``[0, upper]``)."""
+    """A positive finite float (the histogram's range ``[0, upper]``).
+
+    Parameters
+    ----------
+    upper : real number
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    TypeError
+        Not a real number (a bool included).
+    ValueError
+        Not finite, or not positive.
+    """
     u = _real(upper, "histogram_upper")
     if u is None:
         raise TypeError(f"histogram_upper must be a number, got {type(upper).__name__} {upper!r}")

@@ -51,8 +51,15 @@ def source_vertex(desc, source=None) -> int:
     source : int, optional
         Vertex index in the input that was described (before repairs).
 
+    Returns
+    -------
+    int
+        Index into ``desc.mesh.vertices``.
+
     Raises
     ------
+    TypeError
+        ``source`` not an integer (a bool included).
     ValueError
         ``source`` outside the input's vertices, or a vertex the repairs dropped.
     """

@@ -101,7 +101,18 @@ class MeshData:
 
 
 def intensity_from_colors(colors) -> np.ndarray:
-    """BT.601 luma of ``(n, 3)`` colours in ``[0, 1]``."""
+    """BT.601 luma of ``(n, 3)`` colours in ``[0, 1]``.
+
+    Parameters
+    ----------
+    colors : (n, 3) array_like of float
+        RGB in ``[0, 1]`` (not checked here).
+
+    Returns
+    -------
+    (n,) float64
+        ``0.299 R + 0.587 G + 0.114 B`` (:data:`LUMA`).
+    """
     return np.asarray(colors, dtype=np.float64) @ LUMA
 
 
@@ -112,6 +123,38 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     tuple or a :class:`MeshData` into a checked :class:`MeshData`.
 
     See :func:`check_mesh` for the checks and repairs.
+
+    Parameters
+    ----------
+    obj : TriangleMesh (legacy or tensor), str, os.PathLike, tuple or MeshData
+        The input: an ``open3d.geometry.TriangleMesh``, an ``open3d.t.geometry.TriangleMesh``,
+        a mesh file path, arrays or a :class:`MeshData`. A tuple is ``(vertices, triangles)`` or
+        ``(vertices, triangles, colors)`` with ``(n, 3)`` float vertices, ``(m, 3)`` int
+        triangles and ``(n, 3)`` colours in ``[0, 1]``. A legacy mesh without vertex colours but
+        with a UV texture gets its colours from the texture image.
+    need_colors : bool
+        Refuse an input without vertex colours.
+    min_vertices : int
+        Fewest vertices left after the repairs.
+    keep_largest : bool
+        Keep only the largest connected component (by area).
+    min_component : float
+        Drop components smaller than this fraction of the total area.
+    warn : bool
+        Issue the repair warnings (they are logged either way).
+
+    Returns
+    -------
+    MeshData
+
+    Raises
+    ------
+    TypeError
+        ``obj`` is none of the accepted types.
+    MeshFileError
+        A mesh file that cannot be read (:func:`~o3d_schrodinger.io.meshfile.read_mesh_file`).
+    InvalidMeshError, InvalidTextureError
+        Arrays or colours that fail the checks of :func:`check_mesh`.
     """
     if isinstance(obj, MeshData):
         return _recheck(obj, need_colors=need_colors, min_vertices=min_vertices,
@@ -451,7 +494,21 @@ def check_colors(colors, n, tag, need_colors, repairs=None):
 
 
 def connected_components(triangles, n):
-    """Number of components and per-vertex labels of the triangles' vertex graph."""
+    """Number of components and per-vertex labels of the triangles' vertex graph.
+
+    Parameters
+    ----------
+    triangles : (m, 3) array_like of int
+        Vertex indices in ``[0, n)``.
+    n : int
+        Number of vertices (an unreferenced vertex is a component of its own).
+
+    Returns
+    -------
+    count : int
+    labels : (n,) int32
+        Component of each vertex, in ``[0, count)``.
+    """
     import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components as cc
 

@@ -35,6 +35,15 @@ log = logging.getLogger(__name__)
 def read_mesh_file(path) -> "object":
     """Read a mesh file into an ``open3d.geometry.TriangleMesh``, checking it first.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A PLY, OFF, OBJ, STL, glTF/GLB or other Open3D-readable mesh file.
+
+    Returns
+    -------
+    open3d.geometry.TriangleMesh
+
     Raises
     ------
     MeshFileError
@@ -87,7 +96,19 @@ def _note_polygons(p, polygons):
 
 
 def mesh_from_arrays(vertices, triangles, colors=None):
-    """An ``open3d.geometry.TriangleMesh`` from checked arrays (colours stored as given)."""
+    """An ``open3d.geometry.TriangleMesh`` from checked arrays (colours stored as given).
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+        Stored as int32.
+    colors : (n, 3) array_like of float, optional
+
+    Returns
+    -------
+    open3d.geometry.TriangleMesh
+    """
     import open3d as o3d
 
     mesh = o3d.geometry.TriangleMesh()
@@ -333,6 +354,17 @@ def native_output_captured(*, open3d: bool = True):
 
     What was written is kept in ``.text`` of the yielded object (and logged at debug level), so
     a bad file gives one clear error instead of native chatter.
+
+    Parameters
+    ----------
+    open3d : bool
+        Also lower Open3D's verbosity to errors inside the block.
+
+    Yields
+    ------
+    object
+        Its ``.text`` (str) holds up to 64 KiB of what was written to the C-level stderr, set when
+        the block exits (empty when file descriptor 2 is unusable and nothing is captured).
     """
     got = _Captured()
     if open3d:

@@ -35,7 +35,17 @@ def class_path(obj) -> str:
     """Full class path of ``obj``, e.g. ``"open3d.cpu.pybind.t.geometry.TriangleMesh"``.
 
     Error messages use it so that the legacy and the tensor ``TriangleMesh`` (same short name)
-    are told apart."""
+    are told apart.
+
+    Parameters
+    ----------
+    obj : object
+
+    Returns
+    -------
+    str
+        ``module.QualifiedName``, or the bare qualified name for a builtin type.
+    """
     cls = type(obj)
     module = getattr(cls, "__module__", None)
     return f"{module}.{cls.__qualname__}" if module and module != "builtins" else cls.__qualname__
@@ -50,13 +60,33 @@ def _tensor_types():
 
 
 def is_tensor_mesh(obj) -> bool:
-    """True for an ``open3d.t.geometry.TriangleMesh``."""
+    """True for an ``open3d.t.geometry.TriangleMesh``.
+
+    Parameters
+    ----------
+    obj : object
+
+    Returns
+    -------
+    bool
+        False as well when Open3D's tensor API is unavailable.
+    """
     mesh_type, _ = _tensor_types()
     return bool(mesh_type) and isinstance(obj, mesh_type)
 
 
 def is_tensor_point_cloud(obj) -> bool:
-    """True for an ``open3d.t.geometry.PointCloud``."""
+    """True for an ``open3d.t.geometry.PointCloud``.
+
+    Parameters
+    ----------
+    obj : object
+
+    Returns
+    -------
+    bool
+        False as well when Open3D's tensor API is unavailable.
+    """
     _, cloud_type = _tensor_types()
     return bool(cloud_type) and isinstance(obj, cloud_type)
 

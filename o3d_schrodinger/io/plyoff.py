@@ -38,6 +38,10 @@ _FACE_LISTS = ("vertex_indices", "vertex_index")
 def ply_header(path) -> dict:
     """Format, elements and header length of a PLY file.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+
     Returns
     -------
     dict
@@ -239,6 +243,26 @@ def triangulate(path, faces, n_vertices):
 
     Every index must lie in ``[0, n_vertices)`` and every face have at least 3 indices; faces
     with ``c > 3`` indices become ``c - 2`` fan triangles. Returns ``(triangles, n_polygons)``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file the faces come from, named in the messages.
+    faces : sequence of (c_i,) array_like of int, or (f, c) ndarray of int
+        One index list per face.
+    n_vertices : int
+
+    Returns
+    -------
+    triangles : (m, 3) int64
+        ``(0, 3)`` when there are no faces.
+    n_polygons : int
+        How many faces had more than 3 indices.
+
+    Raises
+    ------
+    MeshFileError
+        A face with fewer than 3 indices, or an index outside ``[0, n_vertices)``.
     """
     if isinstance(faces, np.ndarray) and faces.ndim == 2:
         lengths = np.full(faces.shape[0], faces.shape[1])
@@ -285,12 +309,22 @@ def _colors(path, values: dict, types: dict):
 def read_ply(path) -> dict:
     """Vertices, triangles and colours of a PLY file (see the module notes).
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+
     Returns
     -------
     dict
         ``vertices`` ``(n, 3)`` float64, ``triangles`` ``(m, 3)`` int64 (``(0, 3)`` for a point
         cloud), ``colors`` ``(n, 3)`` float64 or None, ``color_type`` (the stored type),
         ``polygons`` (faces with more than 3 indices, triangulated).
+
+    Raises
+    ------
+    MeshFileError
+        A bad header (:func:`ply_header`), truncated or corrupt data, no vertex element, vertices
+        without ``x``, ``y`` or ``z``, faces without an index list, bad colours or face indices.
     """
     path = Path(path)
     info = ply_header(path)
@@ -329,10 +363,28 @@ def read_ply(path) -> dict:
 
 # --------------------------------------------------------------------------- OFF
 def read_off(path) -> dict:
-    """Vertices, triangles and colours of an ASCII OFF / COFF / NOFF file (keys as :func:`read_ply`).
+    """Vertices, triangles and colours of an ASCII OFF / COFF / NOFF file (keys as
+    :func:`read_ply`).
 
     Colour components that are all integers are read as 0-255, otherwise as floats in [0, 1]
     (as the format says).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    dict
+        ``vertices`` ``(n, 3)`` float64, ``triangles`` ``(m, 3)`` int64, ``colors`` ``(n, 3)``
+        float64 in ``[0, 1]`` or None, ``color_type`` (``"uchar"``, ``"float"`` or None),
+        ``polygons`` (faces with more than 3 indices, triangulated).
+
+    Raises
+    ------
+    MeshFileError
+        An empty file, no ``OFF`` keyword, 4-D or binary OFF, a corrupt or truncated header,
+        vertex, colour or face line, or a face index outside the vertices.
     """
     path = Path(path)
     raw = path.read_bytes()

@@ -35,7 +35,16 @@ def _images(mesh):
 
 
 def has_uv_texture(mesh) -> bool:
-    """True when an Open3D ``TriangleMesh`` has per-corner UVs and at least one non-empty image."""
+    """True when an Open3D ``TriangleMesh`` has per-corner UVs and at least one non-empty image.
+
+    Parameters
+    ----------
+    mesh : open3d.geometry.TriangleMesh
+
+    Returns
+    -------
+    bool
+    """
     if not (hasattr(mesh, "textures") and mesh.has_triangle_uvs()):
         return False
     return any(img.ndim >= 2 and img.size > 0 for img in _images(mesh))
@@ -69,7 +78,21 @@ def _as_float_image(img) -> np.ndarray:
 def sample_image(image, uv, scale: float = 1.0) -> np.ndarray:
     """Bilinear lookup of ``image`` (``(H, W, 3)``, row 0 at ``v = 0``) at ``(p, 2)`` UVs,
     wrapping outside ``[0, 1]``; returns ``(p, 3)`` float64 divided by ``scale`` (255 for an
-    8-bit image). Pixel centres sit at ``(x + 1/2) / W``."""
+    8-bit image). Pixel centres sit at ``(x + 1/2) / W``.
+
+    Parameters
+    ----------
+    image : (H, W, 3) ndarray
+        Any numeric dtype.
+    uv : (p, 2) ndarray of float
+        Texture coordinates ``(u, v)``.
+    scale : float
+        Divisor of the interpolated values.
+
+    Returns
+    -------
+    (p, 3) float64
+    """
     H, W = image.shape[:2]
     x = np.asarray(uv[:, 0]) * W - 0.5
     y = np.asarray(uv[:, 1]) * H - 0.5
@@ -92,7 +115,18 @@ def sample_image(image, uv, scale: float = 1.0) -> np.ndarray:
 
 def barycentric_grid(n: int) -> np.ndarray:
     """Barycentric coordinates ``(n^2, 3)`` of the centroids of the ``n^2`` congruent
-    sub-triangles of a triangle cut by an ``n``-step grid."""
+    sub-triangles of a triangle cut by an ``n``-step grid.
+
+    Parameters
+    ----------
+    n : int
+        Grid steps per edge, >= 1.
+
+    Returns
+    -------
+    (n^2, 3) float64
+        Rows sum to 1.
+    """
     pts = []
     for i in range(n):
         for j in range(n - i):
@@ -113,6 +147,13 @@ def texture_vertex_colors(mesh, *, subdivisions: int = 4, chunk: int = 20000) ->
         Vertices and triangles must already be valid (finite, indices in range).
     subdivisions : int
         ``N``: each triangle gives ``N^2`` samples.
+    chunk : int
+        Triangles processed at a time (bounds the memory of the samples).
+
+    Returns
+    -------
+    (n, 3) float64
+        Colours in ``[0, 1]``; 0 for vertices no triangle references.
 
     Raises
     ------
