@@ -24,6 +24,16 @@ __all__ = ["surface_samples", "d2_histogram", "rgb_histogram", "l1_matrix"]
 def surface_samples(vertices, triangles, count: int, *, colors=None, rng=None):
     """``count`` points drawn uniformly (by area) on the triangles, with interpolated colours.
 
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    count : int
+    colors : (n, 3) array_like of float, optional
+        Per-vertex colours, interpolated barycentrically at the samples.
+    rng : int, numpy.random.Generator or None
+        Seed or generator (:func:`numpy.random.default_rng`).
+
     Returns
     -------
     points : (count, 3) float64
@@ -49,7 +59,24 @@ def surface_samples(vertices, triangles, count: int, *, colors=None, rng=None):
 def d2_histogram(vertices, triangles, *, pairs: int = 200000, bins: int = 64, upper: float = 3.0,
                  rng=0) -> np.ndarray:
     """D2 shape distribution: ``(bins,)`` histogram of pair distances over their mean, on
-    ``[0, upper]`` (larger values in the last bin), normalised to sum 1."""
+    ``[0, upper]`` (larger values in the last bin), normalised to sum 1.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    pairs : int
+        Random point pairs (``2 * pairs`` surface samples).
+    bins : int
+    upper : float
+        Upper end of the range, in units of the mean distance.
+    rng : int, numpy.random.Generator or None
+        Seed or generator of the samples.
+
+    Returns
+    -------
+    (bins,) float64
+    """
     p, _ = surface_samples(vertices, triangles, 2 * pairs, rng=rng)
     d = np.linalg.norm(p[:pairs] - p[pairs:], axis=1)
     r = d / d.mean()
@@ -60,7 +87,25 @@ def d2_histogram(vertices, triangles, *, pairs: int = 200000, bins: int = 64, up
 
 def rgb_histogram(vertices, triangles, colors, *, samples: int = 100000, bins: int = 8,
                   rng=0) -> np.ndarray:
-    """Joint RGB histogram ``(bins**3,)`` of the colours of ``samples`` surface points."""
+    """Joint RGB histogram ``(bins**3,)`` of the colours of ``samples`` surface points.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    colors : (n, 3) array_like of float
+        Per-vertex colours in ``[0, 1]`` (clipped).
+    samples : int
+    bins : int
+        Bins per channel.
+    rng : int, numpy.random.Generator or None
+        Seed or generator of the samples.
+
+    Returns
+    -------
+    (bins**3,) float64
+        Sums to 1; bin ``(r * bins + g) * bins + b``.
+    """
     _, c = surface_samples(vertices, triangles, samples, colors=colors, rng=rng)
     q = np.clip((np.clip(c, 0, 1) * bins).astype(int), 0, bins - 1)
     idx = (q[:, 0] * bins + q[:, 1]) * bins + q[:, 2]
@@ -69,6 +114,15 @@ def rgb_histogram(vertices, triangles, colors, *, samples: int = 100000, bins: i
 
 
 def l1_matrix(H) -> np.ndarray:
-    """``(N, N)`` L1 distances between the rows of ``H``."""
+    """``(N, N)`` L1 distances between the rows of ``H``.
+
+    Parameters
+    ----------
+    H : (N, d) array_like of float
+
+    Returns
+    -------
+    (N, N) float64
+    """
     H = np.asarray(H, dtype=np.float64)
     return np.abs(H[:, None, :] - H[None, :, :]).sum(axis=2)

@@ -98,7 +98,23 @@ def max_cache_bytes() -> int | None:
 
 # --------------------------------------------------------------------------- signature entries
 def json_default(obj):
-    """``json.dumps(default=...)`` for NumPy scalars and arrays (``TypeError`` for anything else)."""
+    """``json.dumps(default=...)`` for NumPy scalars and arrays (``TypeError`` for anything else).
+
+    Parameters
+    ----------
+    obj : object
+        A value :mod:`json` cannot serialise by itself.
+
+    Returns
+    -------
+    object
+        The Python scalar of a NumPy scalar, the nested list of an array.
+
+    Raises
+    ------
+    TypeError
+        Anything else.
+    """
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -404,6 +420,10 @@ def evict(root=None, max_bytes=None) -> list:
 def cache_info(root=None) -> dict:
     """What the cache folder ``root`` (default :func:`default_cache_dir`) holds.
 
+    Parameters
+    ----------
+    root : str or os.PathLike, optional
+
     Returns
     -------
     dict
@@ -428,6 +448,10 @@ def cache_info(root=None) -> dict:
 def clear_cache(root=None) -> dict:
     """Delete every signature entry and every PoCL slot no running process holds in the cache
     folder ``root`` (default :func:`default_cache_dir`).
+
+    Parameters
+    ----------
+    root : str or os.PathLike, optional
 
     Returns
     -------

@@ -59,6 +59,15 @@ _DESCRIBE = describe
 def list_meshes(folder) -> list[Path]:
     """Mesh files directly inside ``folder``, sorted by name.
 
+    Parameters
+    ----------
+    folder : str or os.PathLike
+
+    Returns
+    -------
+    list of pathlib.Path
+        Files whose suffix (any case) is in :data:`MESH_SUFFIXES`; subfolders are not searched.
+
     Raises
     ------
     NotADirectoryError
@@ -81,13 +90,22 @@ def read_labels(csv_path) -> dict[str, str]:
 
     Other columns are ignored; surrounding spaces are stripped. Blank lines are skipped.
 
+    Parameters
+    ----------
+    csv_path : str or os.PathLike
+        A UTF-8 CSV file.
+
+    Returns
+    -------
+    dict of str to str
+
     Raises
     ------
     FileNotFoundError
         No such file.
     ValueError
         Missing header or columns, an empty ``file`` or ``class`` cell, or a file listed twice;
-        the message names the CSV file and the line.
+        the message names the CSV file and the line. Also for a file that is not UTF-8 text.
     """
     csv_path = Path(os.fspath(csv_path))
     if not csv_path.is_file():
@@ -128,7 +146,17 @@ def _read_labels(csv_path: Path) -> dict[str, str]:
 
 def labels_from_names(paths) -> list[str]:
     """Class of each file guessed from its name: the stem without trailing digits, ``_`` or ``-``
-    (``cat10.ply`` -> ``cat``, ``horse_3.obj`` -> ``horse``)."""
+    (``cat10.ply`` -> ``cat``, ``horse_3.obj`` -> ``horse``).
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+
+    Returns
+    -------
+    list of str
+        One class per path (the whole stem when nothing would be left).
+    """
     out = []
     for p in paths:
         stem = Path(p).stem
@@ -138,7 +166,21 @@ def labels_from_names(paths) -> list[str]:
 
 
 def file_digest(path) -> str:
-    """SHA-256 of the file's bytes, as 64 hex digits."""
+    """SHA-256 of the file's bytes, as 64 hex digits.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened or read.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -153,9 +195,28 @@ def _describe_defaults() -> dict:
 
 
 def normalize_params(params) -> dict:
-    """``params`` with every :func:`~o3d_schrodinger.describe` default filled in, the dimensionless
-    constants resolved (``t0=None`` becomes the current default value) and the keywords that
-    change no signature left out; ``TypeError`` for a name ``describe`` does not take."""
+    """``params`` with every :func:`~o3d_schrodinger.describe` default filled in, the
+    dimensionless constants resolved (``t0=None`` becomes the current default value) and the
+    keywords that change no signature left out; ``TypeError`` for a name ``describe`` does not
+    take.
+
+    Parameters
+    ----------
+    params : dict or None
+        :func:`~o3d_schrodinger.describe` keyword arguments (None: all defaults).
+
+    Returns
+    -------
+    dict
+        A new dict; ``smoothing`` is 0.0 for a potential that does not use the gradient.
+
+    Raises
+    ------
+    TypeError
+        ``params`` not a dict, or a name ``describe`` does not take.
+    ValueError
+        An unknown ``potential``.
+    """
     if params is None:
         params = {}
     if not isinstance(params, dict):
@@ -179,6 +240,23 @@ def params_key(params: dict) -> str:
     The hashed text is the JSON (sorted keys) of :func:`normalize_params` plus the package
     version, so ``{}`` and ``{"k": 100}`` give the same key while the default is 100, and a new
     default or a new version gives a new key.
+
+    Parameters
+    ----------
+    params : dict or None
+        :func:`~o3d_schrodinger.describe` keyword arguments.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    TypeError
+        As :func:`normalize_params`, or a value that is not JSON-able (see
+        :func:`~o3d_schrodinger.retrieval.cache.json_default`).
+    ValueError
+        As :func:`normalize_params`.
     """
     payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT}
     text = json.dumps(payload, sort_keys=True, default=json_default)
@@ -193,12 +271,26 @@ def signature_task(path: str, params: dict) -> dict:
     ``describe(path, **params)``. Warnings raised inside are caught and returned (a worker's
     stderr is not the user's).
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The mesh file.
+    params : dict or None
+        :func:`~o3d_schrodinger.describe` keyword arguments.
+
     Returns
     -------
     dict
         ``file`` (name), ``digest`` (:func:`file_digest`), ``signature`` ``(bins,)`` ndarray,
         ``params`` (``Description.params``), ``timings`` (seconds per stage, plus ``total``) and
         ``warnings`` (list of ``(category, message)``).
+
+    Raises
+    ------
+    Exception
+        Whatever :func:`~o3d_schrodinger.describe` raises for the file (e.g.
+        :class:`~o3d_schrodinger.errors.MeshFileError`, ``InvalidMeshError``, ``TypeError`` for
+        a bad keyword), and ``OSError`` when the file cannot be read.
     """
     ensure_pocl_cache()
     path = os.fspath(path)
@@ -276,13 +368,24 @@ def rewarn(result: dict, stacklevel: int = 2) -> None:
 
 
 def worker_pool(workers=None) -> WorkerPool:
-    """A :class:`~o3d_schrodinger.retrieval.executor.WorkerPool` of ``workers`` processes (default: the
-    usable CPUs), to share between several :func:`compute_signatures` calls (``executor=``).
+    """A :class:`~o3d_schrodinger.retrieval.executor.WorkerPool` of ``workers`` processes
+    (default: the usable CPUs), to share between several :func:`compute_signatures` calls
+    (``executor=``).
+
+    Parameters
+    ----------
+    workers : int, optional
+        A positive number of processes.
 
     Returns
     -------
     WorkerPool
         To be closed by the caller (a context manager).
+
+    Raises
+    ------
+    ValueError
+        ``workers`` not a positive integer nor None.
     """
     return WorkerPool(resolve_workers(workers))
 

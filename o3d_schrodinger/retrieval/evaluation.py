@@ -148,6 +148,17 @@ def _evaluate_one(paths, labels, kw, *, executor, cache_dir, method, progress):
 def potentials_to_run(potential: str, compare: bool) -> list[str]:
     """``["none", potential]`` with ``compare``, else ``[potential]``.
 
+    Parameters
+    ----------
+    potential : str
+        A potential name (see :data:`~o3d_schrodinger.discretization.operators.POTENTIALS`).
+    compare : bool
+        Also run ``V = 0`` for comparison.
+
+    Returns
+    -------
+    list of str
+
     Raises
     ------
     ValueError
@@ -271,7 +282,23 @@ def _finite(obj):
 
 
 def write_json(doc: dict, path) -> None:
-    """Write ``doc`` as strict JSON (NaN and infinities become ``null``); creates the folder."""
+    """Write ``doc`` as strict JSON (NaN and infinities become ``null``); creates the folder.
+
+    Parameters
+    ----------
+    doc : dict
+        JSON-able values; floats that are not finite, in nested dicts, lists and tuples, are
+        written as ``null``.
+    path : str or os.PathLike
+        The file, overwritten.
+
+    Raises
+    ------
+    TypeError
+        A value :mod:`json` cannot serialise.
+    OSError
+        The folder or file cannot be written.
+    """
     path = Path(os.fspath(path))
     if path.parent != Path(""):
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -86,6 +86,15 @@ def _recv(fh):
 def resolve_workers(workers) -> int:
     """``workers`` as a count: ``None`` gives :func:`default_workers`.
 
+    Parameters
+    ----------
+    workers : int or None
+
+    Returns
+    -------
+    int
+        >= 1.
+
     Raises
     ------
     ValueError

@@ -85,14 +85,40 @@ def paint_pattern(vertices, triangles, kind: str, *, rng=None) -> np.ndarray:
 
 
 def mixed_resolution_counts(n_shapes: int, *, low: int = 2000, high: int = 20000, rng=None) -> np.ndarray:
-    """Random target vertex counts, log-uniform in ``[low, high]``."""
+    """Random target vertex counts, log-uniform in ``[low, high]``.
+
+    Parameters
+    ----------
+    n_shapes : int
+        How many counts.
+    low, high : int
+        The range of the counts.
+    rng : int, numpy.random.Generator or None
+        Seed or generator (:func:`numpy.random.default_rng`).
+
+    Returns
+    -------
+    (n_shapes,) int
+    """
     rng = np.random.default_rng(rng)
     return np.exp(rng.uniform(np.log(low), np.log(high), n_shapes)).astype(int)
 
 
 def decimate(mesh, vertices: int):
     """Quadric decimation of an Open3D mesh to about ``vertices`` vertices, colours kept
-    (Open3D interpolates them); the mesh is returned unchanged when it is smaller already."""
+    (Open3D interpolates them); the mesh is returned unchanged when it is smaller already.
+
+    Parameters
+    ----------
+    mesh : open3d.geometry.TriangleMesh
+    vertices : int
+        The target vertex count (``2 * vertices`` triangles are asked for).
+
+    Returns
+    -------
+    open3d.geometry.TriangleMesh
+        A new mesh without unreferenced vertices, or ``mesh`` itself.
+    """
     if len(mesh.vertices) <= vertices:
         return mesh
     out = mesh.simplify_quadric_decimation(target_number_of_triangles=int(2 * vertices))

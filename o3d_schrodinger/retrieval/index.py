@@ -450,12 +450,54 @@ class SignatureIndex:
 
 
 def open_index(path, params: dict | None = None, *, new: bool = False) -> SignatureIndex:
-    """Open (or, with ``params``, create) a signature index; see :class:`SignatureIndex`."""
+    """Open (or, with ``params``, create) a signature index; see :class:`SignatureIndex`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.sqlite`` file.
+    params : dict, optional
+        :func:`~o3d_schrodinger.describe` keyword arguments of a new or existing index; omitted,
+        the file must exist and its stored parameters are used.
+    new : bool
+        With ``params``: discard what the file holds and start a new index.
+
+    Returns
+    -------
+    SignatureIndex
+        Open; close it (or use it as a context manager).
+
+    Raises
+    ------
+    IndexParameterError
+        The file holds signatures of other parameters (and ``new`` is false).
+    IndexFileError
+        ``params`` omitted and the file is missing, or the file is not a signature index.
+    ValueError
+        ``new`` without ``params``.
+    """
     return SignatureIndex(path, params, new=new)
 
 
 def load_signatures(db):
-    """``(files, classes, H)`` of an index file or open :class:`SignatureIndex` (sorted by file)."""
+    """``(files, classes, H)`` of an index file or open :class:`SignatureIndex` (sorted by file).
+
+    Parameters
+    ----------
+    db : str, os.PathLike or SignatureIndex
+        An index file (opened read-only and closed again) or an open index.
+
+    Returns
+    -------
+    files : list of str
+    classes : list of str or None
+    H : (N, bins) float64
+
+    Raises
+    ------
+    IndexFileError
+        The file is missing or not a signature index.
+    """
     if isinstance(db, SignatureIndex):
         return db.load()
     with SignatureIndex(db) as idx:

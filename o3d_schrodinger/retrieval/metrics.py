@@ -72,6 +72,18 @@ def signature_distance_matrix(signatures, *, kind: str = "histogram", bins: int 
         dominates by its units.
     bins : int
         Histogram bins (the split of a ``"both"`` signature).
+    method : {"closed-form", "pyemd"}
+        How the EMD of the histogram parts is computed.
+
+    Returns
+    -------
+    (N, N) float64
+        Symmetric, zero diagonal.
+
+    Raises
+    ------
+    ValueError
+        ``"both"`` without ``bins``, or an unknown ``kind``.
     """
     from o3d_schrodinger.signature.descriptors import split_signature
 
@@ -88,11 +100,27 @@ def signature_distance_matrix(signatures, *, kind: str = "histogram", bins: int 
 
 
 def compare(a, b) -> float:
-    """Distance between two :class:`~o3d_schrodinger.pipeline.Description` of one parameter set:
-    Euclidean for spectra, EMD in bins for histograms, the sum of both for ``"both"`` (not
-    median-normalised: for a collection use :func:`signature_distance_matrix`).
+    """Distance between two :class:`~o3d_schrodinger.pipeline.Description` of one parameter
+    set: Euclidean for spectra, EMD in bins for histograms, the sum of both for ``"both"``
+    (not median-normalised: for a collection use :func:`signature_distance_matrix`).
 
     Raises ``ValueError`` when the two were described with other signature kinds or lengths.
+
+    Parameters
+    ----------
+    a, b : Description
+        Their ``params["signature"]``, ``params["bins"]`` and signature shapes must agree.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        Other signature kinds, bins or lengths.
+    InvalidHistogramError
+        A histogram part the EMD cannot use.
     """
     from o3d_schrodinger.signature.emd import emd
     from o3d_schrodinger.signature.descriptors import split_signature
@@ -115,7 +143,28 @@ def compare(a, b) -> float:
 def signature_distances_to(query, signatures, *, kind: str = "histogram", bins: int | None = None):
     """``(N,)`` distances from one signature to each row of ``signatures`` (see
     :func:`signature_distance_matrix`; for ``"both"`` each part is divided by its median over
-    the ``N`` distances)."""
+    the ``N`` distances).
+
+    Parameters
+    ----------
+    query : (L,) array_like of float
+    signatures : (N, L) or (L,) array_like of float
+        One signature per row.
+    kind : {"histogram", "spectrum", "both"}
+    bins : int, optional
+        Length of the histogram part of a ``"both"`` signature.
+
+    Returns
+    -------
+    (N,) float64
+
+    Raises
+    ------
+    ValueError
+        An unknown ``kind``.
+    InvalidHistogramError
+        A histogram query the EMD cannot use, or rows of another length.
+    """
     from o3d_schrodinger.signature.emd import emd_to_many
     from o3d_schrodinger.signature.descriptors import split_signature
 
@@ -144,7 +193,23 @@ def _median_normalised(D):
 
 
 def check_distance_matrix(D, name: str = "D") -> np.ndarray:
-    """``D`` as a float64 array; ``ValueError`` unless square, finite and ``>= 0``."""
+    """``D`` as a float64 array; ``ValueError`` unless square, finite and ``>= 0``.
+
+    Parameters
+    ----------
+    D : (N, N) array_like of float
+    name : str
+        Named in the messages.
+
+    Returns
+    -------
+    (N, N) float64
+
+    Raises
+    ------
+    ValueError
+        Empty, not square, NaN or infinite entries, or negative entries.
+    """
     A = np.asarray(D, dtype=np.float64)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or A.shape[0] == 0:
         raise ValueError(f"{name} must be a non-empty square (N, N) matrix, got shape {A.shape}")
@@ -162,7 +227,26 @@ def _check_index(i, N):
 
 
 def ranking(D, i) -> np.ndarray:
-    """Every index but ``i``, by ascending ``D[i]`` (ties by index): shape ``(N - 1,)``."""
+    """Every index but ``i``, by ascending ``D[i]`` (ties by index): shape ``(N - 1,)``.
+
+    Parameters
+    ----------
+    D : (N, N) array_like of float
+        A distance matrix (:func:`check_distance_matrix`).
+    i : int
+        The query, in ``[0, N)``.
+
+    Returns
+    -------
+    (N - 1,) int
+
+    Raises
+    ------
+    ValueError
+        A bad ``D`` (:func:`check_distance_matrix`).
+    IndexError
+        ``i`` not an integer in ``[0, N)``.
+    """
     D = check_distance_matrix(D)
     i = _check_index(i, D.shape[0])
     return _ranking(D, i)
@@ -177,6 +261,26 @@ def nearest(D, i, k: int = 1) -> np.ndarray:
     """The ``k`` nearest other shapes of query ``i`` (indices, nearest first).
 
     ``k`` larger than ``N - 1`` returns all ``N - 1`` others.
+
+    Parameters
+    ----------
+    D : (N, N) array_like of float
+        A distance matrix (:func:`check_distance_matrix`).
+    i : int
+        The query, in ``[0, N)``.
+    k : int
+        >= 1.
+
+    Returns
+    -------
+    (min(k, N - 1),) int
+
+    Raises
+    ------
+    ValueError
+        ``k`` not a positive integer, or a bad ``D``.
+    IndexError
+        ``i`` not an integer in ``[0, N)``.
     """
     if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
         raise ValueError(f"k must be a positive integer, got {k!r}")
