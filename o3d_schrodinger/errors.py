@@ -51,7 +51,21 @@ class OpenCLUnavailableError(O3DSchrodingerError, RuntimeError):
 
 
 class KernelBuildError(O3DSchrodingerError, RuntimeError):
-    """An OpenCL kernel source is missing or fails to build (log attached)."""
+    """An OpenCL kernel source is missing or fails to build (log attached).
+
+    Parameters
+    ----------
+    message : str
+    build_log : str
+        The compiler's output, appended to the message when not empty.
+    options : iterable of str
+        The build options used.
+
+    Attributes
+    ----------
+    build_log : str
+    options : tuple of str
+    """
 
     def __init__(self, message, build_log="", options=()):
         super().__init__(message + (f"\n--- build log ---\n{build_log}" if build_log else ""))

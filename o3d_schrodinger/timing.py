@@ -11,6 +11,12 @@ class StageClock:
     """``clock.lap("eigen")`` adds the time since the previous lap to ``timings["eigen"]``.
 
     ``timings`` may be an existing dict (stages of one shape timed by several functions).
+
+    Parameters
+    ----------
+    timings : dict of str to float, optional
+        Seconds per stage, updated in place (a new dict when omitted); the clock starts at
+        construction.
     """
 
     def __init__(self, timings: dict | None = None):

@@ -34,6 +34,19 @@ DEFAULT_SIGNATURE = "spectrum"
 
 @dataclass(frozen=True)
 class HistogramInfo:
+    """How a distance histogram was binned.
+
+    Attributes
+    ----------
+    rule : {"rms", "max"}
+        The normalisation rule.
+    upper : float
+        Upper end of the binned range ``[0, upper]`` of the divided distances (1 for ``"max"``).
+    scale : float
+        The value the distances were divided by (the largest distance for ``"max"``).
+    clipped : float
+        Fraction of values put in the last bin from above ``upper`` (weighted, with weights).
+    """
     rule: str
     upper: float
     scale: float
@@ -57,10 +70,17 @@ def rms_distance(eigenvalues, eigenvectors, t: float, *, shifted: bool = True,
     eigenvalues : (k,) array_like of float
     eigenvectors : (n, k) array_like of float
     t : float
+    shifted : bool
+        Shift the eigenvalues by the smallest (see
+        :func:`~o3d_schrodinger.spectral.diffusion.spectral_weights`).
     weights : (n,) array_like of float, optional
         The area each vertex stands for (the lumped mass): the pairs are then drawn from the
         surface, not from the vertex list, and the variance is the area-weighted one. Equal
         weights when omitted.
+
+    Returns
+    -------
+    float
     """
     phi = np.asarray(eigenvectors, dtype=np.float64)
     w = spectral_weights(eigenvalues, t, power=1.0, shifted=shifted)
@@ -82,6 +102,13 @@ def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
     modes alike (Reuter et al.; LaPy's ``normalize_ev`` with ``method="geometry"`` and
     ``reweight_ev``). With a potential the eigenvalues carry the texture too.
 
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+        Ascending, the first one ``lambda_1``.
+    area : float
+        The surface area.
+
     Returns
     -------
     (k,) float64
@@ -91,14 +118,51 @@ def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
 
 
 def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int = 100) -> int:
-    """Length of a signature of ``kind``: ``bins``, ``k`` or ``bins + k``."""
+    """Length of a signature of ``kind``: ``bins``, ``k`` or ``bins + k``.
+
+    Parameters
+    ----------
+    kind : {"histogram", "spectrum", "both"}
+    bins : int
+        Histogram bins.
+    k : int
+        Eigenvalues in the spectrum part.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        An unknown ``kind``.
+    """
     if kind not in SIGNATURES:
         raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")
     return {"histogram": bins, "spectrum": k, "both": bins + k}[kind]
 
 
 def split_signature(signature, kind: str, bins: int):
-    """``(histogram, spectrum)`` parts of a signature of ``kind``; a missing part is ``None``."""
+    """``(histogram, spectrum)`` parts of a signature of ``kind``; a missing part is ``None``.
+
+    Parameters
+    ----------
+    signature : (..., L) array_like of float
+        One signature or a stack of them (last axis the signature).
+    kind : {"histogram", "spectrum", "both"}
+    bins : int
+        Length of the histogram part (used by ``"both"`` only).
+
+    Returns
+    -------
+    histogram : (..., bins) float64 or None
+    spectrum : (..., L - bins) float64 or None
+
+    Raises
+    ------
+    ValueError
+        An unknown ``kind``.
+    """
     s = np.asarray(signature, dtype=np.float64)
     if kind == "histogram":
         return s, None

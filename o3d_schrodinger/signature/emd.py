@@ -18,7 +18,29 @@ __all__ = ["check_histogram", "emd", "emd_closed_form", "emd_pyemd", "pairwise_e
 
 
 def check_histogram(h, name="histogram", length=None) -> np.ndarray:
-    """A normalised float64 C-contiguous copy of ``h``; :class:`InvalidHistogramError` when it cannot be used."""
+    """A normalised float64 C-contiguous copy of ``h``; :class:`InvalidHistogramError` when it
+    cannot be used.
+
+    Parameters
+    ----------
+    h : (bins,) array_like of float
+        Non-negative masses, not all zero.
+    name : str
+        Named in the messages.
+    length : int, optional
+        The length ``h`` must have (that of the histogram it is compared with).
+
+    Returns
+    -------
+    (bins,) float64
+        Sums to 1.
+
+    Raises
+    ------
+    InvalidHistogramError
+        Not one-dimensional, empty, not numeric, NaN or infinite bins, negative mass, zero total
+        mass, or a length other than ``length``.
+    """
     a = np.asarray(h)
     if a.ndim != 1:
         raise InvalidHistogramError(f"{name} must be one-dimensional, got shape {a.shape}")
@@ -42,14 +64,41 @@ def check_histogram(h, name="histogram", length=None) -> np.ndarray:
 
 
 def ground_distance(bins: int, threshold: float | None = None) -> np.ndarray:
-    """``|i - j|`` (or ``min(|i - j|, threshold)``) as a ``(bins, bins)`` float64 matrix."""
+    """``|i - j|`` (or ``min(|i - j|, threshold)``) as a ``(bins, bins)`` float64 matrix.
+
+    Parameters
+    ----------
+    bins : int
+    threshold : float, optional
+        Saturation of the distance (none when omitted).
+
+    Returns
+    -------
+    (bins, bins) float64
+    """
     i = np.arange(bins, dtype=np.float64)
     d = np.abs(i[:, None] - i[None, :])
     return d if threshold is None else np.minimum(d, float(threshold))
 
 
 def emd_closed_form(a, b) -> float:
-    """Exact 1-D EMD for ground distance ``|i - j|``: L1 distance of the cumulative histograms."""
+    """Exact 1-D EMD for ground distance ``|i - j|``: L1 distance of the cumulative histograms.
+
+    Parameters
+    ----------
+    a, b : (bins,) array_like of float
+        Histograms of equal length (normalised here).
+
+    Returns
+    -------
+    float
+        In units of bins.
+
+    Raises
+    ------
+    InvalidHistogramError
+        A histogram :func:`check_histogram` refuses, or lengths that differ.
+    """
     a = check_histogram(a, "first histogram")
     b = check_histogram(b, "second histogram", length=a.size)
     return float(np.abs(np.cumsum(a - b)).sum())
@@ -60,7 +109,24 @@ PYEMD_RESOLUTION = 1_000_000
 
 
 def quantize(h, total: int = PYEMD_RESOLUTION) -> np.ndarray:
-    """``h`` (normalised) as integer masses summing exactly to ``total`` (largest remainder)."""
+    """``h`` (normalised) as integer masses summing exactly to ``total`` (largest remainder).
+
+    Parameters
+    ----------
+    h : (bins,) array_like of float
+    total : int
+        The integer total mass (default :data:`PYEMD_RESOLUTION`).
+
+    Returns
+    -------
+    (bins,) float64
+        Whole numbers summing to ``total``.
+
+    Raises
+    ------
+    InvalidHistogramError
+        A histogram :func:`check_histogram` refuses.
+    """
     y = check_histogram(h) * total
     q = np.floor(y)
     short = int(round(total - q.sum()))
@@ -79,6 +145,23 @@ def emd_pyemd(a, b, *, threshold: float | None = None) -> float:
     extra zero-mass bin at a distance dividing ``10^6``), so FastEMD's answer is the exact EMD of
     the quantised histograms: it agrees with :func:`emd_closed_form` to round-off on histograms
     on the ``1e-6`` grid.
+
+    Parameters
+    ----------
+    a, b : (bins,) array_like of float
+        Histograms of equal length (normalised here).
+    threshold : float, optional
+        Saturation of the ground distance (none when omitted).
+
+    Returns
+    -------
+    float
+        In units of bins.
+
+    Raises
+    ------
+    InvalidHistogramError
+        A histogram :func:`check_histogram` refuses, or lengths that differ.
     """
     import pyemd
 
@@ -101,7 +184,28 @@ _DIVISORS = sorted(2 ** i * 5 ** j for i in range(7) for j in range(7))
 
 
 def emd(a, b, *, method: str = "closed-form", threshold: float | None = None) -> float:
-    """EMD between two histograms; ``method`` is ``"closed-form"`` (default) or ``"pyemd"``."""
+    """EMD between two histograms; ``method`` is ``"closed-form"`` (default) or ``"pyemd"``.
+
+    Parameters
+    ----------
+    a, b : (bins,) array_like of float
+        Histograms of equal length (normalised here).
+    method : {"closed-form", "pyemd"}
+    threshold : float, optional
+        Saturation of the ground distance; ``"pyemd"`` only.
+
+    Returns
+    -------
+    float
+        In units of bins.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``method``, or a ``threshold`` with ``"closed-form"``.
+    InvalidHistogramError
+        A histogram :func:`check_histogram` refuses, or lengths that differ.
+    """
     if method == "closed-form":
         if threshold is not None:
             raise ValueError("the closed form serves the ground distance |i - j| only; "
@@ -126,6 +230,29 @@ def pairwise_emd(H, *, method: str = "closed-form", threshold: float | None = No
     The closed form computes the upper triangle only, ``chunk`` rows at a time in one reused
     ``(chunk, N, bins)`` buffer, and mirrors it: ``|a - b| = |b - a|`` exactly, so the matrix is
     the same, bit for bit, as computing both halves.
+
+    Parameters
+    ----------
+    H : (N, bins) array_like of float
+        One histogram per row (each normalised here), ``N >= 1``.
+    method : {"closed-form", "pyemd"}
+    threshold : float, optional
+        Saturation of the ground distance; ``"pyemd"`` only.
+    chunk : int
+        Rows per block of the closed form.
+
+    Returns
+    -------
+    (N, N) float64
+        Zero diagonal.
+
+    Raises
+    ------
+    InvalidHistogramError
+        ``H`` not a non-empty 2-D array, or a row :func:`check_histogram` refuses.
+    ValueError
+        As :func:`emd`, for an unknown ``method`` or a ``threshold`` with ``"closed-form"``
+        (when ``N >= 2``).
     """
     H = _check_stack(H)
     N = H.shape[0]
@@ -154,6 +281,25 @@ def emd_to_many(q, H, *, chunk: int = 2048) -> np.ndarray:
     """Closed-form EMD of one signature ``q`` against every row of ``H``, vectorised.
 
     ``chunk`` rows at a time in one reused, cache-sized buffer, every step in place.
+
+    Parameters
+    ----------
+    q : (bins,) array_like of float
+        The query histogram (checked and normalised).
+    H : (N, bins) array_like of float
+        One histogram per row (each normalised here by its sum, not otherwise checked).
+    chunk : int
+        Rows per block.
+
+    Returns
+    -------
+    (N,) float64
+        In units of bins.
+
+    Raises
+    ------
+    InvalidHistogramError
+        A query :func:`check_histogram` refuses, or ``H`` not of shape ``(N, bins)``.
     """
     q = check_histogram(q, "query")
     H = np.asarray(H, dtype=np.float64)

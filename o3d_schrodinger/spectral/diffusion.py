@@ -19,6 +19,25 @@ def spectral_weights(eigenvalues, t: float, *, power: float = 2.0, shifted: bool
     Shifting by the smallest eigenvalue multiplies every distance by the same factor
     ``exp(lambda_1 t)``: it changes no ratio between distances and keeps a strong or constant
     potential from underflowing every weight to zero.
+
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+    t : float
+        Diffusion time, finite and >= 0.
+    power : float
+        Exponent factor (2 for squared distances, 1 for the heat kernel).
+    shifted : bool
+        Subtract the smallest eigenvalue first.
+
+    Returns
+    -------
+    (k,) float64
+
+    Raises
+    ------
+    ValueError
+        Eigenvalues that are not finite, or ``t`` negative or not finite.
     """
     lam = np.asarray(eigenvalues, dtype=np.float64)
     if not np.all(np.isfinite(lam)):
@@ -42,7 +61,32 @@ def heat_kernel(eigenvalues, eigenvectors, sources, t: float, *, shifted: bool =
     """``h_t(s, .)`` for every source ``s``: array ``(len(sources), n)``.
 
     With ``shifted=True`` the kernel is multiplied by ``exp(lambda_1 t)`` (no underflow for a
-    strong potential; shapes unchanged)."""
+    strong potential; shapes unchanged).
+
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+    eigenvectors : (n, k) array_like of float
+        One eigenvector per column.
+    sources : int or (p,) array_like of int
+        Vertex indices in ``[0, n)``.
+    t : float
+        Diffusion time, finite and >= 0.
+    shifted : bool
+
+    Returns
+    -------
+    (p, n) float64
+
+    Raises
+    ------
+    TypeError
+        ``sources`` not integers.
+    IndexError
+        A source outside ``[0, n)``.
+    ValueError
+        As :func:`spectral_weights`.
+    """
     phi = np.asarray(eigenvectors, dtype=np.float64)
     src = _sources(sources, phi.shape[0])
     w = spectral_weights(eigenvalues, t, power=1.0, shifted=shifted)
@@ -55,6 +99,31 @@ def diffusion_distances(eigenvalues, eigenvectors, sources, t: float, *, shifted
     Computed as ``|Psi_s|^2 + |Psi_x|^2 - 2 Psi_s . Psi_x`` with ``Psi = phi * exp(-lambda t)``
     (one matrix product); round-off below zero is clipped. ``shifted`` (default) divides by
     ``exp(-lambda_1 t)``, see :func:`spectral_weights`.
+
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+    eigenvectors : (n, k) array_like of float
+        One eigenvector per column.
+    sources : int or (p,) array_like of int
+        Vertex indices in ``[0, n)``.
+    t : float
+        Diffusion time, finite and >= 0.
+    shifted : bool
+
+    Returns
+    -------
+    (p, n) float64
+        Zero at each source itself.
+
+    Raises
+    ------
+    TypeError
+        ``sources`` not integers.
+    IndexError
+        A source outside ``[0, n)``.
+    ValueError
+        As :func:`spectral_weights`.
     """
     phi = np.asarray(eigenvectors, dtype=np.float64)
     src = _sources(sources, phi.shape[0])
@@ -72,6 +141,24 @@ def farthest_point_sampling(points, count: int, *, start: int | None = None):
     Deterministic: starts at ``start`` or, by default, at the point farthest from the centroid
     (which rigid motions and re-orderings of the points do not change); ties go to the lowest
     index. ``count`` larger than the number of points returns every point.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    count : int
+        >= 1.
+    start : int, optional
+        Index of the first sample.
+
+    Returns
+    -------
+    (min(count, n),) int64
+        In the order picked, ``start`` first.
+
+    Raises
+    ------
+    ValueError
+        ``count < 1``.
     """
     p = np.asarray(points, dtype=np.float64)
     n = p.shape[0]
@@ -97,6 +184,25 @@ def source_areas(points, sources, weights) -> np.ndarray:
     so a histogram that gives each source the area of its (Euclidean) Voronoi cell is a
     quadrature of the distance distribution over pairs of surface points, rather than over the
     sources picked. Returns ``(len(sources),)`` float64 summing to ``weights.sum()``.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    sources : (p,) array_like of int
+        Indices into ``points``.
+    weights : (n,) array_like of float
+        The area of each point (e.g. the lumped mass).
+
+    Returns
+    -------
+    (p,) float64
+
+    Raises
+    ------
+    TypeError
+        ``sources`` not integers.
+    IndexError
+        A source outside ``[0, n)``.
     """
     from scipy.spatial import cKDTree
 

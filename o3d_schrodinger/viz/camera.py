@@ -25,7 +25,21 @@ FOCUS_ELEVATION = (-12.0, 35.0)
 
 
 def axis_index(name) -> int:
-    """Index 0, 1 or 2 of the axis named ``"x"``, ``"y"`` or ``"z"``."""
+    """Index 0, 1 or 2 of the axis named ``"x"``, ``"y"`` or ``"z"``.
+
+    Parameters
+    ----------
+    name : {"x", "y", "z"}
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    KeyError
+        Any other name.
+    """
     return {"x": 0, "y": 1, "z": 2}[name]
 
 

@@ -45,6 +45,14 @@ MARK_STYLE = dict(s=70, c=[(0.0, 0.85, 1.0)], edgecolors="black", linewidths=1.0
 def wrap_text(text, width_inches, fontsize):
     """``text`` broken at spaces into lines that fit ``width_inches`` at ``fontsize`` points.
 
+    Parameters
+    ----------
+    text : str
+        Existing newlines are kept (each part is wrapped on its own).
+    width_inches : float
+    fontsize : float
+        In points.
+
     Returns
     -------
     (str, int)
