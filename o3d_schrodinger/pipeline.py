@@ -242,6 +242,13 @@ def resolve_options(*, potential, k, samples, bins, backend, operator, signature
     (:mod:`~o3d_schrodinger.io.checks`). ``smoothing`` and ``texture_scale`` are checked where they
     are used (:mod:`~o3d_schrodinger.discretization.smoothing`).
 
+    Parameters
+    ----------
+    potential, k, samples, bins, backend, operator, signature, bandwidth : see describe
+    t0, alpha0, beta0, histogram, histogram_upper, keep_largest : see describe
+    min_component, threads, keep_eigenvectors, smoothing, texture_scale : see describe
+        The keyword-only options of :func:`describe`, with the same types and defaults.
+
     Returns
     -------
     Options

@@ -86,6 +86,10 @@ def factor_choice(factor: str = "auto", n: int = 0) -> str:
         Rows of the matrix: ``auto`` with both installed takes scikit-sparse's CHOLMOD below
         ``CHOLESPY_MIN`` rows and cholespy from there; with one installed, that one; SuperLU
         with none.
+
+    Returns
+    -------
+    str
     """
     if factor not in FACTORS:
         raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
