@@ -151,9 +151,9 @@ def _describe_batch(args):
     return time.perf_counter() - start
 
 
-def workers_vs_threads(data, k, names=("horse0", "horse1", "horse2", "horse3")):
+def workers_vs_threads(data, k, count=4):
     """A batch of describes as 1 worker x 2 threads and 2 workers x 1 thread (wall seconds)."""
-    paths = [str(data / f"{n}.ply") for n in names]
+    paths = [str(p) for p in sorted(data.glob("horse*.ply"))[:count]]
     out = {}
     ctx = mp.get_context("spawn")
     for workers, threads in ((1, 2), (2, 1)):
@@ -185,12 +185,33 @@ def versions():
             f"robust-laplacian {rl}, cholespy {cs}; factorisation: {factor_choice()}")
 
 
+def print_rows(rows, repeat, k):
+    print(f"### k = {k} eigenpairs, seconds (best of {repeat}; one run above 60k "
+          "vertices), one BLAS thread; ratio = peer / ours\n")
+    print("| mesh | vertices | a: describe (its eigen-solve) | a: ours on V=0 | "
+          "b: LaPy defaults | b: LaPy lumped | ours on LaPy lumped | b ratio (defaults; lumped) "
+          "| c: robust-laplacian + eigsh (eigsh alone) | ours on same L, M | c ratio (eigsh alone) "
+          "| max eigenvalue diff b; c | max eigenspace sine b; c |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['name']} | {r['n']} | {r['describe']:.2f} ({r['describe_eigen']:.2f}) | "
+              f"{r['ours_v0']:.2f} | {r['lapy']:.2f} | {r['lapy_lumped']:.2f} | "
+              f"{r['ours_lapy']:.2f} | {r['lapy'] / r['ours_v0']:.1f}x; "
+              f"{r['lapy_lumped'] / r['ours_lapy']:.1f}x | {r['robust']:.2f} "
+              f"({r['robust_eigsh']:.2f}) | {r['ours_robust']:.2f} | "
+              f"{r['robust'] / r['ours_robust']:.1f}x "
+              f"({r['robust_eigsh'] / r['ours_robust']:.1f}x) | "
+              f"{r['acc_b'][0]:.1e}; {r['acc_c'][0]:.1e} | "
+              f"{r['acc_b'][1]:.1e}; {r['acc_c'][1]:.1e} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="textured TOSCA folder")
     ap.add_argument("--k", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=3, help="best of this many (1 for > 60k)")
-    ap.add_argument("--meshes", default="horse0,michael0,michael0x4")
+    ap.add_argument("--meshes", default="horse0,michael0,michael0x4",
+                    help="comma-separated TOSCA names ('x4': subdivided once); '' for none")
     ap.add_argument("--no-workers", action="store_true", help="skip the workers x threads row")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -199,30 +220,15 @@ def main(argv=None):
     print(versions(), "\n", flush=True)
     rows = []
     with blas_threads(1):
-        for name in args.meshes.split(","):
+        for name in filter(None, args.meshes.split(",")):
             rows.append(run_mesh(name, load_mesh(args.data, name), args.k, args.repeat))
             print(f"... {name} done", flush=True)
     print(f"\nload average after: {os.getloadavg()[0]:.2f}\n")
-    print(f"### k = {args.k} eigenpairs, seconds (best of {args.repeat}; one run above 60k "
-          "vertices), one BLAS thread; ratio = peer / ours\n")
-    print("| mesh | vertices | a: describe (its eigen-solve) | a: ours on V=0 | "
-          "b: LaPy defaults | b: LaPy lumped | ours on LaPy lumped | b ratio (defaults; lumped) "
-          "| c: robust-laplacian + eigsh (eigsh alone) | ours on same L, M | c ratio (eigsh alone) "
-          "| max eigenvalue diff b; c "
-          "| max eigenspace sine b; c |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        print(f"| {r['name']} | {r['n']} | {r['describe']:.2f} ({r['describe_eigen']:.2f}) | "
-              f"{r['ours_v0']:.2f} | {r['lapy']:.2f} | {r['lapy_lumped']:.2f} | "
-              f"{r['ours_lapy']:.2f} | {r['lapy'] / r['ours_v0']:.1f}x; "
-              f"{r['lapy_lumped'] / r['ours_lapy']:.1f}x | {r['robust']:.2f} "
-              f"({r['robust_eigsh']:.2f}) | {r['ours_robust']:.2f} | "
-              f"{r['robust'] / r['ours_robust']:.1f}x ({r['robust_eigsh'] / r['ours_robust']:.1f}x) | "
-              f"{r['acc_b'][0]:.1e}; {r['acc_c'][0]:.1e} | "
-              f"{r['acc_b'][1]:.1e}; {r['acc_c'][1]:.1e} |")
+    if rows:
+        print_rows(rows, args.repeat, args.k)
     if not args.no_workers:
         out, count = workers_vs_threads(args.data, args.k)
-        print(f"\n### {count} describes of horse0-3, wall seconds\n")
+        print(f"\n### {count} describes of the first horses, wall seconds\n")
         print("| 1 worker x 2 threads | 2 workers x 1 thread |")
         print("|---:|---:|")
         print(f"| {out[(1, 2)]:.2f} | {out[(2, 1)]:.2f} |")

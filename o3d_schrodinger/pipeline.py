@@ -324,9 +324,9 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         fragments of a scan), with one repair warning; 0 keeps every component.
     threads : "auto", int or None
         BLAS threads inside the eigen-solve only (a thread-pool limit around it, never set
-        process-wide): ``"auto"`` is the cores per worker (``O3DS_THREADS``, which the process
-        pool sets, else this process's cores); None leaves BLAS as it is. Recorded in
-        ``params["threads"]``.
+        process-wide): ``"auto"`` is ``O3DS_THREADS`` when set, else 1 (measured fastest: see
+        :data:`~o3d_schrodinger.spectral.spectrum.AUTO_THREADS`; parallelism comes from
+        workers); None leaves BLAS as it is. Recorded in ``params["threads"]``.
     keep_eigenvectors : bool
         Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
     smoothing : float

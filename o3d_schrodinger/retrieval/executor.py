@@ -314,16 +314,14 @@ def open_executor(mode=None, *, workers=None, scheduler=None, tasks=None) -> Exe
 
 
 class _Worker:
-    def __init__(self, threads: int = 1):
+    def __init__(self):
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [_PACKAGE_PARENT, env.get("PYTHONPATH")]))
-        # the worker's own BLAS and OpenMP get its share of the cores (its process, not the
-        # user's); describe's threads="auto" reads the same share from O3DS_THREADS
-        share = str(max(1, int(threads)))
-        env.setdefault("OMP_NUM_THREADS", share)
-        env.setdefault("OPENBLAS_NUM_THREADS", share)
-        env.setdefault("MKL_NUM_THREADS", share)
-        env.setdefault("O3DS_THREADS", share)
+        # one BLAS/OpenMP thread in the worker's own process (never the user's): the workers
+        # share the cores; describe's solve thread limit is threads="auto" (O3DS_THREADS)
+        env.setdefault("OMP_NUM_THREADS", "1")
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")
+        env.setdefault("MKL_NUM_THREADS", "1")
         env["O3DS_PARENT_PID"] = str(os.getpid())
         self.proc = subprocess.Popen(
             [sys.executable, "-c", "from o3d_schrodinger.retrieval.executor import _worker_main; _worker_main()"],
@@ -389,7 +387,7 @@ class WorkerPool(Executor):
     def _worker(self) -> _Worker:
         if self._idle:
             return self._idle.pop()
-        w = _Worker(threads=max(1, default_workers() // self.workers))
+        w = _Worker()
         self._all.append(w)
         return w
 

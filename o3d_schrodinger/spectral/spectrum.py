@@ -28,7 +28,8 @@ from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.spectral.krylov import (FACTORS, REORTH, block_krylov_schur, count_below,
                                              shift_invert)
 
-__all__ = ["eigenpairs", "blas_threads", "solver_threads", "THREADS_ENV", "check_operator", "check_converged", "default_shift",
+__all__ = ["eigenpairs", "blas_threads", "solver_threads", "THREADS_ENV", "AUTO_THREADS",
+           "check_operator", "check_converged", "default_shift",
            "METHODS"]
 
 log = logging.getLogger(__name__)
@@ -53,39 +54,46 @@ CLUSTER_RTOL = 1e-6
 COUNT_BAND = 1e-6
 
 
-#: Environment variable giving the BLAS threads of a solve (``threads="auto"``); the process
-#: pool sets it to its cores per worker.
+#: Environment variable giving the BLAS threads of a solve when ``threads="auto"``.
 THREADS_ENV = "O3DS_THREADS"
+#: ``threads="auto"`` without ``O3DS_THREADS``: one thread. The block solver's products are
+#: tall and thin (``n x 8``) and memory-bound; on two cores a second BLAS thread made horse0's
+#: eigen-solve 1.9x slower (2.2 s against 1.2 s) and four describes took 10.6 s as one worker
+#: with two threads against 3.5 s as two workers with one (benchmarks/bench_peers.py).
+AUTO_THREADS = 1
 
 
 def solver_threads(threads="auto") -> int | None:
-    """The BLAS threads a solve runs with: ``"auto"`` is ``O3DS_THREADS`` when set, else the
-    cores this process may use; an int is taken as is; None leaves BLAS as it is.
+    """The BLAS threads a solve runs with.
 
     Parameters
     ----------
     threads : "auto", int >= 1 or None
+        ``"auto"``: ``O3DS_THREADS`` when set, else ``AUTO_THREADS``; an int is taken as is;
+        None leaves BLAS as it is.
 
     Returns
     -------
     int or None
+
+    Raises
+    ------
+    ValueError
+        ``threads`` or ``O3DS_THREADS`` is not a positive integer.
     """
     if threads is None:
         return None
-    if threads == "auto":
+    if isinstance(threads, str) and threads == "auto":
         env = os.environ.get(THREADS_ENV, "").strip()
-        if env:
-            try:
-                value = int(env)
-            except ValueError:
-                raise ValueError(f"{THREADS_ENV} must be a positive integer, got {env!r}") from None
-            if value < 1:
-                raise ValueError(f"{THREADS_ENV} must be a positive integer, got {env!r}")
-            return value
+        if not env:
+            return AUTO_THREADS
         try:
-            return max(len(os.sched_getaffinity(0)), 1)
-        except AttributeError:  # pragma: no cover - not Linux
-            return os.cpu_count() or 1
+            value = int(env)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise ValueError(f"{THREADS_ENV} must be a positive integer, got {env!r}")
+        return value
     if not isinstance(threads, (int, np.integer)) or isinstance(threads, bool) or threads < 1:
         raise ValueError(f"threads must be 'auto', a positive integer or None, got {threads!r}")
     return int(threads)
