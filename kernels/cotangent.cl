@@ -44,33 +44,23 @@ __kernel void triangle_cotangents(__global const double *vertices,   // (n, 3)
     const double nx = aby * acz - abz * acy;
     const double ny = abz * acx - abx * acz;
     const double nz = abx * acy - aby * acx;
-    const double twice_area = sqrt(nx * nx + ny * ny + nz * nz);
+    const double cross2 = nx * nx + ny * ny + nz * nz;
+    const double twice_area = sqrt(cross2);
     const double lab = abx * abx + aby * aby + abz * abz;
     const double lac = acx * acx + acy * acy + acz * acz;
     const double lbc = bcx * bcx + bcy * bcy + bcz * bcz;
-    if (with_gradient) {  // gradient.cl's triangle_gradient_norm, on the same edge vectors
-        const double lu = sqrt(lab), lw = sqrt(lac);
-        if (!(lu > 0.0) || !(lw > 0.0)) {
+    const double dot_a = abx * acx + aby * acy + abz * acz;
+    if (with_gradient) {  // gradient.cl's triangle_gradient_norm, the same operations
+        if (!(cross2 > 0.0)) {
             tri_grad[t] = -1.0; grad_area[t] = 0.0;
         } else {
-            const double rux = abx / lu, ruy = aby / lu, ruz = abz / lu;
-            const double rwx = acx / lw, rwy = acy / lw, rwz = acz / lw;
-            const double cs = rux * rwx + ruy * rwy + ruz * rwz;
-            const double sx = ruy * rwz - ruz * rwy;
-            const double sy = ruz * rwx - rux * rwz;
-            const double sz = rux * rwy - ruy * rwx;
-            const double s2 = sx * sx + sy * sy + sz * sz;
-            if (!(s2 > 0.0)) {
-                tri_grad[t] = -1.0; grad_area[t] = 0.0;
-            } else {
-                grad_area[t] = 0.5 * lu * lw * sqrt(s2);
-                const double iv = intensity[a];
-                const double g1 = (intensity[b] - iv) / lu;
-                const double g2 = (intensity[c] - iv) / lw;
-                double q = (g1 * g1 - 2.0 * cs * g1 * g2 + g2 * g2) / s2;
-                if (q < 0.0) q = 0.0;   // round-off only: the form is positive semi-definite
-                tri_grad[t] = sqrt(q);
-            }
+            const double iv = intensity[a];
+            const double du = intensity[b] - iv;
+            const double dw = intensity[c] - iv;
+            double q = (du * du * lac - 2.0 * du * dw * dot_a + dw * dw * lab) / cross2;
+            if (q < 0.0) q = 0.0;   // round-off only: the form is positive semi-definite
+            tri_grad[t] = sqrt(q);
+            grad_area[t] = 0.5 * twice_area;
         }
     }
     const double longest = fmax(lab, fmax(lac, lbc));
@@ -81,7 +71,7 @@ __kernel void triangle_cotangents(__global const double *vertices,   // (n, 3)
     }
     const double inv = 1.0 / (2.0 * twice_area);   // cot / 2 = dot / (2 |cross|)
     // corner a: edges ab, ac; corner b: edges ba = -ab, bc; corner c: edges ca = -ac, cb = -bc
-    half_cot[3 * t] = (abx * acx + aby * acy + abz * acz) * inv;
+    half_cot[3 * t] = dot_a * inv;
     half_cot[3 * t + 1] = -(abx * bcx + aby * bcy + abz * bcz) * inv;
     half_cot[3 * t + 2] = (acx * bcx + acy * bcy + acz * bcz) * inv;
     areas[t] = 0.5 * twice_area;

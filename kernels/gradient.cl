@@ -1,14 +1,15 @@
 // Texture gradient norm of Iglesias & Kimmel, per vertex, double precision.
 //
-// For a triangle (v, u, w):
-//   r_u = (u - v)/|u - v|, r_w = (w - v)/|w - v|, c = r_u . r_w, P = [r_u^T; r_w^T],
-//   g = ((I_u - I_v)/|u - v|, (I_w - I_v)/|w - v|),
-//   |grad I|^2 = g^T (P P^T)^{-1} g = (g1^2 - 2 c g1 g2 + g2^2) / |r_u x r_w|^2.
-// This is the norm of the gradient of the linear interpolant of I on the triangle: the same at
-// each of its corners, so it is computed once per triangle (at its first corner) and the
-// vertex value is the area-weighted mean over the valid triangles of its one-ring (0 when none
-// is valid): a distribution over the surface, not over the triangles. |r_u x r_w|^2 replaces 1 - c^2 (no cancellation for needle triangles); a triangle
-// with a zero edge or zero angle is invalid (-1).
+// For a triangle (v, u, w) with edges e_u = u - v, e_w = w - v and intensity differences
+// d_u = I_u - I_v, d_w = I_w - I_v, the paper's g^T (P P^T)^{-1} g (P the unit edge directions,
+// g the directional derivatives) is, multiplied through by |e_u|^2 |e_w|^2,
+//   |grad I|^2 = (d_u^2 |e_w|^2 - 2 d_u d_w (e_u . e_w) + d_w^2 |e_u|^2) / |e_u x e_w|^2:
+// no square roots of lengths and one division. It is the norm of the gradient of the linear
+// interpolant of I on the triangle, the same at each corner, so it is computed once per
+// triangle, and the vertex value is the area-weighted mean over the valid triangles of its
+// one-ring (0 when none is valid): a distribution over the surface, not over the triangles.
+// A triangle with |e_u x e_w| = 0 (a zero edge or a zero angle) is invalid (-1).
+// cotangent.cl computes the same quantity with the same operations (bit for bit).
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
 
@@ -25,24 +26,21 @@ __kernel void triangle_gradient_norm(__global const double *vertices,   // (n, 3
     const double vx = vertices[3 * v], vy = vertices[3 * v + 1], vz = vertices[3 * v + 2];
     const double ux = vertices[3 * u] - vx, uy = vertices[3 * u + 1] - vy, uz = vertices[3 * u + 2] - vz;
     const double wx = vertices[3 * w] - vx, wy = vertices[3 * w + 1] - vy, wz = vertices[3 * w + 2] - vz;
-    const double lu = sqrt(ux * ux + uy * uy + uz * uz);
-    const double lw = sqrt(wx * wx + wy * wy + wz * wz);
-    if (!(lu > 0.0) || !(lw > 0.0)) { out[t] = -1.0; area[t] = 0.0; return; }
-    const double rux = ux / lu, ruy = uy / lu, ruz = uz / lu;
-    const double rwx = wx / lw, rwy = wy / lw, rwz = wz / lw;
-    const double c = rux * rwx + ruy * rwy + ruz * rwz;
-    const double sx = ruy * rwz - ruz * rwy;
-    const double sy = ruz * rwx - rux * rwz;
-    const double sz = rux * rwy - ruy * rwx;
-    const double s2 = sx * sx + sy * sy + sz * sz;
-    if (!(s2 > 0.0)) { out[t] = -1.0; area[t] = 0.0; return; }
-    area[t] = 0.5 * lu * lw * sqrt(s2);
+    const double luu = ux * ux + uy * uy + uz * uz;
+    const double lww = wx * wx + wy * wy + wz * wz;
+    const double dot = ux * wx + uy * wy + uz * wz;
+    const double nx = uy * wz - uz * wy;
+    const double ny = uz * wx - ux * wz;
+    const double nz = ux * wy - uy * wx;
+    const double cross2 = nx * nx + ny * ny + nz * nz;
+    if (!(cross2 > 0.0)) { out[t] = -1.0; area[t] = 0.0; return; }
     const double iv = intensity[v];
-    const double g1 = (intensity[u] - iv) / lu;
-    const double g2 = (intensity[w] - iv) / lw;
-    double q = (g1 * g1 - 2.0 * c * g1 * g2 + g2 * g2) / s2;
+    const double du = intensity[u] - iv;
+    const double dw = intensity[w] - iv;
+    double q = (du * du * lww - 2.0 * du * dw * dot + dw * dw * luu) / cross2;
     if (q < 0.0) q = 0.0;   // round-off only: the form is positive semi-definite
     out[t] = sqrt(q);
+    area[t] = 0.5 * sqrt(cross2);
 }
 
 __kernel void vertex_mean_norm(__global const int *vt_ptr,       // (n + 1,) vertex -> triangle CSR

@@ -9,7 +9,7 @@ import threading
 import numpy as np
 import pytest
 
-from o3d_schrodinger.discretization.base import opencl
+from o3d_schrodinger.discretization import opencl
 from o3d_schrodinger.errors import OpenCLUnavailableError
 from o3d_schrodinger.discretization.operators import (assemble_cotangent, cotangent_operator,
                                                       portable_exp, segment_sums)

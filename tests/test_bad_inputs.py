@@ -13,7 +13,7 @@ import open3d as o3d
 import pytest
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.discretization.base import opencl
+from o3d_schrodinger.discretization import opencl
 from o3d_schrodinger.signature.emd import check_histogram, emd, emd_closed_form, pairwise_emd
 from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperatorWarning,
                                     InvalidHistogramError, InvalidMeshError, InvalidTextureError,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import icosphere, striped_colors
-from o3d_schrodinger.retrieval.metrics import collection
-from o3d_schrodinger.discretization.base import opencl
+from o3d_schrodinger.retrieval import collection
+from o3d_schrodinger.discretization import opencl
 from o3d_schrodinger.retrieval.collection import (compute_signatures, default_cache_dir,
                                                   file_digest, labels_from_names, list_meshes,
                                                   params_key, read_labels, signature_task)

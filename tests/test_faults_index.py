@@ -165,7 +165,7 @@ def test_query_side_opens_read_only(tmp_path, monkeypatch):
 
 
 def test_unwritable_pocl_cache_falls_back_with_a_warning(tmp_path, monkeypatch):
-    from o3d_schrodinger.discretization.base import opencl
+    from o3d_schrodinger.discretization import opencl
 
     blocker = tmp_path / "file"
     blocker.write_text("x")

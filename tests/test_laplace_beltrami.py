@@ -213,6 +213,6 @@ def test_point_cloud_signature_matches_its_mesh():
     dc = describe(cloud, **kw)
     other = describe((v, t, paint_pattern(v, t, "spots", rng=2)), **kw)
     np.testing.assert_allclose(dc.eigenvalues[1:], dm.eigenvalues[1:], rtol=0.1)
-    from o3d_schrodinger.signature import emd
+    from o3d_schrodinger import emd
 
     assert emd(dc.signature, dm.signature) < 0.5 * emd(other.signature, dm.signature)

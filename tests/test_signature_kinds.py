@@ -84,7 +84,7 @@ def test_evaluate_json_with_spectrum(tmp_path, cli):
 
 def test_compare_uses_the_kinds_distance():
     from o3d_schrodinger import compare
-    from o3d_schrodinger.signature import emd
+    from o3d_schrodinger import emd
 
     v, t = graded_sphere(2, 3.0)
     kw = dict(potential="none", k=12, samples=10, backend="numpy")

@@ -185,26 +185,26 @@ def _laplacian_data_numpy(vertices, triangles, topo: Topology, s, potential):
 
 
 def _triangle_gradient_numpy(vertices, triangles, intensity):
-    """Per-triangle gradient norm at the first corner (the kernel's formula; -1 when invalid)
-    and the triangle's area (0 when invalid)."""
+    """Per-triangle gradient norm (the kernels' formula; -1 when invalid) and the triangle's
+    area (0 when invalid)."""
     tri = np.asarray(triangles, dtype=np.int64)
     v, u, w = tri[:, 0], tri[:, 1], tri[:, 2]
     eu = vertices[u] - vertices[v]
     ew = vertices[w] - vertices[v]
-    lu = np.sqrt(eu[:, 0] * eu[:, 0] + eu[:, 1] * eu[:, 1] + eu[:, 2] * eu[:, 2])
-    lw = np.sqrt(ew[:, 0] * ew[:, 0] + ew[:, 1] * ew[:, 1] + ew[:, 2] * ew[:, 2])
+    luu = eu[:, 0] * eu[:, 0] + eu[:, 1] * eu[:, 1] + eu[:, 2] * eu[:, 2]
+    lww = ew[:, 0] * ew[:, 0] + ew[:, 1] * ew[:, 1] + ew[:, 2] * ew[:, 2]
+    dot = eu[:, 0] * ew[:, 0] + eu[:, 1] * ew[:, 1] + eu[:, 2] * ew[:, 2]
+    nx = eu[:, 1] * ew[:, 2] - eu[:, 2] * ew[:, 1]
+    ny = eu[:, 2] * ew[:, 0] - eu[:, 0] * ew[:, 2]
+    nz = eu[:, 0] * ew[:, 1] - eu[:, 1] * ew[:, 0]
+    cross2 = nx * nx + ny * ny + nz * nz
+    du = intensity[u] - intensity[v]
+    dw = intensity[w] - intensity[v]
+    ok = cross2 > 0
     with np.errstate(divide="ignore", invalid="ignore"):
-        ru = eu / lu[:, None]
-        rw = ew / lw[:, None]
-        c = ru[:, 0] * rw[:, 0] + ru[:, 1] * rw[:, 1] + ru[:, 2] * rw[:, 2]
-        cr = np.cross(ru, rw)
-        s2 = cr[:, 0] * cr[:, 0] + cr[:, 1] * cr[:, 1] + cr[:, 2] * cr[:, 2]
-        g1 = (intensity[u] - intensity[v]) / lu
-        g2 = (intensity[w] - intensity[v]) / lw
-        q = (g1 * g1 - 2.0 * c * g1 * g2 + g2 * g2) / s2
-    ok = (lu > 0) & (lw > 0) & (s2 > 0)
+        q = (du * du * lww - 2.0 * du * dw * dot + dw * dw * luu) / cross2
     norm = np.where(ok, np.sqrt(np.maximum(np.where(ok, q, 0.0), 0.0)), -1.0)
-    area = np.where(ok, 0.5 * lu * lw * np.sqrt(np.where(ok, s2, 0.0)), 0.0)
+    area = np.where(ok, 0.5 * np.sqrt(cross2), 0.0)
     return norm, area
 
 
@@ -308,6 +308,7 @@ def _buffers(ctx, **arrays):
     mf = cl.mem_flags
     return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
             for k, a in arrays.items()}
+
 
 
 def _topology_buffers(ctx, topo: Topology, triangles):
