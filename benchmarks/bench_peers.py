@@ -46,16 +46,7 @@ from o3d_schrodinger.discretization.operators import cotangent_operator, triangl
 from o3d_schrodinger.pipeline import describe
 from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
 
-DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
-
-
-def best_of(fn, repeat):
-    times, out = [], None
-    for _ in range(max(repeat, 1)):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return min(times), out
+from bench_pipeline import DEFAULT_DATA, best_of  # noqa: E402 - the sibling benchmark script
 
 
 def load_mesh(data: Path, name: str):
