@@ -37,7 +37,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.spectral.krylov import cholmod_available
-from o3d_schrodinger.discretization.operators import cotangent_operator, vertex_gradient_norm
+from o3d_schrodinger.discretization.operators import (assemble_cotangent, cotangent_operator,
+                                                      vertex_gradient_norm)
 from o3d_schrodinger.pipeline import describe
 from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
 from o3d_schrodinger.discretization.topology import build_topology
@@ -120,17 +121,20 @@ def bench_assembly(mesh, repeat):
     out = {"topology": t_topo}
     results = {}
     for backend in ("numpy", "opencl"):
-        def both():
-            K, mass = cotangent_operator(v, t, backend=backend, topology=topo)
-            g = vertex_gradient_norm(v, t, intensity, backend=backend, topology=topo)
-            return K, mass, g
+        def fused():  # one triangle pass and one row pass for K, M and the gradient
+            return assemble_cotangent(v, t, None, intensity, backend=backend, topology=topo)
 
-        both()  # warm-up: kernel build, device copies of the topology
-        out[backend], results[backend] = best_of(both, repeat)
+        def separate():  # the operator, then the gradient on its own (describe's order)
+            K, mass = cotangent_operator(v, t, backend=backend, topology=topo)
+            return K, mass, vertex_gradient_norm(v, t, intensity, backend=backend, topology=topo)
+
+        fused(), separate()  # warm-up: kernel build, device copies of the topology
+        out[backend], results[backend] = best_of(fused, repeat)
+        out[backend + " separate"], _ = best_of(separate, repeat)
     (Ka, ma, ga), (Kb, mb, gb) = results["numpy"], results["opencl"]
-    out["parity"] = max(float(np.abs(Ka.data - Kb.data).max() / np.abs(Ka.data).max()),
-                        float(np.abs(ma - mb).max() / np.abs(ma).max()),
-                        float(np.abs(ga - gb).max() / max(np.abs(ga).max(), 1e-300)))
+    same = (np.array_equal(Ka.data, Kb.data) and np.array_equal(ma, mb)
+            and np.array_equal(ga, gb))
+    out["parity"] = "bit for bit" if same else "DIFFERENT"
     out["triangles"] = len(t)
     return out
 
@@ -140,6 +144,7 @@ def main(argv=None):
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="textured TOSCA folder")
     ap.add_argument("--k", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=2, help="repeats of the fast paths (best of)")
+    ap.add_argument("--assembly-only", action="store_true", help="only the assembly table")
     ap.add_argument("--scipy-max", type=int, default=60000,
                     help="run scipy eigsh only on meshes up to this many vertices")
     args = ap.parse_args(argv)
@@ -153,6 +158,9 @@ def main(argv=None):
           f"{'CHOLMOD (scikit-sparse)' if cholmod_available() else 'SuperLU (scipy)'}\n")
     eig_rows, desc_rows, asm_rows = [], [], []
     for name, mesh in load_meshes(args.data).items():
+        if args.assembly_only:
+            asm_rows.append((name, len(mesh.vertices), bench_assembly(mesh, args.repeat)))
+            continue
         repeat = args.repeat if len(mesh.vertices) <= args.scipy_max else 1  # the big one: once
         t_desc, desc = best_of(lambda: describe(mesh, k=args.k), repeat)
         n = len(desc.potential)
@@ -170,8 +178,15 @@ def main(argv=None):
         asm_rows.append((name, n, bench_assembly(mesh, args.repeat)))
         print(f"... {name} done", flush=True)
 
+    if desc_rows:
+        print_solver_tables(desc_rows, eig_rows, args.k)
+    print_assembly_table(asm_rows)
+    return 0
+
+
+def print_solver_tables(desc_rows, eig_rows, k):
     stages = list(desc_rows[0][3])
-    print("\n### describe (potential log-gradient, k = %d), seconds\n" % args.k)
+    print("\n### describe (potential log-gradient, k = %d), seconds\n" % k)
     print("| mesh | vertices | " + " | ".join(stages) + " | whole describe |")
     print("|---|---:|" + "---:|" * (len(stages) + 1))
     for name, n, total, timings in desc_rows:
@@ -193,16 +208,21 @@ def main(argv=None):
             print(f"| {r['name']} | {r['n']} | - | - | {r['fast']:.2f} | {r['superlu']:.2f} | "
                   "- | - | - | - | - |")
 
+
+
+def print_assembly_table(asm_rows):
     print("\n### assembly: cotangent stiffness + mass + gradient norm (CSR ready for scipy), "
           "milliseconds\n")
-    print("| mesh | vertices | triangles | topology (shared) | NumPy | OpenCL | OpenCL / NumPy "
-          "speed-up | incl. topology | OpenCL M triangles/s | parity (rel.) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| mesh | vertices | triangles | topology (shared) | NumPy | OpenCL fused | OpenCL "
+          "separate passes | OpenCL / NumPy | incl. topology | OpenCL fused M triangles/s | "
+          "OpenCL = NumPy |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name, n, a in asm_rows:
         tp, tn, to = a["topology"], a["numpy"], a["opencl"]
         print(f"| {name} | {n} | {a['triangles']} | {1e3 * tp:.0f} | {1e3 * tn:.0f} | "
-              f"{1e3 * to:.0f} | {tn / to:.1f}x | {(tp + tn) / (tp + to):.1f}x | "
-              f"{a['triangles'] / to / 1e6:.1f} | {a['parity']:.1e} |")
+              f"{1e3 * to:.0f} | {1e3 * a['opencl separate']:.0f} | {tn / to:.1f}x | "
+              f"{(tp + tn) / (tp + to):.1f}x | {a['triangles'] / to / 1e6:.1f} | "
+              f"{a['parity']} |")
     return 0
 
 
