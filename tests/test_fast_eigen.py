@@ -383,3 +383,19 @@ def test_krylov_stall_is_reported():
     with pytest.raises(RuntimeError, match=r"no convergence after \d+ restarts \(\d+ of 10"):
         block_krylov_schur(lambda B: rng.standard_normal(B.shape), n, 10, block=4,
                            maxrestart=30)
+
+
+def test_randomness_comes_through_rng(bumpy):
+    S, dvals, _ = bumpy
+    a_vals, a_vecs = eigenpairs(S, 12, method="block", rng=np.random.default_rng(7))
+    b_vals, b_vecs = eigenpairs(S, 12, method="block", rng=7)
+    c_vals, c_vecs = eigenpairs(S, 12, method="block", seed=7)
+    assert np.array_equal(a_vecs, b_vecs) and np.array_equal(b_vecs, c_vecs)
+    d_vals, d_vecs = eigenpairs(S, 12, method="block", rng=8)
+    np.testing.assert_allclose(d_vals, dvals[:12], rtol=1e-10)
+    assert not np.array_equal(d_vecs, a_vecs)  # another start, the same (sign-fixed) pairs
+    assert np.abs(np.abs(d_vecs) - np.abs(a_vecs)).max() < 1e-6
+    for method in ("scipy", "block"):
+        v1 = eigenpairs(S, 8, method=method, rng=3)[1]
+        v2 = eigenpairs(S, 8, method=method, rng=3)[1]
+        assert np.array_equal(v1, v2), method

@@ -296,7 +296,7 @@ def _orthonormalise(W, Q, rng, gram=None):
 
 
 def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | None = None,
-                       tol: float = 1e-10, seed: int = 0, maxrestart: int = 60,
+                       tol: float = 1e-10, seed: int = 0, rng=None, maxrestart: int = 60,
                        reorth: float = REORTH):
     """The ``k`` eigenpairs of largest ``|theta|`` of the symmetric ``T``, given ``solve(X) = T X``.
 
@@ -314,7 +314,11 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
     tol : float
         Relative residual ``||T x - theta x|| / |theta|`` each wanted pair must reach.
     seed : int
-        Seed of the random start block (the result is deterministic for a fixed seed).
+        Seed of the random start block when ``rng`` is not given (the result is deterministic
+        for a fixed seed).
+    rng : numpy.random.Generator or int, optional
+        Source of the random start block and of the directions that replace lost ones
+        (:func:`numpy.random.default_rng`); takes precedence over ``seed``.
     maxrestart : int
         Restarts before giving up (also after ``STALL`` restarts without a newly converged pair).
     reorth : float
@@ -339,7 +343,7 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
     M = m_max + b
     if M > n:
         raise RuntimeError(f"Krylov basis of {M} columns does not fit n = {n}")
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed if rng is None else rng)
     Q = np.zeros((n, M), order="F")
     H = np.zeros((M, M))
     Q[:, :b] = la.qr(rng.standard_normal((n, b)), mode="economic")[0]

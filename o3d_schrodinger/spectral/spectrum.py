@@ -210,7 +210,7 @@ def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -
     return int(np.diff(bounds).max())
 
 
-def _solve_block(S, k, shift, tol, seed, block, factor, verify):
+def _solve_block(S, k, shift, tol, rng, block, factor, verify):
     """Block Krylov-Schur; a count of the eigenvalues below the largest found
     (:func:`~o3d_schrodinger.spectral.krylov.count_below`) proves none was missed, else the block grows.
 
@@ -225,7 +225,7 @@ def _solve_block(S, k, shift, tol, seed, block, factor, verify):
     reorth = REORTH
     while True:
         try:
-            theta, vecs, info = block_krylov_schur(solve, n, k, block=block, seed=seed,
+            theta, vecs, info = block_krylov_schur(solve, n, k, block=block, rng=rng,
                                                    tol=tol if tol > 0 else BLOCK_TOL,
                                                    reorth=reorth)
         except RuntimeError as exc:
@@ -266,7 +266,8 @@ def _solve_block(S, k, shift, tol, seed, block, factor, verify):
 
 
 def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed: int = 0,
-                    residual_rtol: float = RESIDUAL_RTOL, ortho_tol: float = ORTHO_TOL) -> dict:
+                    rng=None, residual_rtol: float = RESIDUAL_RTOL,
+                    ortho_tol: float = ORTHO_TOL) -> dict:
     """Check computed eigenpairs of the symmetric ``S`` against the eigen-equation itself.
 
     Parameters
@@ -275,7 +276,9 @@ def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed:
     vals : (k,) float
     vecs : (n, k) float, meant to be orthonormal
     seed : int
-        Seed of the random probes of the orthonormality estimate.
+        Seed of the random probes of the orthonormality estimate, when ``rng`` is not given.
+    rng : numpy.random.Generator or int, optional
+        Source of those probes; takes precedence over ``seed``.
     residual_rtol, ortho_tol : float
         Accepted ``max_j ||S x_j - lambda_j x_j|| / ||S||_1`` and ``||X^T X - I||`` (estimated
         as the largest ``||(X^T X - I) g|| / ||g||`` over ``PROBES`` Gaussian ``g``: ``k n``
@@ -294,7 +297,7 @@ def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed:
     norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
     R = S @ vecs - vecs * vals
     residual = float(np.linalg.norm(R, axis=0).max()) / max(norm, np.finfo(float).tiny)
-    G = np.random.default_rng(seed).standard_normal((vecs.shape[1], PROBES))
+    G = np.random.default_rng(seed if rng is None else rng).standard_normal((vecs.shape[1], PROBES))
     D = vecs.T @ (vecs @ G) - G
     ortho = float((np.linalg.norm(D, axis=0) / np.linalg.norm(G, axis=0)).max())
     if not residual <= residual_rtol:
@@ -306,13 +309,14 @@ def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed:
     return {"residual": residual, "orthonormality": ortho}
 
 
-def _solve_scipy(S, k, shift, tol, seed, maxiter):
-    v0 = np.random.default_rng(seed).standard_normal(S.shape[0])
+def _solve_scipy(S, k, shift, tol, rng, maxiter):
+    v0 = rng.standard_normal(S.shape[0])
     return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
 
 
 def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
-               tol: float = 0.0, threads: int | None = 1, seed: int = 0, psd_rtol: float = 1e-8,
+               tol: float = 0.0, threads: int | None = 1, seed: int = 0, rng=None,
+               psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: str = "auto", block: int = 8,
                factor: str = "auto", verify: bool | str = "auto"):
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
@@ -335,7 +339,12 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     threads : int or None
         BLAS threads during the solve (None: leave as is).
     seed : int
-        Seed of the fixed start vector(s).
+        Seed of the fixed start vector(s), when ``rng`` is not given.
+    rng : numpy.random.Generator or int, optional
+        Source of every random number of the solve (start vectors, replacement directions,
+        the probes of the orthonormality check): :func:`numpy.random.default_rng` of it.
+        Takes precedence over ``seed``; the default (``seed=0``) makes repeated calls
+        return the same eigenvectors.
     maxiter : int
         ARPACK restarts before giving up with :class:`SpectrumError` (shift-invert converges in a
         handful on a healthy operator; a numerically disconnected one can stall).
@@ -397,6 +406,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
             # Gershgorin is loose for cotangent operators (obtuse triangles give positive
             # off-diagonals): S is PSD, so a small negative shift lies below the spectrum too
             shift = max(shift, -1e-3 * float(np.abs(S.diagonal()).mean()))
+    gen = np.random.default_rng(seed if rng is None else rng)
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
     try:
         with ctx:
@@ -405,9 +415,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                 near = np.argsort(np.abs(vals - shift), kind="stable")[:k]
                 vals, vecs = vals[near], vecs[:, near]
             elif which == "block":
-                vals, vecs = _solve_block(S, k, shift, tol, seed, int(block), factor, verify)
+                vals, vecs = _solve_block(S, k, shift, tol, gen, int(block), factor, verify)
             else:
-                vals, vecs = _solve_scipy(S, k, shift, tol, seed, maxiter)
+                vals, vecs = _solve_scipy(S, k, shift, tol, gen, maxiter)
     except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError, np.linalg.LinAlgError) as exc:
         raise SpectrumError(f"eigen-solver ({which}) failed for k={k}, n={n}, "
                             f"shift={shift:.3g}: {exc}") from exc
@@ -417,7 +427,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
         raise SpectrumError("eigen-solver returned non-finite eigenpairs")
     if which != "dense":  # LAPACK is backward stable; the iterative solvers are checked
-        checks = check_converged(S, vals, vecs, seed=seed)
+        checks = check_converged(S, vals, vecs, rng=gen)
         log.debug("eigen-solver (%s) checks: %s", which, checks)
     # round-off in the eigenvalues is relative to the operator's norm, not to the eigenvalues
     # computed (which may all be tiny when the operator falls apart)
