@@ -46,7 +46,7 @@ from o3d_schrodinger.discretization.operators import cotangent_operator, triangl
 from o3d_schrodinger.pipeline import describe
 from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
 
-from bench_pipeline import DEFAULT_DATA, best_of  # noqa: E402 - the sibling benchmark script
+from bench_pipeline import DEFAULT_DATA, best_of, eigenspace_angle  # noqa: E402 - sibling script
 
 
 def load_mesh(data: Path, name: str):
@@ -61,25 +61,11 @@ def load_mesh(data: Path, name: str):
 
 
 def accuracy(vals_a, X, vals_b, Y, mass, rel=1e-6):
-    """Largest relative eigenvalue difference and eigenspace sine (M inner product).
+    """Largest relative eigenvalue difference and eigenspace sine (lumped ``M`` inner product).
 
     The zero eigenvalue (V = 0) is compared relative to the first non-zero one."""
     ev = float(np.max(np.abs(vals_a - vals_b) / np.maximum(np.abs(vals_b), abs(vals_b[1]))))
-    M = mass if mass.ndim == 1 else None
-    if M is not None:
-        w = np.sqrt(M)[:, None]
-        Xw, Yw = X * w, Y * w
-    else:  # a non-diagonal mass: orthonormalise in the Euclidean product, enough for a sine
-        Xw, Yw = np.linalg.qr(X)[0], np.linalg.qr(Y)[0]
-    groups = [[0]]
-    for i in range(1, len(vals_b)):
-        if vals_b[i] - vals_b[i - 1] > rel * abs(vals_b[i]):
-            groups.append([])
-        groups[-1].append(i)
-    worst = 0.0
-    for c in groups[:-1]:
-        worst = max(worst, np.linalg.norm(Xw[:, c] - Yw[:, c] @ (Yw[:, c].T @ Xw[:, c]), 2))
-    return ev, worst
+    return ev, eigenspace_angle(vals_b, X, Y, mass, rel=rel)
 
 
 def arpack(L, M, k, sigma):
