@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from o3d_schrodinger.spectral.krylov import shift_invert
+from o3d_schrodinger.spectral.krylov import qdldl_available, shift_invert
 
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
@@ -130,8 +130,8 @@ def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
 
     Notes
     -----
-    ``M + tau L`` is symmetric positive definite; it is factorised once (CHOLMOD when
-    scikit-sparse is installed, SuperLU otherwise), as the eigen-solver's shifted operator is.
+    ``M + tau L`` is symmetric positive definite; it is factorised once (QDLDL's ``LDL^T``, else
+    the eigen-solver's factorisation, SuperLU as the fallback).
 
     Examples
     --------
@@ -151,9 +151,10 @@ def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
     b = m * (x - ref)
     if not np.any(b):
         return np.full(x.size, ref)
-    # a smoothing length of several edges makes A ill-conditioned for CG (hundreds of
-    # iterations on TOSCA); one sparse Cholesky (CHOLMOD, else SuperLU) costs less
-    solve, name = shift_invert(A)
+    # a smoothing length of several edges makes A ill-conditioned for CG (500-1800 Jacobi-CG
+    # iterations on TOSCA); one sparse LDL^T costs less: QDLDL's (AMD order) factorises 2x
+    # faster than cholespy's nested dissection and one right-hand side needs no supernodes
+    solve, name = shift_invert(A, factor="qdldl" if qdldl_available() else "auto")
     y = np.asarray(solve(b[:, None])).reshape(-1)
     if not np.all(np.isfinite(y)):
         log.info("%s solve of (M + tau L) y = M I gave non-finite values; using SuperLU", name)

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
+from scipy.linalg.blas import dgemm
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
@@ -42,7 +43,7 @@ __all__ = ["FACTORS", "shift_invert", "count_below", "block_krylov_schur", "Kryl
            "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice"]
 
 log = logging.getLogger(__name__)
-FACTORS = ("auto", "cholmod", "cholespy", "superlu")
+FACTORS = ("auto", "cholmod", "cholespy", "qdldl", "superlu")
 #: Second Gram-Schmidt pass when a column keeps less than this fraction of its norm. One pass
 #: holds the Ritz residuals down to ~1e-12 relative on the operators measured (TOSCA, spheres);
 #: ``reorth > 1`` makes it classical Gram-Schmidt twice, needed for tighter tolerances.
@@ -81,7 +82,7 @@ def factor_choice(factor: str = "auto", n: int = 0) -> str:
 
     Parameters
     ----------
-    factor : {"auto", "cholmod", "cholespy", "superlu"}
+    factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
     n : int
         Rows of the matrix: ``auto`` with both installed takes scikit-sparse's CHOLMOD below
         ``CHOLESPY_MIN`` rows and cholespy from there; with one installed, that one; SuperLU
@@ -120,6 +121,30 @@ class _CholespySolve:
         return X
 
 
+class _QdldlSolve:
+    """``solve(B)`` with a QDLDL ``LDL^T`` (AMD order, no pivoting) of a positive definite matrix.
+
+    It factorises 2x faster than cholespy's nested-dissection ``LL^T`` at 20k-50k rows, but
+    solves one right-hand side at a time: the choice for a single solve (the texture smoothing),
+    not for a Krylov block.
+    """
+
+    def __init__(self, A: sp.csc_matrix):
+        import qdldl
+
+        self._factor = qdldl.Solver(sp.triu(A, format="csc"), upper=True)
+        d = self._factor.factors()[1]
+        if not (np.all(np.isfinite(d)) and np.all(d > 0)):
+            raise ValueError("not positive definite (a pivot <= 0)")
+
+    def __call__(self, B):
+        B = np.asarray(B, dtype=np.float64)
+        if B.ndim == 1:
+            return np.asarray(self._factor.solve(B))
+        return np.column_stack([self._factor.solve(np.ascontiguousarray(B[:, j]))
+                                for j in range(B.shape[1])])
+
+
 def _is_positive_definite_hint(A: sp.csc_matrix) -> bool:
     """A cheap necessary condition for positive definiteness: a positive diagonal."""
     return bool(np.all(A.diagonal() > 0))
@@ -131,17 +156,17 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
     Parameters
     ----------
     A : (n, n) sparse symmetric matrix
-    factor : {"auto", "cholmod", "cholespy", "superlu"}
-        ``auto``: see :func:`factor_choice`; a Cholesky that finds ``A`` not positive definite
-        falls back to SuperLU.
+    factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
+        ``auto``: see :func:`factor_choice`; a Cholesky (or QDLDL) that finds ``A`` not positive
+        definite falls back to SuperLU. ``qdldl`` solves one column at a time (single solves).
 
     Returns
     -------
     solve : callable
         ``solve(B)`` returns ``A^-1 B`` for ``B`` of shape ``(n,)`` or ``(n, m)``.
     name : str
-        Which factorisation ran (``cholmod``, ``cholespy``, ``superlu-symmetric`` or
-        ``superlu``).
+        Which factorisation ran (``cholmod``, ``cholespy``, ``qdldl``, ``superlu-symmetric``
+        or ``superlu``).
 
     Raises
     ------
@@ -162,6 +187,14 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
                 return _CholespySolve(A), "cholespy"
             except (RuntimeError, ValueError) as exc:  # not positive definite
                 log.info("cholespy failed (%s): SuperLU with pivoting", exc)
+    elif factor == "qdldl":
+        if not qdldl_available():
+            raise RuntimeError("factor='qdldl' needs qdldl (pip install qdldl)")
+        if _is_positive_definite_hint(A):
+            try:
+                return _QdldlSolve(A), "qdldl"
+            except (RuntimeError, ValueError) as exc:  # a zero or negative pivot
+                log.info("qdldl failed (%s): SuperLU with pivoting", exc)
     elif factor == "cholmod":
         if cholmod_available():
             from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
@@ -206,7 +239,7 @@ def count_below(S: sp.spmatrix, x: float, *, factor: str = "auto") -> int | None
     ----------
     S : (n, n) sparse symmetric matrix
     x : float
-    factor : {"auto", "cholmod", "cholespy", "superlu"}
+    factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
 
     Returns
     -------
@@ -295,6 +328,11 @@ def _orthonormalise(W, Q, rng, gram=None):
     return np.asfortranarray(Qn), R
 
 
+def _subtract_product(W, Q, C):
+    """``W - Q C``, in place in the Fortran-ordered ``W`` (one BLAS call, no temporary)."""
+    return dgemm(-1.0, Q, C, 1.0, W, overwrite_c=True)
+
+
 def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | None = None,
                        tol: float = 1e-10, seed: int = 0, rng=None, maxrestart: int = 60,
                        reorth: float = REORTH):
@@ -361,13 +399,13 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
                 raise RuntimeError("the shift-invert solve returned non-finite values")
             Qc = Q[:, :ncol]
             C = Qc.T @ W
-            W -= Qc @ C
+            W = _subtract_product(W, Qc, C)
             gram = W.T @ W
             kept = np.diag(gram)  # |w - Q C|^2 against |w|^2 = |C|^2 + |w - Q C|^2
             if np.any(kept < reorth ** 2 * (kept + np.einsum("ij,ij->j", C, C))):
                 info.second_passes += 1
                 C2 = Qc.T @ W
-                W -= Qc @ C2
+                W = _subtract_product(W, Qc, C2)
                 C += C2
                 gram = None
             Qn, R = _orthonormalise(W, Qc, rng, gram)
@@ -387,13 +425,17 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
         want = k - locked
         conv = res <= tol * np.abs(theta)
         if conv[:want].all():
-            X = np.empty((n, k), order="F")
-            X[:, :locked] = Q[:, :locked]
-            X[:, locked:] = Q[:, locked:m] @ Y[:, :want]
             thetas = np.r_[np.diag(H)[:locked], theta[:want]]
             info.converged = k
             order = np.argsort(-np.abs(thetas), kind="stable")
-            return thetas[order], X[:, order], info
+            # the columns of X written once, already in that order: a locked pair is its basis
+            # vector, the others Q times their Ritz coefficients
+            X = np.empty((n, k), order="F")
+            is_locked = order < locked
+            X[:, np.flatnonzero(is_locked)] = Q[:, order[is_locked]]
+            X[:, np.flatnonzero(~is_locked)] = dgemm(1.0, Q[:, locked:m],
+                                                      Y[:, order[~is_locked] - locked])
+            return thetas[order], X, info
         done = locked + int(conv[:want].sum())
         if done > best:
             best, best_at = done, info.restarts

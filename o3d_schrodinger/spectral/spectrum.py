@@ -353,9 +353,10 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         when the Krylov basis would not fit).
     block : int
         Block size of the block solver.
-    factor : {"auto", "cholmod", "cholespy", "superlu"}
+    factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
         Sparse factorisation of the block solver (``auto``: scikit-sparse's CHOLMOD when
-        installed, else cholespy's, else SuperLU; see :mod:`~o3d_schrodinger.spectral.krylov`).
+        installed, else cholespy's, else SuperLU; ``qdldl`` solves a column at a time, slow for
+        a block; see :mod:`~o3d_schrodinger.spectral.krylov`).
     verify : {"auto", True, False}
         Block solver: count the eigenvalues below the largest one found (one more sparse
         ``LDL^T``) and grow the block until none is missed. ``"auto"`` counts only when a
@@ -422,8 +423,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         raise SpectrumError(f"eigen-solver ({which}) failed for k={k}, n={n}, "
                             f"shift={shift:.3g}: {exc}") from exc
     order = np.argsort(vals, kind="stable")
-    vals = vals[order]
-    vecs = vecs[:, order]
+    if not np.array_equal(order, np.arange(order.size)):  # the block solver returns them sorted
+        vals, vecs = vals[order], vecs[:, order]
     if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
         raise SpectrumError("eigen-solver returned non-finite eigenpairs")
     if which != "dense":  # LAPACK is backward stable; the iterative solvers are checked
@@ -437,10 +438,11 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                             f"{vals[0]:.3g} (largest computed {vals[-1]:.3g})")
     vals = np.maximum(vals, 0.0)
     if scale is not None:
-        vecs = vecs * scale[:, None]
-    # fix each eigenvector's sign: largest-magnitude entry positive (deterministic output)
-    vecs = np.ascontiguousarray(vecs)
+        np.multiply(vecs, scale[:, None], out=vecs)  # every solver returns an array of its own
+    # fix each eigenvector's sign: largest-magnitude entry positive (deterministic output); the
+    # multiplication writes the C-ordered result
     idx = np.argmax(np.abs(vecs), axis=0)
     signs = np.sign(vecs[idx, np.arange(vecs.shape[1])])
     signs[signs == 0] = 1.0
-    return vals, vecs * signs
+    out = np.empty(vecs.shape, dtype=np.float64, order="C")
+    return vals, np.multiply(vecs, signs, out=out)
