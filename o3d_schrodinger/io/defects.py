@@ -16,55 +16,80 @@ from scipy.sparse.csgraph import connected_components
 __all__ = ["mesh_defects"]
 
 
-def _undirected_edges(t):
-    """Per-triangle directed edges ``(m, 3, 2)``, their unique undirected keys and inverse."""
-    directed = np.stack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]], axis=1)
-    und = np.sort(directed.reshape(-1, 2), axis=1)
+def _edge_slots(t):
+    """The ``3 m`` directed edge slots of ``t`` grouped by undirected edge, with one sort.
+
+    Slot ``s = 3 tri + j`` is the edge from ``t[tri, j]`` to ``t[tri, (j + 1) % 3]``.
+
+    Returns
+    -------
+    directed : (3 m, 2) int64
+        Each slot's start and end vertex.
+    order : (3 m,) int64
+        The slots sorted by undirected edge.
+    first : (e,) int64
+        Where each undirected edge's run starts in ``order``.
+    counts : (e,) int64
+        Triangles on each undirected edge.
+    keys : (e, 2) int64
+        Each undirected edge's vertices, smaller first.
+    """
+    directed = np.stack([t, t[:, [1, 2, 0]]], axis=2).reshape(-1, 2)
+    lo = np.minimum(directed[:, 0], directed[:, 1])
+    hi = np.maximum(directed[:, 0], directed[:, 1])
     n = int(t.max()) + 1
-    flat, inv, counts = np.unique(und[:, 0] * n + und[:, 1], return_inverse=True, return_counts=True)
-    keys = np.stack([flat // n, flat % n], axis=1)
-    return directed, keys, inv.reshape(-1), counts
+    key = lo * n + hi
+    order = np.argsort(key)
+    sk = key[order]
+    starts = np.flatnonzero(np.r_[True, sk[1:] != sk[:-1]])
+    counts = np.diff(np.r_[starts, sk.size])
+    edge = sk[starts]
+    return directed, order, starts, counts, np.stack([edge // n, edge % n], axis=1)
 
 
-def _non_manifold_vertices(t, n):
-    """Vertices whose incident triangles form more than one fan (e.g. two cones tip to tip)."""
+def _neighbour_slots(order, starts, counts):
+    """Pairs of slots on one edge that follow each other in ``order`` (a chain per edge)."""
+    same = np.ones(order.size, dtype=bool)
+    same[starts] = False
+    nxt = np.flatnonzero(same)
+    return order[nxt - 1], order[nxt]
+
+
+def _non_manifold_vertices(t, directed, sa, sb):
+    """Vertices whose incident triangles form more than one fan (e.g. two cones tip to tip).
+
+    Triangles that share an edge link their corners at each of its two vertices; a vertex has
+    as many fans as its corners form components.
+    """
     m = t.shape[0]
-    corner_v = t.reshape(-1)                       # corner c = 3 * tri + j sits at vertex t[tri, j]
-    nxt = t[:, [1, 2, 0]].reshape(-1)
-    prv = t[:, [2, 0, 1]].reshape(-1)
-    corners = np.arange(3 * m)
-    # two corners at the same vertex are linked when their triangles share an edge at it
-    key_v = np.concatenate([corner_v, corner_v])
-    key_o = np.concatenate([nxt, prv])
-    who = np.concatenate([corners, corners])
-    key = key_v * n + key_o
-    order = np.argsort(key, kind="stable")
-    key, who = key[order], who[order]
-    same = key[1:] == key[:-1]
-    a, b = who[:-1][same], who[1:][same]
+    n = int(t.max()) + 1
+    # slot s = 3 tri + j starts at corner s and ends at corner 3 tri + (j + 1) % 3
+    def end(s):
+        return s - s % 3 + (s % 3 + 1) % 3
+    aligned = directed[sa, 0] == directed[sb, 0]
+    a = np.concatenate([sa, end(sa)])
+    b = np.concatenate([np.where(aligned, sb, end(sb)), np.where(aligned, end(sb), sb)])
     g = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(3 * m, 3 * m))
-    _, fan = connected_components(g, directed=False)
-    pairs = np.unique(corner_v * (3 * m) + fan)
-    fans_per_vertex = np.bincount(pairs // (3 * m), minlength=n)
-    return int(np.sum(fans_per_vertex > 1))
+    nfan, fan = connected_components(g, directed=False)
+    vertex_of_fan = np.empty(nfan, dtype=np.int64)
+    vertex_of_fan[fan] = t.reshape(-1)             # the corners of one fan share their vertex
+    return int(np.sum(np.bincount(vertex_of_fan, minlength=n) > 1))
 
 
-def _orientation(t, directed, inv, counts):
+def _orientation(m, directed, order, starts, counts):
     """Triangles to flip for a consistent orientation (per component, the smaller side) and the
     number of components no flipping can orient (Moebius-like).
 
     Uses the orientation double cover: node ``(tri, s)`` is triangle ``tri`` kept (``s = 0``) or
     flipped (``s = 1``); neighbours that agree link ``(a, s)-(b, s)``, neighbours that disagree
     link ``(a, s)-(b, 1 - s)``. A component is orientable iff ``(tri, 0)`` and ``(tri, 1)`` fall
-    in different components of the cover.
+    in different components of the cover. Only manifold edges (two triangles) link.
     """
-    m = t.shape[0]
-    slot = np.flatnonzero(counts[inv] == 2)        # triangle slots on manifold edges
-    slot = slot[np.argsort(inv[slot], kind="stable")].reshape(-1, 2)
-    ta, tb = slot[:, 0] // 3, slot[:, 1] // 3
-    d = directed.reshape(-1, 2)
+    two = starts[counts == 2]
+    sa, sb = order[two], order[two + 1]
+    ta, tb = sa // 3, sb // 3
     # consistent neighbours traverse the shared edge in opposite directions
-    disagree = (d[slot[:, 0], 0] == d[slot[:, 1], 0]).astype(np.int64)
+    disagree = (directed[sa, 0] == directed[sb, 0]).astype(np.int64)
     rows = np.concatenate([ta, ta + m])
     cols = np.concatenate([tb + m * disagree, tb + m * (1 - disagree)])
     cover = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(2 * m, 2 * m))
@@ -111,15 +136,16 @@ def mesh_defects(triangles, n: int) -> dict:
     if t.shape[0] == 0:
         return dict(non_manifold_edges=0, non_manifold_vertices=0, boundary_edges=0,
                     boundary_loops=0, flipped_triangles=0, non_orientable_components=0)
-    directed, keys, inv, counts = _undirected_edges(t)
+    directed, order, starts, counts, keys = _edge_slots(t)
     boundary = keys[counts == 1]
     loops = 0
     if boundary.size:
         g = sp.coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(n, n))
         ncomp, label = connected_components(g, directed=False)
         loops = int(np.unique(label[boundary[:, 0]]).size)
-    flipped, non_orientable = _orientation(t, directed, inv, counts)
+    flipped, non_orientable = _orientation(t.shape[0], directed, order, starts, counts)
+    sa, sb = _neighbour_slots(order, starts, counts)
     return dict(non_manifold_edges=int(np.sum(counts > 2)),
-                non_manifold_vertices=_non_manifold_vertices(t, n),
+                non_manifold_vertices=_non_manifold_vertices(t, directed, sa, sb),
                 boundary_edges=int(boundary.shape[0]), boundary_loops=loops,
                 flipped_triangles=flipped, non_orientable_components=non_orientable)

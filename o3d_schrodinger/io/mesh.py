@@ -297,8 +297,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
         raise InvalidMeshError(f"{tag}no triangle with non-zero area remains")
 
     # duplicate triangles (same vertex set)
-    key = np.sort(t, axis=1)
-    _, keep = np.unique(key, axis=0, return_index=True)
+    keep = _first_of_each_triangle(t, v.shape[0])
     if keep.size < t.shape[0]:
         repairs.append(f"dropped {t.shape[0] - keep.size} duplicate triangles")
         t = t[np.sort(keep)]
@@ -367,6 +366,42 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
                     inverse=inverse, defects=defects)
 
 
+def _first_of_each_triangle(t, n):
+    """Indices of the first triangle of each distinct vertex set (all of them, when none repeats).
+
+    Parameters
+    ----------
+    t : (m, 3) int
+        Vertex indices below ``n``.
+    n : int
+
+    Returns
+    -------
+    (p,) int64
+        Sorted indices into ``t``.
+    """
+    lo = np.minimum(np.minimum(t[:, 0], t[:, 1]), t[:, 2]).astype(np.int64)
+    hi = np.maximum(np.maximum(t[:, 0], t[:, 1]), t[:, 2]).astype(np.int64)
+    if n ** 3 >= 2 ** 63:  # one int64 key per set does not fit: compare the sorted rows
+        _, keep = np.unique(np.sort(t, axis=1), axis=0, return_index=True)
+        return np.sort(keep)
+    mid = t.astype(np.int64).sum(axis=1) - lo - hi
+    key = (lo * n + mid) * n + hi
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    first = np.r_[True, sk[1:] != sk[:-1]]
+    return np.arange(t.shape[0]) if first.all() else np.sort(order[first])
+
+
+def _point_hash(points):
+    """One ``uint64`` per point from its coordinates' bits: equal points get equal hashes."""
+    bits = (np.asarray(points, dtype=np.float64) + 0.0).view(np.uint64)  # + 0.0: -0.0 is 0.0
+    h = bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    h ^= bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F) + (h >> np.uint64(29))
+    h ^= bits[:, 2] * np.uint64(0x165667B19E3779F9) + (h >> np.uint64(31))
+    return h
+
+
 def merge_duplicate_points(points, colors=None):
     """Merge exactly repeated points, in first-occurrence order, averaging their colours.
 
@@ -388,6 +423,9 @@ def merge_duplicate_points(points, colors=None):
     n0 = points.shape[0]
     if n0 == 0:
         return points, colors, np.arange(0), 0
+    h = np.sort(_point_hash(points))
+    if h.size < 2 or np.all(h[1:] != h[:-1]):  # distinct hashes: no point repeats
+        return points, colors, np.arange(n0), 0
     uniq, first, inv = np.unique(points, axis=0, return_index=True, return_inverse=True)
     if uniq.shape[0] == n0:
         return points, colors, np.arange(n0), 0
