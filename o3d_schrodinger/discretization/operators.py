@@ -50,13 +50,16 @@ BANDWIDTH_RULES = ("robust", "paper")
 MAX_EXPONENT = 4.0
 
 
-def edge_lengths(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+def edge_lengths(vertices: np.ndarray, triangles: np.ndarray, topology=None) -> np.ndarray:
     """Lengths of the unique undirected edges.
 
     Parameters
     ----------
     vertices : (n, 3) ndarray of float
     triangles : (m, 3) array_like of int
+    topology : Topology, optional
+        The :class:`~o3d_schrodinger.discretization.topology.Topology` of ``triangles``: its
+        pattern's upper entries are the edges in that order (no sort).
 
     Returns
     -------
@@ -64,8 +67,12 @@ def edge_lengths(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
         One length per unique undirected edge ``(i, j)``, in the lexicographic order of
         ``(min(i, j), max(i, j))``.
     """
-    tri = np.asarray(triangles, dtype=np.int64)
     n = len(vertices)
+    if topology is not None:
+        rows = np.repeat(np.arange(n), np.diff(topology.indptr))
+        upper = topology.indices > rows
+        return np.linalg.norm(vertices[rows[upper]] - vertices[topology.indices[upper]], axis=1)
+    tri = np.asarray(triangles, dtype=np.int64)
     a, b = tri.reshape(-1), tri[:, [1, 2, 0]].reshape(-1)
     # one packed key per edge (lexicographic order of (min, max)), much faster than unique(axis=0)
     key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))

@@ -92,7 +92,7 @@ def mesh_discretization(mesh, *, operator: str = "cotangent", bandwidth="robust"
         clock.lap("mesh")
     v, tri = md.vertices, md.triangles
     topo = build_topology(tri, md.n)
-    lengths = edge_lengths(v, tri)
+    lengths = edge_lengths(v, tri, topo)
     h = float(np.median(lengths))
     area = float(triangle_areas(v, tri).sum())
     if clock is not None:

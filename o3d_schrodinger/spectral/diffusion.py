@@ -169,11 +169,23 @@ def farthest_point_sampling(points, count: int, *, start: int | None = None):
         start = int(np.argmax(np.sum((p - p.mean(axis=0)) ** 2, axis=1)))
     chosen = np.empty(count, dtype=np.int64)
     chosen[0] = start
-    dist = np.sum((p - p[start]) ** 2, axis=1)
+    cols = [np.ascontiguousarray(p[:, j]) for j in range(p.shape[1])]  # one pass per coordinate
+    sq, tmp = np.empty(n), np.empty(n)
+
+    def squared_distances(i):  # ((dx^2 + dy^2) + dz^2), the order np.sum(axis=1) adds them in
+        np.subtract(cols[0], p[i, 0], out=sq)
+        np.multiply(sq, sq, out=sq)
+        for j in range(1, len(cols)):
+            np.subtract(cols[j], p[i, j], out=tmp)
+            np.multiply(tmp, tmp, out=tmp)
+            np.add(sq, tmp, out=sq)
+        return sq
+
+    dist = squared_distances(start).copy()
     for i in range(1, count):
         nxt = int(np.argmax(dist))
         chosen[i] = nxt
-        np.minimum(dist, np.sum((p - p[nxt]) ** 2, axis=1), out=dist)
+        np.minimum(dist, squared_distances(nxt), out=dist)
     return chosen
 
 
