@@ -21,7 +21,8 @@ from o3d_schrodinger.discretization.topology import build_topology
 from conftest import icosphere
 
 FACTORS = (["superlu"] + (["cholmod"] if cholmod_available() else [])
-           + (["cholespy"] if cholespy_available() else []))
+           + (["cholespy"] if cholespy_available() else [])
+           + (["qdldl"] if qdldl_available() else []))
 
 
 def bumpy_operator(subdivisions=3, seed=1):
@@ -155,6 +156,17 @@ def test_shift_invert_solves(bumpy):
         solve, name = shift_invert(A, factor=factor)
         assert name.startswith(factor)
         np.testing.assert_allclose(A @ solve(B), B, atol=1e-9)
+
+
+def test_an_indefinite_matrix_falls_back_to_superlu(bumpy):
+    S, _, _ = bumpy
+    vals = np.linalg.eigvalsh(S.toarray())
+    A = (S - 0.5 * (vals[3] + vals[4]) * sp.eye(S.shape[0])).tocsc()  # four negative eigenvalues
+    B = np.random.default_rng(1).standard_normal((S.shape[0], 2))
+    for factor in [f for f in FACTORS if f != "superlu"]:
+        solve, name = shift_invert(A, factor=factor)
+        assert name.startswith("superlu")
+        np.testing.assert_allclose(A @ solve(B), B, atol=1e-8)
 
 
 def test_options_are_checked(bumpy):
