@@ -328,6 +328,18 @@ def _orthonormalise(W, Q, rng, gram=None):
     return np.asfortranarray(Qn), R
 
 
+def _ritz_pairs(H, locked, m, b, tol):
+    """Ritz values (by decreasing ``|theta|``), their vectors in the basis, the residual block
+    ``B Y`` and which pairs have converged, for the unlocked part of the basis ``[locked, m)``."""
+    Ha = H[locked:m, locked:m]
+    theta, Y = la.eigh(0.5 * (Ha + Ha.T))
+    order = np.argsort(-np.abs(theta), kind="stable")
+    theta, Y = theta[order], Y[:, order]
+    BY = H[m:m + b, locked:m] @ Y
+    conv = np.linalg.norm(BY, axis=0) <= tol * np.abs(theta)
+    return theta, Y, BY, conv
+
+
 def _subtract_product(W, Q, C):
     """``W - Q C``, in place in the Fortran-ordered ``W`` (one BLAS call, no temporary)."""
     return dgemm(-1.0, Q, C, 1.0, W, overwrite_c=True)
@@ -389,7 +401,9 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
     locked = 0              # leading basis columns that are converged, fixed Ritz vectors
     best, best_at = 0, 0    # most pairs converged so far, and at which restart
     applied, ncol = 0, b    # columns T has been applied to; columns in the basis
+    rate, done = None, 0    # pairs converged per step in the last cycle; converged at its end
     while True:
+        ritz, steps = None, 0
         while ncol + b <= M:  # expand by whole blocks
             a = applied
             W = np.array(solve(Q[:, a:a + b]), dtype=np.float64, order="F")
@@ -415,15 +429,17 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
             H[ncol:ncol + b, a:a + b] = R
             applied += b
             ncol += b
+            steps += 1
+            # stop inside a cycle once every wanted pair converged: checked (one small eigh)
+            # only from the step at which last cycle's pace says they may have
+            if rate is not None and ncol + b <= M and done + rate * steps >= k - b:
+                ritz = _ritz_pairs(H, locked, applied, b, tol)
+                if ritz[3][:k - locked].all():
+                    break
+                ritz = None
         m = applied
-        Ha = H[locked:m, locked:m]
-        theta, Y = la.eigh(0.5 * (Ha + Ha.T))
-        order = np.argsort(-np.abs(theta), kind="stable")
-        theta, Y = theta[order], Y[:, order]
-        BY = H[m:m + b, locked:m] @ Y
-        res = np.linalg.norm(BY, axis=0)
+        theta, Y, BY, conv = ritz if ritz is not None else _ritz_pairs(H, locked, m, b, tol)
         want = k - locked
-        conv = res <= tol * np.abs(theta)
         if conv[:want].all():
             thetas = np.r_[np.diag(H)[:locked], theta[:want]]
             info.converged = k
@@ -436,7 +452,8 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
             X[:, np.flatnonzero(~is_locked)] = dgemm(1.0, Q[:, locked:m],
                                                       Y[:, order[~is_locked] - locked])
             return thetas[order], X, info
-        done = locked + int(conv[:want].sum())
+        now = locked + int(conv[:want].sum())
+        rate, done = (now - done) / max(steps, 1), now
         if done > best:
             best, best_at = done, info.restarts
         if info.restarts >= maxrestart or info.restarts - best_at >= STALL:
