@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from o3d_schrodinger.spectral.krylov import cholmod_available
+from o3d_schrodinger.spectral.krylov import factor_choice
 from o3d_schrodinger.discretization.operators import (assemble_cotangent, cotangent_operator,
                                                       vertex_gradient_norm)
 from o3d_schrodinger.pipeline import describe
@@ -155,7 +155,7 @@ def main(argv=None):
     blas = [f"{i['internal_api']} {i['num_threads']} threads" for i in threadpool_info()
             if i.get("user_api") == "blas"]
     print(f"BLAS: {', '.join(blas) or 'unknown'}; factorisation: "
-          f"{'CHOLMOD (scikit-sparse)' if cholmod_available() else 'SuperLU (scipy)'}\n")
+          f"{factor_choice('auto', 60000)} below 100k vertices, {factor_choice('auto', 200000)} above\n")
     eig_rows, desc_rows, asm_rows = [], [], []
     for name, mesh in load_meshes(args.data).items():
         if args.assembly_only:
