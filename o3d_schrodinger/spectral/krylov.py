@@ -292,21 +292,27 @@ class KrylovInfo:
         return dict(self.__dict__)
 
 
-def _orthonormalise(W, Q, rng, gram=None):
+def _orthonormalise(W, Q, rng, gram=None, out=None):
     """``W = Qn R`` with orthonormal ``Qn`` also orthogonal to ``Q`` (already projected out).
 
     Cholesky QR twice (``gram``: ``W^T W`` when already known) when ``W`` is well conditioned;
     otherwise a pivoted QR in which directions lost to round-off are replaced by random ones
-    orthogonal to ``Q`` (their rows of ``R`` are 0).
+    orthogonal to ``Q`` (their rows of ``R`` are 0). ``Qn`` is written into ``out`` (a
+    Fortran-ordered ``W``-shaped view, e.g. the next basis block) when given.
     """
     try:
         R1 = la.cholesky(W.T @ W if gram is None else gram)
         d = np.abs(np.diag(R1))
         if d.min() > 1e-5 * d.max():  # kappa(W) < ~1e5: the triangular inverses are accurate
-            Q1 = W @ la.solve_triangular(R1, np.eye(len(R1)))
+            Q1 = dgemm(1.0, W, la.solve_triangular(R1, np.eye(len(R1))))
             R2 = la.cholesky(Q1.T @ Q1)
-            Qn = Q1 @ la.solve_triangular(R2, np.eye(len(R2)))
-            return np.asfortranarray(Qn), R2 @ R1
+            inv2 = la.solve_triangular(R2, np.eye(len(R2)))
+            if out is None:
+                return dgemm(1.0, Q1, inv2), R2 @ R1
+            Qn = dgemm(1.0, Q1, inv2, 0.0, out, overwrite_c=True)
+            if not np.shares_memory(Qn, out):  # pragma: no cover - out was not Fortran-ordered
+                out[...] = Qn
+            return out, R2 @ R1
     except la.LinAlgError:
         pass
     Qn, Rp, piv = la.qr(W, mode="economic", pivoting=True)
@@ -325,6 +331,9 @@ def _orthonormalise(W, Q, rng, gram=None):
             Qn[:, bad] -= Qn[:, good] @ (Qn[:, good].T @ Qn[:, bad])
             Qn[:, bad] = la.qr(Qn[:, bad], mode="economic")[0]
         R[bad, :] = 0.0
+    if out is not None:
+        out[...] = Qn
+        return out, R
     return np.asfortranarray(Qn), R
 
 
@@ -422,8 +431,7 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
                 W = _subtract_product(W, Qc, C2)
                 C += C2
                 gram = None
-            Qn, R = _orthonormalise(W, Qc, rng, gram)
-            Q[:, ncol:ncol + b] = Qn
+            _, R = _orthonormalise(W, Qc, rng, gram, out=Q[:, ncol:ncol + b])
             C[:locked] = 0.0  # locked pairs are deflated: their couplings are round-off
             H[:ncol, a:a + b] = C
             H[ncol:ncol + b, a:a + b] = R
@@ -448,7 +456,8 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
             # vector, the others Q times their Ritz coefficients
             X = np.empty((n, k), order="F")
             is_locked = order < locked
-            X[:, np.flatnonzero(is_locked)] = Q[:, order[is_locked]]
+            for j in np.flatnonzero(is_locked):  # column slices: contiguous copies
+                X[:, j] = Q[:, order[j]]
             X[:, np.flatnonzero(~is_locked)] = dgemm(1.0, Q[:, locked:m],
                                                       Y[:, order[~is_locked] - locked])
             return thetas[order], X, info
