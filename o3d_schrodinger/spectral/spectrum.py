@@ -332,7 +332,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     k : int
         Number of eigenpairs; ``k + 2 <= n`` is required.
     shift : float, optional
-        Shift-invert point, below the smallest eigenvalue (default: :func:`default_shift`).
+        Shift-invert point, below the smallest eigenvalue (default: :func:`default_shift`; with
+        a ``mass``, at most ``mean(diag) / n`` below zero, ``S`` being PSD).
     tol : float
         ``scipy``: ARPACK's tolerance; ``block``: the relative residual of the shift-inverted
         pairs (0: machine precision for ARPACK, ``BLOCK_TOL`` for the block solver).
@@ -405,8 +406,11 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         shift = default_shift(S)
         if scale is not None:
             # Gershgorin is loose for cotangent operators (obtuse triangles give positive
-            # off-diagonals): S is PSD, so a small negative shift lies below the spectrum too
-            shift = max(shift, -1e-3 * float(np.abs(S.diagonal()).mean()))
+            # off-diagonals): S is PSD, so a small negative shift lies below the spectrum too.
+            # mean(diag) / n is the eigenvalue scale of the lowest modes (a mesh Laplacian's
+            # diagonal ~ 3.5 n / area, lambda_2 ~ 0.4-30 / area); a shift of 1e-3 mean(diag),
+            # as before, sat hundreds of those units below them and slowed the solve 6x
+            shift = max(shift, -float(np.abs(S.diagonal()).mean()) / n)
     gen = np.random.default_rng(seed if rng is None else rng)
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
     try:
