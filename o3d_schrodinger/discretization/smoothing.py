@@ -29,6 +29,11 @@ from o3d_schrodinger.spectral.krylov import qdldl_available, shift_invert
 
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
+#: Largest mesh whose smoothing step is factorised by QDLDL (AMD order, simplicial): on one
+#: thread it took 0.38 s against cholespy's 0.62 s at 52k vertices and 2.6 s against 3.3 s at
+#: 210k, but the gradient stage of a million took 128 s with it against 48 s, where
+#: cholespy's supernodes win (benchmarks/bench_large.py).
+QDLDL_MAX = 250_000
 #: Default texture length, as a fraction of ``sqrt(area)`` (see :func:`texture_length`).
 TEXTURE_SCALE = 0.05
 
@@ -130,8 +135,8 @@ def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
 
     Notes
     -----
-    ``M + tau L`` is symmetric positive definite; it is factorised once (QDLDL's ``LDL^T``, else
-    the eigen-solver's factorisation, SuperLU as the fallback).
+    ``M + tau L`` is symmetric positive definite; it is factorised once (QDLDL's ``LDL^T`` up to
+    :data:`QDLDL_MAX` rows, else the eigen-solver's factorisation; SuperLU as the fallback).
 
     Examples
     --------
@@ -152,9 +157,9 @@ def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
     if not np.any(b):
         return np.full(x.size, ref)
     # a smoothing length of several edges makes A ill-conditioned for CG (500-1800 Jacobi-CG
-    # iterations on TOSCA); one sparse LDL^T costs less: QDLDL's (AMD order) factorises 2x
-    # faster than cholespy's nested dissection and one right-hand side needs no supernodes
-    solve, name = shift_invert(A, factor="qdldl" if qdldl_available() else "auto")
+    # iterations on TOSCA); one sparse factorisation costs less
+    small = x.size <= QDLDL_MAX and qdldl_available()
+    solve, name = shift_invert(A, factor="qdldl" if small else "auto")
     y = np.asarray(solve(b[:, None])).reshape(-1)
     if not np.all(np.isfinite(y)):
         log.info("%s solve of (M + tau L) y = M I gave non-finite values; using SuperLU", name)
