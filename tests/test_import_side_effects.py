@@ -50,3 +50,27 @@ def test_importing_every_module_has_no_side_effects(tmp_path):
     assert result["changed"] == []
     assert printed == "" and r.stderr == ""               # nothing printed on import
     assert list(tmp_path.iterdir()) == []                 # nothing written to the working directory
+
+
+READ_PLY = r"""
+import sys
+from o3d_schrodinger.io.mesh import as_mesh
+md = as_mesh(sys.argv[1])
+print(md.n, md.triangles.shape[0], md.colors is not None, "open3d" in sys.modules)
+"""
+
+
+def test_a_ply_file_is_checked_without_importing_open3d(tmp_path):
+    # our own PLY reader feeds the checks directly: a process that describes one file does not
+    # pay Open3D's import (1-2 s)
+    ply = tmp_path / "tet.ply"
+    ply.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                   "property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
+                   "element face 4\nproperty list uchar int vertex_indices\nend_header\n"
+                   "0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n0 0 1 255 255 255\n"
+                   "3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-c", READ_PLY, str(ply)], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["4", "4", "True", "False"]

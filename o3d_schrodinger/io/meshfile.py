@@ -27,9 +27,60 @@ import numpy as np
 from o3d_schrodinger.errors import MeshFileError, RepairWarning
 from o3d_schrodinger.io.plyoff import PLY_TYPES, read_off, read_ply
 
-__all__ = ["read_mesh_file", "native_output_captured", "mesh_from_arrays", "check_ply_size"]
+__all__ = ["read_mesh_file", "read_mesh_arrays", "NATIVE_SUFFIXES", "native_output_captured",
+           "mesh_from_arrays", "check_ply_size"]
 
 log = logging.getLogger(__name__)
+
+
+#: Suffixes our own reader parses (no Open3D involved): :func:`read_mesh_arrays`.
+NATIVE_SUFFIXES = (".ply", ".off")
+
+
+def _existing_file(path) -> Path:
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise MeshFileError(f"{p}: no such file")
+    if p.stat().st_size == 0:
+        raise MeshFileError(f"{p}: file is empty")
+    return p
+
+
+def read_mesh_arrays(path) -> tuple:
+    """Read a PLY or OFF mesh file into arrays with our own reader (Open3D is not imported).
+
+    The same checks and notes as :func:`read_mesh_file`, which wraps these arrays in an
+    ``open3d.geometry.TriangleMesh``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file whose suffix is in :data:`NATIVE_SUFFIXES`.
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int
+    colors : (n, 3) float64 in [0, 1], or None
+
+    Raises
+    ------
+    MeshFileError
+        Naming the file: missing, empty, truncated, an index outside the vertices, no
+        triangles.
+    ValueError
+        Another suffix.
+    """
+    p = _existing_file(path)
+    suffix = p.suffix.lower()
+    if suffix not in NATIVE_SUFFIXES:
+        raise ValueError(f"{p}: read_mesh_arrays reads {', '.join(NATIVE_SUFFIXES)} files")
+    data = read_ply(p) if suffix == ".ply" else read_off(p)
+    if data["triangles"].shape[0] == 0:
+        raise MeshFileError(f"{p}: not a triangle mesh ({data['vertices'].shape[0]} vertices "
+                            "and no faces)")
+    _note_polygons(p, data["polygons"])
+    return data["vertices"], data["triangles"], data["colors"]
 
 
 def read_mesh_file(path) -> "object":
@@ -56,20 +107,11 @@ def read_mesh_file(path) -> "object":
     :class:`~o3d_schrodinger.errors.RepairWarning`; so are OBJ polygons when the OBJ has no
     texture (with a texture, a polygon OBJ is refused with the hint to triangulate it).
     """
-    p = Path(os.fspath(path))
-    if not p.is_file():
-        raise MeshFileError(f"{p}: no such file")
+    p = _existing_file(path)
     size = p.stat().st_size
-    if size == 0:
-        raise MeshFileError(f"{p}: file is empty")
     suffix = p.suffix.lower()
-    if suffix in (".ply", ".off"):
-        data = read_ply(p) if suffix == ".ply" else read_off(p)
-        if data["triangles"].shape[0] == 0:
-            raise MeshFileError(f"{p}: not a triangle mesh ({data['vertices'].shape[0]} vertices "
-                                "and no faces)")
-        _note_polygons(p, data["polygons"])
-        return mesh_from_arrays(data["vertices"], data["triangles"], data["colors"])
+    if suffix in NATIVE_SUFFIXES:
+        return mesh_from_arrays(*read_mesh_arrays(p))
     if suffix == ".obj":
         obj = _check_obj(p)
         if obj["polygons"] and not obj["mtllib"]:
