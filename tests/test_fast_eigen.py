@@ -271,6 +271,53 @@ def test_every_factorisation_gives_the_same_eigenpairs(bumpy):
     assert cluster_angles(dvals[:k], ref_vecs, dvecs[:, :k]) < 1e-8
 
 
+@pytest.mark.parametrize("width", [1, 3, 8, 13])
+def test_opencl_block_solve_is_qdldl_column_by_column(bumpy, opencl_required, width):
+    """kernels/ldl.cl against QDLDL's own solver, one column at a time: equal to the bit (the
+    same sums in the same order), for blocks narrower than, equal to and wider than 8."""
+    import qdldl
+
+    S, _, _ = bumpy
+    A = sp.csc_matrix(S + 0.1 * sp.eye(S.shape[0]))
+    A.sort_indices()
+    solve, name = shift_invert(A, factor="qdldl")
+    assert name == "qdldl"
+    B = np.random.default_rng(width).standard_normal((S.shape[0], width))
+    X = solve(B)
+    reference = qdldl.Solver(sp.triu(A, format="csc"), upper=True)
+    columns = np.column_stack([reference.solve(np.ascontiguousarray(B[:, j]))
+                               for j in range(width)])
+    assert X.shape == B.shape
+    assert np.array_equal(X, columns)
+    assert np.abs(A @ X - B).max() < 1e-10 * np.abs(B).max()
+    if width > 1:  # a single column is QDLDL's own solve
+        assert solve._device, "the block went to the OpenCL kernel"
+
+
+def test_qdldl_blocks_without_opencl_give_the_same_numbers(bumpy, opencl_required, monkeypatch):
+    S, _, _ = bumpy
+    A = sp.csc_matrix(S + 0.1 * sp.eye(S.shape[0]))
+    A.sort_indices()
+    B = np.random.default_rng(5).standard_normal((S.shape[0], 8))
+    on_device = shift_invert(A, factor="qdldl")[0](B)
+    from o3d_schrodinger.discretization import opencl
+
+    monkeypatch.setattr(opencl, "available", lambda: False)
+    solve = shift_invert(A, factor="qdldl")[0]
+    assert np.array_equal(solve(B), on_device)
+    assert solve._device is False  # solved column by column
+
+
+def test_auto_factor_takes_qdldl_only_with_a_device(opencl_required, monkeypatch):
+    monkeypatch.setattr(krylov, "cholmod_available", lambda: False)
+    assert krylov.factor_choice("auto", 50_000) == "qdldl"
+    assert krylov.factor_choice("auto", krylov.CHOLESPY_MIN) == "cholespy"
+    monkeypatch.setattr(krylov, "_opencl_available", lambda: False)
+    assert krylov.factor_choice("auto", 50_000) == "cholespy"
+    monkeypatch.setattr(krylov, "cholespy_available", lambda: False)
+    assert krylov.factor_choice("auto", 50_000) == "superlu"
+
+
 def test_count_below_with_each_ldlt(bumpy, monkeypatch):
     S, dvals, _ = bumpy
     x = 0.5 * (dvals[9] + dvals[10])

@@ -37,7 +37,7 @@ def test_describe_records_threads_and_leaves_blas_as_it_was(monkeypatch):
     before = _blas_threads()
     d = describe((v, f), potential="none", k=10, samples=10, backend="numpy")
     assert d.params["threads"] == 1
-    assert d.params["factorisation"] in ("cholmod", "cholespy", "superlu")
+    assert d.params["factorisation"] in ("cholmod", "cholespy", "qdldl", "superlu")
     monkeypatch.setenv(THREADS_ENV, "2")
     d2 = describe((v, f), potential="none", k=10, samples=10, backend="numpy")
     assert d2.params["threads"] == 2

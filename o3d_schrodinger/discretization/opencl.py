@@ -32,7 +32,7 @@ from pathlib import Path
 
 from o3d_schrodinger.errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
 
-__all__ = ["ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context", "get_program",
+__all__ = ["available", "ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context", "get_program",
            "get_kernel", "launch", "list_devices", "select_device", "resolve_backend",
            "BACKENDS", "DEVICE_ENV", "reset"]
 
@@ -398,6 +398,20 @@ def launch(program_name: str, kernel_name: str, queue, global_size, local_size, 
 @functools.lru_cache(maxsize=None)
 def _warn_once(message: str) -> None:
     warnings.warn(message, BackendFallbackWarning, stacklevel=4)
+
+
+def available() -> bool:
+    """True when a double-precision OpenCL device can be used (no warning when not).
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        get_context()
+    except OpenCLUnavailableError:
+        return False
+    return True
 
 
 def resolve_backend(backend: str = "auto") -> str:

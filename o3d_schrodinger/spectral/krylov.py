@@ -17,8 +17,10 @@ ARPACK's implicitly restarted Lanczos spends most of its time in level-2 BLAS
 * convergence when every wanted Ritz pair has ``||T x - theta x|| <= tol * |theta|``, read off the
   Krylov relation ``T Q = Q H + Q_next B`` (no extra solve).
 
-The factorisation (``factor=``) is a sparse Cholesky where one is installed: CHOLMOD through
-scikit-sparse (``cholmod``; needs SuiteSparse from the system), else CHOLMOD inside cholespy's
+The factorisation (``factor=``, :func:`factor_choice`) is a sparse Cholesky where one is
+installed: CHOLMOD through scikit-sparse (``cholmod``; needs SuiteSparse from the system);
+without it, below ``CHOLESPY_MIN`` rows and with an OpenCL device, QDLDL's ``LDL^T`` (``qdldl``,
+pip wheels) with its block solves in ``kernels/ldl.cl``; else CHOLMOD inside cholespy's
 self-contained wheels (``cholespy``, a plain pip dependency); else SuperLU (scipy, symmetric mode,
 minimum degree on ``A + A^T``). An indefinite shifted matrix falls back to SuperLU with partial
 pivoting. All give the same eigenpairs to round-off (``tests/test_fast_eigen.py``).
@@ -74,19 +76,29 @@ def cholespy_available() -> bool:
 #: ``factor="auto"`` with both CHOLMODs installed: scikit-sparse's simplicial factor below this
 #: many rows (it factorises 3x faster at 20k-50k), cholespy's supernodal one from here (its
 #: multi-right-hand-side solves are 1.6x faster at 210k; bench: benchmarks/bench_peers.py).
+#: Without scikit-sparse, QDLDL with the OpenCL block solve below it (see :class:`_QdldlSolve`).
 CHOLESPY_MIN = 100_000
 
 
+def _opencl_available() -> bool:
+    from o3d_schrodinger.discretization import opencl
+
+    return opencl.available()
+
+
 def factor_choice(factor: str = "auto", n: int = 0) -> str:
-    """The factorisation ``factor`` resolves to here: ``cholmod``, ``cholespy`` or ``superlu``.
+    """The factorisation ``factor`` resolves to here: ``cholmod``, ``cholespy``, ``qdldl`` or
+    ``superlu``.
 
     Parameters
     ----------
     factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
     n : int
-        Rows of the matrix: ``auto`` with both installed takes scikit-sparse's CHOLMOD below
-        ``CHOLESPY_MIN`` rows and cholespy from there; with one installed, that one; SuperLU
-        with none.
+        Rows of the matrix. ``auto``: with scikit-sparse installed, its CHOLMOD below
+        ``CHOLESPY_MIN`` rows and cholespy from there (when installed); without it, QDLDL below
+        ``CHOLESPY_MIN`` rows when an OpenCL device solves its blocks (it factorises 2x faster
+        than cholespy and solves a block of 8 in ~0.7 of the time at 50k rows), else cholespy;
+        SuperLU when none is installed.
 
     Returns
     -------
@@ -97,9 +109,11 @@ def factor_choice(factor: str = "auto", n: int = 0) -> str:
     if factor != "auto":
         return factor
     sks, chs = cholmod_available(), cholespy_available()
-    if sks and chs:
-        return "cholespy" if n >= CHOLESPY_MIN else "cholmod"
-    return "cholmod" if sks else ("cholespy" if chs else "superlu")
+    if sks:
+        return "cholespy" if chs and n >= CHOLESPY_MIN else "cholmod"
+    if n < CHOLESPY_MIN and qdldl_available() and _opencl_available():
+        return "qdldl"
+    return "cholespy" if chs else "superlu"
 
 
 class _CholespySolve:
@@ -124,25 +138,77 @@ class _CholespySolve:
 class _QdldlSolve:
     """``solve(B)`` with a QDLDL ``LDL^T`` (AMD order, no pivoting) of a positive definite matrix.
 
-    It factorises 2x faster than cholespy's nested-dissection ``LL^T`` at 20k-50k rows, but
-    solves one right-hand side at a time: the choice for a single solve (the texture smoothing),
-    not for a Krylov block.
+    It factorises 2x faster than cholespy's nested-dissection ``LL^T`` at 20k-50k rows. QDLDL
+    itself solves one right-hand side at a time; a block of them goes to the OpenCL kernel
+    ``kernels/ldl.cl`` (both triangular passes in one launch, 8 columns per double8 row), whose
+    columns equal QDLDL's solves of them bit for bit. Without a usable OpenCL device the block is
+    solved column by column with QDLDL: the same numbers, slower.
     """
 
     def __init__(self, A: sp.csc_matrix):
         import qdldl
 
+        self.n = A.shape[0]
         self._factor = qdldl.Solver(sp.triu(A, format="csc"), upper=True)
         d = self._factor.factors()[1]
         if not (np.all(np.isfinite(d)) and np.all(d > 0)):
             raise ValueError("not positive definite (a pivot <= 0)")
+        self._device = None  # device copies of the factor, made at the first block solve
+        self._blocks = {}    # right-hand side, work and solution buffers of the last block width
+
+    def _device_tables(self):
+        """``(queue, buffers)`` of the factor on the OpenCL device, or None without one."""
+        if self._device is None:
+            from o3d_schrodinger.discretization import opencl
+
+            if not opencl.available():
+                self._device = False
+                return None
+            import pyopencl as cl
+
+            ctx, queue = opencl.get_context()
+            opencl.get_program("ldl")  # a kernel that fails to build is an error, not a fallback
+            L, d, perm = self._factor.factors()
+            cols = sp.csc_matrix(L)
+            cols.sort_indices()
+            rows = sp.csr_matrix(cols)
+            rows.sort_indices()
+            ro = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+            arrays = (rows.indptr, rows.indices, rows.data, cols.indptr, cols.indices, cols.data)
+            tables = [cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(a, dtype=dt))
+                      for a, dt in zip(arrays, (np.int32, np.int32, np.float64) * 2)]
+            tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(1.0 / d)))
+            tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(perm, dtype=np.int32)))
+            self._device = (ctx, queue, tables)
+        return self._device or None
 
     def __call__(self, B):
         B = np.asarray(B, dtype=np.float64)
         if B.ndim == 1:
             return np.asarray(self._factor.solve(B))
-        return np.column_stack([self._factor.solve(np.ascontiguousarray(B[:, j]))
-                                for j in range(B.shape[1])])
+        device = self._device_tables() if B.shape[1] > 1 else None
+        if device is None:
+            return np.column_stack([self._factor.solve(np.ascontiguousarray(B[:, j]))
+                                    for j in range(B.shape[1])])
+        import pyopencl as cl
+
+        from o3d_schrodinger.discretization.opencl import launch
+
+        ctx, queue, tables = device
+        m = B.shape[1]
+        c = -(-m // 8)
+        rhs = np.zeros((self.n, 8 * c))
+        rhs[:, :m] = B
+        if self._blocks.get("chunks") != c:  # device buffers for this block width, kept
+            rw = cl.mem_flags.READ_WRITE
+            self._blocks = {"chunks": c, "bufs": [cl.Buffer(ctx, rw, size=rhs.nbytes)
+                                                  for _ in range(3)]}
+        b_buf, work, out = self._blocks["bufs"]
+        cl.enqueue_copy(queue, b_buf, rhs)
+        launch("ldl", "ldl_solve", queue, (c,), (1,), np.int32(self.n), np.int32(c), *tables,
+               b_buf, work, out)
+        cl.enqueue_copy(queue, rhs, out)
+        return rhs[:, :m]
 
 
 def _is_positive_definite_hint(A: sp.csc_matrix) -> bool:

@@ -355,9 +355,10 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     block : int
         Block size of the block solver.
     factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
-        Sparse factorisation of the block solver (``auto``: scikit-sparse's CHOLMOD when
-        installed, else cholespy's, else SuperLU; ``qdldl`` solves a column at a time, slow for
-        a block; see :mod:`~o3d_schrodinger.spectral.krylov`).
+        Sparse factorisation of the block solver (``auto``: see
+        :func:`~o3d_schrodinger.spectral.krylov.factor_choice`; ``qdldl`` solves a block on the
+        OpenCL device, or a column at a time without one; see
+        :mod:`~o3d_schrodinger.spectral.krylov`).
     verify : {"auto", True, False}
         Block solver: count the eigenvalues below the largest one found (one more sparse
         ``LDL^T``) and grow the block until none is missed. ``"auto"`` counts only when a
