@@ -308,6 +308,33 @@ def test_qdldl_blocks_without_opencl_give_the_same_numbers(bumpy, opencl_require
     assert solve._device is False  # solved column by column
 
 
+def test_a_released_qdldl_factor_is_reused_for_the_same_pattern(bumpy):
+    """The ordering of a released solver serves the next factorisation of the same pattern, with
+    the numbers of a fresh factorisation; another pattern gets a fresh one."""
+    import qdldl
+
+    S, _, _ = bumpy
+    n = S.shape[0]
+    first = sp.csc_matrix(S + 0.1 * sp.eye(n))
+    second = sp.csc_matrix(S + 0.7 * sp.eye(n))
+    other = sp.csc_matrix(sp.diags(np.arange(1.0, n + 1)) + sp.eye(n, k=2) * 0.1
+                          + sp.eye(n, k=-2) * 0.1)
+    b = np.random.default_rng(3).standard_normal(n)
+    solve, _ = shift_invert(first, factor="qdldl")
+    solve.release()
+    with pytest.raises(RuntimeError, match="released"):
+        solve(b)
+    pooled = krylov._RELEASED[0][2]
+    again, _ = shift_invert(second, factor="qdldl")
+    assert again._factor is pooled and not krylov._RELEASED  # taken, refactorised in place
+    fresh = qdldl.Solver(sp.triu(second, format="csc"), upper=True)
+    assert np.array_equal(again(b), fresh.solve(b))
+    again.release()
+    third, _ = shift_invert(other, factor="qdldl")  # another pattern: a fresh factorisation
+    assert third._factor is not pooled and not krylov._RELEASED
+    np.testing.assert_allclose(other @ third(b), b, atol=1e-10)
+
+
 def test_auto_factor_takes_qdldl_only_with_a_device(opencl_required, monkeypatch):
     monkeypatch.setattr(krylov, "cholmod_available", lambda: False)
     assert krylov.factor_choice("auto", 50_000) == "qdldl"

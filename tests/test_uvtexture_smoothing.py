@@ -143,3 +143,29 @@ def test_smoothing_brings_the_noisy_potential_closer_to_the_clean_one():
     err_raw = np.linalg.norm(raw - ref) / np.linalg.norm(ref)
     err_smooth = np.linalg.norm(smooth.potential - ref_s) / np.linalg.norm(ref_s)
     assert err_smooth < 0.6 * err_raw
+
+
+def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(monkeypatch):
+    """The smoothing step's QDLDL factor is handed to the eigen-solve (same pattern): the same
+    eigenpairs, to the bit, as with two fresh factorisations."""
+    from o3d_schrodinger.spectral import krylov
+
+    if krylov.factor_choice("auto", 2562) != "qdldl":
+        pytest.skip("the eigen-solve does not use QDLDL here (scikit-sparse or no OpenCL device)")
+    V, F = icosphere(4)  # 2562 vertices: the block solver, not the dense one
+    colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
+    taken = []
+    original = krylov._take_released
+
+    def spy(U):
+        solver = original(U)
+        taken.append(solver is not None)
+        return solver
+
+    monkeypatch.setattr(krylov, "_take_released", spy)
+    shared = describe((V, F, colors), **KW)
+    assert taken == [False, True]  # the smoothing's fresh factor, then the eigen-solve's reuse
+    monkeypatch.setattr(krylov, "_take_released", lambda U: None)
+    fresh = describe((V, F, colors), **KW)
+    assert np.array_equal(shared.eigenvalues, fresh.eigenvalues)
+    assert np.array_equal(shared.eigenvectors, fresh.eigenvectors)

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from o3d_schrodinger.spectral.krylov import qdldl_available, shift_invert
+from o3d_schrodinger.spectral.krylov import factor_choice, qdldl_available, shift_invert
 
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
@@ -161,6 +161,8 @@ def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
     small = x.size <= QDLDL_MAX and qdldl_available()
     solve, name = shift_invert(A, factor="qdldl" if small else "auto")
     y = np.asarray(solve(b[:, None])).reshape(-1)
+    if name == "qdldl" and factor_choice("auto", x.size) == "qdldl":
+        solve.release()  # the eigen-solve factorises the same pattern next: its ordering is reused
     if not np.all(np.isfinite(y)):
         log.info("%s solve of (M + tau L) y = M I gave non-finite values; using SuperLU", name)
         y = sla.spsolve(A, b)
