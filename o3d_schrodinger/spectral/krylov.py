@@ -109,12 +109,11 @@ def factor_choice(factor: str = "auto", n: int = 0) -> str:
         raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
     if factor != "auto":
         return factor
-    sks, chs = cholmod_available(), cholespy_available()
-    if sks:
-        return "cholespy" if chs and n >= CHOLESPY_MIN else "cholmod"
+    if cholmod_available():
+        return "cholespy" if n >= CHOLESPY_MIN and cholespy_available() else "cholmod"
     if n < CHOLESPY_MIN and qdldl_available() and _opencl_available():
-        return "qdldl"
-    return "cholespy" if chs else "superlu"
+        return "qdldl"  # (cholespy is not imported: 30 ms of a one-file process)
+    return "cholespy" if cholespy_available() else "superlu"
 
 
 class _CholespySolve:
