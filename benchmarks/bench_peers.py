@@ -15,8 +15,12 @@ eigenvalue difference and the largest sine between matching eigenspaces (cluster
 relative; the last cluster, which a solver may cut, is left out). The table gives seconds and
 the ratio peer / ours.
 
+The rows above run our solver with one thread, as the peers; a second table gives our describe
+and solver with ``threads="auto"`` (their own threads share the basis products; OpenBLAS stays
+at one thread) and checks that the eigenpairs are the same bit for bit.
+
 The third mesh is ``michael0`` subdivided at its edge midpoints (210k vertices). Also measured: a
-batch of describes as 1 worker x 2 BLAS threads against 2 workers x 1 thread.
+batch of describes as 1 worker x 2 solver threads against 2 workers x 1 thread.
 
 Run::
 
@@ -44,7 +48,7 @@ import scipy.sparse.linalg as sla
 from o3d_schrodinger.spectral.krylov import factor_choice
 from o3d_schrodinger.discretization.operators import cotangent_operator, triangle_areas
 from o3d_schrodinger.pipeline import describe
-from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
+from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs, solver_threads
 
 from bench_pipeline import DEFAULT_DATA, best_of, eigenspace_angle  # noqa: E402 - sibling script
 
@@ -87,7 +91,7 @@ def run_mesh(name, mesh, k, repeat):
     row = {"name": name, "n": n}
     # a: describe, and our solver on the V = 0 problem
     describe(mesh, k=k)  # warm-up (kernel build)
-    row["describe"], desc = best_of(lambda: describe(mesh, k=k), reps)
+    row["describe"], desc = best_of(lambda: describe(mesh, k=k, threads=1), reps)
     row["describe_eigen"] = float(desc.timings.get("eigen", np.nan))
     K, mass = cotangent_operator(v, t, backend="numpy")
     row["ours_v0"], _ = best_of(lambda: eigenpairs(K, k, mass=mass, shift=shift), reps)
@@ -115,6 +119,12 @@ def run_mesh(name, mesh, k, repeat):
     m = M.diagonal()
     row["ours_robust"], (ov, ox) = best_of(lambda: eigenpairs(L, k, mass=m, shift=shift), reps)
     row["acc_c"] = accuracy(ov, ox, rv, rx, m)
+    # the same with the solver's own threads (threads="auto"): the same eigenpairs bit for bit
+    auto = solver_threads("auto")
+    row["describe_auto"], _ = best_of(lambda: describe(mesh, k=k, threads=auto), reps)
+    row["ours_robust_auto"], (av, ax) = best_of(
+        lambda: eigenpairs(L, k, mass=m, shift=shift, threads=auto), reps)
+    row["auto_same"] = bool(np.array_equal(av, ov) and np.array_equal(ax, ox))
     return row
 
 
@@ -180,6 +190,17 @@ def print_rows(rows, repeat, k):
               f"({r['robust_eigsh'] / r['ours_robust']:.1f}x) | "
               f"{r['acc_b'][0]:.1e}; {r['acc_c'][0]:.1e} | "
               f"{r['acc_b'][1]:.1e}; {r['acc_c'][1]:.1e} |")
+    auto = solver_threads("auto")
+    print(f"\n### the same, our solver with its own threads (threads='auto' = {auto} here; "
+          "OpenBLAS at one thread, the basis products shared by rows), peers as above\n")
+    print("| mesh | describe | ours on robust-laplacian's L, M | c ratio (eigsh alone) "
+          "| same eigenpairs as one thread |")
+    print("|---|---:|---:|---:|---|")
+    for r in rows:
+        print(f"| {r['name']} | {r['describe_auto']:.2f} | {r['ours_robust_auto']:.2f} | "
+              f"{r['robust'] / r['ours_robust_auto']:.1f}x "
+              f"({r['robust_eigsh'] / r['ours_robust_auto']:.1f}x) | "
+              f"{'bit for bit' if r['auto_same'] else 'DIFFERENT'} |")
 
 
 def main(argv=None):

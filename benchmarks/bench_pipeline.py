@@ -40,7 +40,7 @@ from o3d_schrodinger.spectral.krylov import factor_choice
 from o3d_schrodinger.discretization.operators import (assemble_cotangent, cotangent_operator,
                                                       vertex_gradient_norm)
 from o3d_schrodinger.pipeline import describe
-from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs
+from o3d_schrodinger.spectral.spectrum import blas_threads, eigenpairs, solver_threads
 from o3d_schrodinger.discretization.topology import build_topology
 
 DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "tosca_textured"
@@ -167,8 +167,10 @@ def main(argv=None):
         desc_rows.append((name, n, t_desc, dict(desc.timings)))
         S, mass, shift = operator_of(desc)
         t_fast, (vals, vecs) = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift), repeat)
+        t_auto, _ = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift,
+                                               threads=solver_threads("auto")), repeat)
         t_slu, _ = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift, factor="superlu"), 1)
-        row = dict(name=name, n=n, describe=t_desc, fast=t_fast, superlu=t_slu)
+        row = dict(name=name, n=n, describe=t_desc, fast=t_fast, auto=t_auto, superlu=t_slu)
         if n <= args.scipy_max:
             row["scipy1"], (rv, rx) = scipy_eigsh(S, mass, args.k, shift, 1)
             row["scipy"], _ = scipy_eigsh(S, mass, args.k, shift, None)
@@ -194,19 +196,22 @@ def print_solver_tables(desc_rows, eig_rows, k):
               + f" | **{total:.2f}** |")
 
     print("\n### eigen-solve on the same operator, seconds (ratios: scipy time / ours)\n")
+    print(f"(describe and 'block, own threads': threads='auto' = {solver_threads('auto')}; "
+          "'block solver': one thread)\n")
     print("| mesh | vertices | scipy eigsh defaults | scipy eigsh 1 thread | block solver | "
-          "block, SuperLU | describe vs defaults | describe vs 1 thread | solver vs 1 thread | "
-          "max rel. eigenvalue diff | max eigenspace sine |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "block, own threads | block, SuperLU | describe vs defaults | describe vs 1 thread | "
+          "solver vs 1 thread | max rel. eigenvalue diff | max eigenspace sine |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in eig_rows:
         if "scipy" in r:
             print(f"| {r['name']} | {r['n']} | {r['scipy']:.2f} | {r['scipy1']:.2f} | "
-                  f"{r['fast']:.2f} | {r['superlu']:.2f} | {r['scipy'] / r['describe']:.1f}x | "
+                  f"{r['fast']:.2f} | {r['auto']:.2f} | {r['superlu']:.2f} | "
+                  f"{r['scipy'] / r['describe']:.1f}x | "
                   f"{r['scipy1'] / r['describe']:.1f}x | {r['scipy1'] / r['fast']:.1f}x | "
                   f"{r['eig_err']:.1e} | {r['angle']:.1e} |")
         else:
-            print(f"| {r['name']} | {r['n']} | - | - | {r['fast']:.2f} | {r['superlu']:.2f} | "
-                  "- | - | - | - | - |")
+            print(f"| {r['name']} | {r['n']} | - | - | {r['fast']:.2f} | {r['auto']:.2f} | "
+                  f"{r['superlu']:.2f} | - | - | - | - | - |")
 
 
 

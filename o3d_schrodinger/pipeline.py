@@ -323,10 +323,13 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         Drop connected components smaller than this fraction of the total area (floating
         fragments of a scan), with one repair warning; 0 keeps every component.
     threads : "auto", int or None
-        BLAS threads inside the eigen-solve only (a thread-pool limit around it, never set
-        process-wide): ``"auto"`` is ``O3DS_THREADS`` when set, else 1 (measured fastest: see
-        :data:`~o3d_schrodinger.spectral.spectrum.AUTO_THREADS`; parallelism comes from
-        workers); None leaves BLAS as it is. Recorded in ``params["threads"]``.
+        Threads of the eigen-solve only (never set process-wide): the block solver's own threads
+        for its basis products, with BLAS at one thread around it (see
+        :func:`~o3d_schrodinger.spectral.spectrum.eigenpairs`); the eigenpairs are the same bit
+        for bit for any count. ``"auto"`` is ``O3DS_THREADS`` when set, else the CPUs this
+        process may use, at most :data:`~o3d_schrodinger.spectral.spectrum.AUTO_THREADS_MAX`
+        (a worker pool gives each task its share); None leaves BLAS as it is. Recorded in
+        ``params["threads"]``.
     keep_eigenvectors : bool
         Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
     smoothing : float

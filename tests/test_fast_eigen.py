@@ -335,6 +335,18 @@ def test_a_released_qdldl_factor_is_reused_for_the_same_pattern(bumpy):
     np.testing.assert_allclose(other @ third(b), b, atol=1e-10)
 
 
+@pytest.mark.parametrize("threads", [2, 3, 4])
+def test_block_solver_threads_give_the_same_bits(bumpy, threads):
+    """The basis products are summed over fixed row slices, whatever the number of threads."""
+    S, _, _ = bumpy
+    n = S.shape[0]
+    solve, _ = shift_invert(S - 0.01 * sp.eye(n, format="csc"), factor="superlu")
+    one = block_krylov_schur(solve, n, 20, seed=4)
+    many = block_krylov_schur(solve, n, 20, seed=4, threads=threads)
+    assert np.array_equal(one[0], many[0]) and np.array_equal(one[1], many[1])
+    assert one[2].as_dict() == many[2].as_dict()
+
+
 def test_auto_factor_takes_qdldl_only_with_a_device(opencl_required, monkeypatch):
     monkeypatch.setattr(krylov, "cholmod_available", lambda: False)
     assert krylov.factor_choice("auto", 50_000) == "qdldl"

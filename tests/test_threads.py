@@ -1,4 +1,5 @@
-"""The eigen-solve's BLAS thread limit: chosen per call, recorded, never left behind."""
+"""The eigen-solve's threads: chosen per call, recorded, never left behind, and the same
+eigenpairs for any count."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ import pytest
 from threadpoolctl import threadpool_info
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.spectral.spectrum import AUTO_THREADS, THREADS_ENV, solver_threads
+from o3d_schrodinger.spectral.spectrum import (AUTO_THREADS_MAX, THREADS_ENV, solver_threads,
+                                               usable_cpus)
 
 from conftest import icosphere
 
@@ -18,7 +20,7 @@ def _blas_threads():
 
 def test_solver_threads_rule(monkeypatch):
     monkeypatch.delenv(THREADS_ENV, raising=False)
-    assert solver_threads("auto") == AUTO_THREADS == 1
+    assert solver_threads("auto") == min(usable_cpus(), AUTO_THREADS_MAX) >= 1
     assert solver_threads(3) == 3 and solver_threads(None) is None
     monkeypatch.setenv(THREADS_ENV, "2")
     assert solver_threads("auto") == 2
@@ -32,15 +34,32 @@ def test_solver_threads_rule(monkeypatch):
 
 
 def test_describe_records_threads_and_leaves_blas_as_it_was(monkeypatch):
-    monkeypatch.delenv(THREADS_ENV, raising=False)
-    v, f = icosphere(3)
+    v, f = icosphere(4)  # 2562 vertices: the block solver
     before = _blas_threads()
+    monkeypatch.setenv(THREADS_ENV, "1")
     d = describe((v, f), potential="none", k=10, samples=10, backend="numpy")
     assert d.params["threads"] == 1
     assert d.params["factorisation"] in ("cholmod", "cholespy", "qdldl", "superlu")
-    monkeypatch.setenv(THREADS_ENV, "2")
-    d2 = describe((v, f), potential="none", k=10, samples=10, backend="numpy")
-    assert d2.params["threads"] == 2
-    assert np.array_equal(d.eigenvalues, d2.eigenvalues) or np.allclose(
-        d.eigenvalues, d2.eigenvalues, rtol=1e-10)
+    monkeypatch.setenv(THREADS_ENV, "3")
+    d3 = describe((v, f), potential="none", k=10, samples=10, backend="numpy")
+    assert d3.params["threads"] == 3
+    # the block solver's own threads share its products by fixed row slices: the same bits
+    assert np.array_equal(d.eigenvalues, d3.eigenvalues)
+    assert np.array_equal(d.eigenvectors, d3.eigenvectors)
     assert _blas_threads() == before  # the limit was only around the solve
+
+
+def test_tasks_of_a_pool_share_the_cpus():
+    from o3d_schrodinger.retrieval.collection import task_params
+    from o3d_schrodinger.retrieval.executor import Executor, SerialExecutor
+
+    class Pool(Executor):
+        mode, workers = "processes", 2
+
+    class Remote(Executor):
+        mode, workers = "dask", 8
+
+    assert task_params({"k": 10}, SerialExecutor()) == {"k": 10}  # describe's own "auto"
+    assert task_params({"k": 10}, Pool()) == {"k": 10, "threads": max(1, usable_cpus() // 2)}
+    assert task_params({}, Remote()) == {"threads": 1}
+    assert task_params({"threads": 4}, Pool()) == {"threads": 4}  # the caller's choice stays

@@ -40,9 +40,10 @@ from o3d_schrodinger.retrieval.cache import SignatureCache, default_cache_dir, e
 from o3d_schrodinger.retrieval.executor import Executor, WorkerPool, open_executor, resolve_workers
 from o3d_schrodinger.discretization.opencl import ensure_pocl_cache
 from o3d_schrodinger.pipeline import describe, resolve_parameters
+from o3d_schrodinger.spectral.spectrum import usable_cpus
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
-           "params_key", "normalize_params", "signature_task", "compute_signatures",
+           "params_key", "normalize_params", "signature_task", "compute_signatures", "task_params",
            "default_cache_dir", "worker_pool", "Progress", "rewarn"]
 
 log = logging.getLogger(__name__)
@@ -367,6 +368,29 @@ def rewarn(result: dict, stacklevel: int = 2) -> None:
                       stacklevel=stacklevel + 1)
 
 
+def task_params(params: dict, executor: Executor) -> dict:
+    """``params`` for one task run by ``executor``: with ``threads`` set to the task's share of
+    the CPUs (``cpus // workers``, 1 on a Dask scheduler's machines) unless given, so that
+    parallel tasks do not each take every core (two processes with two solver threads each on
+    two cores took 5-10 % longer than with one; ``threads`` changes no signature).
+
+    Parameters
+    ----------
+    params : dict
+        :func:`~o3d_schrodinger.describe` keywords.
+    executor : Executor
+
+    Returns
+    -------
+    dict
+        A new dict.
+    """
+    out = dict(params)
+    if "threads" not in out and executor.workers > 1:
+        out["threads"] = 1 if executor.mode == "dask" else max(1, usable_cpus() // executor.workers)
+    return out
+
+
 def worker_pool(workers=None) -> WorkerPool:
     """A :class:`~o3d_schrodinger.retrieval.executor.WorkerPool` of ``workers`` processes
     (default: the usable CPUs), to share between several :func:`compute_signatures` calls
@@ -456,7 +480,7 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
             own = executor is None
             ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
             try:
-                tasks = [((str(paths[i]), params), {}) for i in todo]
+                tasks = [((str(paths[i]), task_params(params, ex)), {}) for i in todo]
                 for j, outcome in ex.run(signature_task, tasks, [str(paths[i]) for i in todo]):
                     if isinstance(outcome, BaseException):
                         raise outcome

@@ -54,6 +54,9 @@ REORTH = 0.1
 #: Give up when no further pair converged in this many restarts.
 STALL = 12
 _ROW_CHUNK = 8192  # rows per step of the in-place basis rotation at a restart
+#: The basis products are summed over this many fixed row slices, whatever the thread count, so
+#: one thread and several give the same numbers bit for bit.
+ROW_PARTS = 4
 
 
 def cholmod_available() -> bool:
@@ -457,14 +460,60 @@ def _ritz_pairs(H, locked, m, b, tol):
     return theta, Y, BY, conv
 
 
-def _subtract_product(W, Q, C):
-    """``W - Q C``, in place in the Fortran-ordered ``W`` (one BLAS call, no temporary)."""
-    return dgemm(-1.0, Q, C, 1.0, W, overwrite_c=True)
+class _Rows:
+    """The rows ``[0, n)`` cut into ``ROW_PARTS`` fixed slices, and the threads that work on them.
+
+    The tall products of the block solver (``Q^T W``, ``W - Q C``, the restart's ``Q Y``) read the
+    basis from memory at about half the speed a plain sum streams it with one OpenBLAS thread,
+    and OpenBLAS's own threads made them slower on two cores; one slice per Python thread (BLAS
+    releases the GIL, one BLAS thread each) reads it on every core. The partial sums of
+    ``Q^T W`` are added in slice order, so the result does not depend on the thread count.
+    """
+
+    def __init__(self, n: int, threads: int = 1):
+        cuts = [(n * i // ROW_PARTS) // 8 * 8 for i in range(ROW_PARTS)] + [n]
+        self.slices = [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        self._pool = None
+        if threads > 1 and len(self.slices) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(min(threads, len(self.slices)),
+                                            thread_name_prefix="o3ds-rows")
+
+    def map(self, fn, slices=None):
+        """``[fn(rows) for rows in slices]`` (default: the fixed slices), on the threads when
+        there are several."""
+        slices = self.slices if slices is None else slices
+        if self._pool is None:
+            return [fn(r) for r in slices]
+        return list(self._pool.map(fn, slices))
+
+    def project(self, Q, W):
+        """``Q^T W``, summed over the slices in order."""
+        parts = self.map(lambda r: Q[r].T @ W[r])
+        C = parts[0]
+        for part in parts[1:]:
+            C += part
+        return C
+
+    def subtract(self, W, Q, C):
+        """``W -= Q C`` in place, slice by slice."""
+        def one(r):  # the product into a Fortran-ordered block, laid out as W's rows are
+            part = np.empty((r.stop - r.start, W.shape[1]), order="F")
+            np.matmul(Q[r], C, out=part)
+            W[r] -= part
+        self.map(one)
+        return W
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
 
 def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | None = None,
                        tol: float = 1e-10, seed: int = 0, rng=None, maxrestart: int = 60,
-                       reorth: float = REORTH):
+                       reorth: float = REORTH, threads: int = 1):
     """The ``k`` eigenpairs of largest ``|theta|`` of the symmetric ``T``, given ``solve(X) = T X``.
 
     Parameters
@@ -491,6 +540,9 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
     reorth : float
         Second Gram-Schmidt pass when a column keeps less than this fraction of its norm after
         the first (``> 1``: always).
+    threads : int
+        Python threads sharing the basis products by rows (:class:`_Rows`; call it with one
+        BLAS thread); the result is the same bit for bit for any number.
 
     Returns
     -------
@@ -504,6 +556,14 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
         No convergence within ``maxrestart`` restarts (or a stall), or the basis does not fit
         (``n`` too small for ``basis + block`` columns).
     """
+    rows = _Rows(n, threads)
+    try:
+        return _krylov_schur(solve, n, k, block, basis, tol, seed, rng, maxrestart, reorth, rows)
+    finally:
+        rows.close()
+
+
+def _krylov_schur(solve, n, k, block, basis, tol, seed, rng, maxrestart, reorth, rows):
     b = int(block)
     m_max = int(basis) if basis is not None else max(int(np.ceil(2.4 * k)), k + 8 * b)
     m_max = -(-m_max // b) * b
@@ -529,14 +589,14 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
             if not np.all(np.isfinite(W)):
                 raise RuntimeError("the shift-invert solve returned non-finite values")
             Qc = Q[:, :ncol]
-            C = Qc.T @ W
-            W = _subtract_product(W, Qc, C)
+            C = rows.project(Qc, W)
+            W = rows.subtract(W, Qc, C)
             gram = W.T @ W
             kept = np.diag(gram)  # |w - Q C|^2 against |w|^2 = |C|^2 + |w - Q C|^2
             if np.any(kept < reorth ** 2 * (kept + np.einsum("ij,ij->j", C, C))):
                 info.second_passes += 1
-                C2 = Qc.T @ W
-                W = _subtract_product(W, Qc, C2)
+                C2 = rows.project(Qc, W)
+                W = rows.subtract(W, Qc, C2)
                 C += C2
                 gram = None
             _, R = _orthonormalise(W, Qc, rng, gram, out=Q[:, ncol:ncol + b])
@@ -566,8 +626,11 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
             is_locked = order < locked
             for j in np.flatnonzero(is_locked):  # column slices: contiguous copies
                 X[:, j] = Q[:, order[j]]
-            X[:, np.flatnonzero(~is_locked)] = dgemm(1.0, Q[:, locked:m],
-                                                      Y[:, order[~is_locked] - locked])
+            cols, Ys = np.flatnonzero(~is_locked), Y[:, order[~is_locked] - locked]
+
+            def ritz_vectors(r):
+                X[r, cols] = Q[r, locked:m] @ Ys
+            rows.map(ritz_vectors)
             return thetas[order], X, info
         now = locked + int(conv[:want].sum())
         rate, done = (now - done) / max(steps, 1), now
@@ -585,9 +648,10 @@ def block_krylov_schur(solve, n: int, k: int, *, block: int = 8, basis: int | No
             newly += 1
         keep = p - locked
         Yk = Y[:, :keep]
-        for r0 in range(0, n, _ROW_CHUNK):
-            rows = slice(r0, r0 + _ROW_CHUNK)
-            Q[rows, locked:p] = Q[rows, locked:m] @ Yk
+
+        def rotate(r):
+            Q[r, locked:p] = Q[r, locked:m] @ Yk
+        rows.map(rotate, [slice(r0, r0 + _ROW_CHUNK) for r0 in range(0, n, _ROW_CHUNK)])
         Q[:, p:p + b] = Q[:, m:m + b]
         locked_theta = np.diag(H)[:locked].copy()
         H[:] = 0.0

@@ -25,12 +25,11 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.spectral.krylov import (FACTORS, REORTH, block_krylov_schur, count_below,
-                                             shift_invert)
+from o3d_schrodinger.spectral.krylov import (FACTORS, REORTH, ROW_PARTS, block_krylov_schur,
+                                             count_below, shift_invert)
 
-__all__ = ["eigenpairs", "blas_threads", "solver_threads", "THREADS_ENV", "AUTO_THREADS",
-           "check_operator", "check_converged", "default_shift",
-           "METHODS"]
+__all__ = ["eigenpairs", "blas_threads", "solver_threads", "usable_cpus", "THREADS_ENV",
+           "AUTO_THREADS_MAX", "check_operator", "check_converged", "default_shift", "METHODS"]
 
 log = logging.getLogger(__name__)
 METHODS = ("auto", "block", "scipy", "dense")
@@ -54,23 +53,40 @@ CLUSTER_RTOL = 1e-6
 COUNT_BAND = 1e-6
 
 
-#: Environment variable giving the BLAS threads of a solve when ``threads="auto"``.
+#: Environment variable giving the threads of a solve when ``threads="auto"``.
 THREADS_ENV = "O3DS_THREADS"
-#: ``threads="auto"`` without ``O3DS_THREADS``: one thread. The block solver's products are
-#: tall and thin (``n x 8``) and memory-bound; on two cores a second BLAS thread made horse0's
-#: eigen-solve 1.9x slower (2.2 s against 1.2 s) and four describes took 10.6 s as one worker
-#: with two threads against 3.5 s as two workers with one (benchmarks/bench_peers.py).
-AUTO_THREADS = 1
+#: ``threads="auto"`` without ``O3DS_THREADS``: the CPUs this process may use, at most this
+#: many. The block solver keeps OpenBLAS at one thread (a second OpenBLAS thread made its tall
+#: and thin products slower on two cores: four horse describes took 10.6 s as one worker with two
+#: BLAS threads against 3.5 s as two workers with one) and shares its basis products by rows
+#: among its own threads (:class:`~o3d_schrodinger.spectral.krylov._Rows`), with the same numbers
+#: for any count. Worker pools give each task ``cpus // workers`` (see
+#: :func:`~o3d_schrodinger.retrieval.collection.compute_signatures`).
+AUTO_THREADS_MAX = ROW_PARTS
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the platform has one).
+
+    Returns
+    -------
+    int
+    """
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - no affinity API
+        return max(1, os.cpu_count() or 1)
 
 
 def solver_threads(threads="auto") -> int | None:
-    """The BLAS threads a solve runs with.
+    """The threads a solve runs with.
 
     Parameters
     ----------
     threads : "auto", int >= 1 or None
-        ``"auto"``: ``O3DS_THREADS`` when set, else ``AUTO_THREADS``; an int is taken as is;
-        None leaves BLAS as it is.
+        ``"auto"``: ``O3DS_THREADS`` when set, else :func:`usable_cpus` up to
+        ``AUTO_THREADS_MAX``; an int is taken as is; None leaves BLAS as it is (the block
+        solver then runs one thread of its own).
 
     Returns
     -------
@@ -86,7 +102,7 @@ def solver_threads(threads="auto") -> int | None:
     if isinstance(threads, str) and threads == "auto":
         env = os.environ.get(THREADS_ENV, "").strip()
         if not env:
-            return AUTO_THREADS
+            return min(usable_cpus(), AUTO_THREADS_MAX)
         try:
             value = int(env)
         except ValueError:
@@ -210,7 +226,7 @@ def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -
     return int(np.diff(bounds).max())
 
 
-def _solve_block(S, k, shift, tol, rng, block, factor, verify):
+def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1):
     """Block Krylov-Schur; a count of the eigenvalues below the largest found
     (:func:`~o3d_schrodinger.spectral.krylov.count_below`) proves none was missed, else the block grows.
 
@@ -227,7 +243,7 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify):
         try:
             theta, vecs, info = block_krylov_schur(solve, n, k, block=block, rng=rng,
                                                    tol=tol if tol > 0 else BLOCK_TOL,
-                                                   reorth=reorth)
+                                                   reorth=reorth, threads=threads)
         except RuntimeError as exc:
             if reorth <= 1.0:  # first remedy: Gram-Schmidt twice (a residual floor)
                 log.info("block solver: %s; retrying with full re-orthogonalisation", exc)
@@ -338,7 +354,10 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         ``scipy``: ARPACK's tolerance; ``block``: the relative residual of the shift-inverted
         pairs (0: machine precision for ARPACK, ``BLOCK_TOL`` for the block solver).
     threads : int or None
-        BLAS threads during the solve (None: leave as is).
+        Threads of the solve. The block solver runs OpenBLAS at one thread and shares its
+        basis products among this many threads of its own (the same eigenpairs bit for bit for
+        any number); ARPACK and the dense solver get this many BLAS threads. None leaves BLAS
+        as it is (and the block solver at one thread).
     seed : int
         Seed of the fixed start vector(s), when ``rng`` is not given.
     rng : numpy.random.Generator or int, optional
@@ -413,6 +432,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
             # as before, sat hundreds of those units below them and slowed the solve 6x
             shift = max(shift, -float(np.abs(S.diagonal()).mean()) / n)
     gen = np.random.default_rng(seed if rng is None else rng)
+    own = 1  # threads of the block solver's own (BLAS kept at one thread each)
+    if which == "block" and threads:
+        own, threads = int(threads), 1
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
     try:
         with ctx:
@@ -421,7 +443,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                 near = np.argsort(np.abs(vals - shift), kind="stable")[:k]
                 vals, vecs = vals[near], vecs[:, near]
             elif which == "block":
-                vals, vecs = _solve_block(S, k, shift, tol, gen, int(block), factor, verify)
+                vals, vecs = _solve_block(S, k, shift, tol, gen, int(block), factor, verify,
+                                          own)
             else:
                 vals, vecs = _solve_scipy(S, k, shift, tol, gen, maxiter)
     except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError, np.linalg.LinAlgError) as exc:
