@@ -290,22 +290,16 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
     A.sort_indices()
     if factor == "auto":
         factor = factor_choice("auto", A.shape[0])
-    if factor == "cholespy":
-        if not cholespy_available():
-            raise RuntimeError("factor='cholespy' needs cholespy (pip install cholespy)")
+    if factor in ("cholespy", "qdldl"):  # the pip wheels: LL^T, or LDL^T without pivoting
+        available, solver = ((cholespy_available, _CholespySolve) if factor == "cholespy"
+                             else (qdldl_available, _QdldlSolve))
+        if not available():
+            raise RuntimeError(f"factor={factor!r} needs {factor} (pip install {factor})")
         if _is_positive_definite_hint(A):
             try:
-                return _CholespySolve(A), "cholespy"
-            except (RuntimeError, ValueError) as exc:  # not positive definite
-                log.info("cholespy failed (%s): SuperLU with pivoting", exc)
-    elif factor == "qdldl":
-        if not qdldl_available():
-            raise RuntimeError("factor='qdldl' needs qdldl (pip install qdldl)")
-        if _is_positive_definite_hint(A):
-            try:
-                return _QdldlSolve(A), "qdldl"
-            except (RuntimeError, ValueError) as exc:  # a zero or negative pivot
-                log.info("qdldl failed (%s): SuperLU with pivoting", exc)
+                return solver(A), factor
+            except (RuntimeError, ValueError) as exc:  # not positive definite (a pivot <= 0)
+                log.info("%s failed (%s): SuperLU with pivoting", factor, exc)
     elif factor == "cholmod":
         if cholmod_available():
             from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
