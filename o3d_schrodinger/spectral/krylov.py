@@ -200,12 +200,13 @@ class _QdldlSolve:
                 _RELEASED[:] = [(self._pattern[0], self._pattern[1], factor)]
 
     def _device_tables(self):
-        """``(queue, buffers)`` of the factor on the OpenCL device, or None without one."""
+        """``(context, queue, buffers)`` of the factor on the OpenCL device, made at the first
+        call (the host copy of the factor is dropped then), or None without a device."""
         if self._device is None:
             from o3d_schrodinger.discretization import opencl
 
             if not opencl.available():
-                self._device = False
+                self._device, self._tables = False, None
                 return None
             import pyopencl as cl
 
@@ -222,7 +223,7 @@ class _QdldlSolve:
                       for a, dt in zip(arrays, (np.int32, np.int32, np.float64) * 2)]
             tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(1.0 / d)))
             tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(perm, dtype=np.int32)))
-            self._device = (ctx, queue, tables)
+            self._device, self._tables = (ctx, queue, tables), None
         return self._device or None
 
     def __call__(self, B):
