@@ -45,6 +45,7 @@ import sys
 from pathlib import Path
 
 from o3d_schrodinger.errors import DaskUnavailableError, WorkerCrashError
+from o3d_schrodinger.spectral.spectrum import usable_cpus
 
 __all__ = ["Executor", "SerialExecutor", "WorkerPool", "DaskExecutor", "open_executor",
            "default_workers", "resolve_workers", "MODES"]
@@ -59,10 +60,7 @@ _PACKAGE_PARENT = str(Path(__file__).resolve().parents[2])
 
 def default_workers() -> int:
     """The CPUs this process may use (the default of ``--workers`` everywhere)."""
-    try:
-        return max(len(os.sched_getaffinity(0)), 1)
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
+    return usable_cpus()
 
 
 def _send(fh, obj) -> None:
