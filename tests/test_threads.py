@@ -21,6 +21,11 @@ def _blas_threads():
 def test_solver_threads_rule(monkeypatch):
     monkeypatch.delenv(THREADS_ENV, raising=False)
     assert solver_threads("auto") == min(usable_cpus(), AUTO_THREADS_MAX) >= 1
+    import multiprocessing
+
+    monkeypatch.setattr(multiprocessing, "parent_process", lambda: object())  # in a pool
+    assert solver_threads("auto") == 1
+    monkeypatch.setattr(multiprocessing, "parent_process", lambda: None)
     assert solver_threads(3) == 3 and solver_threads(None) is None
     monkeypatch.setenv(THREADS_ENV, "2")
     assert solver_threads("auto") == 2
@@ -31,6 +36,15 @@ def test_solver_threads_rule(monkeypatch):
     for bad in (0, 1.5, True, "many"):
         with pytest.raises(ValueError, match="threads"):
             solver_threads(bad)
+
+
+def test_a_process_pool_child_takes_one_thread(monkeypatch):
+    """Someone else's process pool: its workers share the cores, so "auto" is one thread."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    monkeypatch.delenv(THREADS_ENV, raising=False)
+    with ProcessPoolExecutor(1) as pool:
+        assert pool.submit(solver_threads, "auto").result(timeout=120) == 1
 
 
 def test_describe_records_threads_and_leaves_blas_as_it_was(monkeypatch):

@@ -60,8 +60,9 @@ THREADS_ENV = "O3DS_THREADS"
 #: and thin products slower on two cores: four horse describes took 10.6 s as one worker with two
 #: BLAS threads against 3.5 s as two workers with one) and shares its basis products by rows
 #: among its own threads (:class:`~o3d_schrodinger.spectral.krylov._Rows`), with the same numbers
-#: for any count. Worker pools give each task ``cpus // workers`` (see
-#: :func:`~o3d_schrodinger.retrieval.collection.compute_signatures`).
+#: for any count. Our worker pools give each task ``cpus // workers`` (see
+#: :func:`~o3d_schrodinger.retrieval.collection.task_params`), and a child process of
+#: ``multiprocessing`` (someone else's pool) gets one.
 AUTO_THREADS_MAX = ROW_PARTS
 
 
@@ -78,15 +79,24 @@ def usable_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def _in_pool_process() -> bool:
+    """True in a child process of ``multiprocessing`` (``ProcessPoolExecutor``, Dask's nanny
+    workers, joblib's): its siblings run at the same time."""
+    import multiprocessing
+
+    return multiprocessing.parent_process() is not None
+
+
 def solver_threads(threads="auto") -> int | None:
     """The threads a solve runs with.
 
     Parameters
     ----------
     threads : "auto", int >= 1 or None
-        ``"auto"``: ``O3DS_THREADS`` when set, else :func:`usable_cpus` up to
-        ``AUTO_THREADS_MAX``; an int is taken as is; None leaves BLAS as it is (the block
-        solver then runs one thread of its own).
+        ``"auto"``: ``O3DS_THREADS`` when set; else 1 in a child process of
+        ``multiprocessing`` (a process pool: its siblings share the cores), otherwise
+        :func:`usable_cpus` up to ``AUTO_THREADS_MAX``. An int is taken as is; None leaves BLAS
+        as it is (the block solver then runs one thread of its own).
 
     Returns
     -------
@@ -102,6 +112,8 @@ def solver_threads(threads="auto") -> int | None:
     if isinstance(threads, str) and threads == "auto":
         env = os.environ.get(THREADS_ENV, "").strip()
         if not env:
+            if _in_pool_process():  # the pool's processes share the cores already
+                return 1
             return min(usable_cpus(), AUTO_THREADS_MAX)
         try:
             value = int(env)
