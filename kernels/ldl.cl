@@ -24,7 +24,7 @@ __kernel void ldl_solve(const int n,
                         __global const int *Li,
                         __global const double *Lx,
                         __global const double *dinv,      // (n,) 1 / d
-                        __global const int *perm,         // (n,) P: row i of P A P^T is row perm[i] of A
+                        __global const int *perm,         // (n,) row i of P A P^T: row perm[i] of A
                         __global const double8 *B,        // (n, c) right-hand sides
                         __global double8 *X,              // (n, c) work space
                         __global double8 *Y)              // (n, c) solution

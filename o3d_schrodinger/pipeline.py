@@ -328,8 +328,8 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
         :func:`~o3d_schrodinger.spectral.spectrum.eigenpairs`); the eigenpairs are the same bit
         for bit for any count. ``"auto"`` is ``O3DS_THREADS`` when set, else the CPUs this
         process may use, at most :data:`~o3d_schrodinger.spectral.spectrum.AUTO_THREADS_MAX`
-        (a worker pool gives each task its share); None leaves BLAS as it is. Recorded in
-        ``params["threads"]``.
+        (our worker pools give each task its share, and a child process of ``multiprocessing``
+        takes 1); None leaves BLAS as it is. Recorded in ``params["threads"]``.
     keep_eigenvectors : bool
         Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
     smoothing : float

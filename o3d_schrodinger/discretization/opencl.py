@@ -32,8 +32,8 @@ from pathlib import Path
 
 from o3d_schrodinger.errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
 
-__all__ = ["available", "ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context", "get_program",
-           "get_kernel", "launch", "list_devices", "select_device", "resolve_backend",
+__all__ = ["available", "ensure_pocl_cache", "kernel_dir", "kernel_source", "get_context",
+           "get_program", "get_kernel", "launch", "list_devices", "select_device", "resolve_backend",
            "BACKENDS", "DEVICE_ENV", "reset"]
 
 log = logging.getLogger(__name__)

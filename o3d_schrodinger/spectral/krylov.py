@@ -270,7 +270,8 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
     A : (n, n) sparse symmetric matrix
     factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
         ``auto``: see :func:`factor_choice`; a Cholesky (or QDLDL) that finds ``A`` not positive
-        definite falls back to SuperLU. ``qdldl`` solves one column at a time (single solves).
+        definite falls back to SuperLU. ``qdldl`` solves a block of columns on the OpenCL
+        device (``kernels/ldl.cl``), else one column at a time.
 
     Returns
     -------
