@@ -250,6 +250,15 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1):
     n = S.shape[0]
     A = (S - shift * sp.eye(n, format="csc")).tocsc()
     solve, name = shift_invert(A, factor=factor)
+    try:
+        return _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name)
+    finally:
+        if name == "qdldl":  # the next factorisation of this pattern (another potential of the
+            solve.release()  # same mesh, its smoothing step) reuses the ordering
+
+
+def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name):
+    n = S.shape[0]
     reorth = REORTH
     while True:
         try:
