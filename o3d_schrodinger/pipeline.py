@@ -42,6 +42,8 @@ values serves every data set.
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -70,8 +72,8 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs, solver_threads
 from o3d_schrodinger.timing import StageClock
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
-__all__ = ["describe", "describe_points", "describe_discretization", "discretize", "Description",
-           "DEFAULTS", "Options", "resolve_options", "resolve_parameters"]
+__all__ = ["describe", "describe_each", "describe_points", "describe_discretization", "discretize",
+           "Description", "DEFAULTS", "Options", "resolve_options", "resolve_parameters"]
 
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale.
 T0 = 0.01
@@ -362,6 +364,68 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     clock = StageClock()
     disc = discretize(mesh, options.build_options(), clock=clock)
     return describe_discretization(disc, options, clock=clock)
+
+
+def describe_each(mesh, option_sets) -> list[tuple]:
+    """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
+    checked and discretised once for every set that builds it alike.
+
+    Sets that differ only in the stages after the operator (``potential``, ``t0``, ``alpha0``,
+    ``beta0``, ``smoothing``, ``signature``, ...) share one
+    :class:`~o3d_schrodinger.discretization.base.Discretization`; a texture potential on an input
+    without colours fails alone. Each description equals ``describe(mesh, **options)`` bit for
+    bit. Two sets on one pattern also share the factorisation's ordering: the eigen-solve of the
+    first hands its factor to the next (see :mod:`~o3d_schrodinger.spectral.krylov`).
+
+    Parameters
+    ----------
+    mesh
+        Any input of :func:`describe`.
+    option_sets : sequence of dict
+        :func:`describe` keywords, one dict per description.
+
+    Returns
+    -------
+    list of (Description or Exception, list of warnings.WarningMessage)
+        In the order of ``option_sets``: the description, or the error that ``describe`` would
+        have raised for that set (the other sets are unaffected), and the warnings of the set.
+        The warnings of a shared stage (repairs of the input, say) are in every set's list and
+        are not shown (re-raise them with :func:`warnings.warn_explicit` or as you like). The
+        ``timings`` of a description hold the shared stages (``mesh``, ``topology``,
+        ``operator``) only for the first set that built them.
+    """
+    defaults = {name: p.default for name, p in inspect.signature(describe).parameters.items()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    built: dict = {}  # build options -> (discretisation or error, its warnings)
+    out = []
+    for opts in option_sets:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                unknown = sorted(set(opts) - set(defaults))
+                if unknown:
+                    raise TypeError(f"describe() got unexpected keyword argument(s) {unknown}")
+                options = resolve_options(**{**defaults, **opts})
+                key = dataclasses.replace(options.build_options(), need_colors=False)
+                clock = StageClock()
+                if key not in built:
+                    with warnings.catch_warnings(record=True) as shared:
+                        warnings.simplefilter("always")
+                        try:
+                            disc = discretize(mesh, key, clock=clock)
+                        except Exception as exc:  # noqa: BLE001 - returned to the caller
+                            disc = exc
+                    built[key] = (disc, list(shared))
+                disc, shared = built[key]
+                for w in shared:  # this set's record gets them too, in the order they came
+                    caught.append(w)
+                if isinstance(disc, Exception):
+                    raise disc
+                result = describe_discretization(disc, options, clock=clock)
+            except Exception as exc:  # noqa: BLE001 - one set's error, returned
+                result = exc
+        out.append((result, list(caught)))
+    return out
 
 
 def describe_points(cloud, *, neighbors: int | None = None, **options) -> Description:

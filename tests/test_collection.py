@@ -12,10 +12,11 @@ import pytest
 from conftest import icosphere, striped_colors
 from o3d_schrodinger.retrieval import collection
 from o3d_schrodinger.discretization import opencl
-from o3d_schrodinger.retrieval.collection import (compute_signatures, default_cache_dir,
-                                                  file_digest, labels_from_names, list_meshes,
-                                                  params_key, read_labels, signature_task)
-from o3d_schrodinger.errors import MeshFileError, RepairWarning
+from o3d_schrodinger.retrieval.collection import (compute_signature_sets, compute_signatures,
+                                                  default_cache_dir, file_digest,
+                                                  labels_from_names, list_meshes, params_key,
+                                                  read_labels, signature_set_task, signature_task)
+from o3d_schrodinger.errors import InvalidTextureError, MeshFileError, RepairWarning
 
 PARAMS = {"k": 10, "samples": 10, "bins": 16, "backend": "numpy", "signature": "histogram"}
 
@@ -276,3 +277,76 @@ def test_driver_errors(folder, tmp_path):
     with pytest.raises(MeshFileError, match="ball0.ply"):
         compute_signatures([bad], PARAMS, workers=1, cache_dir=tmp_path / "cache")
     assert not list((tmp_path / "cache").rglob("*.npz"))      # no partial entry
+
+
+# --------------------------------------------------------------------------- several parameter sets
+SETS = [PARAMS, {**PARAMS, "potential": "none"}]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_signature_sets_equal_one_set_at_a_time(folder, tmp_path, workers):
+    """Every potential of a file in one task: the same signatures, bit for bit, as one
+    compute_signatures per set, and a cache entry per set that a one-set run then reads."""
+    paths = list_meshes(folder)
+    both = compute_signature_sets(paths, SETS, workers=workers, cache_dir=tmp_path / "cache")
+    for params, sigs in zip(SETS, both):
+        alone = compute_signatures(paths, params, workers=1, cache_dir=False)
+        assert [s["file"] for s in sigs] == [p.name for p in paths]
+        assert not any(s["cached"] for s in sigs)
+        for a, b in zip(sigs, alone):
+            assert np.array_equal(a["signature"], b["signature"])
+            assert a["params"]["potential"] == params.get("potential", "log-gradient")
+        again = compute_signatures(paths, params, workers=1, cache_dir=tmp_path / "cache")
+        assert all(s["cached"] for s in again)
+        assert all(np.array_equal(a["signature"], b["signature"]) for a, b in zip(again, sigs))
+
+
+def test_signature_sets_compute_only_what_the_cache_lacks(folder, tmp_path):
+    paths = list_meshes(folder)[:2]
+    compute_signatures(paths, SETS[0], workers=1, cache_dir=tmp_path / "cache")
+    first, second = compute_signature_sets(paths, SETS, workers=1, cache_dir=tmp_path / "cache")
+    assert all(s["cached"] for s in first) and not any(s["cached"] for s in second)
+    with pytest.raises(ValueError, match="param_sets is empty"):
+        compute_signature_sets(paths, [], cache_dir=False)
+    with pytest.raises(TypeError, match="'kk'"):
+        compute_signature_sets(paths, [PARAMS, {"kk": 1}], cache_dir=False)
+
+
+def test_a_failing_set_keeps_the_other_sets_of_its_file(tmp_path):
+    """A texture potential on a mesh without colours fails; V = 0 of the same file is kept (and
+    cached), and the error is the one a one-set run raises."""
+    import open3d as o3d
+
+    v, f = icosphere(2)
+    path = tmp_path / "plain.ply"
+    o3d.io.write_triangle_mesh(str(path), o3d.geometry.TriangleMesh(
+        o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f)))
+    outcomes = signature_set_task(str(path), SETS)
+    assert isinstance(outcomes[0], InvalidTextureError) and "colour" in str(outcomes[0])
+    assert outcomes[1]["params"]["potential"] == "none"
+    with pytest.raises(InvalidTextureError):
+        compute_signature_sets([path], SETS, workers=1, cache_dir=tmp_path / "cache")
+    kept = compute_signatures([path], SETS[1], workers=1, cache_dir=tmp_path / "cache")
+    assert kept[0]["cached"] and np.array_equal(kept[0]["signature"], outcomes[1]["signature"])
+
+
+def test_repair_warnings_reach_every_set(tmp_path):
+    """A repair made once, in the shared input stage, is recorded for (and re-raised with) each
+    set's signature."""
+    import open3d as o3d
+
+    v, f = icosphere(2)
+    v2 = np.concatenate([v, v[:1]])                          # vertex 0 stored twice
+    f2 = f.copy()
+    i = int(np.flatnonzero((f == 0).any(axis=1))[0])
+    f2[i][f2[i] == 0] = len(v)
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v2), o3d.utility.Vector3iVector(f2))
+    m.vertex_colors = o3d.utility.Vector3dVector(striped_colors(v2))
+    path = tmp_path / "seam.ply"
+    o3d.io.write_triangle_mesh(str(path), m)
+    outcomes = signature_set_task(str(path), SETS)
+    for one in outcomes:
+        assert any(c is RepairWarning and "merged 1 duplicated" in msg for c, msg in one["warnings"])
+    with pytest.warns(RepairWarning, match="seam.ply.*merged 1 duplicated") as record:
+        compute_signature_sets([path], SETS, workers=1, cache_dir=False)
+    assert sum(issubclass(w.category, RepairWarning) for w in record) == 2

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from o3d_schrodinger import describe
+from o3d_schrodinger.pipeline import Description, describe_each
 from o3d_schrodinger.signature.emd import emd_closed_form
 from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidTextureError
 from o3d_schrodinger.discretization.operators import laplacian, vertex_gradient_norm, bandwidth
@@ -153,3 +154,32 @@ def test_real_tosca_mesh(tosca_dir):
     assert np.all(np.isfinite(d.signature)) and np.all(d.signature >= 0)
     assert 0.85 * 4 * np.pi < np.median(d.signature) < 1.6 * 4 * np.pi
     assert d.potential.max() > 0 and d.intensity.min() >= 0 and d.intensity.max() <= 1
+
+
+def test_describe_each_equals_describe_per_set(bumpy):
+    """One discretisation for three option sets: each description is describe's, bit for bit."""
+    v, f, c = bumpy
+    sets = [dict(potential="none", **SMALL), dict(SMALL),
+            dict(potential="gradient", alpha0=30.0, **SMALL)]
+    out = describe_each((v, f, c), sets)
+    assert len(out) == 3
+    for opts, (desc, caught) in zip(sets, out):
+        ref = describe((v, f, c), **opts)
+        assert np.array_equal(desc.signature, ref.signature)
+        assert np.array_equal(desc.eigenvalues, ref.eigenvalues)
+        assert np.array_equal(desc.eigenvectors, ref.eigenvectors)
+        assert desc.params["potential"] == opts.get("potential", "log-gradient")
+        assert not [w for w in caught if not issubclass(w.category, DeprecationWarning)]
+    assert "mesh" in out[0][0].timings and "mesh" not in out[1][0].timings  # shared, timed once
+
+
+def test_describe_each_returns_each_sets_error(bumpy):
+    """No colours: V = 0 is described, the texture potential gets describe's error; a bad
+    keyword fails alone too."""
+    v, f, _ = bumpy
+    out = describe_each((v, f), [dict(potential="none", **SMALL), dict(SMALL), dict(kk=1)])
+    assert isinstance(out[0][0], Description)
+    assert isinstance(out[1][0], InvalidTextureError) and "colour" in str(out[1][0])
+    assert isinstance(out[2][0], TypeError) and "kk" in str(out[2][0])
+    with pytest.raises(InvalidTextureError):
+        describe((v, f), **SMALL)

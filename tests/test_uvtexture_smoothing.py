@@ -162,6 +162,7 @@ def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(monkeypatch)
         taken.append(solver is not None)
         return solver
 
+    monkeypatch.setattr(krylov, "_RELEASED", [])  # nothing left by an earlier solve
     monkeypatch.setattr(krylov, "_take_released", spy)
     shared = describe((V, F, colors), **KW)
     assert taken == [False, True]  # the smoothing's fresh factor, then the eigen-solve's reuse
@@ -169,3 +170,33 @@ def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(monkeypatch)
     fresh = describe((V, F, colors), **KW)
     assert np.array_equal(shared.eigenvalues, fresh.eigenvalues)
     assert np.array_equal(shared.eigenvectors, fresh.eigenvectors)
+
+
+def test_two_potentials_of_one_mesh_share_one_ordering(monkeypatch):
+    """describe_each with V = 0 and the texture potential: the V = 0 eigen-solve's factor goes
+    to the smoothing step and then to the second eigen-solve (one AMD ordering for three
+    factorisations); every eigenpair is the same, to the bit, as with fresh factorisations."""
+    from o3d_schrodinger.pipeline import describe_each
+    from o3d_schrodinger.spectral import krylov
+
+    if krylov.factor_choice("auto", 2562) != "qdldl":
+        pytest.skip("the eigen-solve does not use QDLDL here (scikit-sparse or no OpenCL device)")
+    V, F = icosphere(4)
+    colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
+    taken = []
+    original = krylov._take_released
+
+    def spy(U):
+        solver = original(U)
+        taken.append(solver is not None)
+        return solver
+
+    monkeypatch.setattr(krylov, "_RELEASED", [])
+    monkeypatch.setattr(krylov, "_take_released", spy)
+    (plain, _), (textured, _) = describe_each((V, F, colors), [dict(KW, potential="none"), KW])
+    assert taken == [False, True, True]
+    monkeypatch.setattr(krylov, "_take_released", lambda U: None)
+    for desc, pot in ((plain, "none"), (textured, "log-gradient")):
+        fresh = describe((V, F, colors), potential=pot, **KW)
+        assert np.array_equal(desc.eigenvalues, fresh.eigenvalues)
+        assert np.array_equal(desc.eigenvectors, fresh.eigenvectors)

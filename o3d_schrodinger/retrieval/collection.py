@@ -39,11 +39,12 @@ from o3d_schrodinger._version import __version__
 from o3d_schrodinger.retrieval.cache import SignatureCache, default_cache_dir, evict, json_default
 from o3d_schrodinger.retrieval.executor import Executor, WorkerPool, open_executor, resolve_workers
 from o3d_schrodinger.discretization.opencl import ensure_pocl_cache
-from o3d_schrodinger.pipeline import describe, resolve_parameters
+from o3d_schrodinger.pipeline import describe, describe_each, resolve_parameters
 from o3d_schrodinger.spectral.spectrum import usable_cpus
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
-           "params_key", "normalize_params", "signature_task", "compute_signatures", "task_params",
+           "params_key", "normalize_params", "signature_task", "signature_set_task",
+           "compute_signatures", "compute_signature_sets", "task_params",
            "default_cache_dir", "worker_pool", "Progress", "rewarn"]
 
 log = logging.getLogger(__name__)
@@ -307,6 +308,45 @@ def signature_task(path: str, params: dict) -> dict:
             "warnings": [(w.category, str(w.message)) for w in caught]}
 
 
+def signature_set_task(path: str, param_sets: list) -> list:
+    """Signatures of one mesh file under several parameter sets (picklable): the file is read
+    and discretised once for the sets that build it alike (:func:`~o3d_schrodinger.describe_each`),
+    so two potentials of one shape cost one input stage.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    param_sets : list of dict
+        :func:`~o3d_schrodinger.describe` keyword arguments, one dict per signature.
+
+    Returns
+    -------
+    list
+        Per set, a dict as :func:`signature_task` returns (each with the warnings of the shared
+        stages, and ``timings["total"]`` its own stages' time), or the exception that
+        :func:`signature_task` would have raised for it: a set that fails costs no other set.
+
+    Raises
+    ------
+    OSError
+        The file cannot be read for its digest.
+    """
+    ensure_pocl_cache()
+    path = os.fspath(path)
+    digest = file_digest(path)
+    out = []
+    for desc, caught in describe_each(path, [dict(p or {}) for p in param_sets]):
+        if isinstance(desc, Exception):
+            out.append(desc)
+            continue
+        timings = dict(desc.timings)
+        timings["total"] = float(sum(desc.timings.values()))
+        out.append({"file": Path(path).name, "digest": digest,
+                    "signature": np.asarray(desc.signature), "params": desc.params,
+                    "timings": timings, "warnings": [(w.category, str(w.message)) for w in caught]})
+    return out
+
+
 # --------------------------------------------------------------------------- driver
 class Progress:
     """A one-line progress bar on stderr: ``step()`` per finished item, ``close()`` at the end.
@@ -447,32 +487,67 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
         workers (repairs, for example) are stored with the cache entry and raised again here on
         every run, naming their file.
     """
+    return compute_signature_sets(paths, [params], workers=workers, cache_dir=cache_dir,
+                                  progress=progress, executor=executor)[0]
+
+
+def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, progress=None,
+                           executor=None) -> list[list[dict]]:
+    """:func:`compute_signatures` for several parameter sets at once (the potentials of an
+    evaluation): one task per file computes every set not in the cache
+    (:func:`signature_set_task`), reading and discretising the file once.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        ``N`` mesh files.
+    param_sets : sequence of dict
+        ``P`` dicts of :func:`~o3d_schrodinger.describe` keywords.
+    workers, cache_dir, progress, executor
+        As for :func:`compute_signatures` (the progress bar counts ``N P`` signatures).
+
+    Returns
+    -------
+    list of list of dict
+        ``P`` lists (in the order of ``param_sets``), each as :func:`compute_signatures` returns
+        for its set. Every signature equals the one :func:`compute_signatures` computes for that
+        set alone, bit for bit, and has its own cache entry.
+    """
     paths = [Path(os.fspath(p)) for p in paths]
     for p in paths:
         if not p.is_file():
             raise FileNotFoundError(f"{p}: no such mesh file")
-    params = dict(params or {})
-    pkey = params_key(params)                       # also validates the names
+    sets = [dict(params or {}) for params in param_sets]
+    if not sets:
+        raise ValueError("param_sets is empty: give at least one dict of describe() keywords")
+    keys = [params_key(params) for params in sets]  # also validates the names
     nworkers = resolve_workers(workers)
     if executor is not None and not isinstance(executor, Executor):
         raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
     cache = None if cache_dir is False else SignatureCache(cache_dir)
-    bar = Progress(len(paths), progress)
+    bar = Progress(len(paths) * len(sets), progress)
 
-    results: list[dict | None] = [None] * len(paths)
-    todo = []
+    results: list[list[dict | None]] = [[None] * len(paths) for _ in sets]
+    todo = []  # (file index, indices of the sets it still needs)
     for i, p in enumerate(paths):
+        missing = list(range(len(sets)))
         if cache is not None:
             digest = file_digest(p)
-            hit = cache.load(pkey, digest)
-            if hit is not None:
-                results[i] = {"file": p.name, "digest": digest, **hit, "path": str(p), "cached": True}
-                rewarn(results[i])
+            missing = []
+            for s, key in enumerate(keys):
+                hit = cache.load(key, digest)
+                if hit is None:
+                    missing.append(s)
+                    continue
+                results[s][i] = {"file": p.name, "digest": digest, **hit, "path": str(p),
+                                 "cached": True}
+                rewarn(results[s][i])
                 bar.step(cached=True)
-                continue
-        todo.append(i)
-    log.info("%d of %d signatures cached, %d to compute (params key %s)",
-             len(paths) - len(todo), len(paths), len(todo), pkey)
+        if missing:
+            todo.append((i, missing))
+    log.info("%d of %d signatures cached, %d to compute (params keys %s)",
+             len(paths) * len(sets) - sum(len(m) for _, m in todo), len(paths) * len(sets),
+             sum(len(m) for _, m in todo), ", ".join(keys))
 
     written = 0
     try:
@@ -480,17 +555,31 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
             own = executor is None
             ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
             try:
-                tasks = [((str(paths[i]), task_params(params, ex)), {}) for i in todo]
-                for j, outcome in ex.run(signature_task, tasks, [str(paths[i]) for i in todo]):
+                if len(sets) == 1:  # one set: the plain task
+                    fn = signature_task
+                    tasks = [((str(paths[i]), task_params(sets[0], ex)), {}) for i, _ in todo]
+                else:
+                    fn = signature_set_task
+                    tasks = [((str(paths[i]), [task_params(sets[s], ex) for s in missing]), {})
+                             for i, missing in todo]
+                for j, outcome in ex.run(fn, tasks, [str(paths[i]) for i, _ in todo]):
                     if isinstance(outcome, BaseException):
                         raise outcome
-                    i = todo[j]
-                    if cache is not None:
-                        cache.store(pkey, outcome["digest"], outcome)
-                        written += 1
-                    results[i] = {**outcome, "path": str(paths[i]), "cached": False}
-                    rewarn(results[i])
-                    bar.step()
+                    i, missing = todo[j]
+                    outcomes = [outcome] if fn is signature_task else outcome
+                    failed = None  # a set that failed: raised after the file's other sets are kept
+                    for s, one in zip(missing, outcomes):
+                        if isinstance(one, BaseException):
+                            failed = failed or one
+                            continue
+                        if cache is not None:
+                            cache.store(keys[s], one["digest"], one)
+                            written += 1
+                        results[s][i] = {**one, "path": str(paths[i]), "cached": False}
+                        rewarn(results[s][i])
+                        bar.step()
+                    if failed is not None:
+                        raise failed
             finally:
                 if own:
                     ex.close()

@@ -6,8 +6,9 @@ The code path of ``o3d-schrodinger evaluate`` and ``demo`` and of ``examples/tos
                                            -> write_figure
 
 :func:`evaluate_folder` runs the first two for a folder. Signatures come from
-:func:`~o3d_schrodinger.retrieval.collection.compute_signatures` (cached, on any
-:class:`~o3d_schrodinger.retrieval.executor.Executor`), distances from
+:func:`~o3d_schrodinger.retrieval.collection.compute_signature_sets` (cached, on any
+:class:`~o3d_schrodinger.retrieval.executor.Executor`; every potential of a file in one task, which
+reads and discretises the file once), distances from
 :func:`~o3d_schrodinger.retrieval.metrics.signature_distance_matrix`, scores from
 :func:`~o3d_schrodinger.retrieval.metrics.retrieval_metrics`.
 """
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.retrieval.collection import (compute_signatures, labels_from_names,
+from o3d_schrodinger.retrieval.collection import (compute_signature_sets, labels_from_names,
                                                   list_meshes, read_labels)
 from o3d_schrodinger.retrieval.executor import open_executor
 from o3d_schrodinger.retrieval.metrics import retrieval_metrics, signature_distance_matrix
@@ -118,28 +119,33 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         ``{potential: result}``, each ``result`` holding the keys of
         :func:`~o3d_schrodinger.retrieval.metrics.retrieval_metrics` plus ``potential``, ``files``,
         ``labels``, ``distance_matrix`` (``(N, N)`` ndarray), ``params`` (the keywords),
-        ``cached`` (signatures read from the cache), ``wall_time_s`` and ``emd``.
+        ``cached`` (signatures read from the cache), ``wall_time_s`` (the signatures of every
+        potential, computed together, plus this potential's distances and scores) and ``emd``.
     """
     out = {}
+    sets = [{**params, "potential": pot} for pot in potentials]
     with contextlib.ExitStack() as stack:
         if executor is None:  # one executor for every potential: the workers start once
             executor = stack.enter_context(open_executor(workers=workers, tasks=len(paths)))
-        for pot in potentials:
-            out[pot] = _evaluate_one(paths, labels, {**params, "potential": pot},
-                                     executor=executor, cache_dir=cache_dir, method=method,
-                                     progress=progress)
+        start = time.perf_counter()
+        # one task per file for every potential: the file is read and discretised once
+        all_sigs = compute_signature_sets(paths, sets, cache_dir=cache_dir, progress=progress,
+                                          executor=executor)
+        shared = time.perf_counter() - start
+    for kw, sigs in zip(sets, all_sigs):
+        out[kw["potential"]] = _evaluate_one(labels, kw, sigs, shared, method)
     return out
 
 
-def _evaluate_one(paths, labels, kw, *, executor, cache_dir, method, progress):
+def _evaluate_one(labels, kw, sigs, shared, method):
     start = time.perf_counter()
-    sigs = compute_signatures(paths, kw, cache_dir=cache_dir, progress=progress, executor=executor)
     D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]),
                                   kind=kw.get("signature", DEFAULT_SIGNATURE), bins=kw.get("bins", 120),
                                   method=method)
-    wall = time.perf_counter() - start
+    wall = shared + time.perf_counter() - start
     res = retrieval_metrics(D, labels)
-    res.update(potential=kw["potential"], files=[Path(p).name for p in paths], labels=list(labels),
+    res.update(potential=kw["potential"], files=[Path(s["path"]).name for s in sigs],
+               labels=list(labels),
                distance_matrix=D, params=kw, cached=sum(s["cached"] for s in sigs),
                wall_time_s=wall, emd=method)
     return res
