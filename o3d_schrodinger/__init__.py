@@ -10,7 +10,7 @@ One pipeline (``pipeline.describe``), data flowing one way, a subpackage per sta
 """
 
 from o3d_schrodinger._version import __version__
-from o3d_schrodinger.retrieval.collection import compute_signatures
+from o3d_schrodinger.retrieval.collection import compute_signature_sets, compute_signatures
 from o3d_schrodinger.retrieval.datasets import embedded_dataset, write_dataset
 from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
                                                 heat_kernel)
@@ -22,7 +22,7 @@ from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperator
 from o3d_schrodinger.io.mesh import MeshData, as_mesh, intensity_from_colors
 from o3d_schrodinger.discretization.operators import (bandwidth, laplacian, potential,
                                                       schrodinger_operator, vertex_gradient_norm)
-from o3d_schrodinger.pipeline import DEFAULTS, Description, describe
+from o3d_schrodinger.pipeline import DEFAULTS, Description, describe, describe_each
 from o3d_schrodinger.retrieval.metrics import (compare, distance_matrix, ranking,
                                                retrieval_metrics, signature_distance_matrix)
 from o3d_schrodinger.signature.descriptors import distance_histogram
@@ -30,8 +30,9 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 
 __all__ = [
-    "__version__", "describe", "Description", "DEFAULTS", "as_mesh", "MeshData",
-    "embedded_dataset", "write_dataset", "compute_signatures", "distance_matrix", "ranking",
+    "__version__", "describe", "describe_each", "Description", "DEFAULTS", "as_mesh", "MeshData",
+    "embedded_dataset", "write_dataset", "compute_signatures", "compute_signature_sets",
+    "distance_matrix", "ranking",
     "compare", "signature_distance_matrix",
     "retrieval_metrics",
     "intensity_from_colors", "bandwidth", "laplacian", "schrodinger_operator",

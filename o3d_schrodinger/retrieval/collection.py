@@ -554,6 +554,8 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
         if todo:
             own = executor is None
             ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
+            if ex.workers > 1:  # largest files first: the last task to end is a short one
+                todo.sort(key=lambda entry: -paths[entry[0]].stat().st_size)
             try:
                 if len(sets) == 1:  # one set: the plain task
                     fn = signature_task
