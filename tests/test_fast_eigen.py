@@ -333,6 +333,13 @@ def test_a_released_qdldl_factor_is_reused_for_the_same_pattern(bumpy):
     third, _ = shift_invert(other, factor="qdldl")  # another pattern: a fresh factorisation
     assert third._factor is not pooled and not krylov._RELEASED
     np.testing.assert_allclose(other @ third(b), b, atol=1e-10)
+    held = third._factor
+    third.release()
+    assert krylov._RELEASED[0][2] is held
+    krylov.forget_released()  # what a benchmark does between repeats: the next one is fresh
+    assert not krylov._RELEASED
+    fourth, _ = shift_invert(other, factor="qdldl")
+    assert fourth._factor is not held
 
 
 @pytest.mark.parametrize("threads", [2, 3, 4])

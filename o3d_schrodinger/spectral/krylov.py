@@ -43,7 +43,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 __all__ = ["FACTORS", "shift_invert", "count_below", "block_krylov_schur", "KrylovInfo",
-           "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice"]
+           "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice",
+           "forget_released"]
 
 log = logging.getLogger(__name__)
 FACTORS = ("auto", "cholmod", "cholespy", "qdldl", "superlu")
@@ -145,6 +146,14 @@ class _CholespySolve:
 #: smoothing step and then its shift-inverted operator on one pattern.
 _RELEASED: list = []
 _RELEASED_LOCK = threading.Lock()
+
+
+def forget_released() -> None:
+    """Drop the factor a finished solve handed back (:meth:`_QdldlSolve.release`), so the next
+    factorisation starts afresh: for a benchmark that repeats one solve, whose later runs would
+    otherwise reuse the first run's ordering."""
+    with _RELEASED_LOCK:
+        _RELEASED.clear()
 
 
 def _take_released(U: sp.csc_matrix):
