@@ -145,38 +145,11 @@ def test_smoothing_brings_the_noisy_potential_closer_to_the_clean_one():
     assert err_smooth < 0.6 * err_raw
 
 
-def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(monkeypatch):
-    """The smoothing step's QDLDL factor is handed to the eigen-solve (same pattern): the same
-    eigenpairs, to the bit, as with two fresh factorisations."""
-    from o3d_schrodinger.spectral import krylov
-
-    if krylov.factor_choice("auto", 2562) != "qdldl":
-        pytest.skip("the eigen-solve does not use QDLDL here (scikit-sparse or no OpenCL device)")
-    V, F = icosphere(4)  # 2562 vertices: the block solver, not the dense one
-    colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
-    taken = []
-    original = krylov._take_released
-
-    def spy(U):
-        solver = original(U)
-        taken.append(solver is not None)
-        return solver
-
-    monkeypatch.setattr(krylov, "_RELEASED", [])  # nothing left by an earlier solve
-    monkeypatch.setattr(krylov, "_take_released", spy)
-    shared = describe((V, F, colors), **KW)
-    assert taken == [False, True]  # the smoothing's fresh factor, then the eigen-solve's reuse
-    monkeypatch.setattr(krylov, "_take_released", lambda U: None)
-    fresh = describe((V, F, colors), **KW)
-    assert np.array_equal(shared.eigenvalues, fresh.eigenvalues)
-    assert np.array_equal(shared.eigenvectors, fresh.eigenvectors)
-
-
-def test_two_potentials_of_one_mesh_share_one_ordering(monkeypatch):
-    """describe_each with V = 0 and the texture potential: the V = 0 eigen-solve's factor goes
-    to the smoothing step and then to the second eigen-solve (one AMD ordering for three
-    factorisations); every eigenpair is the same, to the bit, as with fresh factorisations."""
-    from o3d_schrodinger.pipeline import describe_each
+@pytest.fixture
+def qdldl_takes(monkeypatch):
+    """A textured icosphere(4) (2562 vertices: the block solver, not the dense one) and the list
+    that records, for each QDLDL factorisation, whether it reused a handed-back ordering (the
+    pool starts empty); skipped where the eigen-solve does not use QDLDL."""
     from o3d_schrodinger.spectral import krylov
 
     if krylov.factor_choice("auto", 2562) != "qdldl":
@@ -191,12 +164,40 @@ def test_two_potentials_of_one_mesh_share_one_ordering(monkeypatch):
         taken.append(solver is not None)
         return solver
 
-    monkeypatch.setattr(krylov, "_RELEASED", [])
+    monkeypatch.setattr(krylov, "_RELEASED", [])  # nothing left by an earlier solve
     monkeypatch.setattr(krylov, "_take_released", spy)
-    (plain, _), (textured, _) = describe_each((V, F, colors), [dict(KW, potential="none"), KW])
-    assert taken == [False, True, True]
+    return (V, F, colors), taken
+
+
+def _no_reuse(monkeypatch):
+    from o3d_schrodinger.spectral import krylov
+
     monkeypatch.setattr(krylov, "_take_released", lambda U: None)
+
+
+def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(qdldl_takes, monkeypatch):
+    """The smoothing step's QDLDL factor is handed to the eigen-solve (same pattern): the same
+    eigenpairs, to the bit, as with two fresh factorisations."""
+    mesh, taken = qdldl_takes
+    shared = describe(mesh, **KW)
+    assert taken == [False, True]  # the smoothing's fresh factor, then the eigen-solve's reuse
+    _no_reuse(monkeypatch)
+    fresh = describe(mesh, **KW)
+    assert np.array_equal(shared.eigenvalues, fresh.eigenvalues)
+    assert np.array_equal(shared.eigenvectors, fresh.eigenvectors)
+
+
+def test_two_potentials_of_one_mesh_share_one_ordering(qdldl_takes, monkeypatch):
+    """describe_each with V = 0 and the texture potential: the V = 0 eigen-solve's factor goes
+    to the smoothing step and then to the second eigen-solve (one AMD ordering for three
+    factorisations); every eigenpair is the same, to the bit, as with fresh factorisations."""
+    from o3d_schrodinger.pipeline import describe_each
+
+    mesh, taken = qdldl_takes
+    (plain, _), (textured, _) = describe_each(mesh, [dict(KW, potential="none"), KW])
+    assert taken == [False, True, True]
+    _no_reuse(monkeypatch)
     for desc, pot in ((plain, "none"), (textured, "log-gradient")):
-        fresh = describe((V, F, colors), potential=pot, **KW)
+        fresh = describe(mesh, potential=pot, **KW)
         assert np.array_equal(desc.eigenvalues, fresh.eigenvalues)
         assert np.array_equal(desc.eigenvectors, fresh.eigenvectors)
