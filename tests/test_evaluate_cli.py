@@ -95,6 +95,7 @@ def test_table_and_figure(evaluated, capsys):
         assert row in out
     assert "none" in out and doc["potential"] in out
     assert "(24 cached)" in out
+    assert "joint (24 cached)" in out                   # both potentials' signatures, one time
     again = json.loads((root / "result.json").read_text())
     assert again["distance_matrix"] == doc["distance_matrix"]
 

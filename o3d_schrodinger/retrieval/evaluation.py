@@ -120,7 +120,9 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         :func:`~o3d_schrodinger.retrieval.metrics.retrieval_metrics` plus ``potential``, ``files``,
         ``labels``, ``distance_matrix`` (``(N, N)`` ndarray), ``params`` (the keywords),
         ``cached`` (signatures read from the cache), ``wall_time_s`` (the signatures of every
-        potential, computed together, plus this potential's distances and scores) and ``emd``.
+        potential, computed together, plus this potential's distances and scores),
+        ``computed_with`` (the potentials whose signatures shared those tasks; the table marks a
+        wall time shared by several as ``joint``) and ``emd``.
     """
     out = {}
     sets = [{**params, "potential": pot} for pot in potentials]
@@ -134,6 +136,7 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         shared = time.perf_counter() - start
     for kw, sigs in zip(sets, all_sigs):
         out[kw["potential"]] = _evaluate_one(labels, kw, sigs, shared, method)
+        out[kw["potential"]]["computed_with"] = list(potentials)
     return out
 
 
@@ -218,7 +221,8 @@ def _cell(key, res):
         return f"{v}/{res.get('queries', res.get('n'))}"
     if key == "wall_time_s":
         cached = res.get("cached")
-        return f"{v:.1f}" + (f" ({cached} cached)" if cached else "")
+        joint = len(res.get("computed_with") or ()) > 1  # one time for several potentials
+        return f"{v:.1f}" + (" joint" if joint else "") + (f" ({cached} cached)" if cached else "")
     return "nan" if isinstance(v, float) and math.isnan(v) else f"{v:.3f}"
 
 
