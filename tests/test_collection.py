@@ -14,8 +14,9 @@ from o3d_schrodinger.retrieval import collection
 from o3d_schrodinger.discretization import opencl
 from o3d_schrodinger.retrieval.collection import (compute_signature_sets, compute_signatures,
                                                   default_cache_dir, file_digest,
-                                                  labels_from_names, list_meshes, params_key,
-                                                  read_labels, signature_set_task, signature_task)
+                                                  labels_from_names, largest_first, list_meshes,
+                                                  params_key, read_labels, signature_set_task,
+                                                  signature_task)
 from o3d_schrodinger.errors import InvalidTextureError, MeshFileError, RepairWarning
 
 PARAMS = {"k": 10, "samples": 10, "bins": 16, "backend": "numpy", "signature": "histogram"}
@@ -350,3 +351,14 @@ def test_repair_warnings_reach_every_set(tmp_path):
     with pytest.warns(RepairWarning, match="seam.ply.*merged 1 duplicated") as record:
         compute_signature_sets([path], SETS, workers=1, cache_dir=False)
     assert sum(issubclass(w.category, RepairWarning) for w in record) == 2
+
+
+def test_largest_files_go_first_to_several_workers(tmp_path):
+    from types import SimpleNamespace
+
+    paths = []
+    for name, size in (("a.ply", 10), ("b.ply", 30), ("c.ply", 20), ("d.ply", 30)):
+        (tmp_path / name).write_bytes(b"x" * size)
+        paths.append(tmp_path / name)
+    assert largest_first(paths, SimpleNamespace(workers=2)) == [1, 3, 2, 0]  # ties keep order
+    assert largest_first(paths, SimpleNamespace(workers=1)) == [0, 1, 2, 3]

@@ -44,7 +44,7 @@ from o3d_schrodinger.spectral.spectrum import usable_cpus
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
            "params_key", "normalize_params", "signature_task", "signature_set_task",
-           "compute_signatures", "compute_signature_sets", "task_params",
+           "compute_signatures", "compute_signature_sets", "task_params", "largest_first",
            "default_cache_dir", "worker_pool", "Progress", "rewarn"]
 
 log = logging.getLogger(__name__)
@@ -431,6 +431,27 @@ def task_params(params: dict, executor: Executor) -> dict:
     return out
 
 
+def largest_first(paths, executor: Executor) -> list[int]:
+    """The order in which to hand the files ``paths`` to ``executor``: largest first when it
+    runs several tasks at once (a run then ends on a short task, not on a long one that started
+    last), as given otherwise.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+    executor : Executor
+
+    Returns
+    -------
+    list of int
+        Indices into ``paths``.
+    """
+    order = list(range(len(paths)))
+    if executor.workers > 1:
+        order.sort(key=lambda i: -os.stat(paths[i]).st_size)
+    return order
+
+
 def worker_pool(workers=None) -> WorkerPool:
     """A :class:`~o3d_schrodinger.retrieval.executor.WorkerPool` of ``workers`` processes
     (default: the usable CPUs), to share between several :func:`compute_signatures` calls
@@ -554,8 +575,7 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
         if todo:
             own = executor is None
             ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
-            if ex.workers > 1:  # largest files first: the last task to end is a short one
-                todo.sort(key=lambda entry: -paths[entry[0]].stat().st_size)
+            todo = [todo[j] for j in largest_first([paths[i] for i, _ in todo], ex)]
             try:
                 if len(sets) == 1:  # one set: the plain task
                     fn = signature_task

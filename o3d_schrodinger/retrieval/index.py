@@ -614,8 +614,8 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
     -------
     IndexSummary
     """
-    from o3d_schrodinger.retrieval.collection import (Progress, list_meshes, rewarn, signature_task,
-                                                      task_params)
+    from o3d_schrodinger.retrieval.collection import (Progress, largest_first, list_meshes, rewarn,
+                                                      signature_task, task_params)
     from o3d_schrodinger.retrieval.executor import open_executor
 
     folder = Path(os.fspath(folder))
@@ -642,6 +642,7 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
         ex = open_executor(workers=workers, tasks=len(todo)) if own else executor
         try:
             if todo:
+                todo = [todo[j] for j in largest_first(todo, ex)]
                 tasks = [((str(p), task_params(params, ex)), {}) for p in todo]
                 for i, outcome in ex.run(signature_task, tasks, [str(p) for p in todo]):
                     path = todo[i]
