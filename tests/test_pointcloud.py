@@ -123,3 +123,18 @@ def test_two_clusters_warn_and_keep_largest():
         d = describe_points(cloud_of(p), potential="none", keep_largest=True, **KW)
     assert d.params["n_vertices"] == len(v)
     np.testing.assert_array_equal(d.mesh.vertex_map, np.arange(len(v)))
+
+
+def test_describe_each_on_a_point_cloud_equals_describe_points():
+    """One point discretisation (neighbours, operator) for V = 0 and the texture potential: each
+    description is describe_points', bit for bit."""
+    from o3d_schrodinger.pipeline import Points, describe_each
+
+    v, _, c = bumpy([1.0, 0.8, 1.3])
+    sets = [dict(KW, potential="none"), dict(KW)]
+    out = describe_each(Points(cloud_of(v, c), neighbors=12), sets)
+    for opts, (desc, _) in zip(sets, out):
+        ref = describe_points(cloud_of(v, c), neighbors=12, **opts)
+        assert desc.params["input"] == "point cloud"
+        assert np.array_equal(desc.signature, ref.signature)
+        assert np.array_equal(desc.eigenvalues, ref.eigenvalues)
