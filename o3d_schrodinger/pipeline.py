@@ -72,8 +72,9 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs, solver_threads
 from o3d_schrodinger.timing import StageClock
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
-__all__ = ["describe", "describe_each", "describe_points", "describe_discretization", "discretize",
-           "Description", "DEFAULTS", "Options", "resolve_options", "resolve_parameters"]
+__all__ = ["describe", "describe_defaults", "describe_each", "describe_points",
+           "describe_discretization", "discretize", "Description", "DEFAULTS", "Options",
+           "resolve_options", "resolve_parameters"]
 
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale.
 T0 = 0.01
@@ -366,6 +367,18 @@ def describe(mesh, *, potential: str = "log-gradient", k: int = 100, samples: in
     return describe_discretization(disc, options, clock=clock)
 
 
+def describe_defaults() -> dict:
+    """``{keyword: default}`` of :func:`describe`'s options, read off its signature (the one
+    list of its keywords, for code that checks or completes a dict of them).
+
+    Returns
+    -------
+    dict
+    """
+    return {name: p.default for name, p in inspect.signature(describe).parameters.items()
+            if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
 def describe_each(mesh, option_sets) -> list[tuple]:
     """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
     checked and discretised once for every set that builds it alike.
@@ -394,8 +407,7 @@ def describe_each(mesh, option_sets) -> list[tuple]:
         ``timings`` of a description hold the shared stages (``mesh``, ``topology``,
         ``operator``) only for the first set that built them.
     """
-    defaults = {name: p.default for name, p in inspect.signature(describe).parameters.items()
-                if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    defaults = describe_defaults()
     built: dict = {}  # build options -> (discretisation or error, its warnings)
     out = []
     for opts in option_sets:

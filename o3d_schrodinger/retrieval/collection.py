@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import inspect
 import json
 import logging
 import os
@@ -39,7 +38,8 @@ from o3d_schrodinger._version import __version__
 from o3d_schrodinger.retrieval.cache import SignatureCache, default_cache_dir, evict, json_default
 from o3d_schrodinger.retrieval.executor import Executor, WorkerPool, open_executor, resolve_workers
 from o3d_schrodinger.discretization.opencl import ensure_pocl_cache
-from o3d_schrodinger.pipeline import describe, describe_each, resolve_parameters
+from o3d_schrodinger.pipeline import (describe, describe_defaults, describe_each,
+                                      resolve_parameters)
 from o3d_schrodinger.spectral.spectrum import usable_cpus
 
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
@@ -55,7 +55,6 @@ MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 #: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
 _NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
 _CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
-_DESCRIBE = describe
 
 
 def list_meshes(folder) -> list[Path]:
@@ -190,12 +189,6 @@ def file_digest(path) -> str:
     return h.hexdigest()
 
 
-def _describe_defaults() -> dict:
-    sig = inspect.signature(_DESCRIBE)  # the real one, also while a test wraps ``describe``
-    return {name: p.default for name, p in sig.parameters.items()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY}
-
-
 def normalize_params(params) -> dict:
     """``params`` with every :func:`~o3d_schrodinger.describe` default filled in, the
     dimensionless constants resolved (``t0=None`` becomes the current default value) and the
@@ -223,7 +216,7 @@ def normalize_params(params) -> dict:
         params = {}
     if not isinstance(params, dict):
         raise TypeError(f"params must be a dict of describe() keywords, got {type(params).__name__}")
-    defaults = _describe_defaults()
+    defaults = describe_defaults()  # pipeline's own describe, also while a test wraps ours
     unknown = sorted(set(params) - set(defaults))
     if unknown:
         raise TypeError(f"params has names describe() does not take: {unknown}; "
