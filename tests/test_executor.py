@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from conftest import IN_CI
@@ -41,6 +43,21 @@ def test_serial_gives_a_failing_task_back_as_its_outcome():
 
 def test_every_executor_is_an_executor():
     assert all(issubclass(c, Executor) for c in (SerialExecutor, WorkerPool, DaskExecutor))
+
+
+def test_workers_run_this_package_whatever_the_working_folder_holds(tmp_path, monkeypatch):
+    """A folder named like the package in the working directory (a checkout of another version)
+    does not stand in for the package the parent runs: the workers import the parent's."""
+    import o3d_schrodinger
+
+    fake = tmp_path / "o3d_schrodinger"
+    fake.mkdir()
+    (fake / "__init__.py").write_text("raise ImportError('the working folder copy')\n")
+    monkeypatch.chdir(tmp_path)
+    with open_executor("processes", workers=2) as pool:
+        got = dict(pool.run(_probe, [(("package",), {}), (("package",), {})]))
+    here = str(Path(o3d_schrodinger.__file__).resolve().parent)
+    assert got == {0: here, 1: here}
 
 
 def test_process_pool_and_local_dask_give_the_serial_pairs():

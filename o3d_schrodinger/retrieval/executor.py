@@ -321,8 +321,12 @@ class _Worker:
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         env.setdefault("MKL_NUM_THREADS", "1")
         env["O3DS_PARENT_PID"] = str(os.getpid())
+        # the parent's package ahead of the working directory, which "-c" puts first on the
+        # path: a checkout in the current folder must not stand in for the package running here
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", "from o3d_schrodinger.retrieval.executor import _worker_main; _worker_main()"],
+            [sys.executable, "-c", "import sys; sys.path.insert(0, sys.argv[1]); from "
+             "o3d_schrodinger.retrieval.executor import _worker_main; _worker_main()",
+             _PACKAGE_PARENT],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env,
             start_new_session=False)
         self.task = None  # (index, label) while busy
@@ -508,8 +512,8 @@ def _worker_main() -> None:
 
 def _probe(action: str, value=None):
     """A task for checking the pool itself: ``"crash"`` kills its worker with SIGSEGV,
-    ``"sleep"`` sleeps ``value`` seconds, ``"pid"`` returns the worker's pid, anything else
-    returns ``value``."""
+    ``"sleep"`` sleeps ``value`` seconds, ``"pid"`` returns the worker's pid, ``"package"`` the
+    folder of the ``o3d_schrodinger`` it imported, anything else returns ``value``."""
     if action == "crash":
         os.kill(os.getpid(), signal.SIGSEGV)
     if action == "sleep":
@@ -518,4 +522,6 @@ def _probe(action: str, value=None):
         time.sleep(float(value))
     if action == "pid":
         return os.getpid()
+    if action == "package":
+        return str(Path(__file__).resolve().parents[1])
     return value
