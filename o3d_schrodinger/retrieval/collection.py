@@ -55,6 +55,10 @@ MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 #: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
 _NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
 _CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
+#: Bump when the numbers a signature is computed from change within one version (2: the eigen-
+#: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
+#: entry computed by the earlier code is not read as this code's.
+_NUMERICS = 2
 
 
 def list_meshes(folder) -> list[Path]:
@@ -253,7 +257,8 @@ def params_key(params: dict) -> str:
     ValueError
         As :func:`normalize_params`.
     """
-    payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT}
+    payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT,
+               "numerics": _NUMERICS}
     text = json.dumps(payload, sort_keys=True, default=json_default)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 

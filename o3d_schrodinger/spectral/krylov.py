@@ -14,6 +14,8 @@ ARPACK's implicitly restarted Lanczos spends most of its time in level-2 BLAS
   rank deficient;
 * thick restarts (Krylov-Schur, Stewart 2001): the best Ritz vectors are kept, the converged
   leading ones are locked (no longer rotated), the rest of the basis is rebuilt;
+* the shift-invert point may lie inside the wanted eigenvalues (:func:`interior_shift_invert`:
+  QDLDL's ``LDL^T`` of an indefinite matrix, whose inertia counts the eigenvalues below it);
 * convergence when every wanted Ritz pair has ``||T x - theta x|| <= tol * |theta|``, read off the
   Krylov relation ``T Q = Q H + Q_next B`` (no extra solve).
 
@@ -44,7 +46,7 @@ import scipy.sparse.linalg as sla
 
 __all__ = ["FACTORS", "shift_invert", "count_below", "block_krylov_schur", "KrylovInfo",
            "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice",
-           "forget_released"]
+           "forget_released", "interior_shift_invert"]
 
 log = logging.getLogger(__name__)
 FACTORS = ("auto", "cholmod", "cholespy", "qdldl", "superlu")
@@ -169,7 +171,9 @@ def _take_released(U: sp.csc_matrix):
 
 
 class _QdldlSolve:
-    """``solve(B)`` with a QDLDL ``LDL^T`` (AMD order, no pivoting) of a positive definite matrix.
+    """``solve(B)`` with a QDLDL ``LDL^T`` (AMD order, no pivoting) of a positive definite matrix
+    (``definite=False``: of a symmetric indefinite one, all of whose pivots are non-zero; its
+    ``negative`` pivots count its negative eigenvalues).
 
     It factorises 2x faster than cholespy's nested-dissection ``LL^T`` at 20k-50k rows. QDLDL
     itself solves one right-hand side at a time; a block of them goes to the OpenCL kernel
@@ -179,12 +183,12 @@ class _QdldlSolve:
     handed back with :meth:`release` is refactorised in place (its ordering reused).
     """
 
-    def __init__(self, A: sp.csc_matrix):
+    def __init__(self, A: sp.csc_matrix, *, definite: bool = True):
         import qdldl
 
         self.n = A.shape[0]
-        U = sp.triu(A, format="csc")
-        U.sort_indices()
+        self._definite = definite
+        U = self._upper(A)
         factor = _take_released(U)
         if factor is None:
             factor = qdldl.Solver(U, upper=True)
@@ -192,12 +196,42 @@ class _QdldlSolve:
             factor.update(U, upper=True)
         self._pattern = (U.indptr, U.indices)
         self._factor = factor
-        self._tables = factor.factors()  # L, D, P
-        d = self._tables[1]
-        if not (np.all(np.isfinite(d)) and np.all(d > 0)):
-            raise ValueError("not positive definite (a pivot <= 0)")
+        self._read_factor()
+
+    @staticmethod
+    def _upper(A):
+        U = sp.triu(A, format="csc")
+        U.sort_indices()
+        return U
+
+    def _read_factor(self):
+        self._tables = self._factor.factors()  # L, D, P
+        L, d = self._tables[0], self._tables[1]
+        if not np.all(np.isfinite(d)) or not np.all(d > 0 if self._definite else d != 0):
+            raise ValueError("not positive definite (a pivot <= 0)" if self._definite
+                             else "a zero or non-finite pivot")
+        #: Negative pivots: the eigenvalues of ``A`` below 0 (Sylvester's law of inertia).
+        self.negative = int(np.count_nonzero(d < 0))
+        #: ``max |L_ij|``: the growth of the factorisation (1-5 for a definite ``A``; an
+        #: indefinite ``A`` close to singular gives large multipliers and a less accurate solve).
+        self.growth = float(np.abs(L.data).max()) if L.nnz else 0.0
         self._device = None  # device copies of the factor, made at the first block solve
         self._blocks = {}    # right-hand side, work and solution buffers of the last block width
+
+    def refactor(self, A: sp.csc_matrix) -> None:
+        """Factorise ``A``, of this solver's pattern, in its place (the ordering reused).
+
+        Raises
+        ------
+        ValueError
+            A pivot that the solver does not accept (see the constructor), or another pattern.
+        """
+        U = self._upper(A)
+        if not (np.array_equal(U.indptr, self._pattern[0])
+                and np.array_equal(U.indices, self._pattern[1])):
+            raise ValueError("refactor needs the sparsity pattern of the first factorisation")
+        self._factor.update(U, upper=True)
+        self._read_factor()
 
     def release(self) -> None:
         """Done with this solver: hand its factorisation to the next QDLDL factorisation of the
@@ -332,6 +366,85 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
         pass
     lu = sla.splu(A, permc_spec="MMD_AT_PLUS_A")
     return lu.solve, "superlu"
+
+
+#: :func:`interior_shift_invert` (``eigenpairs(interior=True)``) shifts into the wanted spectrum,
+#: to about this fraction of the ``k`` wanted eigenvalues below the shift. Weyl's law
+#: (``N(lambda) ~ area lambda / 4 pi``) places the shift; the inertia of its ``LDL^T`` counts the
+#: eigenvalues below it.
+#: With the shift below the spectrum the last wanted eigenvalues converge at the rate of their
+#: gap relative to ``lambda_k - sigma``; from inside it is relative to about half that. On TOSCA's
+#: michael0 (52k vertices, k = 100): 304 solves and 1 restart against 376 solves and 2 restarts,
+#: 288 at a fraction of 0.5 (``benchmarks/bench_peers.py`` times it).
+INTERIOR_FRACTION = 0.45
+#: The counts of eigenvalues below an interior shift that are accepted, as fractions of ``k``:
+#: more than half of them and the ``k`` eigenvalues nearest the shift may not be the lowest.
+INTERIOR_RANGE = (0.25, 0.5)
+#: Largest ``max |L_ij|`` of an interior ``LDL^T`` accepted (1-5 below the spectrum, 40-200 inside
+#: it on TOSCA; 1e4 next to an eigenvalue gave eigenvalues to 6e-11 instead of 2e-12).
+INTERIOR_GROWTH = 1e3
+#: Factorisations tried for an interior shift before the solve shifts below the spectrum.
+INTERIOR_TRIES = 3
+
+
+def interior_shift_invert(S: sp.spmatrix, k: int, lower: float, area: float):
+    """A QDLDL ``LDL^T`` of ``S - sigma I`` for a shift ``sigma`` inside the lowest ``k``
+    eigenvalues of the symmetric ``S``, or None when none was accepted in ``INTERIOR_TRIES``
+    factorisations.
+
+    ``sigma`` starts at Weyl's estimate of the ``INTERIOR_FRACTION k``-th eigenvalue above
+    ``lower`` and moves by the count of negative pivots (toward the middle of ``INTERIOR_RANGE``)
+    until that count lies in ``INTERIOR_RANGE`` and the factorisation's growth is below
+    ``INTERIOR_GROWTH``. The later factorisations reuse the first one's ordering.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+        A generalised problem's ``M^-1/2 S M^-1/2``.
+    k : int
+        The number of lowest eigenvalues wanted.
+    lower : float
+        A bound below the spectrum.
+    area : float
+        The sum of the mass (the surface area): Weyl's law ``N(lambda) ~ area lambda / 4 pi``.
+
+    Returns
+    -------
+    (solve, sigma) or None
+        ``solve(B) = (S - sigma I)^-1 B``, with ``solve.negative`` eigenvalues of ``S`` below
+        ``sigma``; its owner calls ``solve.release()`` when done.
+    """
+    if not (np.isfinite(area) and area > 0):
+        return None
+    n = S.shape[0]
+    eye = sp.eye(n, format="csc")
+    low, high = (f * k for f in INTERIOR_RANGE)
+    aim = 0.5 * (low + high)
+    sigma = lower + 4.0 * np.pi * INTERIOR_FRACTION * k / area
+    solver = None
+    for _ in range(INTERIOR_TRIES):
+        A = (S - sigma * eye).tocsc()
+        count = None
+        try:
+            if solver is None:
+                solver = _QdldlSolve(A, definite=False)
+            else:
+                solver.refactor(A)
+        except (ValueError, RuntimeError) as exc:  # a zero pivot
+            log.debug("interior shift %.6g: %s", sigma, exc)
+        else:
+            count = solver.negative
+            if low <= count <= high and solver.growth <= INTERIOR_GROWTH:
+                return solver, sigma
+        log.debug("interior shift %.6g: %s eigenvalues below, growth %s", sigma, count,
+                  None if solver is None else f"{solver.growth:.3g}")
+        if count is None or low <= count <= high:  # off an eigenvalue it sits next to
+            sigma = lower + 0.97 * (sigma - lower)
+        else:  # the count grows about linearly with sigma (Weyl)
+            sigma = lower + (sigma - lower) * min(aim / max(count, 1), 2.0)
+    if solver is not None:
+        solver.release()
+    return None
 
 
 def qdldl_available() -> bool:

@@ -3,7 +3,9 @@
 Both solvers work on the shift-inverted operator ``(S - sigma I)^-1`` with the shift below the
 spectrum: scipy's ``eigsh`` with ``sigma = 0`` fails on a Laplacian ("Factor is exactly
 singular"), so ``sigma = min(V) - lambda_unit`` where ``S - min(V) I`` is positive semi-definite
-and ``lambda_unit`` is the operator's natural small eigenvalue scale.
+and ``lambda_unit`` is the operator's natural small eigenvalue scale. The block solver with a
+mass and QDLDL shifts inside the wanted eigenvalues instead (``interior=True``, about 20 % fewer
+solves), and proves by the inertia of that shift that the pairs it found are the lowest.
 
 ``method="block"`` (the default for all but tiny operators) is the block Krylov-Schur solver of
 :mod:`~o3d_schrodinger.spectral.krylov`: level-3 BLAS and multi-right-hand-side solves, with CHOLMOD when
@@ -26,9 +28,10 @@ import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.spectral.krylov import (FACTORS, REORTH, ROW_PARTS, block_krylov_schur,
-                                             count_below, shift_invert)
+                                             count_below, factor_choice,
+                                             interior_shift_invert, shift_invert)
 
-__all__ = ["eigenpairs", "blas_threads", "solver_threads", "usable_cpus", "THREADS_ENV",
+__all__ = ["eigenpairs", "rayleigh_quotients", "blas_threads", "solver_threads", "usable_cpus", "THREADS_ENV",
            "AUTO_THREADS_MAX", "check_operator", "check_converged", "default_shift", "METHODS"]
 
 log = logging.getLogger(__name__)
@@ -238,28 +241,54 @@ def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -
     return int(np.diff(bounds).max())
 
 
-def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1):
-    """Block Krylov-Schur; a count of the eigenvalues below the largest found
+def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=None):
+    """``(vals, vecs, S vecs or None)`` by block Krylov-Schur; a count of the eigenvalues below the largest found
     (:func:`~o3d_schrodinger.spectral.krylov.count_below`) proves none was missed, else the block grows.
 
     A block Krylov space of ``block`` random start vectors holds ``min(m, block)`` directions of
     an eigenspace of multiplicity ``m``: only a cluster of more than ``block`` eigenvalues can
     lose members, and then ``block`` of them are found. ``verify="auto"`` therefore counts only
     when a found cluster (within ``CLUSTER_RTOL``) has ``block`` members or more; ``True``
-    always counts; ``False`` never."""
+    always counts; ``False`` never.
+
+    With ``area`` (the mass's sum) and QDLDL, the solve is shifted inside the spectrum first
+    (:func:`~o3d_schrodinger.spectral.krylov.interior_shift_invert`). The ``k`` pairs nearest
+    that shift are the ``k`` lowest exactly when every eigenvalue below it (the factor's
+    negative pivots) is among them; when one is not, the solve runs again from ``shift``, below
+    the spectrum. The eigenvalues of an interior solve are the Rayleigh quotients of its vectors
+    (:func:`rayleigh_quotients`): ``sigma + 1 / theta`` carries the indefinite factorisation's
+    round-off, 1e-11 relative on TOSCA against 1e-12 for the quotients."""
     n = S.shape[0]
+    inner = None
+    if area is not None and factor_choice(factor, n) == "qdldl":
+        inner = interior_shift_invert(S, k, shift, area)
+    if inner is not None:
+        solve, centre = inner
+        try:
+            out = _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve,
+                                  "qdldl", centre=centre, below=solve.negative)
+        finally:
+            solve.release()
+        if out is not None:
+            return rayleigh_quotients(S, out[1])
     A = (S - shift * sp.eye(n, format="csc")).tocsc()
     solve, name = shift_invert(A, factor=factor)
     try:
-        return _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name)
+        return (*_block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve,
+                                 name), None)
     finally:
         if name == "qdldl":  # the next factorisation of this pattern (another potential of the
             solve.release()  # same mesh, its smoothing step) reuses the ordering
 
 
-def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name):
+def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name,
+                    centre=None, below=None):
+    """The remedies of :func:`_solve_block` around one factorisation ``solve`` of
+    ``S - centre I`` (``centre`` defaults to ``shift``). With ``below`` (the eigenvalues under an
+    interior ``centre``), None when the pairs found miss one of them."""
     n = S.shape[0]
     reorth = REORTH
+    centre = shift if centre is None else centre
     while True:
         try:
             theta, vecs, info = block_krylov_schur(solve, n, k, block=block, rng=rng,
@@ -275,36 +304,78 @@ def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve
             log.info("block solver did not converge with block %d: trying %d", block, block * 2)
             block *= 2
             continue
-        vals = shift + 1.0 / theta
-        log.debug("block Krylov-Schur (%s, block %d): %s", name, block, info.as_dict())
-        if not verify or np.any(theta <= 0):  # count check only for a shift below the spectrum
+        vals = centre + 1.0 / theta
+        log.debug("block Krylov-Schur (%s, block %d, shift %.6g): %s", name, block, centre,
+                  info.as_dict())
+        if below is not None:
+            found = int(np.count_nonzero(theta < 0))
+            if (found < below and largest_cluster(vals, shift) >= block
+                    and block * 2 <= BLOCK_MAX and _basis_fits(n, k, block * 2)):
+                log.info("%d eigenvalue(s) below the interior shift missed with block %d (a "
+                         "larger cluster): trying %d", below - found, block, block * 2)
+                block *= 2
+                continue
+            if found != below:
+                log.info("interior shift %.6g: %d of the %d eigenvalues below it found; "
+                         "solving from below the spectrum", centre, found, below)
+                return None
+        elif np.any(theta <= 0):  # a shift inside the spectrum: the pairs nearest it
+            return vals, vecs
+        if not verify:
             return vals, vecs
         if verify == "auto" and largest_cluster(vals, shift) < block:
             log.debug("no cluster of %d found: no eigenvalue can be missing", block)
             return vals, vecs
         top = float(vals.max())
         x = top - COUNT_BAND * (top - shift)
-        below = count_below(S, x, factor=factor)
+        below_x = count_below(S, x, factor=factor)
         found = int(np.count_nonzero(vals < x))
-        if below is None:
+        if below_x is None:
             log.warning("eigen-solver: the eigenvalue count below %.6g could not be made (no "
                         "LDL^T without pivoting): missed eigenvalues are not ruled out", x)
-        if below is None or below == found:
+        if below_x is None or below_x == found:
             return vals, vecs
-        if below < found:
+        if below_x < found:
             raise RuntimeError(f"{found} eigenvalues found below {x:.6g} but the matrix has "
-                               f"{below} (spurious eigenpairs)")
+                               f"{below_x} (spurious eigenpairs)")
         if block * 2 > BLOCK_MAX or not _basis_fits(n, k, block * 2):
-            raise RuntimeError(f"{below - found} eigenvalue(s) below {x:.6g} were missed with "
+            raise RuntimeError(f"{below_x - found} eigenvalue(s) below {x:.6g} were missed with "
                                f"block {block}")
         log.info("%d eigenvalue(s) missed with block %d (a larger cluster): trying %d",
-                 below - found, block, block * 2)
+                 below_x - found, block, block * 2)
         block *= 2
+
+
+def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray):
+    """``x^T S x / x^T x`` of every column of ``vecs``, ascending, with the columns and ``S X``
+    in that order.
+
+    For the low eigenvectors of a mesh operator the quotient's round-off is far below
+    ``eps ||S||``, and its error from the vector's is quadratic.
+
+    Parameters
+    ----------
+    S : (n, n) sparse symmetric matrix
+    vecs : (n, k) array_like of float
+
+    Returns
+    -------
+    vals : (k,) float64, ascending
+    vecs : (n, k) float64, C-ordered, the columns in the order of ``vals``
+    products : (n, k) float64, ``S vecs`` (for :func:`check_converged`)
+    """
+    X = np.ascontiguousarray(vecs, dtype=np.float64)  # scipy's product is 1.8x faster on rows
+    SX = np.asarray(sp.csr_matrix(S) @ X)
+    vals = np.einsum("ij,ij->j", X, SX) / np.einsum("ij,ij->j", X, X)
+    order = np.argsort(vals, kind="stable")
+    if np.array_equal(order, np.arange(order.size)):
+        return vals, X, SX
+    return vals[order], np.ascontiguousarray(X[:, order]), np.ascontiguousarray(SX[:, order])
 
 
 def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed: int = 0,
                     rng=None, residual_rtol: float = RESIDUAL_RTOL,
-                    ortho_tol: float = ORTHO_TOL) -> dict:
+                    ortho_tol: float = ORTHO_TOL, products: np.ndarray | None = None) -> dict:
     """Check computed eigenpairs of the symmetric ``S`` against the eigen-equation itself.
 
     Parameters
@@ -320,6 +391,8 @@ def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed:
         Accepted ``max_j ||S x_j - lambda_j x_j|| / ||S||_1`` and ``||X^T X - I||`` (estimated
         as the largest ``||(X^T X - I) g|| / ||g||`` over ``PROBES`` Gaussian ``g``: ``k n``
         work a probe instead of ``k^2 n`` for the whole Gram matrix).
+    products : (n, k) array_like of float, optional
+        ``S vecs``, when the caller has it (:func:`rayleigh_quotients`).
 
     Returns
     -------
@@ -332,7 +405,8 @@ def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed:
         A check fails: the eigenpairs are wrong, whatever the solver reported.
     """
     norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
-    R = S @ vecs - vecs * vals
+    SX = sp.csr_matrix(S) @ np.ascontiguousarray(vecs) if products is None else products
+    R = SX - vecs * vals
     residual = float(np.linalg.norm(R, axis=0).max()) / max(norm, np.finfo(float).tiny)
     G = np.random.default_rng(seed if rng is None else rng).standard_normal((vecs.shape[1], PROBES))
     D = vecs.T @ (vecs @ G) - G
@@ -355,7 +429,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                tol: float = 0.0, threads: int | None = 1, seed: int = 0, rng=None,
                psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: str = "auto", block: int = 8,
-               factor: str = "auto", verify: bool | str = "auto"):
+               factor: str = "auto", verify: bool | str = "auto", interior: bool = True):
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
     Parameters
@@ -404,6 +478,12 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         ``LDL^T``) and grow the block until none is missed. ``"auto"`` counts only when a
         cluster of ``block`` or more eigenvalues was found, the only case in which a block
         Krylov space can miss one (see ``_solve_block``); ``True`` always counts.
+    interior : bool
+        Block solver with a ``mass`` and QDLDL: shift inside the wanted spectrum (at Weyl's
+        estimate of the ``krylov.INTERIOR_FRACTION k``-th eigenvalue, checked by the inertia of the
+        factorisation), where the Krylov space converges in about 20 % fewer solves; the pairs
+        found are proved to be the lowest ``k`` by the count of eigenvalues below that shift,
+        else the solve is repeated from ``shift``. False: from ``shift`` only.
 
     Returns
     -------
@@ -457,6 +537,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     if which == "block" and threads:
         own, threads = int(threads), 1
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
+    products = None  # S vecs, when the solver computed it
     try:
         with ctx:
             if which == "dense":
@@ -464,8 +545,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                 near = np.argsort(np.abs(vals - shift), kind="stable")[:k]
                 vals, vecs = vals[near], vecs[:, near]
             elif which == "block":
-                vals, vecs = _solve_block(S, k, shift, tol, gen, int(block), factor, verify,
-                                          own)
+                area = float(mass.sum()) if interior and mass is not None else None
+                vals, vecs, products = _solve_block(S, k, shift, tol, gen, int(block), factor,
+                                                    verify, own, area)
             else:
                 vals, vecs = _solve_scipy(S, k, shift, tol, gen, maxiter)
     except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -474,10 +556,11 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     order = np.argsort(vals, kind="stable")
     if not np.array_equal(order, np.arange(order.size)):  # the block solver returns them sorted
         vals, vecs = vals[order], vecs[:, order]
+        products = None if products is None else products[:, order]
     if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
         raise SpectrumError("eigen-solver returned non-finite eigenpairs")
     if which != "dense":  # LAPACK is backward stable; the iterative solvers are checked
-        checks = check_converged(S, vals, vecs, rng=gen)
+        checks = check_converged(S, vals, vecs, rng=gen, products=products)
         log.debug("eigen-solver (%s) checks: %s", which, checks)
     # round-off in the eigenvalues is relative to the operator's norm, not to the eigenvalues
     # computed (which may all be tiny when the operator falls apart)
