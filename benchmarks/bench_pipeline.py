@@ -158,7 +158,8 @@ def main(argv=None):
     blas = [f"{i['internal_api']} {i['num_threads']} threads" for i in threadpool_info()
             if i.get("user_api") == "blas"]
     print(f"BLAS: {', '.join(blas) or 'unknown'}; factorisation: "
-          f"{factor_choice('auto', 60000)} below 100k vertices, {factor_choice('auto', 200000)} above\n")
+          f"{factor_choice('auto', 60000)} at 60k vertices, {factor_choice('auto', 210000)} at "
+          f"210k, {factor_choice('auto', 10**6)} at 1M\n")
     eig_rows, desc_rows, asm_rows = [], [], []
     for name, mesh in load_meshes(args.data).items():
         if args.assembly_only:

@@ -357,7 +357,8 @@ def test_block_solver_threads_give_the_same_bits(bumpy, threads):
 def test_auto_factor_takes_qdldl_only_with_a_device(opencl_required, monkeypatch):
     monkeypatch.setattr(krylov, "cholmod_available", lambda: False)
     assert krylov.factor_choice("auto", 50_000) == "qdldl"
-    assert krylov.factor_choice("auto", krylov.CHOLESPY_MIN) == "cholespy"
+    assert krylov.factor_choice("auto", 210_000) == "qdldl"
+    assert krylov.factor_choice("auto", krylov.QDLDL_MAX + 1) == "cholespy"
     monkeypatch.setattr(krylov, "_opencl_available", lambda: False)
     assert krylov.factor_choice("auto", 50_000) == "cholespy"
     monkeypatch.setattr(krylov, "cholespy_available", lambda: False)

@@ -25,15 +25,15 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from o3d_schrodinger.spectral.krylov import factor_choice, qdldl_available, shift_invert
+from o3d_schrodinger.spectral.krylov import (QDLDL_MAX, factor_choice, qdldl_available,
+                                             shift_invert)
 
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
-#: Largest mesh whose smoothing step is factorised by QDLDL (AMD order, simplicial): on one
-#: thread it took 0.38 s against cholespy's 0.62 s at 52k vertices and 2.6 s against 3.3 s at
-#: 210k, but the gradient stage of a million took 128 s with it against 48 s, where
-#: cholespy's supernodes win (benchmarks/bench_large.py).
-QDLDL_MAX = 250_000
+# QDLDL_MAX: the largest mesh whose smoothing step is factorised by QDLDL (AMD order,
+# simplicial), as the eigen-solve's: on one thread it took 0.38 s against cholespy's 0.62 s at
+# 52k vertices and 2.6 s against 3.3 s at 210k, but the gradient stage of a million took 128 s
+# with it against 48 s, where cholespy's supernodes win (benchmarks/bench_large.py).
 #: Default texture length, as a fraction of ``sqrt(area)`` (see :func:`texture_length`).
 TEXTURE_SCALE = 0.05
 
@@ -136,7 +136,7 @@ def heat_smooth(L, values, tau: float, *, mass=None) -> np.ndarray:
     Notes
     -----
     ``M + tau L`` is symmetric positive definite; it is factorised once (QDLDL's ``LDL^T`` up to
-    :data:`QDLDL_MAX` rows, else the eigen-solver's factorisation; SuperLU as the fallback).
+    :data:`~o3d_schrodinger.spectral.krylov.QDLDL_MAX` rows, else the eigen-solver's factorisation; SuperLU as the fallback).
 
     Examples
     --------

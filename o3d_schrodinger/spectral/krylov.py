@@ -21,7 +21,7 @@ ARPACK's implicitly restarted Lanczos spends most of its time in level-2 BLAS
 
 The factorisation (``factor=``, :func:`factor_choice`) is a sparse Cholesky where one is
 installed: CHOLMOD through scikit-sparse (``cholmod``; needs SuiteSparse from the system);
-without it, below ``CHOLESPY_MIN`` rows and with an OpenCL device, QDLDL's ``LDL^T`` (``qdldl``,
+without it, up to ``QDLDL_MAX`` rows and with an OpenCL device, QDLDL's ``LDL^T`` (``qdldl``,
 pip wheels) with its block solves in ``kernels/ldl.cl``; else CHOLMOD inside cholespy's
 self-contained wheels (``cholespy``, a plain pip dependency); else SuperLU (scipy, symmetric mode,
 minimum degree on ``A + A^T``). An indefinite shifted matrix falls back to SuperLU with partial
@@ -46,7 +46,7 @@ import scipy.sparse.linalg as sla
 
 __all__ = ["FACTORS", "shift_invert", "count_below", "block_krylov_schur", "KrylovInfo",
            "cholmod_available", "cholespy_available", "qdldl_available", "factor_choice",
-           "forget_released", "interior_shift_invert"]
+           "forget_released", "interior_shift_invert", "QDLDL_MAX", "CHOLESPY_MIN"]
 
 log = logging.getLogger(__name__)
 FACTORS = ("auto", "cholmod", "cholespy", "qdldl", "superlu")
@@ -83,8 +83,14 @@ def cholespy_available() -> bool:
 #: ``factor="auto"`` with both CHOLMODs installed: scikit-sparse's simplicial factor below this
 #: many rows (it factorises 3x faster at 20k-50k), cholespy's supernodal one from here (its
 #: multi-right-hand-side solves are 1.6x faster at 210k; bench: benchmarks/bench_peers.py).
-#: Without scikit-sparse, QDLDL with the OpenCL block solve below it (see :class:`_QdldlSolve`).
 CHOLESPY_MIN = 100_000
+#: ``factor="auto"`` without scikit-sparse: QDLDL with the OpenCL block solve (see
+#: :class:`_QdldlSolve`) up to this many rows, cholespy above. QDLDL's ``LDL^T`` also allows the
+#: shift inside the spectrum (:func:`interior_shift_invert`): at 210k rows an eigen-solve took
+#: 14.2 s against cholespy's 16.6 s below the spectrum with one thread, 10.7 s against 14.5 s
+#: with two. Its AMD order fills more than cholespy's supernodal nested dissection: the smoothing
+#: step of a million vertices took 128 s with it against 48 s (``benchmarks/bench_large.py``).
+QDLDL_MAX = 250_000
 
 
 def _opencl_available() -> bool:
@@ -102,8 +108,8 @@ def factor_choice(factor: str = "auto", n: int = 0) -> str:
     factor : {"auto", "cholmod", "cholespy", "qdldl", "superlu"}
     n : int
         Rows of the matrix. ``auto``: with scikit-sparse installed, its CHOLMOD below
-        ``CHOLESPY_MIN`` rows and cholespy from there (when installed); without it, QDLDL below
-        ``CHOLESPY_MIN`` rows when an OpenCL device solves its blocks (it factorises 2x faster
+        ``CHOLESPY_MIN`` rows and cholespy from there (when installed); without it, QDLDL up
+        to ``QDLDL_MAX`` rows when an OpenCL device solves its blocks (it factorises 2x faster
         than cholespy and solves a block of 8 in ~0.7 of the time at 50k rows), else cholespy;
         SuperLU when none is installed.
 
@@ -117,7 +123,7 @@ def factor_choice(factor: str = "auto", n: int = 0) -> str:
         return factor
     if cholmod_available():
         return "cholespy" if n >= CHOLESPY_MIN and cholespy_available() else "cholmod"
-    if n < CHOLESPY_MIN and qdldl_available() and _opencl_available():
+    if n <= QDLDL_MAX and qdldl_available() and _opencl_available():
         return "qdldl"  # (cholespy is not imported: 30 ms of a one-file process)
     return "cholespy" if cholespy_available() else "superlu"
 
