@@ -57,6 +57,22 @@ def icosphere(subdivisions: int = 3, radius: float = 1.0):
     return v, np.asarray(m.triangles).astype(np.int64)
 
 
+def cluster_angles(vals, X, Y, rel=1e-3):
+    """Largest sine of the angle between span(X_c) and span(Y_c) over eigenvalue clusters ``c``
+    (consecutive eigenvalues within ``rel``), the last, possibly cut, cluster excluded."""
+    groups = [[0]]
+    for i in range(1, len(vals)):
+        if vals[i] - vals[i - 1] <= rel * abs(vals[i]):
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    worst = 0.0
+    for c in groups[:-1]:
+        A, B = X[:, c], Y[:, c]
+        worst = max(worst, np.linalg.norm(A - B @ (B.T @ A), 2))
+    return worst
+
+
 def striped_colors(vertices, frequency: float = 3.0):
     """Grey-level stripes along z, as (n, 3) colours in [0, 1]."""
     z = vertices[:, 2] / np.abs(vertices[:, 2]).max()

@@ -18,7 +18,7 @@ from o3d_schrodinger.discretization.operators import (bandwidth, edge_lengths, l
 from o3d_schrodinger.spectral.spectrum import check_converged, default_shift, eigenpairs
 from o3d_schrodinger.discretization.topology import build_topology
 
-from conftest import icosphere
+from conftest import cluster_angles, icosphere
 
 FACTORS = (["superlu"] + (["cholmod"] if cholmod_available() else [])
            + (["cholespy"] if cholespy_available() else [])
@@ -33,22 +33,6 @@ def bumpy_operator(subdivisions=3, seed=1):
     L = laplacian(v, f, bandwidth(v, f), backend="numpy")
     V = 5.0 * natural_scale(L, v, f) * rng.random(len(v))
     return (L + sp.diags(V)).tocsr()
-
-
-def cluster_angles(vals, X, Y, rel=1e-3):
-    """Largest sine of the angle between span(X_c) and span(Y_c) over eigenvalue clusters ``c``
-    (consecutive eigenvalues within ``rel``), the last, possibly cut, cluster excluded."""
-    groups = [[0]]
-    for i in range(1, len(vals)):
-        if vals[i] - vals[i - 1] <= rel * abs(vals[i]):
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    worst = 0.0
-    for c in groups[:-1]:
-        A, B = X[:, c], Y[:, c]
-        worst = max(worst, np.linalg.norm(A - B @ (B.T @ A), 2))
-    return worst
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from o3d_schrodinger.spectral import spectrum
 from o3d_schrodinger.spectral.krylov import interior_shift_invert, qdldl_available
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 
-from conftest import icosphere
+from conftest import cluster_angles, icosphere
 
 pytestmark = pytest.mark.skipif(not qdldl_available(), reason="qdldl is not installed")
 K_WANTED = 100
@@ -41,17 +41,7 @@ def scaled(S, mass):
 def space_error(vals, X, Y, mass, rel=1e-6):
     """Largest sine between matching eigenspaces (M inner product), last cluster excluded."""
     w = np.sqrt(mass)[:, None]
-    X, Y = X * w, Y * w
-    groups = [[0]]
-    for i in range(1, len(vals)):
-        if vals[i] - vals[i - 1] <= rel * abs(vals[i]):
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    worst = 0.0
-    for c in groups[:-1]:
-        worst = max(worst, np.linalg.norm(X[:, c] - Y[:, c] @ (Y[:, c].T @ X[:, c]), 2))
-    return worst
+    return cluster_angles(vals, X * w, Y * w, rel)
 
 
 def spy_solves(monkeypatch):
