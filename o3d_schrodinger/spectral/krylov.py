@@ -380,8 +380,9 @@ def shift_invert(A: sp.spmatrix, *, factor: str = "auto"):
 #: eigenvalues below it.
 #: With the shift below the spectrum the last wanted eigenvalues converge at the rate of their
 #: gap relative to ``lambda_k - sigma``; from inside it is relative to about half that. On TOSCA's
-#: michael0 (52k vertices, k = 100): 304 solves and 1 restart against 376 solves and 2 restarts,
-#: 288 at a fraction of 0.5 (``benchmarks/bench_peers.py`` times it).
+#: michael0 (52k vertices, k = 100): 288-296 solves and 1 restart against 376 solves and 2
+#: restarts; 304 from the 40th eigenvalue, 312 from the 50th (Weyl's law overestimates TOSCA's by
+#: 7-18 %, so that count came out above half and the shift moved down).
 INTERIOR_FRACTION = 0.45
 #: The counts of eigenvalues below an interior shift that are accepted, as fractions of ``k``:
 #: more than half of them and the ``k`` eigenvalues nearest the shift may not be the lowest.

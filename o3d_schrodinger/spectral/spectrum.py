@@ -31,7 +31,8 @@ from o3d_schrodinger.spectral.krylov import (FACTORS, REORTH, ROW_PARTS, block_k
                                              count_below, factor_choice,
                                              interior_shift_invert, shift_invert)
 
-__all__ = ["eigenpairs", "rayleigh_quotients", "blas_threads", "solver_threads", "usable_cpus", "THREADS_ENV",
+__all__ = ["eigenpairs", "rayleigh_quotients", "blas_threads", "solver_threads", "usable_cpus",
+           "THREADS_ENV",
            "AUTO_THREADS_MAX", "check_operator", "check_converged", "default_shift", "METHODS"]
 
 log = logging.getLogger(__name__)
@@ -242,8 +243,9 @@ def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -
 
 
 def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=None):
-    """``(vals, vecs, S vecs or None)`` by block Krylov-Schur; a count of the eigenvalues below the largest found
-    (:func:`~o3d_schrodinger.spectral.krylov.count_below`) proves none was missed, else the block grows.
+    """``(vals, vecs, S vecs or None)`` by block Krylov-Schur; a count of the eigenvalues below
+    the largest found (:func:`~o3d_schrodinger.spectral.krylov.count_below`) proves none was
+    missed, else the block grows.
 
     A block Krylov space of ``block`` random start vectors holds ``min(m, block)`` directions of
     an eigenspace of multiplicity ``m``: only a cluster of more than ``block`` eigenvalues can
@@ -257,7 +259,8 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=N
     negative pivots) is among them; when one is not, the solve runs again from ``shift``, below
     the spectrum. The eigenvalues of an interior solve are the Rayleigh quotients of its vectors
     (:func:`rayleigh_quotients`): ``sigma + 1 / theta`` carries the indefinite factorisation's
-    round-off, 1e-11 relative on TOSCA against 1e-12 for the quotients."""
+    round-off, up to 6e-11 relative against scipy's ``eigsh`` on TOSCA (david0), the quotients
+    4e-14-3e-13."""
     n = S.shape[0]
     inner = None
     if area is not None and factor_choice(factor, n) == "qdldl":
