@@ -12,6 +12,11 @@
 // cotangent.cl computes the same quantity with the same operations (bit for bit).
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
+#ifdef __clang__
+#define SQRT(x) __builtin_sqrt(x)   // inlined, correctly rounded (see cotangent.cl)
+#else
+#define SQRT(x) sqrt(x)
+#endif
 
 __kernel void triangle_gradient_norm(__global const double *vertices,   // (n, 3)
                                      __global const int *triangles,     // (m, 3)
@@ -39,8 +44,8 @@ __kernel void triangle_gradient_norm(__global const double *vertices,   // (n, 3
     const double dw = intensity[w] - iv;
     double q = (du * du * lww - 2.0 * du * dw * dot + dw * dw * luu) / cross2;
     if (q < 0.0) q = 0.0;   // round-off only: the form is positive semi-definite
-    out[t] = sqrt(q);
-    area[t] = 0.5 * sqrt(cross2);
+    out[t] = SQRT(q);
+    area[t] = 0.5 * SQRT(cross2);
 }
 
 __kernel void vertex_mean_norm(__global const int *vt_ptr,       // (n + 1,) vertex -> triangle CSR

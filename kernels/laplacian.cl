@@ -11,6 +11,11 @@
 // NumPy twin (operators.portable_exp), so both backends give the same bits.
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #pragma OPENCL FP_CONTRACT OFF
+#ifdef __clang__
+#define SQRT(x) __builtin_sqrt(x)   // inlined, correctly rounded (see cotangent.cl)
+#else
+#define SQRT(x) sqrt(x)
+#endif
 
 // exp(x) for x <= 0: x = k ln2 + r (Cody-Waite, |r| <= ln2 / 2), a degree-13 Taylor polynomial
 // of r (truncation below 1e-17), times 2^k; 0 below -708 (where exp is subnormal).
@@ -53,7 +58,7 @@ __kernel void triangle_areas(__global const double *vertices,   // (n, 3)
     const double cx = e1y * e2z - e1z * e2y;
     const double cy = e1z * e2x - e1x * e2z;
     const double cz = e1x * e2y - e1y * e2x;
-    areas[t] = 0.5 * sqrt(cx * cx + cy * cy + cz * cz);
+    areas[t] = 0.5 * SQRT(cx * cx + cy * cy + cz * cz);
 }
 
 __kernel void laplacian_rows(__global const double *vertices,   // (n, 3)

@@ -317,6 +317,15 @@ def _buffers(ctx, **arrays):
             for k, a in arrays.items()}
 
 
+def _host_buffers(ctx, **arrays):
+    """Read-only buffers over host arrays that outlive the launch (no copy on CPU devices:
+    the caller keeps the arrays and reads the results back before returning)."""
+    import pyopencl as cl
+
+    mf = cl.mem_flags
+    return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=a)
+            for k, a in arrays.items()}
+
 
 def _topology_buffers(ctx, topo: Topology, triangles):
     """Device copies of the (read-only) topology tables, made once per topology and context."""
@@ -325,7 +334,10 @@ def _topology_buffers(ctx, topo: Topology, triangles):
         tri = topo.triangles if topo.triangles is not None else triangles
         bufs = _buffers(ctx, t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
                         indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
-                        ecorner=topo.entry_corner, vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri)
+                        ecorner=topo.entry_corner, vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri,
+                        diag_pos=np.ascontiguousarray(topo.diag_pos, dtype=np.int64))
+        if topo.entry_pairs is not None:
+            bufs.update(_buffers(ctx, pairs=topo.entry_pairs))
         topo.device.clear()  # one context at a time (opencl.reset() makes a new one)
         cache = topo.device[id(ctx)] = (ctx, bufs)
     return cache[1]
@@ -389,25 +401,29 @@ def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential, inten
     n, m = topo.n, len(triangles)
     tb = _topology_buffers(ctx, topo, triangles)
     with_grad = intensity is not None
-    b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                 pot=np.ascontiguousarray(potential, dtype=np.float64),
-                 i=np.ascontiguousarray(intensity if with_grad else np.zeros(1), dtype=np.float64))
+    b = _host_buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                      pot=np.ascontiguousarray(potential, dtype=np.float64),
+                      i=np.ascontiguousarray(intensity if with_grad else np.zeros(1),
+                                             dtype=np.float64))
     rw = cl.mem_flags.READ_WRITE
-    half = cl.Buffer(ctx, rw, size=8 * 3 * max(m, 1))
+    half = cl.Buffer(ctx, rw, size=8 * (3 * m + 1))   # and the pad corner's 0
     areas = cl.Buffer(ctx, rw, size=8 * max(m, 1))
-    tri_grad = cl.Buffer(ctx, rw, size=8 * (max(m, 1) if with_grad else 1))
-    grad_area = cl.Buffer(ctx, rw, size=8 * (max(m, 1) if with_grad else 1))
+    grad_acc = cl.Buffer(ctx, rw, size=8 * (max(m, 1) if with_grad else 1))
+    grad_weight = cl.Buffer(ctx, rw, size=8 * (max(m, 1) if with_grad else 1))
     data, out = _output(ctx, topo.nnz)
     mass, mass_out = _output(ctx, n)
     grad, grad_out = _output(ctx, n if with_grad else 1)
     flag = np.int32(1 if with_grad else 0)
-    if m:
-        launch("cotangent", "triangle_cotangents", queue, (m,), None, b["v"], tb["t"],
-               np.int32(m), np.float64(DEGENERATE), flag, b["i"], half, areas, tri_grad,
-               grad_area)
-    launch("cotangent", "cotangent_rows", queue, (n,), None, half, areas, tb["indptr"],
-           tb["indices"], tb["eptr"], tb["ecorner"], tb["vt_ptr"], tb["vt_tri"], b["pot"],
-           np.int32(n), flag, tri_grad, grad_area, out, mass_out, grad_out)
+    launch("cotangent", "triangle_cotangents", queue, (m + 1,), None, b["v"], tb["t"],
+           np.int32(m), np.float64(DEGENERATE), flag, b["i"], half, areas, grad_acc, grad_weight)
+    if "pairs" in tb:  # no edge with more than two triangles: the branch-free rows
+        launch("cotangent", "pair_rows", queue, (n,), None, half, areas, tb["indptr"],
+               tb["pairs"], tb["diag_pos"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n),
+               flag, grad_acc, grad_weight, out, mass_out, grad_out)
+    else:
+        launch("cotangent", "cotangent_rows", queue, (n,), None, half, areas, tb["indptr"],
+               tb["eptr"], tb["ecorner"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n),
+               flag, grad_acc, grad_weight, out, mass_out, grad_out)
     return (_read_back(queue, data, out, topo.nnz), _read_back(queue, mass, mass_out, n),
             _read_back(queue, grad, grad_out, n) if with_grad else None)
 

@@ -41,6 +41,11 @@ class Topology:
         Vertex -> incident triangles (ascending), with the corner (0, 1, 2) the vertex occupies.
     triangles : (m, 3) int32
         The triangles the tables were built from.
+    entry_pairs : (nnz, 2) int32 or None
+        For CSR entry ``k``, its opposite corners ``3 t + c`` in ``entry_corner``'s order, padded
+        with the corner ``3 m`` (which the cotangent kernel sets to 0) for a boundary edge and
+        on the diagonal; None when an edge has more than two triangles (the kernel then reads
+        ``entry_corner``).
     device : dict
         Cache of device buffers of the tables (filled by the OpenCL backend).
     """
@@ -56,6 +61,7 @@ class Topology:
     vt_corner: np.ndarray
     entry_corner: np.ndarray
     triangles: np.ndarray | None = None
+    entry_pairs: np.ndarray | None = None
     device: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -139,7 +145,28 @@ def build_topology(triangles: np.ndarray, n: int) -> Topology:
         pos = np.argsort(flat, kind="stable")
     vt_ptr = np.zeros(n + 1, dtype=np.int32)
     np.cumsum(np.bincount(flat, minlength=n), out=vt_ptr[1:])
+    entry_corner = corner_of.astype(np.int32)
+    pairs = _entry_pairs(entry_corner, entry_ptr, m)
     arrays = _readonly(indptr, indices, entry_ptr, tags.astype(np.int32), diag_pos, vt_ptr,
                        (pos // 3).astype(np.int32), (pos % 3).astype(np.int32),
-                       corner_of.astype(np.int32), np.ascontiguousarray(tri, dtype=np.int32))
-    return Topology(n, *arrays)
+                       entry_corner, np.ascontiguousarray(tri, dtype=np.int32))
+    if pairs is not None:
+        _readonly(pairs)
+    return Topology(n, *arrays, entry_pairs=pairs)
+
+
+def _entry_pairs(corner_of, entry_ptr, m):
+    """The ``(nnz, 2)`` table of :attr:`Topology.entry_pairs`, or None when an off-diagonal entry
+    has more than two opposite corners (a diagonal entry's list starts with -1)."""
+    starts = entry_ptr[:-1]
+    counts = np.diff(entry_ptr)
+    first = corner_of[starts]
+    off = first >= 0
+    if np.any((counts > 2) & off):
+        return None
+    pad = 3 * m
+    pairs = np.empty((counts.size, 2), dtype=np.int32)
+    pairs[:, 0] = np.where(off, first, pad)
+    second = np.minimum(starts + 1, corner_of.size - 1)  # read only where counts == 2
+    pairs[:, 1] = np.where(off & (counts == 2), corner_of[second], pad)
+    return pairs
