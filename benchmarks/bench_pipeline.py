@@ -16,9 +16,11 @@ and prints markdown tables. Targets: describe on horse0 >= 5x faster than scipy 
 default settings and >= 2x faster than ``eigsh`` with one BLAS thread; michael0 describe <= 5 s
 on 2 cores; OpenCL assembly >= 3x NumPy at 50k and 200k vertices and >= 30 M triangles/s at 200k.
 
-Run (timings on a shared machine are noisy: the fast paths are best of ``--repeat``)::
+Run (timings on a shared machine are noisy: the fast paths are best of ``--repeat``, the
+assembly, a matter of milliseconds, best of ``--assembly-repeat`` with the median beside it)::
 
-    python benchmarks/bench_pipeline.py [--data DIR] [--repeat 2] [--scipy-max 60000]
+    python benchmarks/bench_pipeline.py [--data DIR] [--repeat 2] [--assembly-repeat 20]
+                                        [--scipy-max 60000]
 """
 
 from __future__ import annotations
@@ -132,11 +134,16 @@ def bench_assembly(mesh, repeat):
             return K, mass, vertex_gradient_norm(v, t, intensity, backend=backend, topology=topo)
 
         fused(), separate()  # warm-up: kernel build, device copies of the topology
-        out[backend], results[backend] = best_of(fused, repeat)
+        times = []
+        for _ in range(max(repeat, 1)):
+            start = time.perf_counter()
+            results[backend] = fused()
+            times.append(time.perf_counter() - start)
+        out[backend], out[backend + " median"] = min(times), float(np.median(times))
         out[backend + " separate"], _ = best_of(separate, repeat)
+    bits = lambda a, b: np.array_equal(np.asarray(a).view(np.int64), np.asarray(b).view(np.int64))  # noqa: E731
     (Ka, ma, ga), (Kb, mb, gb) = results["numpy"], results["opencl"]
-    same = (np.array_equal(Ka.data, Kb.data) and np.array_equal(ma, mb)
-            and np.array_equal(ga, gb))
+    same = bits(Ka.data, Kb.data) and bits(ma, mb) and bits(ga, gb)  # signed zeros too
     out["parity"] = "bit for bit" if same else "DIFFERENT"
     out["triangles"] = len(t)
     return out
@@ -147,6 +154,8 @@ def main(argv=None):
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="textured TOSCA folder")
     ap.add_argument("--k", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=2, help="repeats of the fast paths (best of)")
+    ap.add_argument("--assembly-repeat", type=int, default=20,
+                    help="runs of each assembly (best of; the median of the fused OpenCL one)")
     ap.add_argument("--assembly-only", action="store_true", help="only the assembly table")
     ap.add_argument("--scipy-max", type=int, default=60000,
                     help="run scipy eigsh only on meshes up to this many vertices")
@@ -163,7 +172,7 @@ def main(argv=None):
     eig_rows, desc_rows, asm_rows = [], [], []
     for name, mesh in load_meshes(args.data).items():
         if args.assembly_only:
-            asm_rows.append((name, len(mesh.vertices), bench_assembly(mesh, args.repeat)))
+            asm_rows.append((name, len(mesh.vertices), bench_assembly(mesh, args.assembly_repeat)))
             continue
         repeat = args.repeat if len(mesh.vertices) <= args.scipy_max else 1  # the big one: once
         t_desc, desc = best_of(lambda: describe(mesh, k=args.k), repeat)
@@ -181,7 +190,7 @@ def main(argv=None):
             row["eig_err"] = float(np.max(np.abs(vals - rv) / np.maximum(np.abs(rv), 1e-300)))
             row["angle"] = eigenspace_angle(rv, vecs, rx, mass)
         eig_rows.append(row)
-        asm_rows.append((name, n, bench_assembly(mesh, args.repeat)))
+        asm_rows.append((name, n, bench_assembly(mesh, args.assembly_repeat)))
         print(f"... {name} done", flush=True)
 
     if desc_rows:
@@ -222,16 +231,16 @@ def print_solver_tables(desc_rows, eig_rows, k):
 def print_assembly_table(asm_rows):
     print("\n### assembly: cotangent stiffness + mass + gradient norm (CSR ready for scipy), "
           "milliseconds\n")
-    print("| mesh | vertices | triangles | topology (shared) | NumPy | OpenCL fused | OpenCL "
-          "separate passes | OpenCL / NumPy | incl. topology | OpenCL fused M triangles/s | "
-          "OpenCL = NumPy |")
+    print("| mesh | vertices | triangles | topology (shared) | NumPy | OpenCL fused (median) | "
+          "OpenCL separate passes | OpenCL / NumPy | incl. topology | OpenCL fused M triangles/s "
+          "(at the median) | OpenCL = NumPy |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for name, n, a in asm_rows:
-        tp, tn, to = a["topology"], a["numpy"], a["opencl"]
+        tp, tn, to, tm = a["topology"], a["numpy"], a["opencl"], a["opencl median"]
         print(f"| {name} | {n} | {a['triangles']} | {1e3 * tp:.0f} | {1e3 * tn:.0f} | "
-              f"{1e3 * to:.0f} | {1e3 * a['opencl separate']:.0f} | {tn / to:.1f}x | "
-              f"{(tp + tn) / (tp + to):.1f}x | {a['triangles'] / to / 1e6:.1f} | "
-              f"{a['parity']} |")
+              f"{1e3 * to:.1f} ({1e3 * tm:.1f}) | {1e3 * a['opencl separate']:.0f} | "
+              f"{tn / to:.1f}x | {(tp + tn) / (tp + to):.1f}x | {a['triangles'] / to / 1e6:.1f} "
+              f"({a['triangles'] / tm / 1e6:.1f}) | {a['parity']} |")
     return 0
 
 
