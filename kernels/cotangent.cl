@@ -2,14 +2,14 @@
 //
 // Two passes over the CSR pattern that the host builds once from the topology; the texture
 // gradient (gradient.cl's formula) rides along when an intensity is given (with_gradient = 1):
-//   triangle_cotangents: one work-item per triangle reads its corners once and writes its area A
-//     and, for each corner c, half the cotangent of the angle there, cot_c / 2 = (e1 . e2) / (4 A)
-//     with e1, e2 the two edges leaving the corner; with the gradient also, per triangle, the
-//     norm of the gradient of the linear interpolant of I times its averaging weight, and that
-//     weight (both 0 for a triangle without a gradient). A triangle with
-//     2A <= eps * (longest edge)^2 is degenerate: it contributes nothing to K and M (area and
-//     cotangents 0), so K stays a sum of PSD element matrices. Work-item m writes the 0 that
-//     pair_rows reads for a missing corner (half_cot holds 3 m + 1 values).
+//   triangle_cotangents: one pass over the triangles (four per work-item) reads the corners
+//     once and writes each triangle's area A and, for each corner c, half the cotangent of the
+//     angle there, cot_c / 2 = (e1 . e2) / (4 A) with e1, e2 the two edges leaving the corner;
+//     with the gradient also the norm of the gradient of the linear interpolant of I times its
+//     averaging weight, and that weight (both 0 for a triangle without a gradient). A triangle
+//     with 2A <= eps * (longest edge)^2 is degenerate: it contributes nothing to K and M (area
+//     and cotangents 0), so K stays a sum of PSD element matrices. The last work-item writes
+//     the 0 that pair_rows reads for a missing corner (half_cot holds 3 m + 1 values).
 //   pair_rows / cotangent_rows: one work-item per row i sums, for every stored entry (i, j), the
 //     half-cotangents of the corners opposite the edge ij:
 //         K_ij = -sum_{tau ∋ i,j} cot(angle opposite ij in tau) / 2         (j != i)
@@ -35,6 +35,20 @@
 #define SQRT(x) sqrt(x)
 #endif
 
+// Four triangles per work-item in double4 lanes: PoCL's work-item vectoriser leaves this
+// gather-heavy body scalar, and lanes do the arithmetic four at a time (each lane the same IEEE
+// operations as one triangle alone, so the bits do not change). The corners are gathered lane by
+// lane; a tail of fewer than four triangles repeats the last one in the unused lanes and stores
+// only its own.
+#define GATHER(arr, idx, stride, off) ((double4)((arr)[(stride) * (idx).x + (off)], \
+    (arr)[(stride) * (idx).y + (off)], (arr)[(stride) * (idx).z + (off)], \
+    (arr)[(stride) * (idx).w + (off)]))
+
+inline double4 sqrt4(const double4 x)
+{
+    return (double4)(SQRT(x.x), SQRT(x.y), SQRT(x.z), SQRT(x.w));
+}
+
 __kernel void triangle_cotangents(__global const double *vertices,   // (n, 3)
                                   __global const int *triangles,     // (m, 3)
                                   const int m,
@@ -45,49 +59,82 @@ __kernel void triangle_cotangents(__global const double *vertices,   // (n, 3)
                                   __global double *areas,            // (m,)
                                   __global double *grad_acc,         // (m,) |grad I| * weight, or a dummy
                                   __global double *grad_weight)      // (m,) its averaging weight
-{
-    const int t = get_global_id(0);
-    if (t >= m) {
-        if (t == m) half_cot[3 * m] = 0.0;   // the pad corner
+{   // global size ceil(m / 4) + 1: the last work-item writes the pad corner
+    const int g = get_global_id(0);
+    const int t0 = 4 * g;
+    if (t0 >= m) {
+        if (g == (m + 3) / 4) half_cot[3 * m] = 0.0;
         return;
     }
-    const int a = triangles[3 * t], b = triangles[3 * t + 1], c = triangles[3 * t + 2];
-    const double ax = vertices[3 * a], ay = vertices[3 * a + 1], az = vertices[3 * a + 2];
-    const double bx = vertices[3 * b], by = vertices[3 * b + 1], bz = vertices[3 * b + 2];
-    const double cx = vertices[3 * c], cy = vertices[3 * c + 1], cz = vertices[3 * c + 2];
+    const int4 t = (int4)(t0, min(t0 + 1, m - 1), min(t0 + 2, m - 1), min(t0 + 3, m - 1));
+    const int4 a = (int4)(triangles[3 * t.x], triangles[3 * t.y], triangles[3 * t.z], triangles[3 * t.w]);
+    const int4 b = (int4)(triangles[3 * t.x + 1], triangles[3 * t.y + 1], triangles[3 * t.z + 1],
+                          triangles[3 * t.w + 1]);
+    const int4 c = (int4)(triangles[3 * t.x + 2], triangles[3 * t.y + 2], triangles[3 * t.z + 2],
+                          triangles[3 * t.w + 2]);
+    const double4 ax = GATHER(vertices, a, 3, 0), ay = GATHER(vertices, a, 3, 1), az = GATHER(vertices, a, 3, 2);
+    const double4 bx = GATHER(vertices, b, 3, 0), by = GATHER(vertices, b, 3, 1), bz = GATHER(vertices, b, 3, 2);
+    const double4 cx = GATHER(vertices, c, 3, 0), cy = GATHER(vertices, c, 3, 1), cz = GATHER(vertices, c, 3, 2);
     // edge vectors: ab = b - a, ac = c - a, bc = c - b
-    const double abx = bx - ax, aby = by - ay, abz = bz - az;
-    const double acx = cx - ax, acy = cy - ay, acz = cz - az;
-    const double bcx = cx - bx, bcy = cy - by, bcz = cz - bz;
-    const double nx = aby * acz - abz * acy;
-    const double ny = abz * acx - abx * acz;
-    const double nz = abx * acy - aby * acx;
-    const double cross2 = nx * nx + ny * ny + nz * nz;
-    const double twice_area = SQRT(cross2);
-    const double lab = abx * abx + aby * aby + abz * abz;
-    const double lac = acx * acx + acy * acy + acz * acz;
-    const double lbc = bcx * bcx + bcy * bcy + bcz * bcz;
-    const double dot_a = abx * acx + aby * acy + abz * acz;
+    const double4 abx = bx - ax, aby = by - ay, abz = bz - az;
+    const double4 acx = cx - ax, acy = cy - ay, acz = cz - az;
+    const double4 bcx = cx - bx, bcy = cy - by, bcz = cz - bz;
+    const double4 nx = aby * acz - abz * acy;
+    const double4 ny = abz * acx - abx * acz;
+    const double4 nz = abx * acy - aby * acx;
+    const double4 cross2 = nx * nx + ny * ny + nz * nz;
+    const double4 twice_area = sqrt4(cross2);
+    const double4 lab = abx * abx + aby * aby + abz * abz;
+    const double4 lac = acx * acx + acy * acy + acz * acz;
+    const double4 lbc = bcx * bcx + bcy * bcy + bcz * bcz;
+    const double4 dot_a = abx * acx + aby * acy + abz * acz;
+    const double4 zero = (double4)(0.0), one = (double4)(1.0);
+    double4 g_acc = zero, g_weight = zero;
     if (with_gradient) {  // gradient.cl's triangle_gradient_norm, the same operations
-        const int valid = cross2 > 0.0;
-        const double iv = intensity[a];
-        const double du = intensity[b] - iv;
-        const double dw = intensity[c] - iv;
-        double q = (du * du * lac - 2.0 * du * dw * dot_a + dw * dw * lab) / (valid ? cross2 : 1.0);
-        q = q < 0.0 ? 0.0 : q;   // round-off only: the form is positive semi-definite
-        const double weight = 0.5 * twice_area;
-        grad_acc[t] = valid ? SQRT(q) * weight : 0.0;
-        grad_weight[t] = valid ? weight : 0.0;
+        const long4 valid = cross2 > zero;
+        const double4 iv = GATHER(intensity, a, 1, 0);
+        const double4 du = GATHER(intensity, b, 1, 0) - iv;
+        const double4 dw = GATHER(intensity, c, 1, 0) - iv;
+        double4 q = (du * du * lac - 2.0 * du * dw * dot_a + dw * dw * lab) / select(one, cross2, valid);
+        q = select(q, zero, q < zero);   // round-off only: the form is positive semi-definite
+        const double4 weight = 0.5 * twice_area;
+        g_acc = select(zero, sqrt4(q) * weight, valid);
+        g_weight = select(zero, weight, valid);
     }
-    const double longer = lac > lbc ? lac : lbc;
-    const double longest = lab > longer ? lab : longer;
-    const int kept = twice_area > eps * longest;
-    const double inv = 1.0 / (2.0 * (kept ? twice_area : 1.0));   // cot / 2 = dot / (2 |cross|)
+    const double4 longer = select(lbc, lac, lac > lbc);
+    const double4 longest = select(longer, lab, lab > longer);
+    const long4 kept = twice_area > eps * longest;
+    const double4 inv = 1.0 / (2.0 * select(one, twice_area, kept));   // cot / 2 = dot / (2 |cross|)
     // corner a: edges ab, ac; corner b: edges ba = -ab, bc; corner c: edges ca = -ac, cb = -bc
-    half_cot[3 * t] = kept ? dot_a * inv : 0.0;
-    half_cot[3 * t + 1] = kept ? -(abx * bcx + aby * bcy + abz * bcz) * inv : 0.0;
-    half_cot[3 * t + 2] = kept ? (acx * bcx + acy * bcy + acz * bcz) * inv : 0.0;
-    areas[t] = kept ? 0.5 * twice_area : 0.0;
+    const double4 h0 = select(zero, dot_a * inv, kept);
+    const double4 h1 = select(zero, -(abx * bcx + aby * bcy + abz * bcz) * inv, kept);
+    const double4 h2 = select(zero, (acx * bcx + acy * bcy + acz * bcz) * inv, kept);
+    const double4 area = select(zero, 0.5 * twice_area, kept);
+    if (t0 + 3 < m) {  // the 12 half-cotangents of four triangles are contiguous
+        vstore4((double4)(h0.x, h1.x, h2.x, h0.y), 0, half_cot + 3 * t0);
+        vstore4((double4)(h1.y, h2.y, h0.z, h1.z), 0, half_cot + 3 * t0 + 4);
+        vstore4((double4)(h2.z, h0.w, h1.w, h2.w), 0, half_cot + 3 * t0 + 8);
+        vstore4(area, g, areas);
+        if (with_gradient) {
+            vstore4(g_acc, g, grad_acc);
+            vstore4(g_weight, g, grad_weight);
+        }
+        return;
+    }
+    const double hs[12] = {h0.x, h1.x, h2.x, h0.y, h1.y, h2.y, h0.z, h1.z, h2.z, h0.w, h1.w, h2.w};
+    const double as[4] = {area.x, area.y, area.z, area.w};
+    const double gs[4] = {g_acc.x, g_acc.y, g_acc.z, g_acc.w};
+    const double ws[4] = {g_weight.x, g_weight.y, g_weight.z, g_weight.w};
+    for (int l = 0; l < m - t0; ++l) {
+        half_cot[3 * (t0 + l)] = hs[3 * l];
+        half_cot[3 * (t0 + l) + 1] = hs[3 * l + 1];
+        half_cot[3 * (t0 + l) + 2] = hs[3 * l + 2];
+        areas[t0 + l] = as[l];
+        if (with_gradient) {
+            grad_acc[t0 + l] = gs[l];
+            grad_weight[t0 + l] = ws[l];
+        }
+    }
 }
 
 // Mass and mean gradient norm of vertex i from its incident triangles, ascending; with the

@@ -105,3 +105,16 @@ def test_both_row_kernels_give_the_numpy_bits(make, pairs, opencl_required):
     assert np.array_equal(_bits(S.data), _bits(ref[0].data)) and np.array_equal(_bits(mass),
                                                                                 _bits(ref[1]))
 
+
+
+@pytest.mark.parametrize("drop", [0, 1, 2, 3])
+def test_every_tail_of_the_four_triangle_lanes(drop, opencl_required):
+    """The triangle pass takes four triangles per work-item; a count that is not a multiple of 4
+    leaves a tail of 1-3 that must be stored alone."""
+    v, t = graded_sphere(2, 4.0)
+    t = t[: len(t) - 4 - drop]   # an open sphere, m = 4 q + (4 - drop) % 4
+    intensity = np.sin(4.0 * v[:, 2])
+    ref = assemble_cotangent(v, t, None, intensity, backend="numpy")
+    got = assemble_cotangent(v, t, None, intensity, backend="opencl")
+    assert np.array_equal(_bits(got[0].data), _bits(ref[0].data))
+    assert np.array_equal(_bits(got[1]), _bits(ref[1])) and np.array_equal(_bits(got[2]), _bits(ref[2]))

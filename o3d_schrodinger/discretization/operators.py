@@ -414,7 +414,7 @@ def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential, inten
     mass, mass_out = _output(ctx, n)
     grad, grad_out = _output(ctx, n if with_grad else 1)
     flag = np.int32(1 if with_grad else 0)
-    launch("cotangent", "triangle_cotangents", queue, (m + 1,), None, b["v"], tb["t"],
+    launch("cotangent", "triangle_cotangents", queue, ((m + 3) // 4 + 1,), None, b["v"], tb["t"],
            np.int32(m), np.float64(DEGENERATE), flag, b["i"], half, areas, grad_acc, grad_weight)
     if "pairs" in tb:  # no edge with more than two triangles: the branch-free rows
         launch("cotangent", "pair_rows", queue, (n,), None, half, areas, tb["indptr"],
