@@ -9,19 +9,19 @@
 //     averaging weight, and that weight (both 0 for a triangle without a gradient). A triangle
 //     with 2A <= eps * (longest edge)^2 is degenerate: it contributes nothing to K and M (area
 //     and cotangents 0), so K stays a sum of PSD element matrices. The last work-item writes
-//     the 0 that pair_rows reads for a missing corner (half_cot holds 3 m + 1 values).
-//   pair_rows / cotangent_rows: one work-item per row i sums, for every stored entry (i, j), the
+//     the 0 that the paired rows read for a missing corner (half_cot holds 3 m + 1 values).
+//   cotangent_rows: one work-item per row i sums, for every stored entry (i, j), the
 //     half-cotangents of the corners opposite the edge ij:
 //         K_ij = -sum_{tau ∋ i,j} cot(angle opposite ij in tau) / 2         (j != i)
 //         K_ii = -sum_{j != i} K_ij,      M_ii = sum_{tau ∋ i} A(tau) / 3,
 //     writes S = K + M diag(V) (diagonal K_ii + M_ii V_i) and the mass M_ii, and in the same
 //     row the area-weighted mean gradient norm of the vertex over its incident triangles.
-//     pair_rows is the one the host uses when no edge has more than two triangles: each entry
-//     holds its two corners (the pad corner 3 m, whose value is 0, for a boundary edge and on
-//     the diagonal), so its loops have no branch, which keeps the CPU's loads in flight.
-//     cotangent_rows reads any number of corners per edge from the entry_corner lists.
-//     Both add the same terms in the same order (x + 0 = x here: no sum is -0), so they give
-//     the same bits as each other and as the NumPy twin.
+//     Where no edge has more than two triangles (paired = 1) each entry holds its two corners
+//     (the pad corner 3 m, whose value is 0, for a boundary edge and on the diagonal), so the
+//     loops have no branch, which keeps the CPU's loads in flight; otherwise the entry_corner
+//     lists give any number of corners per edge. Both add the same terms in the same order
+//     (x + 0 = x here: no sum is -0), so they give the same bits as each other and as the
+//     NumPy twin.
 // Gather only: no atomics, deterministic, bit-for-bit repeatable. Non-manifold edges simply sum
 // every incident triangle (the finite-element stiffness of the complex, still PSD).
 // sqrt is the compiler's builtin where there is one (clang: llvm.sqrt, the correctly rounded
@@ -161,41 +161,47 @@ inline double ring_mass(const int i, __global const int *vt_ptr, __global const 
     return area / 3.0;
 }
 
-__kernel void pair_rows(__global const double *half_cot,    // (3 m + 1,)
-                        __global const double *areas,       // (m,)
-                        __global const int *indptr,         // (n + 1,) CSR row pointers
-                        __global const int2 *entry_pairs,   // (nnz,) the two corners opposite each edge
-                        __global const long *diag_pos,      // (n,) each row's diagonal entry
-                        __global const int *vt_ptr,         // (n + 1,) vertex -> triangle CSR
-                        __global const int *vt_tri,         // incident triangle ids
-                        __global const double *potential,   // (n,) V
-                        const int n,
-                        const int with_gradient,
-                        __global const double *grad_acc,    // (m,) or a dummy
-                        __global const double *grad_weight, // (m,) or a dummy
-                        __global double *data,              // (nnz,) CSR values of K + M diag(V)
-                        __global double *mass,              // (n,) lumped mass M_ii
-                        __global double *grad)              // (n,) mean |grad I|, or a dummy
+// Row i's entries from their two corners each, no test in the loop: the diagonal's pair is
+// (pad, pad), which adds 0. Returns the sum of the off-diagonal weights.
+inline double paired_entries(const int i, __global const double *half_cot,
+                             __global const int *indptr, __global const int2 *entry_pairs,
+                             __global double *data)
 {
-    const int i = get_global_id(0);
-    if (i >= n) return;
     double diag = 0.0;
     const int k1 = indptr[i + 1];
-    for (int k = indptr[i]; k < k1; ++k) {   // the diagonal adds 0 and is written last
+    for (int k = indptr[i]; k < k1; ++k) {
         const int2 c = entry_pairs[k];
         const double w = (0.0 + half_cot[c.x]) + half_cot[c.y];
         data[k] = -w;
         diag += w;
     }
-    const double mi = ring_mass(i, vt_ptr, vt_tri, areas, with_gradient, grad_acc, grad_weight,
-                                grad);
-    mass[i] = mi;
-    data[diag_pos[i]] = diag + mi * potential[i];
+    return diag;
+}
+
+// The same from the entry_corner lists, any number of corners per edge; the diagonal's list
+// starts with -1 and is skipped.
+inline double listed_entries(const int i, __global const double *half_cot,
+                             __global const int *indptr, __global const int *entry_ptr,
+                             __global const int *entry_corner, __global double *data)
+{
+    double diag = 0.0;
+    for (int k = indptr[i]; k < indptr[i + 1]; ++k) {
+        const int p0 = entry_ptr[k], p1 = entry_ptr[k + 1];
+        if (entry_corner[p0] < 0) continue;
+        double w = 0.0;
+        for (int p = p0; p < p1; ++p) w += half_cot[entry_corner[p]];
+        data[k] = -w;
+        diag += w;
+    }
+    return diag;
 }
 
 __kernel void cotangent_rows(__global const double *half_cot,    // (3 m + 1,)
                              __global const double *areas,       // (m,)
                              __global const int *indptr,         // (n + 1,) CSR row pointers
+                             __global const long *diag_pos,      // (n,) each row's diagonal entry
+                             const int paired,                   // 1: entry_pairs, 0: the lists
+                             __global const int2 *entry_pairs,   // (nnz,) two corners per entry, or a dummy
                              __global const int *entry_ptr,      // (nnz + 1,) into entry_corner
                              __global const int *entry_corner,   // opposite corners 3 t + c; -1 on the diagonal
                              __global const int *vt_ptr,         // (n + 1,) vertex -> triangle CSR
@@ -211,18 +217,10 @@ __kernel void cotangent_rows(__global const double *half_cot,    // (3 m + 1,)
 {
     const int i = get_global_id(0);
     if (i >= n) return;
-    double diag = 0.0;
-    int diag_at = -1;
-    for (int k = indptr[i]; k < indptr[i + 1]; ++k) {
-        const int p0 = entry_ptr[k], p1 = entry_ptr[k + 1];
-        if (entry_corner[p0] < 0) { diag_at = k; continue; }
-        double w = 0.0;
-        for (int p = p0; p < p1; ++p) w += half_cot[entry_corner[p]];
-        data[k] = -w;
-        diag += w;
-    }
+    const double diag = paired ? paired_entries(i, half_cot, indptr, entry_pairs, data)
+                               : listed_entries(i, half_cot, indptr, entry_ptr, entry_corner, data);
     const double mi = ring_mass(i, vt_ptr, vt_tri, areas, with_gradient, grad_acc, grad_weight,
                                 grad);
     mass[i] = mi;
-    if (diag_at >= 0) data[diag_at] = diag + mi * potential[i];
+    data[diag_pos[i]] = diag + mi * potential[i];
 }

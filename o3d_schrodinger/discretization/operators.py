@@ -416,14 +416,11 @@ def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential, inten
     flag = np.int32(1 if with_grad else 0)
     launch("cotangent", "triangle_cotangents", queue, ((m + 3) // 4 + 1,), None, b["v"], tb["t"],
            np.int32(m), np.float64(DEGENERATE), flag, b["i"], half, areas, grad_acc, grad_weight)
-    if "pairs" in tb:  # no edge with more than two triangles: the branch-free rows
-        launch("cotangent", "pair_rows", queue, (n,), None, half, areas, tb["indptr"],
-               tb["pairs"], tb["diag_pos"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n),
-               flag, grad_acc, grad_weight, out, mass_out, grad_out)
-    else:
-        launch("cotangent", "cotangent_rows", queue, (n,), None, half, areas, tb["indptr"],
-               tb["eptr"], tb["ecorner"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n),
-               flag, grad_acc, grad_weight, out, mass_out, grad_out)
+    paired = "pairs" in tb  # no edge with more than two triangles: the branch-free rows
+    launch("cotangent", "cotangent_rows", queue, (n,), None, half, areas, tb["indptr"],
+           tb["diag_pos"], np.int32(paired), tb["pairs"] if paired else tb["eptr"], tb["eptr"],
+           tb["ecorner"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n), flag, grad_acc,
+           grad_weight, out, mass_out, grad_out)
     return (_read_back(queue, data, out, topo.nnz), _read_back(queue, mass, mass_out, n),
             _read_back(queue, grad, grad_out, n) if with_grad else None)
 
