@@ -1,11 +1,12 @@
 // Belkin's one-ring mesh Laplacian (Iglesias & Kimmel, eq. for Delta_s), in double precision.
 //
-// Two passes over a CSR pattern that the host builds once from the topology:
+// Three passes over a CSR pattern that the host builds once from the topology:
 //   triangle_areas: A(tau) for every triangle (one work-item per triangle);
-//   laplacian_rows: one work-item per row i gathers, for every stored entry (i, j), the triangles
-//     that contain the edge ij (precomputed list) and writes
-//         S_ij = -sum_tau A(tau)/3 * exp(-|v_i - v_j|^2 / (4 s)) / (4 pi s^2)      (j != i)
-//         S_ii = -sum_{j != i} S_ij + V_i
+//   belkin_edges: one work-item per row i takes its edges to j > i, sums the areas of the
+//     triangles that contain each (precomputed list) and evaluates one exponential per edge,
+//         w_ij = sum_tau A(tau)/3 * exp(-|v_i - v_j|^2 / (4 s)) / (4 pi s^2)
+//   belkin_rows: one work-item per row i reads the weights of all its edges and writes
+//         S_ij = -w_ij (j != i),      S_ii = sum_{j != i} w_ij + V_i
 //     i.e. S = -Delta_s + diag(V).  Gather only: no atomics, deterministic, bit-for-bit repeatable.
 // The exponential is portable_exp below, not the device's exp: the same IEEE operations as the
 // NumPy twin (operators.portable_exp), so both backends give the same bits.
@@ -13,16 +14,20 @@
 #pragma OPENCL FP_CONTRACT OFF
 #ifdef __clang__
 #define SQRT(x) __builtin_sqrt(x)   // inlined, correctly rounded (see cotangent.cl)
+#define RINT(x) __builtin_rint(x)   // inlined, to nearest even as rint
 #else
 #define SQRT(x) sqrt(x)
+#define RINT(x) rint(x)
 #endif
 
 // exp(x) for x <= 0: x = k ln2 + r (Cody-Waite, |r| <= ln2 / 2), a degree-13 Taylor polynomial
-// of r (truncation below 1e-17), times 2^k; 0 below -708 (where exp is subnormal).
+// of r (truncation below 1e-17), times 2^k; 0 below -708 (where exp is subnormal). Here
+// -1021 <= k <= 0 and p is near 1, so p 2^k is a normal number: the product by 2^k built from
+// its exponent bits is exact, as ldexp is, without PoCL's library calls (rint is the builtin).
 inline double portable_exp(const double x)
 {
     if (!(x >= -708.0)) return 0.0;
-    const double k = rint(x * 1.4426950408889634);
+    const double k = RINT(x * 1.4426950408889634);
     const double r = (x - k * 6.93147180369123816490e-01) - k * 1.90821492927058770002e-10;
     double p = 1.6059043836821613e-10;
     p = p * r + 2.08767569878681e-09;
@@ -38,7 +43,7 @@ inline double portable_exp(const double x)
     p = p * r + 0.5;
     p = p * r + 1.0;
     p = p * r + 1.0;
-    return ldexp(p, (int)k);
+    return p * as_double((long)((int)k + 1023) << 52);
 }
 
 __kernel void triangle_areas(__global const double *vertices,   // (n, 3)
@@ -61,37 +66,61 @@ __kernel void triangle_areas(__global const double *vertices,   // (n, 3)
     areas[t] = 0.5 * SQRT(cx * cx + cy * cy + cz * cz);
 }
 
-__kernel void laplacian_rows(__global const double *vertices,   // (n, 3)
-                             __global const double *areas,      // (m,)
-                             __global const int *indptr,        // (n + 1,) CSR row pointers
-                             __global const int *indices,       // (nnz,) CSR columns, diagonal included
-                             __global const int *entry_ptr,     // (nnz + 1,) into entry_tris
-                             __global const int *entry_tris,    // triangles sharing each edge; -1 on the diagonal
-                             __global const double *potential,  // (n,) V
-                             const int n,
-                             const double inv_4s,               // 1 / (4 s)
-                             const double scale,                // 1 / (4 pi s^2) / 3
-                             __global double *data)             // (nnz,) CSR values
-{
+// A corner is opposite exactly one edge, so the first corner in an entry's list (the same list
+// for (i, j) and (j, i): the triangles that contain the edge) names the undirected edge.
+__kernel void belkin_edges(__global const double *vertices,   // (n, 3)
+                           __global const double *areas,      // (m,)
+                           __global const int *indptr,        // (n + 1,) CSR row pointers
+                           __global const int *indices,       // (nnz,) CSR columns, sorted
+                           __global const long *diag_pos,     // (n,) each row's diagonal entry
+                           __global const int *entry_ptr,     // (nnz + 1,) into entry_tris
+                           __global const int *entry_tris,    // triangles sharing each edge
+                           __global const int *entry_corner,  // beside entry_tris: the opposite corners
+                           const int n,
+                           const double inv_4s,               // 1 / (4 s)
+                           const double scale,                // 1 / (4 pi s^2) / 3
+                           __global double *edge_weight)      // (3 m,) at each edge's first corner
+{   // row i weighs its edges to j > i: the entries after its diagonal
     const int i = get_global_id(0);
     if (i >= n) return;
     const double xi = vertices[3 * i], yi = vertices[3 * i + 1], zi = vertices[3 * i + 2];
-    double diag = 0.0;
-    int diag_pos = -1;
-    for (int k = indptr[i]; k < indptr[i + 1]; ++k) {
+    const int k1 = indptr[i + 1];
+    for (int k = (int)diag_pos[i] + 1; k < k1; ++k) {
         const int j = indices[k];
-        if (j == i) { diag_pos = k; continue; }
+        const int p0 = entry_ptr[k], p1 = entry_ptr[k + 1];
         double area = 0.0;
-        for (int p = entry_ptr[k]; p < entry_ptr[k + 1]; ++p) {
-            const int t = entry_tris[p];
-            if (t >= 0) area += areas[t];
-        }
+        for (int p = p0; p < p1; ++p) area += areas[entry_tris[p]];
         const double dx = vertices[3 * j] - xi;
         const double dy = vertices[3 * j + 1] - yi;
         const double dz = vertices[3 * j + 2] - zi;
-        const double w = area * scale * portable_exp(-(dx * dx + dy * dy + dz * dz) * inv_4s);
+        edge_weight[entry_corner[p0]] =
+            area * scale * portable_exp(-(dx * dx + dy * dy + dz * dz) * inv_4s);
+    }
+}
+
+__kernel void belkin_rows(__global const int *indptr,        // (n + 1,) CSR row pointers
+                          __global const long *diag_pos,     // (n,) each row's diagonal entry
+                          __global const int *entry_ptr,     // (nnz + 1,) into entry_corner
+                          __global const int *entry_corner,  // opposite corners of each entry
+                          __global const double *edge_weight,  // (3 m,) from belkin_edges
+                          __global const double *potential,  // (n,) V
+                          const int n,
+                          __global double *data)             // (nnz,) CSR values
+{   // from row j the differences change sign and their squares do not: one weight serves both
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const int d = (int)diag_pos[i];
+    double diag = 0.0;
+    for (int k = indptr[i]; k < d; ++k) {
+        const double w = edge_weight[entry_corner[entry_ptr[k]]];
         data[k] = -w;
         diag += w;
     }
-    if (diag_pos >= 0) data[diag_pos] = diag + potential[i];
+    const int k1 = indptr[i + 1];
+    for (int k = d + 1; k < k1; ++k) {
+        const double w = edge_weight[entry_corner[entry_ptr[k]]];
+        data[k] = -w;
+        diag += w;
+    }
+    data[d] = diag + potential[i];
 }

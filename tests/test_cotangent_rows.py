@@ -118,3 +118,20 @@ def test_every_tail_of_the_four_triangle_lanes(drop, opencl_required):
     got = assemble_cotangent(v, t, None, intensity, backend="opencl")
     assert np.array_equal(_bits(got[0].data), _bits(ref[0].data))
     assert np.array_equal(_bits(got[1]), _bits(ref[1])) and np.array_equal(_bits(got[2]), _bits(ref[2]))
+
+
+# --------------------------------------------------------------------- Belkin's edge pass
+@pytest.mark.parametrize("make", [_square_grid, _fan, lambda: graded_sphere(2, 4.0)])
+def test_belkin_edge_pass_gives_the_numpy_bits(make, opencl_required):
+    """One exponential per undirected edge, written to both entries: the row-by-row NumPy twin
+    evaluates it from both ends and gets the same bits (the differences change sign, their
+    squares do not)."""
+    from o3d_schrodinger.discretization.operators import schrodinger_operator
+
+    v, t = make()
+    V = np.linspace(0.0, 2.0, len(v))
+    for s in (0.02, 0.3, 5.0, 2e-4):  # exponents from -2e-4 to -1400: exp's cut-off at -708 too
+        a = schrodinger_operator(v, t, s, V, backend="opencl")
+        b = schrodinger_operator(v, t, s, V, backend="numpy")
+        assert np.array_equal(_bits(a.data), _bits(b.data)), s
+        assert abs(a - a.T).max() == 0

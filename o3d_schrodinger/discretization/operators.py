@@ -365,16 +365,19 @@ def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
     ctx, queue = get_context()
     n, m = topo.n, len(triangles)
     tb = _topology_buffers(ctx, topo, triangles)
-    b = _buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                 pot=np.ascontiguousarray(potential, dtype=np.float64))
+    b = _host_buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                      pot=np.ascontiguousarray(potential, dtype=np.float64))
     areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     data, out = _output(ctx, topo.nnz)
     if m:
         launch("laplacian", "triangle_areas", queue, (m,), None, b["v"], tb["t"], np.int32(m),
-                                                  areas)
-    launch("laplacian", "laplacian_rows", queue, (n,), None, b["v"], areas, tb["indptr"], tb["indices"], tb["eptr"], tb["etri"],
-        b["pot"], np.int32(n), np.float64(1.0 / (4.0 * s)),
-        np.float64(1.0 / (4.0 * math.pi * s * s) / 3.0), out)
+               areas)
+    weights = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(3 * m, 1))
+    launch("laplacian", "belkin_edges", queue, (n,), None, b["v"], areas, tb["indptr"],
+           tb["indices"], tb["diag_pos"], tb["eptr"], tb["etri"], tb["ecorner"], np.int32(n),
+           np.float64(1.0 / (4.0 * s)), np.float64(1.0 / (4.0 * math.pi * s * s) / 3.0), weights)
+    launch("laplacian", "belkin_rows", queue, (n,), None, tb["indptr"], tb["diag_pos"],
+           tb["eptr"], tb["ecorner"], weights, b["pot"], np.int32(n), out)
     return _read_back(queue, data, out, topo.nnz)
 
 
