@@ -308,23 +308,15 @@ def _cotangent_data_numpy(vertices, triangles, topo: Topology, potential, intens
 
 
 # --------------------------------------------------------------------------- OpenCL
-def _buffers(ctx, **arrays):
-    """Read-only device copies of host arrays."""
+def _buffers(ctx, *, in_place=False, **arrays):
+    """Read-only device buffers of host arrays: copies, or with ``in_place`` buffers over the
+    arrays themselves (no copy on CPU devices; the caller keeps the arrays alive and reads the
+    results back before returning)."""
     import pyopencl as cl
 
     mf = cl.mem_flags
-    return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=a)
-            for k, a in arrays.items()}
-
-
-def _host_buffers(ctx, **arrays):
-    """Read-only buffers over host arrays that outlive the launch (no copy on CPU devices:
-    the caller keeps the arrays and reads the results back before returning)."""
-    import pyopencl as cl
-
-    mf = cl.mem_flags
-    return {k: cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=a)
-            for k, a in arrays.items()}
+    flags = mf.READ_ONLY | (mf.USE_HOST_PTR if in_place else mf.COPY_HOST_PTR)
+    return {k: cl.Buffer(ctx, flags, hostbuf=a) for k, a in arrays.items()}
 
 
 def _topology_buffers(ctx, topo: Topology, triangles):
@@ -365,8 +357,8 @@ def _laplacian_data_opencl(vertices, triangles, topo: Topology, s, potential):
     ctx, queue = get_context()
     n, m = topo.n, len(triangles)
     tb = _topology_buffers(ctx, topo, triangles)
-    b = _host_buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                      pot=np.ascontiguousarray(potential, dtype=np.float64))
+    b = _buffers(ctx, in_place=True, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                 pot=np.ascontiguousarray(potential, dtype=np.float64))
     areas = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, size=8 * max(m, 1))
     data, out = _output(ctx, topo.nnz)
     if m:
@@ -404,10 +396,9 @@ def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential, inten
     n, m = topo.n, len(triangles)
     tb = _topology_buffers(ctx, topo, triangles)
     with_grad = intensity is not None
-    b = _host_buffers(ctx, v=np.ascontiguousarray(vertices, dtype=np.float64),
-                      pot=np.ascontiguousarray(potential, dtype=np.float64),
-                      i=np.ascontiguousarray(intensity if with_grad else np.zeros(1),
-                                             dtype=np.float64))
+    b = _buffers(ctx, in_place=True, v=np.ascontiguousarray(vertices, dtype=np.float64),
+                 pot=np.ascontiguousarray(potential, dtype=np.float64),
+                 i=np.ascontiguousarray(intensity if with_grad else np.zeros(1), dtype=np.float64))
     rw = cl.mem_flags.READ_WRITE
     half = cl.Buffer(ctx, rw, size=8 * (3 * m + 1))   # and the pad corner's 0
     areas = cl.Buffer(ctx, rw, size=8 * max(m, 1))
