@@ -13,6 +13,10 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Textured TOSCA lives beside the checkout (academic-use data, never committed).
 TOSCA_DIR = Path(os.environ.get("O3DS_TOSCA_DIR", ROOT.parent / "shared" / "data" / "tosca_textured"))
 IN_CI = os.environ.get("CI", "").lower() not in ("", "0", "false")
+#: Real textured scans for development (public scans, never committed) and the Sumner-Popovic
+#: poses, beside the checkout.
+REAL_DEV_DIR = Path(os.environ.get("O3DS_REAL_DEV_DIR", ROOT.parent / "shared" / "data" / "real_dev"))
+SUMNER_DIR = Path(os.environ.get("O3DS_SUMNER_DIR", ROOT.parent / "shared" / "data" / "sumner_poses"))
 
 
 def require_module(name: str, why: str):
@@ -30,10 +34,14 @@ def require_module(name: str, why: str):
 
 def pytest_collection_modifyitems(config, items):
     """Every test that takes ``tosca_dir`` carries the ``tosca`` marker, so that ``-m "not tosca"``
-    deselects it even where the decorator was forgotten."""
+    deselects it even where the decorator was forgotten; ``real_dev_dir`` and ``sumner_dir``
+    give the ``data`` marker the same way."""
     for item in items:
-        if "tosca_dir" in getattr(item, "fixturenames", ()) and item.get_closest_marker("tosca") is None:
+        names = getattr(item, "fixturenames", ())
+        if "tosca_dir" in names and item.get_closest_marker("tosca") is None:
             item.add_marker(pytest.mark.tosca)
+        if ("real_dev_dir" in names or "sumner_dir" in names) and item.get_closest_marker("data") is None:
+            item.add_marker(pytest.mark.data)
 
 
 @pytest.fixture(scope="session")
@@ -45,6 +53,27 @@ def tosca_dir() -> Path:
             pytest.fail(message + " (CI must have ../shared/data/tosca_textured)")
         pytest.skip(message)
     return TOSCA_DIR
+
+
+def _data_folder(path: Path, what: str) -> Path:
+    if not (path / "labels.csv").is_file():
+        message = f"{what} not found at {path}"
+        if IN_CI:
+            pytest.fail(message + f" (CI must have ../shared/data/{path.name})")
+        pytest.skip(message)
+    return path
+
+
+@pytest.fixture(scope="session")
+def real_dev_dir() -> Path:
+    """The real-scan development set: fails in CI when missing, skips elsewhere."""
+    return _data_folder(REAL_DEV_DIR, "the real-scan development set")
+
+
+@pytest.fixture(scope="session")
+def sumner_dir() -> Path:
+    """The Sumner-Popovic poses: fails in CI when missing, skips elsewhere."""
+    return _data_folder(SUMNER_DIR, "the Sumner-Popovic poses")
 
 
 def icosphere(subdivisions: int = 3, radius: float = 1.0):

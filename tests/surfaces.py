@@ -80,3 +80,50 @@ def principal_angles_deg(A, B, mass) -> np.ndarray:
     qb, _ = np.linalg.qr(B * w)
     s = np.clip(np.linalg.svd(qa.T @ qb, compute_uv=False), -1.0, 1.0)
     return np.degrees(np.arccos(s))
+
+
+def thin_bowl(thickness: float = 0.02, *, opening: float = 0.55, cap_points: int = 80,
+              rim_points: int = 12, segments: int = 240):
+    """A closed thin-walled bowl of outer radius 1: a spherical cap of ``opening * pi``, its
+    inner copy ``thickness`` closer to the centre, and a half-round rim joining them, revolved
+    about the z axis (smooth everywhere; ``cap_points`` profile points per cap, ``rim_points``
+    on the rim, ``segments`` around).
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    triangles : (m, 3) int64
+        Outward oriented.
+    """
+    top = opening * np.pi
+    w = float(thickness)
+    outer = np.linspace(0.0, top, cap_points + 1)[1:]
+    prof = [np.column_stack([np.sin(outer), -np.cos(outer)])]
+    centre = (1.0 - w / 2) * np.array([np.sin(top), -np.cos(top)])
+    out_dir = np.array([np.sin(top), -np.cos(top)])
+    tangent = np.array([np.cos(top), np.sin(top)])        # along the cap, away from the pole
+    a = np.linspace(0.0, np.pi, rim_points + 2)[1:-1]
+    prof.append(centre + (w / 2) * (np.cos(a)[:, None] * out_dir + np.sin(a)[:, None] * tangent))
+    inner = np.linspace(top, 0.0, cap_points + 1)[:-1]
+    prof.append((1.0 - w) * np.column_stack([np.sin(inner), -np.cos(inner)]))
+    prof = np.vstack(prof)                                # (r, z) from the outer pole round
+    phi = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    ring = np.stack([prof[:, 0, None] * np.cos(phi), prof[:, 0, None] * np.sin(phi),
+                     np.repeat(prof[:, 1, None], segments, axis=1)], axis=-1).reshape(-1, 3)
+    v = np.vstack([[0.0, 0.0, -1.0], ring, [0.0, 0.0, -(1.0 - w)]])
+    first, last = 0, len(v) - 1
+    rows = len(prof)
+
+    def idx(r, s):
+        return 1 + r * segments + (s % segments)
+
+    tris = []
+    for s in range(segments):
+        tris.append([first, idx(0, s + 1), idx(0, s)])
+        tris.append([last, idx(rows - 1, s), idx(rows - 1, s + 1)])
+    for r in range(rows - 1):
+        for s in range(segments):
+            p, q, u, x = idx(r, s), idx(r, s + 1), idx(r + 1, s), idx(r + 1, s + 1)
+            tris.append([p, q, u])
+            tris.append([q, x, u])
+    return v, np.asarray(tris, dtype=np.int64)

@@ -62,7 +62,9 @@ from o3d_schrodinger.discretization.triangle_mesh import TriangleGradient
 
 __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
            "point_laplacian", "point_gradient_norm", "local_triangulation", "cloud_operator",
-           "point_discretization", "Points", "PointGradient", "NEIGHBORS", "BELKIN_NEIGHBORS"]
+           "point_discretization", "Points", "PointGradient", "NEIGHBORS", "BELKIN_NEIGHBORS",
+           "NORMAL_COS", "NORMAL_MODES", "input_normals", "estimate_normals", "flipped_fraction",
+           "point_normals", "normal_neighbours"]
 
 log = logging.getLogger(__name__)
 #: File types that hold points only (a ``.ply`` counts when its header declares no faces).
@@ -74,6 +76,26 @@ POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 NEIGHBORS = 30
 #: Default ``K`` of the Gaussian ``operator="belkin"`` (its k-NN graph).
 BELKIN_NEIGHBORS = 12
+#: Normal-aware neighbourhoods: a candidate neighbour is kept when its normal is within
+#: ``arccos(NORMAL_COS)`` (72.5 degrees) of the point's. The two sheets of a thin wall (a cup,
+#: a bowl, a plate) and two parts that touch face opposite ways, so the local triangulations
+#: no longer join them; a surface that turns by more than that within one neighbourhood is not
+#: resolved by the cloud anyway. Chosen among {-0.5, 0, 0.3, 0.5} on Poisson-disk clouds of real
+#: scans and TOSCA (README, "Point clouds").
+NORMAL_COS = 0.3
+#: Candidates per point for the normal-aware neighbourhoods, in multiples of ``K``: the first
+#: ``K`` that pass the normal test are kept, none farther than :data:`NORMAL_REACH` times the
+#: distance of the plain ``K``-th neighbour (where half the candidates lie on the other sheet of
+#: a wall, ``K`` of one sheet lie within about ``sqrt(2)`` times that distance).
+NORMAL_POOL = 2
+NORMAL_REACH = 1.5
+#: Largest fraction of near pairs (8 nearest neighbours) whose normals may disagree in
+#: orientation (opposite normals on one smooth sheet) before the normals count as unoriented.
+MAX_FLIPPED = 0.03
+#: How point normals are used: ``"auto"`` (the input's normals when they pass the orientation
+#: check, else Open3D's estimate, oriented and checked; unused when neither passes), ``"input"``
+#: (the input's only), ``"estimate"`` (Open3D's only), ``"off"`` (plain ``K`` nearest).
+NORMAL_MODES = ("auto", "input", "estimate", "off")
 
 
 # --------------------------------------------------------------------------- input
@@ -280,6 +302,207 @@ def _neighbours(points, neighbors):
     return dist[:, 1:], idx[:, 1:]               # no duplicates: column 0 is the point itself
 
 
+# --------------------------------------------------------------------------- normals
+def input_normals(obj):
+    """The normals an input carries, or None: a legacy or tensor Open3D point cloud's, or those
+    of a point-cloud file Open3D reads (PLY files, read by our own reader, give none).
+
+    Parameters
+    ----------
+    obj : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or tuple
+
+    Returns
+    -------
+    (n, 3) float64 or None
+        One row per input point (before duplicates are merged).
+    """
+    import open3d as o3d
+
+    from o3d_schrodinger.io.o3d_tensor import is_tensor_point_cloud
+
+    if isinstance(obj, (str, os.PathLike)):
+        p = Path(os.fspath(obj))
+        if p.suffix.lower() == ".ply" or not p.is_file():
+            return None
+        with native_output_captured():
+            try:
+                obj = o3d.io.read_point_cloud(str(p))
+            except Exception:  # noqa: BLE001 - the reader of the points reports bad files
+                return None
+    if is_tensor_point_cloud(obj):
+        try:
+            if "normals" not in obj.point:
+                return None
+            n = obj.point["normals"].cpu().numpy()
+        except (AttributeError, RuntimeError, KeyError):
+            return None
+    elif isinstance(obj, o3d.geometry.PointCloud):
+        if not obj.has_normals():
+            return None
+        n = np.asarray(obj.normals)
+    else:
+        return None
+    n = np.asarray(n, dtype=np.float64)
+    return n if n.ndim == 2 and n.shape[1] == 3 else None
+
+
+def estimate_normals(points, *, neighbors: int = NEIGHBORS) -> np.ndarray:
+    """Open3D's normals of a point cloud: PCA over ``neighbors`` nearest points, oriented
+    consistently over a minimum spanning tree of the neighbour graph
+    (``orient_normals_consistent_tangent_plane``).
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    neighbors : int
+
+    Returns
+    -------
+    (n, 3) float64
+        Unit normals.
+    """
+    import open3d as o3d
+
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    k = int(min(neighbors, len(pc.points) - 1))
+    with native_output_captured():
+        pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(k))
+        pc.orient_normals_consistent_tangent_plane(k)
+    return np.asarray(pc.normals, dtype=np.float64).copy()
+
+
+def _unit(normals):
+    n = np.asarray(normals, dtype=np.float64)
+    norm = np.linalg.norm(n, axis=1)
+    ok = np.isfinite(norm) & (norm > 0)
+    out = np.zeros_like(n)
+    out[ok] = n[ok] / norm[ok, None]
+    return out, ok
+
+
+def flipped_fraction(points, normals, *, knn=None) -> float:
+    """The fraction of near pairs whose normals are flipped against each other on one sheet.
+
+    For each point and each of its 8 nearest neighbours with an opposite normal
+    (``n_i . n_j < 0``), the offsets ``(p_j - p_i) . n_i`` and ``(p_i - p_j) . n_j`` have the
+    same sign when the pair is two sheets back to back (a thin wall, outward normals) or face
+    to face (two parts that touch); opposite signs mean one normal is flipped on a smooth
+    sheet. That is the orientation check: a consistently oriented cloud has almost none.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    normals : (n, 3) array_like of float
+        Unit normals (zero rows count as flipped).
+    knn : (dist, idx), optional
+        Neighbour distances and indices; the first 8 columns are used.
+
+    Returns
+    -------
+    float
+        In ``[0, 1]``.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n, ok = _unit(normals)
+    _, idx = knn if knn is not None else _neighbours(p, min(8, len(p) - 1))
+    idx = idx[:, :8]
+    d = p[idx] - p[:, None, :]
+    a = np.einsum("nki,ni->nk", d, n)
+    b = -np.einsum("nki,nki->nk", d, n[idx])
+    opposite = np.einsum("ni,nki->nk", n, n[idx]) < 0
+    flipped = opposite & (np.sign(a) != np.sign(b))
+    flipped |= ~ok[:, None] | ~ok[idx]
+    return float(flipped.mean())
+
+
+def point_normals(points, given=None, *, mode: str = "auto", neighbors: int = NEIGHBORS, knn=None):
+    """The normals that shape the neighbourhoods of a cloud, and where they came from.
+
+    ``"auto"``: the ``given`` normals when they pass the orientation check
+    (:func:`flipped_fraction` at most :data:`MAX_FLIPPED`), else Open3D's estimate
+    (:func:`estimate_normals`) when that passes; else none.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    given : (n, 3) array_like of float, optional
+        The input's normals.
+    mode : {"auto", "input", "estimate", "off"}
+    neighbors : int
+        ``K`` of the estimate.
+    knn : (dist, idx), optional
+        Neighbour distances and indices, for the check.
+
+    Returns
+    -------
+    normals : (n, 3) float64 or None
+    record : dict
+        ``{"normals": "input" | "estimated" | "none", "flipped_fraction": float or None,
+        "reason": str}``.
+    """
+    if mode not in NORMAL_MODES:
+        raise ValueError(f"normals must be one of {NORMAL_MODES}, got {mode!r}")
+    if mode == "off":
+        return None, {"normals": "none", "flipped_fraction": None, "reason": "normals='off'"}
+    tried = []
+    if given is not None and mode in ("auto", "input"):
+        n, _ = _unit(given)
+        f = flipped_fraction(points, n, knn=knn)
+        if f <= MAX_FLIPPED:
+            return n, {"normals": "input", "flipped_fraction": f, "reason": "oriented"}
+        tried.append(f"the input's normals fail the orientation check ({100 * f:.1f} % of near "
+                     "pairs flipped)")
+    elif mode == "input":
+        tried.append("the input has no normals")
+    if mode in ("auto", "estimate"):
+        n = estimate_normals(points, neighbors=neighbors)
+        f = flipped_fraction(points, n, knn=knn)
+        if f <= MAX_FLIPPED:
+            return n, {"normals": "estimated", "flipped_fraction": f,
+                       "reason": "; ".join(tried + ["Open3D's estimate, oriented"])}
+        tried.append(f"Open3D's oriented estimate fails it ({100 * f:.1f} %)")
+    return None, {"normals": "none", "flipped_fraction": None,
+                  "reason": "; ".join(tried) + ": plain nearest neighbours"}
+
+
+def normal_neighbours(points, normals, *, neighbors: int = NEIGHBORS, min_cos: float = NORMAL_COS):
+    """Each point's ``neighbors`` nearest points whose normals agree with its own.
+
+    Among the ``NORMAL_POOL * neighbors`` nearest candidates, those with
+    ``n_i . n_j > min_cos`` and no farther than ``NORMAL_REACH`` times the plain
+    ``neighbors``-th distance are kept, nearest first, at most ``neighbors``; a point with fewer
+    than 3 such candidates keeps its plain ``neighbors`` nearest.
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float, distinct
+    normals : (n, 3) array_like of float
+        Unit normals, consistently oriented.
+    neighbors : int
+    min_cos : float
+
+    Returns
+    -------
+    dist, idx : (n, P) float64 and int64
+        The candidates (the point itself excluded), nearest first.
+    keep : (n, P) bool
+        Which candidates are the point's neighbours.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    n, _ = _unit(normals)
+    pool = int(min(NORMAL_POOL * neighbors, len(p) - 1))
+    dist, idx = _neighbours(p, pool)
+    k = int(min(neighbors, pool))
+    reach = NORMAL_REACH * dist[:, k - 1]
+    agree = (np.einsum("ni,nki->nk", n, n[idx]) > min_cos) & (dist <= reach[:, None])
+    keep = agree & (np.cumsum(agree, axis=1) <= neighbors)
+    few = keep.sum(axis=1) < 3
+    plain = np.zeros_like(keep)
+    plain[:, :k] = True
+    keep[few] = plain[few]
+    return dist, idx, keep
+
+
 def point_laplacian(points, *, neighbors: int = BELKIN_NEIGHBORS, bandwidth="robust", knn=None):
     """The symmetric PSD Gaussian Laplacian of a point cloud (module docstring).
 
@@ -321,14 +544,14 @@ def point_laplacian(points, *, neighbors: int = BELKIN_NEIGHBORS, bandwidth="rob
     return L, areas, spacing, s
 
 
-def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.ndarray:
+def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None, keep=None) -> np.ndarray:
     """Triangles of every point's local Delaunay one-ring (Sharp & Crane's point-cloud Laplacian).
 
-    Each point's ``neighbors`` nearest points are projected to its tangent plane (normal by PCA);
-    the 2-D Delaunay triangles of the point and its neighbours that contain the point are kept.
-    The union over all points covers the surface about three times (each triangle is found
-    from each of its corners, where the local triangulations agree), so an operator built on it
-    is three times the surface's: :func:`cloud_operator` divides by 3.
+    Each point's neighbours are projected to its tangent plane (normal by PCA of the
+    neighbours); the 2-D Delaunay triangles of the point and its neighbours that contain the
+    point are kept. The union over all points covers the surface about three times (each
+    triangle is found from each of its corners, where the local triangulations agree), so an
+    operator built on it is three times the surface's: :func:`cloud_operator` divides by 3.
 
     Parameters
     ----------
@@ -336,8 +559,10 @@ def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.n
     neighbors : int
         ``K``, the neighbours of each point (ignored when ``knn`` is given).
     knn : (dist, idx), optional
-        ``(n, K)`` neighbour distances and indices (the point itself excluded), when already
+        ``(n, P)`` candidate distances and indices (the point itself excluded), when already
         computed.
+    keep : (n, P) bool, optional
+        Which candidates are neighbours (:func:`normal_neighbours`); all of them when omitted.
 
     Returns
     -------
@@ -349,23 +574,26 @@ def local_triangulation(points, *, neighbors: int = NEIGHBORS, knn=None) -> np.n
 
     p = np.asarray(points, dtype=np.float64)
     dist, idx = knn if knn is not None else _neighbours(p, neighbors)
-    d = p[idx] - p[:, None, :]                    # (n, K, 3)
-    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    keep = np.ones(idx.shape, dtype=bool) if keep is None else np.asarray(keep, dtype=bool)
+    d = p[idx] - p[:, None, :]                    # (n, P, 3)
+    w = keep.astype(np.float64)
+    _, vecs = np.linalg.eigh(np.einsum("nk,nki,nkj->nij", w, d, d))
     uv = np.einsum("nki,nij->nkj", d, vecs[:, :, 1:])
-    local = np.concatenate([np.zeros((len(p), 1, 2)), uv], axis=1)
-    ids = np.concatenate([np.arange(len(p))[:, None], idx], axis=1)
     out = []
     for i in range(len(p)):
+        cols = np.flatnonzero(keep[i])
+        local = np.vstack([np.zeros((1, 2)), uv[i, cols]])
         try:
-            simplices = Delaunay(local[i]).simplices
+            simplices = Delaunay(local).simplices
         except QhullError:                        # neighbours on a line: no triangle here
             continue
         ring = simplices[(simplices == 0).any(axis=1)]
-        out.append(ids[i][ring])
+        ids = np.concatenate([[i], idx[i, cols]])
+        out.append(ids[ring])
     return np.concatenate(out).astype(np.int64) if out else np.zeros((0, 3), dtype=np.int64)
 
 
-def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=None):
+def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=None, normals=None):
     """Cotangent stiffness and lumped mass of a point cloud, on its local triangulations.
 
     Parameters
@@ -375,7 +603,11 @@ def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=No
         ``K`` of the local triangulations.
     backend : {"auto", "opencl", "numpy"}
     knn : (dist, idx), optional
-        ``(n, K)`` neighbour distances and indices, when already computed.
+        ``(n, K)`` neighbour distances and indices, when already computed (not used with
+        ``normals``).
+    normals : (n, 3) array_like of float, optional
+        Consistently oriented unit normals: the neighbourhoods are then normal-aware
+        (:func:`normal_neighbours`), so the sheets of a thin wall are not joined.
 
     Returns
     -------
@@ -386,7 +618,11 @@ def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=No
         :func:`local_triangulation`, from which ``K`` and ``mass`` are built.
     topology : Topology
     """
-    tri = local_triangulation(points, neighbors=neighbors, knn=knn)
+    if normals is not None:
+        dist, idx, keep = normal_neighbours(points, normals, neighbors=neighbors)
+        tri = local_triangulation(points, knn=(dist, idx), keep=keep)
+    else:
+        tri = local_triangulation(points, neighbors=neighbors, knn=knn)
     topo = build_topology(tri, len(points))
     K, mass = cotangent_laplacian(np.asarray(points, dtype=np.float64), tri, backend=backend,
                                   topology=topo)
@@ -464,7 +700,8 @@ class PointGradient:
 def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robust",
                          backend: str = "auto", need_colors: bool = False, min_vertices: int = 3,
                          keep_largest: bool = False, min_component: float = MIN_COMPONENT,
-                         neighbors: int | None = None, clock=None) -> Discretization:
+                         neighbors: int | None = None, normals: str = "auto",
+                         clock=None) -> Discretization:
     """The discretisation of a coloured point cloud.
 
     ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
@@ -494,6 +731,11 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
     neighbors : int, optional
         ``K``; default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS`
         for Belkin's.
+    normals : {"auto", "input", "estimate", "off"}
+        Normal-aware neighbourhoods of the cotangent operator (:func:`point_normals`,
+        :func:`normal_neighbours`): ``"auto"`` uses the input's normals when they are
+        consistently oriented, else Open3D's oriented estimate when that is; ``"off"`` takes the
+        plain ``K`` nearest points. Belkin's operator ignores it.
     clock : StageClock, optional
         Laps ``"mesh"`` (input checked).
 
@@ -501,7 +743,9 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
     -------
     Discretization
         ``n`` points: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's operator);
-        ``data.triangles`` is empty; ``record`` holds ``neighbors`` and ``input``.
+        ``data.triangles`` is empty; ``record`` holds ``neighbors``, ``input`` and, for the
+        cotangent operator, ``normals`` (``"input"``, ``"estimated"`` or ``"none"``) with the
+        ``normals_check`` behind it.
     """
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
@@ -511,16 +755,26 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
         raise ValueError(f"neighbors must be a positive integer, got {neighbors!r}")
     if neighbors < 3:
         raise ValueError(f"neighbors must be at least 3 (a tangent plane needs them), got {neighbors}")
+    if normals not in NORMAL_MODES:
+        raise ValueError(f"normals must be one of {NORMAL_MODES}, got {normals!r}")
     which = resolve_backend(backend) if operator == "cotangent" else "numpy"
     md = as_points(cloud, need_colors=need_colors, min_points=min_vertices, neighbors=neighbors)
+    given = input_normals(cloud) if operator == "cotangent" and normals in ("auto", "input") else None
+    if given is not None and len(given) != md.n_input_vertices:
+        given = None
     if clock is not None:
         clock.lap("mesh")
+    record = {"neighbors": int(neighbors), "input": "point cloud"}
 
     def build(md):
         knn = _neighbours(md.vertices, neighbors)
         if operator == "cotangent":
+            mine = given[md.vertex_map] if given is not None else None
+            nrm, how = point_normals(md.vertices, mine, mode=normals, neighbors=neighbors,
+                                     knn=knn)
+            record.update(normals=how["normals"], normals_check=how)
             K, mass, tri, topo = cloud_operator(md.vertices, neighbors=neighbors, backend=which,
-                                                knn=knn)
+                                                knn=knn, normals=nrm)
             spacing = float(np.median(np.sqrt(2.0 * mass / math.sqrt(3.0))))
             return K, mass, spacing, None, TriangleGradient(md.vertices, tri, which, topo)
         L, areas, h, s = point_laplacian(md.vertices, neighbors=neighbors, bandwidth=bandwidth,
@@ -560,7 +814,7 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
         gradient_norm=gradient, area=float(areas.sum()), spacing=h, operator=operator,
         backend=which, components=int(ncomp), operator_components=int(ncomp), bandwidth=s,
         bandwidth_rule=bandwidth_rule_name(bandwidth) if operator == "belkin" else None,
-        n_triangles=0, record={"neighbors": int(neighbors), "input": "point cloud"})
+        n_triangles=0, record=record)
 
 
 @dataclass(frozen=True)
@@ -575,15 +829,18 @@ class Points:
     cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
     neighbors : int, optional
         ``K`` (default :data:`NEIGHBORS`, or :data:`BELKIN_NEIGHBORS` for Belkin's operator).
+    normals : {"auto", "input", "estimate", "off"}
+        How normals shape the neighbourhoods (:func:`point_discretization`).
     """
 
     cloud: object
     neighbors: int | None = None
+    normals: str = "auto"
 
     def discretize(self, options: BuildOptions, clock=None) -> Discretization:
         """:func:`point_discretization` of the cloud with ``describe``'s ``options``."""
-        return point_discretization(self.cloud, neighbors=self.neighbors, clock=clock,
-                                    **options.as_dict())
+        return point_discretization(self.cloud, neighbors=self.neighbors, normals=self.normals,
+                                    clock=clock, **options.as_dict())
 
 
 def _subset(md: MeshData, keep, line):
