@@ -65,6 +65,8 @@ from o3d_schrodinger.discretization.pointcloud import Points, is_point_cloud, po
 from o3d_schrodinger.signature.descriptors import (DEFAULT_SIGNATURE, SIGNATURES,
                                                    distance_histogram, rms_distance,
                                                    spectrum_signature)
+from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, shape_part,
+                                             spectrum_part, texture_parts)
 from o3d_schrodinger.discretization.smoothing import (TEXTURE_SCALE, heat_smooth, smoothing_time,
                                                       texture_length)
 from o3d_schrodinger.spectral.krylov import factor_choice
@@ -533,13 +535,20 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     beta = options.beta0 * ell
     V = potential_of(potential, gradient=grad, intensity=intensity, alpha=alpha, beta=beta)
     L, mass = disc.stiffness, disc.mass
+    # the parts signature solves the operator without potential (its geometry parts) and reads
+    # the texture through the Schrodinger resolvent (signature/parts.py)
+    parts_kind = options.signature == "parts"
+    if parts_kind and mass is None:
+        raise ValueError(f"{disc.source}: signature 'parts' needs an operator with a mass matrix "
+                         f"(operator='cotangent'), not {disc.operator!r}")
+    V_eigen = np.zeros(n) if parts_kind else V
     if mass is None:
-        S = (sp.csr_matrix(L) + sp.diags(V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
+        S = (sp.csr_matrix(L) + sp.diags(V_eigen, format="csr")).tocsr() if np.any(V_eigen) else sp.csr_matrix(L)
         shift = None
     else:
         mass = np.asarray(mass, dtype=np.float64)
-        S = (sp.csr_matrix(L) + sp.diags(mass * V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
-        shift = float(V.min()) - SHIFT_UNITS * unit
+        S = (sp.csr_matrix(L) + sp.diags(mass * V_eigen, format="csr")).tocsr() if np.any(V_eigen) else sp.csr_matrix(L)
+        shift = float(V_eigen.min()) - SHIFT_UNITS * unit
     lap("potential")
     vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads)
     lap("eigen")
@@ -550,7 +559,7 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     # graph of the weights (operator_components) is the evidence, not the count.
     near_zero = int(np.sum((vals - vals[0]) / unit < NEAR_ZERO))
     op_components, components = int(disc.operator_components), int(disc.components)
-    pieces = max(op_components, near_zero if potential == "none" else 0)
+    pieces = max(op_components, near_zero if not np.any(V_eigen) else 0)
     if pieces > components:
         warnings.warn(f"{disc.source}: the operator falls apart "
                       f"({near_zero} near-zero eigenvalues, {op_components} numerical components) "
@@ -573,6 +582,16 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         lap("histogram")
     if options.signature in ("spectrum", "both"):
         parts.append(spectrum_signature(vals, disc.area / kappa))
+    if parts_kind:
+        sizes = parts_length(k)
+        parts.append(spectrum_part(vals / kappa, disc.area))
+        parts.append(shape_part(disc.points, mass, vals / kappa, vecs, disc.area))
+        if potential != "none":
+            colour, survival = texture_parts(L, mass, V, md.colors, disc.area, ell)
+        else:  # geometry only: the texture parts are zero
+            colour, survival = np.zeros(sizes["colour"]), np.zeros(sizes["survival"])
+        parts += [colour, survival]
+        lap("parts")
     params = {
         "operator": disc.operator, "bandwidth": disc.bandwidth,
         "bandwidth_rule": disc.bandwidth_rule, "diffusivity": kappa, "area": disc.area,
@@ -589,6 +608,9 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         "t0": options.t0, "eigenvalue_unit": unit,
         "histogram": info.as_dict() if info is not None else None,
         "near_zero_eigenvalues": near_zero, "generalized": mass is not None,
+        "eigen_potential": "none" if parts_kind else potential,
+        "parts": ({**parts_length(k), "texture_times": [float(x) for x in TEXTURE_TIMES]}
+                  if parts_kind else None),
         "ground_distance": "|i - j| in bins" if info is not None else None,
         "threads": options.threads, "factorisation": factor_choice("auto", n),
         "options": dict(options.values),

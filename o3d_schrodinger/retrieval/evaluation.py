@@ -88,7 +88,8 @@ def load_collection(folder, labels_csv=None):
 
 
 def evaluate_potentials(paths, labels, params, potentials, *, workers=None, executor=None,
-                        cache_dir=None, method="closed-form", progress=None) -> dict:
+                        cache_dir=None, method="closed-form", progress=None,
+                        weights=None) -> dict:
     """Signatures, distance matrix and metrics for each potential in ``potentials``.
 
     Parameters
@@ -112,6 +113,9 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         EMD solver, ``"closed-form"`` or ``"pyemd"``.
     progress : bool, optional
         Progress bar on stderr; ``None``: when stderr is a terminal.
+    weights : str or dict, optional
+        Part weights of a ``"parts"`` signature's distance
+        (:func:`~o3d_schrodinger.signature.kinds.part_weights`; default the category task's).
 
     Returns
     -------
@@ -135,22 +139,26 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
                                           executor=executor)
         shared = time.perf_counter() - start
     for kw, sigs in zip(sets, all_sigs):
-        out[kw["potential"]] = _evaluate_one(labels, kw, sigs, shared, method)
+        out[kw["potential"]] = _evaluate_one(labels, kw, sigs, shared, method, weights)
         out[kw["potential"]]["computed_with"] = list(potentials)
     return out
 
 
-def _evaluate_one(labels, kw, sigs, shared, method):
+def _evaluate_one(labels, kw, sigs, shared, method, weights=None):
     start = time.perf_counter()
     D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]),
                                   kind=kw.get("signature", DEFAULT_SIGNATURE), bins=kw.get("bins", 120),
-                                  method=method)
+                                  method=method, weights=weights)
     wall = shared + time.perf_counter() - start
     res = retrieval_metrics(D, labels)
     res.update(potential=kw["potential"], files=[Path(s["path"]).name for s in sigs],
                labels=list(labels),
                distance_matrix=D, params=kw, cached=sum(s["cached"] for s in sigs),
                wall_time_s=wall, emd=method)
+    if kw.get("signature", DEFAULT_SIGNATURE) == "parts":
+        from o3d_schrodinger.signature.kinds import DEFAULT_WEIGHTS
+
+        res["weights"] = weights if weights is not None else DEFAULT_WEIGHTS
     return res
 
 
@@ -194,7 +202,7 @@ def evaluate_folder(folder, params, *, labels_csv=None, compare=False, **run) ->
     compare : bool
         Also run V = 0 (:func:`potentials_to_run`).
     **run
-        ``workers``, ``executor``, ``cache_dir``, ``method``, ``progress`` of
+        ``workers``, ``executor``, ``cache_dir``, ``method``, ``progress``, ``weights`` of
         :func:`evaluate_potentials`.
 
     Returns

@@ -148,7 +148,7 @@ def _collection(signatures, kind, bins, allow_mismatch):
 
 def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int | None = None,
                               method: str = "closed-form",
-                              allow_mismatch: bool = False) -> np.ndarray:
+                              allow_mismatch: bool = False, weights=None) -> np.ndarray:
     """``(N, N)`` distances between signatures, by their kind's distance.
 
     Parameters
@@ -156,7 +156,7 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     signatures : sequence of Description, or (N, d) array_like of float
         Descriptions: their kind and bins are read from ``params`` and their parameters must
         agree (:func:`check_comparable`). An array needs ``kind``.
-    kind : {"histogram", "spectrum", "both"}, optional
+    kind : {"histogram", "spectrum", "both", "parts"}, optional
         Required for an array: ``"histogram"``: EMD in bins (each row must sum to 1);
         ``"spectrum"``: Euclidean distance of the ShapeDNA vectors (as ShapeDNA compares them);
         ``"both"``: each of the two divided by its median over the pairs of the collection,
@@ -168,6 +168,9 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
         How the EMD of the histogram parts is computed.
     allow_mismatch : bool
         Compare Descriptions made with other parameters all the same.
+    weights : str or dict, optional
+        ``"parts"`` only: the task (``"category"``, ``"identity"``) or ``{part: weight}``
+        (:func:`~o3d_schrodinger.signature.kinds.part_weights`); default the category task's.
 
     Returns
     -------
@@ -186,17 +189,18 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     if method not in EMD_METHODS:
         raise ValueError(f"method must be one of {EMD_METHODS}, got {method!r}")
     H, k, bins = _collection(signatures, kind, bins, allow_mismatch)
-    return k.matrix(H, bins=bins, method=method)
+    return k.matrix(H, bins=bins, method=method, weights=weights)
 
 
 def distance_matrix(signatures, *, kind: str | None = None, bins: int | None = None,
-                    method: str = "closed-form", allow_mismatch: bool = False) -> np.ndarray:
+                    method: str = "closed-form", allow_mismatch: bool = False,
+                    weights=None) -> np.ndarray:
     """The same as :func:`signature_distance_matrix`: the distance follows the signature kind
     (read from Descriptions; ``kind=`` required for an array).
 
     Parameters
     ----------
-    signatures, kind, bins, method, allow_mismatch
+    signatures, kind, bins, method, allow_mismatch, weights
         As :func:`signature_distance_matrix`.
 
     Returns
@@ -212,10 +216,10 @@ def distance_matrix(signatures, *, kind: str | None = None, bins: int | None = N
     5.0
     """
     return signature_distance_matrix(signatures, kind=kind, bins=bins, method=method,
-                                     allow_mismatch=allow_mismatch)
+                                     allow_mismatch=allow_mismatch, weights=weights)
 
 
-def compare(a, b, *, allow_mismatch: bool = False) -> float:
+def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
     """Distance between two :class:`~o3d_schrodinger.pipeline.Description` of one parameter
     set: Euclidean for spectra, EMD in bins for histograms, the sum of both for ``"both"``
     (not median-normalised: for a collection use :func:`signature_distance_matrix`).
@@ -228,6 +232,9 @@ def compare(a, b, *, allow_mismatch: bool = False) -> float:
     allow_mismatch : bool
         Compare descriptions of other parameters all the same (their kind and length must
         still agree).
+    weights : str or dict, optional
+        ``"parts"`` only: the task whose part weights the distance uses
+        (:func:`~o3d_schrodinger.signature.kinds.part_weights`).
 
     Returns
     -------
@@ -256,11 +263,11 @@ def compare(a, b, *, allow_mismatch: bool = False) -> float:
                          f"values) against {b.params.get('signature')!r} ({np.size(b.signature)})")
     if not allow_mismatch:
         check_comparable(a.params, b.params)
-    return kind_of(kind).pair(a.signature, b.signature, bins=bins)
+    return kind_of(kind).pair(a.signature, b.signature, bins=bins, weights=weights)
 
 
 def signature_distances_to(query, signatures, *, kind: str | None = None,
-                           bins: int | None = None, allow_mismatch: bool = False):
+                           bins: int | None = None, allow_mismatch: bool = False, weights=None):
     """``(N,)`` distances from one signature to each of ``signatures``, by their kind's distance
     (see :func:`signature_distance_matrix`; for ``"both"`` each part is divided by its median
     over the ``N`` distances).
@@ -269,12 +276,14 @@ def signature_distances_to(query, signatures, *, kind: str | None = None,
     ----------
     query : Description or (L,) array_like of float
     signatures : sequence of Description, or (N, L) or (L,) array_like of float
-    kind : {"histogram", "spectrum", "both"}, optional
+    kind : {"histogram", "spectrum", "both", "parts"}, optional
         Required for arrays; must match Descriptions'.
     bins : int, optional
         Length of the histogram part of a ``"both"`` signature.
     allow_mismatch : bool
         Compare Descriptions made with other parameters all the same.
+    weights : str or dict, optional
+        ``"parts"`` only: part weights (:func:`signature_distance_matrix`).
 
     Returns
     -------
@@ -302,10 +311,10 @@ def signature_distances_to(query, signatures, *, kind: str | None = None,
         H, k, bins = _collection(items, kind, bins, True)
         if k.name != query.params.get("signature"):
             raise ParameterMismatchError("the query and the signatures are of other kinds")
-        return k.to_many(query.signature, H, bins=bins)
+        return k.to_many(query.signature, H, bins=bins, weights=weights)
     H, k, bins = _collection(np.atleast_2d(np.asarray(signatures, dtype=np.float64)), kind,
                              bins, allow_mismatch)
-    return k.to_many(query, H, bins=bins)
+    return k.to_many(query, H, bins=bins, weights=weights)
 
 
 def check_distance_matrix(D, name: str = "D") -> np.ndarray:

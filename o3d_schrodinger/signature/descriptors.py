@@ -25,8 +25,9 @@ __all__ = ["HISTOGRAM_RULES", "SIGNATURES", "rms_distance", "distance_histogram"
 
 HISTOGRAM_RULES = ("rms", "max")
 #: Signature kinds: the paper's distance histogram, the area-normalised reweighted spectrum
-#: (ShapeDNA of the Schrodinger operator), and both side by side.
-SIGNATURES = ("histogram", "spectrum", "both")
+#: (ShapeDNA of the Schrodinger operator), both side by side, and the parts signature
+#: (:mod:`~o3d_schrodinger.signature.parts`: geometry and texture kept apart).
+SIGNATURES = ("histogram", "spectrum", "both", "parts")
 #: The default kind: the spectrum retrieved at least as well as the histogram on every fair
 #: benchmark (README, "Fair benchmarks").
 DEFAULT_SIGNATURE = "spectrum"
@@ -118,11 +119,12 @@ def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
 
 
 def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int = 100) -> int:
-    """Length of a signature of ``kind``: ``bins``, ``k`` or ``bins + k``.
+    """Length of a signature of ``kind``: ``bins``, ``k``, ``bins + k``, or for ``"parts"``
+    the sum of :func:`~o3d_schrodinger.signature.parts.parts_length`.
 
     Parameters
     ----------
-    kind : {"histogram", "spectrum", "both"}
+    kind : {"histogram", "spectrum", "both", "parts"}
     bins : int
         Histogram bins.
     k : int
@@ -139,6 +141,10 @@ def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int =
     """
     if kind not in SIGNATURES:
         raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")
+    if kind == "parts":
+        from o3d_schrodinger.signature.parts import parts_length
+
+        return sum(parts_length(k).values())
     return {"histogram": bins, "spectrum": k, "both": bins + k}[kind]
 
 
@@ -149,7 +155,7 @@ def split_signature(signature, kind: str, bins: int):
     ----------
     signature : (..., L) array_like of float
         One signature or a stack of them (last axis the signature).
-    kind : {"histogram", "spectrum", "both"}
+    kind : {"histogram", "spectrum", "both", "parts"}
     bins : int
         Length of the histogram part (used by ``"both"`` only).
 
@@ -157,6 +163,8 @@ def split_signature(signature, kind: str, bins: int):
     -------
     histogram : (..., bins) float64 or None
     spectrum : (..., L - bins) float64 or None
+        For ``"parts"`` the whole signature (its parts:
+        :func:`~o3d_schrodinger.signature.parts.split_parts`).
 
     Raises
     ------
@@ -166,7 +174,7 @@ def split_signature(signature, kind: str, bins: int):
     s = np.asarray(signature, dtype=np.float64)
     if kind == "histogram":
         return s, None
-    if kind == "spectrum":
+    if kind in ("spectrum", "parts"):
         return None, s
     if kind == "both":
         return s[..., :bins], s[..., bins:]

@@ -10,7 +10,20 @@ the EMD of a histogram, nor a histogram by a Euclidean distance.
 * ``spectrum``: Euclidean distance of the ShapeDNA vectors;
 * ``both``: over a collection, each part's distance divided by its median over the pairs (the
   index: over the query's distances), then added, so neither part dominates by its units; for a
-  single pair (:meth:`Kind.pair`) the plain sum.
+  single pair (:meth:`Kind.pair`) the plain sum;
+* ``parts`` (:mod:`~o3d_schrodinger.signature.parts`): ``sum_p w_p rms_p / s_p`` over the four
+  parts, ``rms_p`` the root mean square difference of part ``p``'s values, ``s_p`` its unit
+  (:data:`PART_SCALES`: the median distance between two objects of the real-scan development
+  set, rounded) and ``w_p`` the weight of the task (:data:`WEIGHTS`). The same number for a
+  pair, a matrix and a query: nothing depends on the collection.
+
+Weights of the parts signature, per task
+----------------------------------------
+``"category"`` (the default) finds shapes of the same kind: the geometry parts count fully and
+the texture parts a little, enough to break ties without letting a paint job outweigh a shape.
+``"identity"`` finds the same object (a decimated copy, a cloud sampled from it, a twin
+painted otherwise): the texture parts count as much as the geometry. Both were chosen on the
+real-scan development set and the procedural twin sets (README, "Signatures").
 """
 
 from __future__ import annotations
@@ -21,8 +34,94 @@ import numpy as np
 
 from o3d_schrodinger.signature.descriptors import SIGNATURES, split_signature
 from o3d_schrodinger.signature.emd import emd, emd_to_many, pairwise_emd
+from o3d_schrodinger.signature.parts import PART_NAMES, split_parts
 
-__all__ = ["Kind", "KINDS", "kind_of"]
+__all__ = ["Kind", "KINDS", "kind_of", "PART_SCALES", "WEIGHTS", "DEFAULT_WEIGHTS", "part_weights",
+           "part_distances"]
+
+#: Unit of each part of a ``parts`` signature in its distance: the median RMS difference
+#: between two of the 17 real scans of the development set (``V = 0`` geometry, the default
+#: texture potential), rounded to one significant digit.
+PART_SCALES = {"spectrum": 0.1, "shape": 1.0, "colour": 0.1, "survival": 0.01}
+#: Weights of the parts per task (module docstring).
+WEIGHTS = {
+    "category": {"spectrum": 1.0, "shape": 1.0, "colour": 0.1, "survival": 0.1},
+    "identity": {"spectrum": 1.0, "shape": 1.0, "colour": 1.0, "survival": 1.0},
+}
+#: The task whose weights a ``parts`` distance uses unless told otherwise.
+DEFAULT_WEIGHTS = "category"
+
+
+def part_weights(weights=None) -> dict:
+    """``{part: weight / unit}`` of a ``parts`` distance.
+
+    Parameters
+    ----------
+    weights : str, dict or None
+        A task of :data:`WEIGHTS`, ``{part: weight}`` (missing parts weigh 0), or None for
+        :data:`DEFAULT_WEIGHTS`.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ValueError
+        An unknown task or part, or a weight that is negative or not finite.
+    """
+    if weights is None:
+        weights = DEFAULT_WEIGHTS
+    if isinstance(weights, str):
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {tuple(WEIGHTS)} or a dict of part "
+                             f"weights, got {weights!r}")
+        weights = WEIGHTS[weights]
+    if not isinstance(weights, dict):
+        raise ValueError(f"weights must be one of {tuple(WEIGHTS)} or a dict of part weights, "
+                         f"got {type(weights).__name__}")
+    unknown = sorted(set(weights) - set(PART_NAMES))
+    if unknown:
+        raise ValueError(f"unknown part(s) {unknown}; the parts are {PART_NAMES}")
+    out = {}
+    for name in PART_NAMES:
+        w = weights.get(name, 0.0)
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(w) and w >= 0):
+            raise ValueError(f"the weight of part {name!r} must be a finite number >= 0, "
+                             f"got {w!r}")
+        out[name] = float(w) / PART_SCALES[name]
+    return out
+
+
+def part_distances(A, B) -> dict:
+    """``{part: (NA, NB) RMS differences}`` between the rows of two stacks of ``parts``
+    signatures.
+
+    Parameters
+    ----------
+    A : (NA, L) array_like of float
+    B : (NB, L) array_like of float
+
+    Returns
+    -------
+    dict of (NA, NB) float64
+    """
+    pa, pb = split_parts(np.atleast_2d(A)), split_parts(np.atleast_2d(B))
+    out = {}
+    for name in PART_NAMES:
+        x, y = pa[name], pb[name]
+        D = np.empty((x.shape[0], y.shape[0]))
+        for i in range(x.shape[0]):    # differences, not the Gram trick: d(a, a) is exactly 0
+            D[i] = np.sqrt(np.mean((y - x[i]) ** 2, axis=1)) if x.shape[1] else 0.0
+        out[name] = D
+    return out
+
+
+def _parts_distance(A, B, weights):
+    w = part_weights(weights)
+    D = part_distances(A, B)
+    return sum(w[name] * D[name] for name in PART_NAMES)
 
 
 def _euclidean_matrix(S):
@@ -49,7 +148,7 @@ class Kind:
     Attributes
     ----------
     name : str
-        ``"histogram"``, ``"spectrum"`` or ``"both"``.
+        ``"histogram"``, ``"spectrum"``, ``"both"`` or ``"parts"``.
     distance : str
         What the distance is, for titles (``"EMD (bins)"``, ...).
     column : str
@@ -65,9 +164,20 @@ class Kind:
             raise ValueError("bins is needed to split 'both' signatures")
         return split_signature(S, self.name, bins or 0)
 
-    def matrix(self, signatures, *, bins: int | None = None, method: str = "closed-form"):
-        """``(N, N)`` distances between the rows of ``signatures`` (zero diagonal)."""
+    def _weights(self, weights):
+        if weights is not None and self.name != "parts":
+            raise ValueError(f"weights are for 'parts' signatures, not {self.name!r} ones")
+        return weights
+
+    def matrix(self, signatures, *, bins: int | None = None, method: str = "closed-form",
+               weights=None):
+        """``(N, N)`` distances between the rows of ``signatures`` (zero diagonal);
+        ``weights`` (``parts`` only): a task of :data:`WEIGHTS` or a dict of part weights."""
         H = np.atleast_2d(np.asarray(signatures, dtype=np.float64))
+        if self._weights(weights) is not None or self.name == "parts":
+            D = _parts_distance(H, H, weights)
+            np.fill_diagonal(D, 0.0)
+            return 0.5 * (D + D.T)
         hist, spec = self._parts(H, bins)
         if self.name == "histogram":
             return pairwise_emd(hist, method=method)
@@ -76,12 +186,14 @@ class Kind:
             return Ds
         return _median_normalised(pairwise_emd(hist, method=method)) + _median_normalised(Ds)
 
-    def to_many(self, query, signatures, *, bins: int | None = None):
+    def to_many(self, query, signatures, *, bins: int | None = None, weights=None):
         """``(N,)`` distances from ``query`` to each row of ``signatures``."""
         q = np.asarray(query, dtype=np.float64)
         H = np.atleast_2d(np.asarray(signatures, dtype=np.float64))
         if H.shape[1] != q.size:
             raise ValueError(f"the query has {q.size} values, the signatures {H.shape[1]}")
+        if self._weights(weights) is not None or self.name == "parts":
+            return _parts_distance(q[None, :], H, weights)[0]
         qh, qs = self._parts(q, bins)
         hh, hs = self._parts(H, bins)
         if self.name == "histogram":
@@ -91,12 +203,14 @@ class Kind:
             return ds
         return _median_scaled(emd_to_many(qh, hh)) + _median_scaled(ds)
 
-    def pair(self, a, b, *, bins: int | None = None) -> float:
+    def pair(self, a, b, *, bins: int | None = None, weights=None) -> float:
         """The distance of two signatures (for ``both`` the plain sum of the two parts)."""
         a = np.asarray(a, dtype=np.float64)
         b = np.asarray(b, dtype=np.float64)
         if a.shape != b.shape:
             raise ValueError(f"signatures of {a.size} and {b.size} values cannot be compared")
+        if self._weights(weights) is not None or self.name == "parts":
+            return float(_parts_distance(a[None, :], b[None, :], weights)[0, 0])
         ha, sa = self._parts(a, bins)
         hb, sb = self._parts(b, bins)
         d = 0.0
@@ -111,6 +225,7 @@ KINDS = {
     "histogram": Kind("histogram", "EMD (bins)", "EMD (bins)"),
     "spectrum": Kind("spectrum", "Euclidean distance of spectra", "Euclidean"),
     "both": Kind("both", "median-normalised EMD + Euclidean", "EMD+Eucl."),
+    "parts": Kind("parts", "weighted RMS distance of the parts", "parts"),
 }
 assert set(KINDS) == set(SIGNATURES)
 
@@ -120,7 +235,7 @@ def kind_of(name: str) -> Kind:
 
     Parameters
     ----------
-    name : {"histogram", "spectrum", "both"}
+    name : {"histogram", "spectrum", "both", "parts"}
 
     Returns
     -------

@@ -1,0 +1,275 @@
+"""The ``"parts"`` signature: geometry and texture kept apart, each read off the diffusion.
+
+One spectrum that mixes geometry and texture has to trade one against the other: a potential
+weak enough to keep the classes of shapes apart moves the spectrum by a few per cent of a
+typical distance, one strong enough to tell two paint jobs of one geometry apart drowns the
+geometry. The ``parts`` signature keeps four dimensionless parts side by side, and its distance
+(:mod:`~o3d_schrodinger.signature.kinds`) weighs them per task:
+
+1. **spectrum**: ``log(lambda_j area / (4 pi j))``, ``j = 2..k``, of the operator *without*
+   potential (``V = 0``): ShapeDNA relative to Weyl's law, so that a difference is a relative
+   difference of eigenvalues;
+2. **shape**: for each time ``t`` of :data:`SHAPE_TIMES` (in ``1 / lambda_u = area``), the
+   logarithms of the three eigenvalues (descending) of
+   ``G(t) = sum_j exp(-lambda_j t) c_j c_j^T / area^2`` with ``c_j = int (x - xbar) phi_j dA``:
+   the second moments of the coordinate functions diffused by the heat semigroup (``t = 0``:
+   their projection on the ``k`` modes). The coordinates are the quantity every surface
+   diffuses (``Delta x = 2 H n``); what the intrinsic spectrum cannot see, how the surface sits
+   in space (a plate against a bowl), is in their coefficients, and the eigenvalues of ``G``
+   do not change with a rotation;
+3. **colour**: for each ``tau`` of :data:`TEXTURE_TIMES` (in squared texture lengths), the six
+   entries of ``C(tau) = F^T M (M + tau H)^-1 M F / area``, ``F`` the RGB colours and
+   ``H = K + M diag(V)`` the Schrodinger operator with the texture potential: the colours
+   diffused by the Schrodinger semigroup (the resolvent is its Laplace transform in time), a
+   walk absorbed where the texture has edges;
+4. **survival**: for the same ``tau``, the area-weighted quantiles at :data:`LEVELS` of
+   ``s_tau = (M + tau H)^-1 M 1``: by Feynman-Kac, the probability that a walk from each point
+   survives the potential over an exponential time of mean ``tau``. It is 1 without texture
+   and falls near colour edges: its distribution over the surface says how much of the surface
+   lies near edges, at three scales.
+
+Parts 3 and 4 need a texture potential; with ``potential="none"`` they are zero, so the
+signature is geometry only. Every part is invariant to rigid motions, uniform scaling and the
+vertex order, and, up to discretisation error, to remeshing and to sampling as a point cloud.
+One eigen-solve (``V = 0``) serves parts 1 and 2; parts 3 and 4 take one sparse factorisation
+of ``M + tau H`` per ``tau`` (four right-hand sides each).
+
+Strength of the potential
+-------------------------
+With the cotangent operator ``lambda_u = 1 / area`` exactly, and ``alpha = alpha0 lambda_u``.
+What the texture does to a walk is set by ``tau V``, not by the spectrum's scale: over the
+resolvent's time ``tau`` a walk that stays where ``log(1 + beta |grad I|) = 1`` survives with
+probability ``1 / (1 + tau alpha)``. With ``tau = (1, 4, 16) ell^2`` and ``ell = 0.05 sqrt(area)``
+the default ``alpha0 = 100`` gives ``tau alpha = 0.25, 1, 4``: weak, comparable and strong
+absorption, so the three scales read the texture from its finest edges to its large regions.
+(The spectrum of ``K + M V`` is the wrong place for it: at ``alpha0 = 100`` the texture shifts
+the cotangent eigenvalues by about half an eigenvalue spacing ``4 pi / area`` on average, and
+the shifts differ between modes by a tenth of a spacing; Belkin's earlier operator, whose unit
+``kappa / area`` was about 15 times larger against its own spacing, shifted them by about 12
+spacings, 4 apart. That is the strength the texture lost with the operator; the README,
+"Signatures", has the measurement.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["PART_NAMES", "SHAPE_TIMES", "TEXTURE_TIMES", "LEVELS", "parts_length", "part_slices",
+           "split_parts", "spectrum_part", "shape_part", "texture_parts", "weighted_quantiles"]
+
+#: The parts, in the order they are stored.
+PART_NAMES = ("spectrum", "shape", "colour", "survival")
+#: Times of the shape part, in ``1 / lambda_u`` (``area`` for the cotangent operator): all
+#: ``k`` modes, then about the first 8 and the first 2 (``exp(-4 pi j t)`` at ``t = 0.01`` and
+#: ``0.04``).
+SHAPE_TIMES = (0.0, 0.01, 0.04)
+#: Resolvent times of the colour and survival parts, in squared texture lengths ``ell^2``.
+TEXTURE_TIMES = (1.0, 4.0, 16.0)
+#: Quantile levels of the survival part.
+LEVELS = tuple(np.round(np.linspace(0.05, 0.95, 10), 2).tolist())
+_IU = np.triu_indices(3)
+
+
+def parts_length(k: int) -> dict:
+    """``{part: length}`` of a ``parts`` signature with ``k`` eigenvalues.
+
+    Parameters
+    ----------
+    k : int
+        Eigenpairs (at least 2).
+
+    Returns
+    -------
+    dict
+    """
+    return {"spectrum": int(k) - 1, "shape": 3 * len(SHAPE_TIMES),
+            "colour": 6 * len(TEXTURE_TIMES), "survival": len(LEVELS) * len(TEXTURE_TIMES)}
+
+
+def part_slices(length: int) -> dict:
+    """``{part: slice}`` of a ``parts`` signature of ``length`` values.
+
+    Parameters
+    ----------
+    length : int
+        The signature's length (the spectrum part is what the fixed parts leave).
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ValueError
+        Too short for a ``parts`` signature.
+    """
+    fixed = sum(v for p, v in parts_length(2).items() if p != "spectrum")
+    if length < fixed + 1:
+        raise ValueError(f"a 'parts' signature has at least {fixed + 1} values, got {length}")
+    sizes = parts_length(length - fixed + 1)
+    out, start = {}, 0
+    for name in PART_NAMES:
+        out[name] = slice(start, start + sizes[name])
+        start += sizes[name]
+    return out
+
+
+def split_parts(signature) -> dict:
+    """``{part: values}`` of one ``parts`` signature or a stack of them (last axis).
+
+    Parameters
+    ----------
+    signature : (..., L) array_like of float
+
+    Returns
+    -------
+    dict of (..., n_part) float64
+    """
+    s = np.asarray(signature, dtype=np.float64)
+    return {name: s[..., sl] for name, sl in part_slices(s.shape[-1]).items()}
+
+
+def spectrum_part(eigenvalues, area: float) -> np.ndarray:
+    """``log(lambda_j area / (4 pi j))`` for ``j = 2..k`` (floored at ``1e-6``).
+
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+        Ascending eigenvalues of the operator without potential, in the unit where
+        ``lambda area`` follows Weyl's law (``kappa = 1``).
+    area : float
+
+    Returns
+    -------
+    (k - 1,) float64
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> lam = 4 * np.pi * np.arange(1, 5) / 2.0       # exact Weyl law on an area of 2
+    >>> np.round(spectrum_part(lam, 2.0), 12).tolist()
+    [0.0, 0.0, 0.0]
+    """
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    j = np.arange(2, lam.size + 1)
+    return np.log(np.maximum(lam[1:] * float(area) / (4.0 * np.pi * j), 1e-6))
+
+
+def shape_part(points, mass, eigenvalues, eigenvectors, area: float,
+               times=SHAPE_TIMES) -> np.ndarray:
+    """Log-eigenvalues of the diffused second moments of the coordinates (module docstring).
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float
+    mass : (n,) array_like of float
+        Lumped mass (the eigenvectors are ``M``-orthonormal).
+    eigenvalues : (k,) array_like of float
+        Of the operator without potential.
+    eigenvectors : (n, k) array_like of float
+    area : float
+    times : sequence of float
+        In ``area`` (``1 / lambda_u``).
+
+    Returns
+    -------
+    (3 * len(times),) float64
+        Per time, ``log`` of the eigenvalues of ``G(t)`` (descending, floored at ``1e-12``).
+    """
+    x = np.asarray(points, dtype=np.float64)
+    m = np.asarray(mass, dtype=np.float64)
+    x = x - (m @ x) / m.sum()
+    c = np.asarray(eigenvectors, dtype=np.float64).T @ (m[:, None] * x)      # (k, 3)
+    lam = (np.asarray(eigenvalues, dtype=np.float64) - float(np.min(eigenvalues))) * float(area)
+    out = []
+    for t in times:
+        w = np.exp(-lam * float(t))
+        G = (c * w[:, None]).T @ c / float(area) ** 2
+        e = np.sort(np.linalg.eigvalsh(0.5 * (G + G.T)))[::-1]
+        out.append(np.log(np.maximum(e, 1e-12)))
+    return np.concatenate(out)
+
+
+def weighted_quantiles(values, weights, levels=LEVELS) -> np.ndarray:
+    """Quantiles of ``values`` under the distribution ``weights``: the cumulative weight of the
+    sorted values, interpolated linearly.
+
+    Parameters
+    ----------
+    values, weights : (n,) array_like of float
+        ``weights >= 0``, not all zero.
+    levels : sequence of float in [0, 1]
+
+    Returns
+    -------
+    (len(levels),) float64
+
+    Examples
+    --------
+    >>> weighted_quantiles([0.0, 1.0, 2.0], [1.0, 1.0, 2.0], [0.25, 0.5, 1.0]).tolist()
+    [0.0, 1.0, 2.0]
+    """
+    v = np.asarray(values, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    order = np.argsort(v, kind="stable")
+    cw = np.cumsum(w[order])
+    cw = cw / cw[-1]
+    return np.interp(np.asarray(levels, dtype=np.float64), cw, v[order])
+
+
+def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *,
+                  times=TEXTURE_TIMES, solver=None) -> tuple:
+    """The colour and survival parts (module docstring).
+
+    Parameters
+    ----------
+    stiffness : (n, n) sparse
+        ``K``.
+    mass : (n,) array_like of float
+        Lumped mass ``M``.
+    potential : (n,) array_like of float
+        ``V >= 0`` (in the eigenvalues' unit).
+    colors : (n, 3) array_like of float
+        RGB in ``[0, 1]``.
+    area : float
+    ell : float
+        The texture length (``tau = times * ell^2``).
+    times : sequence of float
+        In ``ell^2``.
+    solver : callable, optional
+        ``solver(A) -> solve`` factorising a symmetric positive definite ``A``; the project's
+        sparse Cholesky / LDL^T when omitted.
+
+    Returns
+    -------
+    colour : (6 * len(times),) float64
+        Upper-triangle entries (``rr, rg, rb, gg, gb, bb``) of ``C(tau)``, per ``tau``.
+    survival : (len(LEVELS) * len(times),) float64
+        Quantiles of ``s_tau``, per ``tau``.
+    """
+    if solver is None:
+        solver = _default_solver
+    K = sp.csr_matrix(stiffness)
+    m = np.asarray(mass, dtype=np.float64)
+    V = np.asarray(potential, dtype=np.float64)
+    F = np.asarray(colors, dtype=np.float64)
+    H = (K + sp.diags(m * V)).tocsr()
+    rhs = np.column_stack([m, m[:, None] * F])
+    colour, survival = [], []
+    for t in times:
+        tau = float(t) * float(ell) ** 2
+        solve = solver((sp.diags(m) + tau * H).tocsc())
+        U = np.asarray(solve(rhs)).reshape(len(m), -1)
+        C = (F * m[:, None]).T @ U[:, 1:] / float(area)
+        colour.append(0.5 * (C + C.T)[_IU])
+        survival.append(weighted_quantiles(U[:, 0], m))
+    return np.concatenate(colour), np.concatenate(survival)
+
+
+def _default_solver(A):
+    from o3d_schrodinger.spectral.krylov import QDLDL_MAX, qdldl_available, shift_invert
+
+    small = A.shape[0] <= QDLDL_MAX and qdldl_available()
+    solve, _ = shift_invert(A, factor="qdldl" if small else "auto")
+    return solve
