@@ -31,6 +31,22 @@ def add_parser(sub):
     add_run_options(p)
     p.add_argument("--compare", action="store_true",
                    help="also run V = 0 (--potential none) and show both side by side")
+    p.add_argument("--weights", choices=["category", "identity"], default=None,
+                   help="the task whose part weights a 'parts' signature's distance uses "
+                        "(default: category)")
+    p.add_argument("--baselines", action="store_true",
+                   help="the real-scan benchmark instead: every signature kind with V = 0 and "
+                        "the texture potential beside D2, RGB, D2+RGB and ShapeDNA, on the "
+                        "originals (category) and on two identity protocols (a decimated copy "
+                        "and a coloured Poisson-disk cloud of each mesh find their original); "
+                        "--potential and --signature are swept, the other options apply")
+    p.add_argument("--decimate", type=float, default=None, metavar="F",
+                   help="with --baselines: fraction of the triangles the decimated copy keeps "
+                        "(default 0.3)")
+    p.add_argument("--cloud-points", type=int, default=None, metavar="N",
+                   help="with --baselines: points of the Poisson-disk cloud (default 8000)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="with --baselines: seed of the cloud and baseline samples (default 0)")
     p.add_argument("--json", metavar="OUT.json", help="write scores, files, labels and distance matrices")
     p.add_argument("--figure", metavar="OUT.png", help="write the distance-matrix figure")
     p.set_defaults(run=run)
@@ -45,7 +61,8 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
 
     out = sys.stdout if out is None else out
     results, main = evaluate_folder(folder, signature_kwargs(args), labels_csv=labels_csv,
-                                    compare=compare, **run_kwargs(args))
+                                    compare=compare, weights=getattr(args, "weights", None),
+                                    **run_kwargs(args))
     first = next(iter(results.values()))
     print(f"{folder}: {len(first['files'])} meshes, {len(set(first['labels']))} classes", file=out)
     print(format_table(results), file=out)
@@ -58,9 +75,53 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
     return results
 
 
+def run_baselines(args, out=None) -> dict:
+    """``evaluate DIR --baselines``: :func:`~o3d_schrodinger.retrieval.realbench.run_benchmark`
+    on the folder, its tables printed, its JSON written with ``--json``."""
+    from o3d_schrodinger.retrieval.collection import Progress
+    from o3d_schrodinger.retrieval.evaluation import load_collection, write_json
+    from o3d_schrodinger.retrieval.realbench import (CLOUD_POINTS, DECIMATE, benchmark_document,
+                                                     format_benchmark, run_benchmark)
+
+    out = sys.stdout if out is None else out
+    decimate = DECIMATE if args.decimate is None else args.decimate
+    points = CLOUD_POINTS if args.cloud_points is None else args.cloud_points
+    if not 0 < decimate <= 1:
+        raise ValueError(f"--decimate must lie in (0, 1], got {decimate}")
+    if points < 100:
+        raise ValueError(f"--cloud-points must be at least 100, got {points}")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    paths, labels = load_collection(args.dir, args.labels)
+    params = {k: v for k, v in signature_kwargs(args).items() if k not in ("potential", "signature")}
+    bar = Progress(len(paths), label="files")
+    try:
+        doc = run_benchmark(paths, labels, params, workers=args.workers, decimate=decimate,
+                            points=points, seed=args.seed, progress=lambda *_: bar.step())
+    finally:
+        bar.close()
+    print(f"{args.dir}: {len(paths)} meshes, {len(set(labels))} classes; copies: decimated to "
+          f"{decimate:g} of the triangles, Poisson-disk clouds of {points} points", file=out)
+    print(format_benchmark(doc), file=out)
+    print(f"({doc['wall_time_s']:.0f} s)", file=out)
+    if args.json:
+        write_json(benchmark_document(doc), args.json)
+        print(f"wrote {args.json}", file=out)
+    return doc
+
+
 def run(args) -> int:
     from o3d_schrodinger.parameters import used
     from o3d_schrodinger.signature.kinds import kind_of
+
+    if args.baselines:
+        if args.figure or args.compare:
+            raise ValueError("--baselines runs its own protocols: --figure and --compare are for "
+                             "the plain evaluate")
+        run_baselines(args)
+        return 0
+    if args.weights is not None and args.signature != "parts":
+        raise ValueError(f"--weights is for --signature parts, not {args.signature!r}")
 
     if args.bins < 2 and used("bins", vars(args)):
         import warnings
