@@ -10,16 +10,23 @@ the checkout; nothing is written into the repository):
 * ``twins`` (c): the ``patterns`` set plus the 20 michael poses painted with a second kind,
   as a class of their own: the same geometries in two classes that only texture separates;
 * ``scanlike``: every shape at its own resolution (as ``mixres``) with holes, floating
-  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.retrieval.fairsets.scan_like`).
+  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.retrieval.fairsets.scan_like`);
+* ``sumner-twins``: the 52 Sumner-Popovic poses (``--sumner``, default the folder beside the
+  checkout), each class painted in two ways, each way a class of its own (10 classes, 104
+  meshes: :func:`o3d_schrodinger.retrieval.fairsets.twin_set`; one paint job per class and way,
+  carried to every pose by vertex index); ``sumner-twins-fresh``: the same with a fresh
+  instance of the pattern kind on every pose (harder: the paint varies within a class too).
 
-For each set and each potential (``none``, ``log-gradient``) it computes ``signature="both"`` once
-and scores the histogram, the spectrum and both; beside them D2 shape distributions, RGB
-histograms of surface samples and, where ``lapy`` is installed, LaPy's ShapeDNA (FEM, 50
-eigenvalues, area-normalised and reweighted, Euclidean). Prints one table per set and writes
-JSON with ``--json``::
+For each set and each potential (``none``, ``log-gradient``) it computes ``signature="both"``
+once and scores the histogram, the spectrum and both, and ``signature="parts"`` once, scored
+with the category and the identity weights; beside them D2 shape distributions, RGB histograms
+of surface samples and, where ``lapy`` is installed, LaPy's ShapeDNA (FEM, 50 eigenvalues,
+area-normalised and reweighted, Euclidean). Prints one table per set and writes JSON with
+``--json``::
 
     python benchmarks/fair_benchmark.py --workers 2 --json fair.json
     python benchmarks/fair_benchmark.py --sets mixres --operator belkin
+    python benchmarks/fair_benchmark.py --sets sumner-twins sumner-twins-fresh
 """
 
 from __future__ import annotations
@@ -38,7 +45,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # the checkout's package, not an installed copy
 DEFAULT_DATA = Path(os.environ.get("O3DS_TOSCA_DIR", ROOT.parent / "shared" / "data" / "tosca_textured"))
-SETS = ("full", "mixres", "patterns", "twins", "scanlike")
+DEFAULT_SUMNER = ROOT.parent / "shared" / "data" / "sumner_poses"
+SETS = ("full", "mixres", "patterns", "twins", "scanlike", "sumner-twins", "sumner-twins-fresh")
+TOSCA_SETS = SETS[:5]
 #: Pattern kind of each TOSCA class, and the second kind of the twin class.
 KINDS = {"cat": "spots", "centaur": "stripes-x", "david": "checks", "dog": "rings",
          "horse": "stripes-z", "michael": "waves", "victoria": "blotches", "wolf": "stripes-y"}
@@ -53,7 +62,20 @@ def load_labels(folder: Path):
     return [(folder / r["file"], r["class"]) for r in rows]
 
 
-def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | None = None):
+def build_sumner_twins(folder: Path, shared: bool = True, seed: int = 0):
+    """The Sumner-Popovic twin set (module docstring)."""
+    from o3d_schrodinger.io.meshfile import read_mesh_arrays
+    from o3d_schrodinger.retrieval.fairsets import SUMNER_TWIN_KINDS, twin_set
+
+    shapes = []
+    for path, cls in load_labels(folder):
+        v, t, _ = read_mesh_arrays(path)
+        shapes.append((path.stem, cls, np.asarray(v, dtype=np.float64), np.asarray(t)))
+    return twin_set(shapes, SUMNER_TWIN_KINDS, shared=shared, rng=seed)
+
+
+def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | None = None,
+                 sumner: Path = DEFAULT_SUMNER):
     """``[(name, class, (vertices, triangles, colors))]`` of the set ``which`` (every mesh first
     decimated to at most ``max_vertices``, for quick parameter studies)."""
     import open3d as o3d
@@ -61,6 +83,8 @@ def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | No
     from o3d_schrodinger.retrieval.fairsets import (decimate, mixed_resolution_counts,
                                                     paint_pattern, scan_like)
 
+    if which.startswith("sumner-twins"):
+        return build_sumner_twins(sumner, shared=which == "sumner-twins", seed=seed)
     entries = load_labels(folder)
     rng = np.random.default_rng(seed)
     counts = mixed_resolution_counts(len(entries), rng=rng)
@@ -85,16 +109,22 @@ def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | No
 
 
 def _describe(args):
+    """``(name, {"both": signature, "parts": signature}, seconds)`` of one shape."""
     name, arrays, params = args
     from threadpoolctl import threadpool_limits
 
-    import o3d_schrodinger as o3s
+    from o3d_schrodinger.pipeline import describe_each
 
     start = time.perf_counter()
+    sets = [dict(params, signature=kind, keep_eigenvectors=False) for kind in ("both", "parts")]
     with threadpool_limits(limits=1), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        d = o3s.describe(arrays, signature="both", keep_eigenvectors=False, **params)
-    return name, d.signature, time.perf_counter() - start
+        out = {}
+        for opts, (d, _) in zip(sets, describe_each(arrays, sets)):
+            if isinstance(d, Exception):
+                raise d
+            out[opts["signature"]] = d.signature
+    return name, out, time.perf_counter() - start
 
 
 def _baselines(args):
@@ -128,11 +158,12 @@ def score(D, labels):
 
 
 def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
-            potentials=("none", "log-gradient"), baselines=True):
+            potentials=("none", "log-gradient"), baselines=True, sumner=DEFAULT_SUMNER,
+            keep=None):
     from o3d_schrodinger.retrieval.baselines import l1_matrix
     from o3d_schrodinger.retrieval.metrics import signature_distance_matrix
 
-    shapes = build_shapes(folder, which, max_vertices=max_vertices)
+    shapes = build_shapes(folder, which, max_vertices=max_vertices, sumner=sumner)
     names = [s[0] for s in shapes]
     labels = [s[1] for s in shapes]
     results = {}
@@ -142,11 +173,19 @@ def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
             sigs = {n: s for n, s, _ in pool.map(
                 _describe, [(n, a, {**params, "potential": pot}) for n, _, a in shapes])}
             wall = time.perf_counter() - start
-            H = np.array([sigs[n] for n in names])
+            H = np.array([sigs[n]["both"] for n in names])
+            P = np.array([sigs[n]["parts"] for n in names])
+            if keep is not None:
+                keep[pot] = {"names": names, "labels": labels, "both": H, "parts": P}
             bins = int(params.get("bins", 120))
-            for kind in ("histogram", "spectrum", "both"):
-                D = signature_distance_matrix(H, kind=kind, bins=bins)
+            # the parts of the "both" signature, each by its own kind's distance
+            for kind, part in (("histogram", H[:, :bins]), ("spectrum", H[:, bins:]),
+                               ("both", H)):
+                D = signature_distance_matrix(part, kind=kind, bins=bins)
                 results[f"{pot}/{kind}"] = {**score(D, labels), "wall_s": wall}
+            for weights in ("category", "identity"):
+                D = signature_distance_matrix(P, kind="parts", weights=weights)
+                results[f"{pot}/parts ({weights})"] = {**score(D, labels), "wall_s": wall}
         if baselines:
             base = list(pool.map(_baselines, [(n, a) for n, _, a in shapes]))
             d2 = np.array([b[1] for b in base])
@@ -177,6 +216,9 @@ def format_set(name, doc):
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    p.add_argument("--sumner", type=Path, default=DEFAULT_SUMNER,
+                   help="the Sumner-Popovic poses (labels.csv) for the sumner-twins sets")
+    p.add_argument("--save", type=Path, help="also write the signatures (a pickle) here")
     p.add_argument("--sets", nargs="+", choices=SETS, default=list(SETS))
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--operator", default="cotangent")
@@ -192,8 +234,11 @@ def main(argv=None):
     p.add_argument("--potentials", nargs="+", default=["none", "log-gradient"])
     p.add_argument("--json", type=Path)
     a = p.parse_args(argv)
-    if not (a.data / "labels.csv").is_file():
+    if any(w in TOSCA_SETS for w in a.sets) and not (a.data / "labels.csv").is_file():
         print(f"error: no labels.csv in {a.data}", file=sys.stderr)
+        return 1
+    if any(w.startswith("sumner") for w in a.sets) and not (a.sumner / "labels.csv").is_file():
+        print(f"error: no labels.csv in {a.sumner}", file=sys.stderr)
         return 1
     params = {"operator": a.operator}
     for key in ("t0", "alpha0", "smoothing"):
@@ -203,17 +248,23 @@ def main(argv=None):
         params["texture_scale"] = a.texture_scale
     if a.keep_largest:
         params["keep_largest"] = True
-    docs = {}
+    docs, saved = {}, {}
     for which in a.sets:
         start = time.perf_counter()
+        saved[which] = {}
         docs[which] = run_set(a.data, which, params, a.workers,
                               shapedna=not a.no_shapedna and which != "patterns",  # = full
                               max_vertices=a.max_vertices, potentials=a.potentials,
-                              baselines=not a.no_baselines)
+                              baselines=not a.no_baselines, sumner=a.sumner,
+                              keep=saved[which])
         print(format_set(which, docs[which]))
         print(f"\n({time.perf_counter() - start:.0f} s)\n", flush=True)
     if a.json:
         a.json.write_text(json.dumps({"params": params, "sets": docs}, indent=1))
+    if a.save:
+        import pickle
+
+        a.save.write_bytes(pickle.dumps(saved))
     return 0
 
 

@@ -7,7 +7,10 @@ labelled collection of meshes break that sharing, procedurally and reproducibly 
 * :func:`mixed_resolution`: every shape decimated to its own random vertex count;
 * :func:`paint_pattern`: a *kind* of pattern (stripes, spots, checks, rings, ...) per class in
   one shared two-colour palette, a fresh random instance (phase, frequency, centres) per shape;
-* twins: one class's geometry carrying two pattern kinds (see ``benchmarks/fair_benchmark.py``).
+* twins: one class's geometry carrying two pattern kinds (see ``benchmarks/fair_benchmark.py``);
+* :func:`twin_set`: *every* class painted in two ways, each way a class of its own: the same
+  geometries in twice as many classes, which only the texture separates (the Sumner-Popovic
+  poses: 52 meshes in 5 classes become 104 in 10, :data:`SUMNER_TWIN_KINDS`).
 
 Patterns live in the shape's own coordinates, centred and divided by ``sqrt(area)``, so they
 have the same size on every pose and at every scale.
@@ -17,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PATTERNS", "PALETTE", "paint_pattern", "decimate", "mixed_resolution_counts"]
+__all__ = ["PATTERNS", "PALETTE", "paint_pattern", "decimate", "mixed_resolution_counts",
+           "twin_set", "SUMNER_TWIN_KINDS"]
 
 #: Two colours shared by every pattern: the texture potential sees the same contrast everywhere.
 PALETTE = np.array([[0.86, 0.76, 0.56], [0.22, 0.17, 0.12]])
@@ -82,6 +86,63 @@ def paint_pattern(vertices, triangles, kind: str, *, rng=None) -> np.ndarray:
     else:
         raise ValueError(f"pattern kind must be one of {PATTERNS}, got {kind!r}")
     return PALETTE[(field > 0).astype(int)]
+
+
+#: The two pattern kinds of each class of the Sumner-Popovic poses in :func:`twin_set`.
+SUMNER_TWIN_KINDS = {"cat": ("spots", "stripes-x"), "elephant": ("checks", "rings"),
+                     "face": ("waves", "blotches"), "horse": ("stripes-z", "spots"),
+                     "lion": ("stripes-y", "checks")}
+
+
+def twin_set(shapes, kinds: dict, *, shared: bool = True, rng=None) -> list:
+    """Every class painted in two ways, each way a class of its own.
+
+    Parameters
+    ----------
+    shapes : sequence of (name, class, vertices, triangles)
+        The geometries. With ``shared``, the shapes of a class must share their vertex order
+        (the poses of one mesh, as the Sumner-Popovic poses do).
+    kinds : dict
+        ``{class: (kind_a, kind_b)}``, two of :data:`PATTERNS` per class.
+    shared : bool
+        True: one paint job per class and kind, made on the class's first shape and carried to
+        the others by vertex index ("each class painted in two ways"); False: a fresh instance
+        of the kind on every shape (harder: the paint then varies within a class too).
+    rng : numpy.random.Generator or int, optional
+
+    Returns
+    -------
+    list of (name, class, (vertices, triangles, colors))
+        Two entries per shape, named ``name-a`` / ``name-b`` in classes ``class-a`` /
+        ``class-b``, in the order of ``shapes``.
+
+    Raises
+    ------
+    ValueError
+        A class without two kinds, or (``shared``) a shape whose vertex count differs from its
+        class's first.
+    """
+    rng = np.random.default_rng(rng)
+    paint: dict = {}
+    out = []
+    for name, cls, v, t in shapes:
+        pair = kinds.get(cls)
+        if pair is None or len(pair) != 2:
+            raise ValueError(f"class {cls!r} needs two pattern kinds, got {pair!r}")
+        v = np.asarray(v, dtype=np.float64)
+        for tag, kind in zip("ab", pair):
+            if not shared:
+                colors = paint_pattern(v, t, kind, rng=rng)
+            else:
+                if (cls, tag) not in paint:
+                    paint[(cls, tag)] = paint_pattern(v, t, kind, rng=rng)
+                colors = paint[(cls, tag)]
+                if len(colors) != len(v):
+                    raise ValueError(f"{name}: {len(v)} vertices, but the first shape of class "
+                                     f"{cls!r} has {len(colors)}: a shared paint needs one "
+                                     "vertex order per class")
+            out.append((f"{name}-{tag}", f"{cls}-{tag}", (v, t, colors)))
+    return out
 
 
 def mixed_resolution_counts(n_shapes: int, *, low: int = 2000, high: int = 20000, rng=None) -> np.ndarray:
