@@ -19,7 +19,7 @@ the checkout; nothing is written into the repository):
 
 For each set and each potential (``none``, ``log-gradient``) it computes ``signature="both"``
 once and scores the histogram, the spectrum and both, and ``signature="parts"`` once, scored
-with the category and the identity weights; beside them D2 shape distributions, RGB histograms
+with the weights of every task (``category``, ``articulated``, ``texture``); beside them D2 shape distributions, RGB histograms
 of surface samples and, where ``lapy`` is installed, LaPy's ShapeDNA (FEM, 50 eigenvalues,
 area-normalised and reweighted, Euclidean). Prints one table per set and writes JSON with
 ``--json``::
@@ -183,7 +183,9 @@ def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
                                ("both", H)):
                 D = signature_distance_matrix(part, kind=kind, bins=bins)
                 results[f"{pot}/{kind}"] = {**score(D, labels), "wall_s": wall}
-            for weights in ("category", "identity"):
+            from o3d_schrodinger.signature.kinds import WEIGHTS
+
+            for weights in WEIGHTS:
                 D = signature_distance_matrix(P, kind="parts", weights=weights)
                 results[f"{pot}/parts ({weights})"] = {**score(D, labels), "wall_s": wall}
         if baselines:

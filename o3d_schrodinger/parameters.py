@@ -59,6 +59,13 @@ def _gradient_used(options) -> bool:
     return options.get("potential") in _GRADIENT_POTENTIALS
 
 
+def _texture_length_used(options) -> bool:
+    """The texture length sets the gradient's scale and, for the parts signature, the
+    resolvent times of its texture parts."""
+    return _gradient_used(options) or (options.get("signature") == "parts"
+                                       and options.get("potential") != "none")
+
+
 def _belkin_used(options) -> bool:
     return options.get("operator") == "belkin"
 
@@ -192,7 +199,8 @@ PARAMETERS: tuple[Parameter, ...] = (
               "mass) or 'belkin' (the paper's Gaussian one-ring)", _choice(OPERATORS),
               choices=OPERATORS),
     Parameter("signature", DEFAULT_SIGNATURE, "'spectrum' (the area-normalised reweighted "
-              "eigenvalues, Euclidean), the paper's distance 'histogram' (EMD) or 'both'",
+              "eigenvalues, Euclidean), the paper's distance 'histogram' (EMD), 'both', or "
+              "'parts' (geometry and texture kept apart, their distance weighted per task)",
               _choice(SIGNATURES), choices=SIGNATURES),
     Parameter("bandwidth", "robust", "Gaussian bandwidth of operator 'belkin': 'robust', "
               "'paper' (median edge / 5) or a number (a squared length)", _bandwidth,
@@ -221,7 +229,7 @@ PARAMETERS: tuple[Parameter, ...] = (
               used=_gradient_used),
     Parameter("texture_scale", TEXTURE_SCALE, "texture length ell = max(texture_scale "
               "sqrt(area), median edge) (0: the median edge)", _non_negative,
-              unit="sqrt(area)", used=_gradient_used),
+              unit="sqrt(area)", used=_texture_length_used),
 )
 
 _BY_NAME = {p.name: p for p in PARAMETERS}

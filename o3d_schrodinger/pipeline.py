@@ -65,8 +65,8 @@ from o3d_schrodinger.discretization.pointcloud import Points, is_point_cloud, po
 from o3d_schrodinger.signature.descriptors import (DEFAULT_SIGNATURE, SIGNATURES,
                                                    distance_histogram, rms_distance,
                                                    spectrum_signature)
-from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, shape_part,
-                                             spectrum_part, texture_parts)
+from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, potential_part,
+                                             shape_part, spectrum_part, texture_parts)
 from o3d_schrodinger.discretization.smoothing import (TEXTURE_SCALE, heat_smooth, smoothing_time,
                                                       texture_length)
 from o3d_schrodinger.spectral.krylov import factor_choice
@@ -288,12 +288,18 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         ``"cotangent"`` (default): cotangent stiffness with lumped mass, the generalised problem
         ``(K + M diag(V)) phi = lambda M phi``. ``"belkin"``: the paper's Gaussian one-ring
         operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.discretization.operators`.
-    signature : {"spectrum", "histogram", "both"}
+    signature : {"spectrum", "histogram", "both", "parts"}
         ``"spectrum"`` (default): the area-normalised, reweighted eigenvalues of the
         Schrodinger operator (:func:`~o3d_schrodinger.signature.descriptors.spectrum_signature`), compared
         by Euclidean distance; ``"histogram"``: the paper's histogram of diffusion distances,
         compared by EMD; ``"both"``: the two concatenated (histogram first). The spectrum
         retrieved at least as well as the histogram on every fair benchmark (README).
+        ``"parts"``: geometry and texture kept apart (:mod:`~o3d_schrodinger.signature.parts`:
+        the spectrum and the coordinates' moments without potential, the colours and the
+        survival diffused by the Schrodinger resolvent, the potential's shift of the spectrum),
+        compared by a distance weighted per task (:mod:`~o3d_schrodinger.signature.kinds`);
+        the best on real scans (README). Its ``eigenvalues`` and ``eigenvectors`` are those of
+        the operator without potential.
     bandwidth : {"robust", "paper"} or float
         Gaussian bandwidth of ``operator="belkin"``, see
         :func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`; ignored by the cotangent
@@ -588,9 +594,11 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         parts.append(shape_part(disc.points, mass, vals / kappa, vecs, disc.area))
         if potential != "none":
             colour, survival = texture_parts(L, mass, V, md.colors, disc.area, ell)
+            shifts = potential_part(vals, vecs, mass, V, disc.area / kappa)
         else:  # geometry only: the texture parts are zero
             colour, survival = np.zeros(sizes["colour"]), np.zeros(sizes["survival"])
-        parts += [colour, survival]
+            shifts = np.zeros(sizes["potential"])
+        parts += [colour, survival, shifts]
         lap("parts")
     params = {
         "operator": disc.operator, "bandwidth": disc.bandwidth,

@@ -134,3 +134,27 @@ def test_tosca_clouds_have_their_mesh_s_spectrum(tosca_dir, name):
     d = describe(Points(poisson_cloud(md.vertices, md.triangles, 8000)), potential="none",
                  keep_eigenvectors=False)
     assert relative_error(d.eigenvalues, ref) < 0.02
+
+
+@pytest.mark.slow
+def test_tosca_cloud_is_nearer_its_own_mesh_than_the_other_poses(tosca_dir):
+    """An 8,000-point cloud of cat0 against the meshes of every cat pose: its own mesh is the
+    nearest, by the parts signature with and without texture and by the spectrum alone."""
+    import csv
+
+    from o3d_schrodinger.pipeline import describe_each
+    from o3d_schrodinger.retrieval.realbench import derived_copies
+    from o3d_schrodinger.signature.kinds import kind_of
+
+    with open(tosca_dir / "labels.csv", newline="", encoding="utf-8") as fh:
+        cats = [r["file"] for r in csv.DictReader(fh) if r["class"] == "cat"]
+    assert "cat0.ply" in cats and len(cats) >= 5
+    sets = [dict(signature="parts", potential="none"), dict(signature="parts"),
+            dict(signature="spectrum", potential="none")]
+    meshes = {f: [d.signature for d, _ in describe_each(tosca_dir / f, sets)] for f in cats}
+    _, cloud = derived_copies(tosca_dir / "cat0.ply")
+    mine = [d.signature for d, _ in describe_each(Points(cloud), sets)]
+    for i, opts in enumerate(sets):
+        kind = kind_of(opts["signature"])
+        d = {f: kind.pair(mine[i], meshes[f][i]) for f in cats}
+        assert min(d, key=d.get) == "cat0.ply", (opts, sorted(d.items(), key=lambda x: x[1])[:3])

@@ -13,7 +13,8 @@ from o3d_schrodinger.retrieval.metrics import (ParameterMismatchError, signature
 from o3d_schrodinger.signature.kinds import (PART_SCALES, WEIGHTS, kind_of, part_distances,
                                              part_weights)
 from o3d_schrodinger.signature.parts import (LEVELS, PART_NAMES, TEXTURE_TIMES, parts_length,
-                                             split_parts, texture_parts, weighted_quantiles)
+                                             potential_part, split_parts, texture_parts,
+                                             weighted_quantiles)
 
 from conftest import icosphere, striped_colors
 from surfaces import graded_sphere
@@ -85,6 +86,29 @@ def test_texture_parts_of_a_constant_potential_are_closed_form():
     np.testing.assert_allclose(colour, expected, rtol=1e-9)
 
 
+def test_potential_part_is_the_shift_of_the_spectrum():
+    """A constant V = alpha shifts every eigenvalue by alpha (exactly, K + alpha M); a potential
+    on part of the sphere shifts lambda_1 by its mean (first order: int V phi_1^2 dA) and keeps
+    the Rayleigh-Ritz values above the true ones."""
+    from o3d_schrodinger.discretization.operators import cotangent_laplacian
+    from o3d_schrodinger.spectral.spectrum import eigenpairs
+
+    v, f = icosphere(3)
+    K, m = cotangent_laplacian(v, f, backend="numpy")
+    area = m.sum()
+    lam, phi = eigenpairs(K, 20, mass=m, shift=-0.1 / area)
+    np.testing.assert_allclose(potential_part(lam, phi, m, np.full(len(v), 0.7), area),
+                               0.7 * area, rtol=1e-8)
+    V = np.where(v[:, 2] > 0.3, 0.05, 0.0)
+    part = potential_part(lam, phi, m, V, area)
+    true, _ = eigenpairs((K + sp.diags(m * V)).tocsr(), 20, mass=m, shift=-0.1 / area)
+    assert np.all(lam[1:] + part / area >= true[1:] - 1e-9)
+    mean = float(m @ V / area)
+    assert np.all(np.abs(part / area) <= V.max()) and mean > 0
+    # the first shift above the constant mode is of the order of the mean potential
+    assert 0.2 * mean < part[0] / area < 5 * mean
+
+
 def test_weighted_quantiles_match_numpy_on_equal_weights():
     x = np.random.default_rng(0).random(1001)
     q = weighted_quantiles(x, np.ones_like(x), [0.1, 0.5, 0.9])
@@ -98,6 +122,7 @@ def test_texture_parts_are_zero_without_potential_and_follow_the_texture():
     tex = describe((v, f, c), **KW)
     pg, pt = split_parts(geo.signature), split_parts(tex.signature)
     assert np.all(pg["colour"] == 0) and np.all(pg["survival"] == 0)
+    assert np.all(pg["potential"] == 0) and np.all(pt["potential"] > 0)
     np.testing.assert_array_equal(pg["spectrum"], pt["spectrum"])   # one V = 0 eigen-solve
     np.testing.assert_array_equal(pg["shape"], pt["shape"])
     assert np.all(pt["survival"] < 1) and np.all(pt["survival"] > 0)
@@ -133,7 +158,7 @@ def test_parts_distance_is_the_weighted_rms_of_the_parts():
     k = kind_of("parts")
     assert k.pair(S[0], S[3]) == pytest.approx(D[0, 3], rel=1e-9)
     np.testing.assert_allclose(k.to_many(S[1], S), D[1], rtol=1e-9, atol=1e-12)
-    Di = signature_distance_matrix(S, kind="parts", weights="identity")
+    Di = signature_distance_matrix(S, kind="parts", weights="texture")
     assert not np.allclose(Di, D)
     only = signature_distance_matrix(S, kind="parts", weights={"survival": 1.0})
     np.testing.assert_allclose(only, part_distances(S, S)["survival"] / PART_SCALES["survival"],
@@ -149,7 +174,7 @@ def test_weights_are_checked():
     with pytest.raises(ValueError, match="finite number >= 0"):
         part_weights({"shape": -1.0})
     with pytest.raises(ValueError, match="weights are for 'parts'"):
-        signature_distance_matrix(np.eye(3), kind="spectrum", weights="identity")
+        signature_distance_matrix(np.eye(3), kind="spectrum", weights="texture")
 
 
 def test_parts_descriptions_compare_and_refuse_other_kinds():

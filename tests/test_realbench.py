@@ -83,7 +83,7 @@ def test_evaluate_baselines_runs_every_protocol(tmp_path, cli):
     assert set(protocols) == {"category", "decimated", "cloud"}
     methods = set(protocols["category"])
     for name in ("D2", "RGB", "D2+RGB", "ShapeDNA (V=0 spectrum of the same operator)",
-                 "parts (category weights), texture", "parts (identity weights), V=0",
+                 "parts (category weights), texture", "parts (texture weights), V=0",
                  "histogram, texture", "both, V=0"):
         assert name in methods
     for copy in ("decimated", "cloud"):
@@ -94,8 +94,8 @@ def test_evaluate_baselines_runs_every_protocol(tmp_path, cli):
     # far more in shape than their members do
     assert protocols["decimated"]["RGB"]["hits"] == n and protocols["cloud"]["RGB"]["hits"] == n
     assert protocols["category"]["D2"]["nearest_correct"] == n
-    assert protocols["decimated"]["parts (identity weights), texture"]["hits"] == n
-    assert protocols["cloud"]["parts (identity weights), texture"]["hits"] == n
+    assert protocols["decimated"]["parts (category weights), texture"]["hits"] == n
+    assert protocols["cloud"]["parts (category weights), texture"]["hits"] == n
     assert protocols["category"]["parts (category weights), texture"]["nearest_correct"] == n
     # the ShapeDNA row is the V = 0 spectrum of the same operator
     assert protocols["category"]["ShapeDNA (V=0 spectrum of the same operator)"] == \
@@ -109,5 +109,5 @@ def test_evaluate_baselines_refuses_bad_options(tmp_path, cli):
     assert code == 1 and "--decimate must lie in (0, 1]" in err
     code, _, err = cli("evaluate", tmp_path / "shapes", "--baselines", "--compare")
     assert code == 1 and "--compare" in err
-    code, _, err = cli("evaluate", tmp_path / "shapes", "--weights", "identity")
+    code, _, err = cli("evaluate", tmp_path / "shapes", "--weights", "texture")
     assert code == 1 and "--weights is for --signature parts" in err

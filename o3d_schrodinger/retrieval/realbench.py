@@ -20,7 +20,7 @@ Three protocols are scored (:func:`score_benchmark`):
 Methods, each with its own distance:
 
 * the project's signatures, each kind (:data:`KINDS_RUN`) with ``V = 0`` and with the texture
-  potential; the ``parts`` kind with the weights of both tasks
+  potential; the ``parts`` kind with the weights of every task
   (:data:`~o3d_schrodinger.signature.kinds.WEIGHTS`);
 * ``ShapeDNA``: the ``V = 0`` spectrum of the same operator (the ``spectrum`` kind with
   ``potential="none"``, Euclidean distance: ShapeDNA of the cotangent operator);
@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from o3d_schrodinger.retrieval.metrics import retrieval_metrics
+from o3d_schrodinger.signature.kinds import WEIGHTS
 
 __all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
            "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
@@ -226,7 +227,7 @@ def _methods(results):
     out = {}
     for pot in POTENTIALS_RUN:
         tag = "V=0" if pot == "none" else "texture"
-        for weights in ("category", "identity"):
+        for weights in WEIGHTS:
             out[f"parts ({weights} weights), {tag}"] = (
                 "parts", weights, lambda r, c, p=pot: r["signatures"][c][("parts", p)])
         out[f"spectrum, {tag}"] = (

@@ -11,7 +11,7 @@ the EMD of a histogram, nor a histogram by a Euclidean distance.
 * ``both``: over a collection, each part's distance divided by its median over the pairs (the
   index: over the query's distances), then added, so neither part dominates by its units; for a
   single pair (:meth:`Kind.pair`) the plain sum;
-* ``parts`` (:mod:`~o3d_schrodinger.signature.parts`): ``sum_p w_p rms_p / s_p`` over the four
+* ``parts`` (:mod:`~o3d_schrodinger.signature.parts`): ``sum_p w_p rms_p / s_p`` over the five
   parts, ``rms_p`` the root mean square difference of part ``p``'s values, ``s_p`` its unit
   (:data:`PART_SCALES`: the median distance between two objects of the real-scan development
   set, rounded) and ``w_p`` the weight of the task (:data:`WEIGHTS`). The same number for a
@@ -19,11 +19,21 @@ the EMD of a histogram, nor a histogram by a Euclidean distance.
 
 Weights of the parts signature, per task
 ----------------------------------------
-``"category"`` (the default) finds shapes of the same kind: the geometry parts count fully and
-the texture parts a little, enough to break ties without letting a paint job outweigh a shape.
-``"identity"`` finds the same object (a decimated copy, a cloud sampled from it, a twin
-painted otherwise): the texture parts count as much as the geometry. Both were chosen on the
-real-scan development set and the procedural twin sets (README, "Signatures").
+Each part is first divided by its unit (:data:`PART_SCALES`), so a weight of 1 makes a typical
+difference between two objects count 1. Two choices remain, and they depend on the task:
+
+* whether the **shape** part (the coordinates' moments: how the surface sits in space) counts.
+  It tells a plate from a bowl and a mug from a can, which the intrinsic spectrum cannot, but it
+  changes with the pose of an articulated shape;
+* how much the **texture** parts (colour, survival, potential) count against the geometry.
+
+``"category"`` (the default): kinds of rigid objects (real scans): shape 1, texture 0.1, enough
+to break ties without letting a paint job outweigh a shape; it also finds a decimated copy or a
+sampled cloud of a scan among the others. ``"articulated"``: kinds of shapes in other poses
+(TOSCA, the Sumner-Popovic poses): shape 0, texture 0.1. ``"texture"``: classes that only the
+paint separates (one geometry painted in two ways): shape 0, texture 2. The texture weight of
+``"category"`` was chosen on the real-scan development set (leave-one-out), the others on the
+procedural fair sets (README, "Signatures").
 """
 
 from __future__ import annotations
@@ -40,13 +50,15 @@ __all__ = ["Kind", "KINDS", "kind_of", "PART_SCALES", "WEIGHTS", "DEFAULT_WEIGHT
            "part_distances"]
 
 #: Unit of each part of a ``parts`` signature in its distance: the median RMS difference
-#: between two of the 17 real scans of the development set (``V = 0`` geometry, the default
-#: texture potential), rounded to one significant digit.
-PART_SCALES = {"spectrum": 0.1, "shape": 1.0, "colour": 0.1, "survival": 0.01}
+#: between two of the 17 real scans of the development set (the default texture potential),
+#: rounded to one significant digit.
+PART_SCALES = {"spectrum": 0.09, "shape": 0.9, "colour": 0.2, "survival": 0.02, "potential": 0.8}
 #: Weights of the parts per task (module docstring).
 WEIGHTS = {
-    "category": {"spectrum": 1.0, "shape": 1.0, "colour": 0.1, "survival": 0.1},
-    "identity": {"spectrum": 1.0, "shape": 1.0, "colour": 1.0, "survival": 1.0},
+    "category": {"spectrum": 1.0, "shape": 1.0, "colour": 0.1, "survival": 0.1, "potential": 0.1},
+    "articulated": {"spectrum": 1.0, "shape": 0.0, "colour": 0.1, "survival": 0.1,
+                    "potential": 0.1},
+    "texture": {"spectrum": 1.0, "shape": 0.0, "colour": 2.0, "survival": 2.0, "potential": 2.0},
 }
 #: The task whose weights a ``parts`` distance uses unless told otherwise.
 DEFAULT_WEIGHTS = "category"

@@ -26,13 +26,18 @@ geometry. The ``parts`` signature keeps four dimensionless parts side by side, a
    ``s_tau = (M + tau H)^-1 M 1``: by Feynman-Kac, the probability that a walk from each point
    survives the potential over an exponential time of mean ``tau``. It is 1 without texture
    and falls near colour edges: its distribution over the surface says how much of the surface
-   lies near edges, at three scales.
+   lies near edges, at three scales;
+5. **potential**: what the potential does to the spectrum, ``(mu_j - lambda_j) area`` for
+   ``j = 2..k``, with ``mu`` the Rayleigh-Ritz eigenvalues of ``H`` on the span of the ``k``
+   eigenfunctions of part 1 (the eigenvalues of ``diag(lambda) + Phi^T M diag(V) Phi``, a
+   ``k x k`` matrix; to first order in ``V`` the shifts ``int V phi_j^2 dA``). It does not
+   depend on the basis chosen inside a repeated eigenvalue.
 
-Parts 3 and 4 need a texture potential; with ``potential="none"`` they are zero, so the
+Parts 3 to 5 need a texture potential; with ``potential="none"`` they are zero, so the
 signature is geometry only. Every part is invariant to rigid motions, uniform scaling and the
 vertex order, and, up to discretisation error, to remeshing and to sampling as a point cloud.
-One eigen-solve (``V = 0``) serves parts 1 and 2; parts 3 and 4 take one sparse factorisation
-of ``M + tau H`` per ``tau`` (four right-hand sides each).
+One eigen-solve (``V = 0``) serves parts 1, 2 and 5; parts 3 and 4 take one sparse
+factorisation of ``M + tau H`` per ``tau`` (four right-hand sides each).
 
 Strength of the potential
 -------------------------
@@ -56,10 +61,11 @@ import numpy as np
 import scipy.sparse as sp
 
 __all__ = ["PART_NAMES", "SHAPE_TIMES", "TEXTURE_TIMES", "LEVELS", "parts_length", "part_slices",
-           "split_parts", "spectrum_part", "shape_part", "texture_parts", "weighted_quantiles"]
+           "split_parts", "spectrum_part", "shape_part", "texture_parts", "potential_part",
+           "weighted_quantiles"]
 
 #: The parts, in the order they are stored.
-PART_NAMES = ("spectrum", "shape", "colour", "survival")
+PART_NAMES = ("spectrum", "shape", "colour", "survival", "potential")
 #: Times of the shape part, in ``1 / lambda_u`` (``area`` for the cotangent operator): all
 #: ``k`` modes, then about the first 8 and the first 2 (``exp(-4 pi j t)`` at ``t = 0.01`` and
 #: ``0.04``).
@@ -84,7 +90,8 @@ def parts_length(k: int) -> dict:
     dict
     """
     return {"spectrum": int(k) - 1, "shape": 3 * len(SHAPE_TIMES),
-            "colour": 6 * len(TEXTURE_TIMES), "survival": len(LEVELS) * len(TEXTURE_TIMES)}
+            "colour": 6 * len(TEXTURE_TIMES), "survival": len(LEVELS) * len(TEXTURE_TIMES),
+            "potential": int(k) - 1}
 
 
 def part_slices(length: int) -> dict:
@@ -104,10 +111,11 @@ def part_slices(length: int) -> dict:
     ValueError
         Too short for a ``parts`` signature.
     """
-    fixed = sum(v for p, v in parts_length(2).items() if p != "spectrum")
-    if length < fixed + 1:
-        raise ValueError(f"a 'parts' signature has at least {fixed + 1} values, got {length}")
-    sizes = parts_length(length - fixed + 1)
+    fixed = sum(v for p, v in parts_length(2).items() if p not in ("spectrum", "potential"))
+    if length < fixed + 2 or (length - fixed) % 2:
+        raise ValueError(f"a 'parts' signature has {fixed} + 2 (k - 1) values for k eigenpairs, "
+                         f"got {length}")
+    sizes = parts_length((length - fixed) // 2 + 1)
     out, start = {}, 0
     for name in PART_NAMES:
         out[name] = slice(start, start + sizes[name])
@@ -239,7 +247,8 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
         In ``ell^2``.
     solver : callable, optional
         ``solver(A) -> solve`` factorising a symmetric positive definite ``A``; the project's
-        sparse Cholesky / LDL^T when omitted.
+        sparse Cholesky / LDL^T when omitted (whose QDLDL factor is refactorised in place for
+        the later times: one ordering for the three).
 
     Returns
     -------
@@ -257,14 +266,66 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
     H = (K + sp.diags(m * V)).tocsr()
     rhs = np.column_stack([m, m[:, None] * F])
     colour, survival = [], []
+    solve = None
     for t in times:
         tau = float(t) * float(ell) ** 2
-        solve = solver((sp.diags(m) + tau * H).tocsc())
+        A = (sp.diags(m) + tau * H).tocsc()
+        solve = _refactored(solve, A, solver)
         U = np.asarray(solve(rhs)).reshape(len(m), -1)
         C = (F * m[:, None]).T @ U[:, 1:] / float(area)
         colour.append(0.5 * (C + C.T)[_IU])
         survival.append(weighted_quantiles(U[:, 0], m))
     return np.concatenate(colour), np.concatenate(survival)
+
+
+def _refactored(previous, A, solver):
+    """A solver of ``A``: the previous one refactorised in place when it can be (the times share
+    one sparsity pattern, so the fill-reducing ordering is computed once), else a new one."""
+    refactor = getattr(previous, "refactor", None)
+    if refactor is not None:
+        try:
+            refactor(A)
+            return previous
+        except ValueError:  # another pattern (an entry cancelled): factorise anew
+            pass
+    return solver(A)
+
+
+def potential_part(eigenvalues, eigenvectors, mass, potential, area: float) -> np.ndarray:
+    """``(mu_j - lambda_j) area``, ``j = 2..k``: the Rayleigh-Ritz eigenvalues ``mu`` of
+    ``K + M diag(V)`` on the span of the eigenvectors of ``K`` (module docstring).
+
+    Parameters
+    ----------
+    eigenvalues : (k,) array_like of float
+        Ascending eigenvalues of ``K phi = lambda M phi``.
+    eigenvectors : (n, k) array_like of float
+        ``M``-orthonormal.
+    mass : (n,) array_like of float
+    potential : (n,) array_like of float
+        ``V``, in the eigenvalues' unit.
+    area : float
+
+    Returns
+    -------
+    (k - 1,) float64
+        Zero for ``V = 0``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> phi = np.eye(3)                     # M = I, K = diag(0, 1, 2)
+    >>> potential_part([0.0, 1.0, 2.0], phi, np.ones(3), np.full(3, 0.5), 1.0).tolist()
+    [0.5, 0.5]
+    """
+    lam = np.asarray(eigenvalues, dtype=np.float64)
+    phi = np.asarray(eigenvectors, dtype=np.float64)
+    mv = np.asarray(mass, dtype=np.float64) * np.asarray(potential, dtype=np.float64)
+    if not np.any(mv):
+        return np.zeros(lam.size - 1)
+    P = phi.T @ (mv[:, None] * phi)
+    mu = np.linalg.eigvalsh(np.diag(lam) + 0.5 * (P + P.T))
+    return (mu[1:] - lam[1:]) * float(area)
 
 
 def _default_solver(A):

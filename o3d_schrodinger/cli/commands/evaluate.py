@@ -31,9 +31,10 @@ def add_parser(sub):
     add_run_options(p)
     p.add_argument("--compare", action="store_true",
                    help="also run V = 0 (--potential none) and show both side by side")
-    p.add_argument("--weights", choices=["category", "identity"], default=None,
-                   help="the task whose part weights a 'parts' signature's distance uses "
-                        "(default: category)")
+    p.add_argument("--weights", choices=["category", "articulated", "texture"], default=None,
+                   help="the task whose part weights a 'parts' signature's distance uses: "
+                        "kinds of rigid objects, kinds of shapes in other poses, or classes "
+                        "only the paint separates (default: category)")
     p.add_argument("--baselines", action="store_true",
                    help="the real-scan benchmark instead: every signature kind with V = 0 and "
                         "the texture potential beside D2, RGB, D2+RGB and ShapeDNA, on the "
