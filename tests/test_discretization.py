@@ -44,7 +44,9 @@ def test_both_builders_fill_the_same_fields(striped):
         assert disc.eigenvalue_unit == pytest.approx(disc.diffusivity / disc.area)
         assert disc.diffusivity == pytest.approx(1.0, rel=0.05)   # cotangent: kappa = 1
     assert mesh.defects is not None and set(mesh.record) == {"min_component", "defects"}
-    assert cloud.defects is None and set(cloud.record) == {"neighbors", "input"}
+    assert cloud.defects is None and set(cloud.record) == {"neighbors", "input", "normals",
+                                                          "normals_check"}
+    assert cloud.record["normals"] == "estimated"          # no normals given: Open3D's, oriented
 
 
 def test_a_ready_discretisation_is_described_like_its_input(striped):
