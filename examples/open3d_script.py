@@ -24,7 +24,7 @@ import numpy as np
 import open3d as o3d
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.io.export import field_values
+from o3d_schrodinger.export import field_values
 from o3d_schrodinger.viz.figures import field_figure
 
 
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     print(f"wrote {', '.join(p.name for p in sorted(out.glob('*')) if p.suffix in ('.ply', '.png', '.npz'))} "
           f"to {out}")
     if args.show:
-        o3d.visualization.draw([kernel])
+        o3d.visualization.draw([kernel, *desc.markers("kernel", source=h_info["source"])])
     return 0
 
 

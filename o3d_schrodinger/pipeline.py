@@ -28,7 +28,7 @@ changes no signature beyond discretisation error:
   the earlier default) a fresh paint instance of the same pattern kind moved a signature more
   than a change of class did (fair benchmarks in the README);
 * ``beta = BETA0 * ell`` with ``BETA0 = 1`` and ``ell`` the texture length
-  (:func:`~o3d_schrodinger.discretization.smoothing.texture_length`, ``max(0.05 sqrt(area), median edge)``):
+  (:func:`~o3d_schrodinger.spectral.smoothing.texture_length`, ``max(0.05 sqrt(area), median edge)``):
   ``beta |grad I|`` is the intensity change over ``ell``, whatever the resolution;
 * smoothing ``SMOOTHING0 = 2``: before its gradient the intensity is diffused over ``2 ell``
   (``0.1 sqrt(area)``), a length every mesh of 2k vertices or more resolves, so a mesh, its
@@ -45,6 +45,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
+import logging
 import warnings
 from dataclasses import dataclass, field
 
@@ -57,27 +58,29 @@ from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_po
 from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
 from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError,
                                     InvalidTextureError)
-from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData
-from o3d_schrodinger.discretization.opencl import BACKENDS
-from o3d_schrodinger.discretization.operators import (OPERATORS, POTENTIALS,
+from o3d_schrodinger.io.mesh import MeshData
+from o3d_schrodinger.discretization.operators import (POTENTIALS,
                                                       potential as potential_of)
 from o3d_schrodinger.discretization.pointcloud import Points, is_point_cloud, point_discretization
-from o3d_schrodinger.signature.descriptors import (DEFAULT_SIGNATURE, SIGNATURES,
-                                                   distance_histogram, rms_distance,
+from o3d_schrodinger.signature.descriptors import (distance_histogram, rms_distance,
                                                    spectrum_signature)
 from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, potential_part,
                                              shape_part, spectrum_part, texture_parts)
-from o3d_schrodinger.discretization.smoothing import (TEXTURE_SCALE, heat_smooth, smoothing_time,
+from o3d_schrodinger.spectral.smoothing import (heat_smooth, smoothing_time,
                                                       texture_length)
-from o3d_schrodinger.spectral.krylov import factor_choice
+from o3d_schrodinger import memory, progress
+from o3d_schrodinger.spectral.factorization import factor_choice
+from o3d_schrodinger.spectral.factor_cache import FactorCache
 from o3d_schrodinger.spectral.spectrum import eigenpairs, solver_threads
 from o3d_schrodinger.timing import StageClock
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
 __all__ = ["describe", "describe_defaults", "describe_each", "describe_points",
            "describe_discretization", "discretize", "Description", "DEFAULTS", "Options",
-           "resolve_options", "resolve_parameters"]
+           "resolve_options", "resolve_parameters", "laplacian", "schrodinger_operator",
+           "texture_potential"]
 
+log = logging.getLogger(__name__)
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale, and the
 #: smoothing, in squared texture lengths. They live in :mod:`~o3d_schrodinger.parameters`, the
 #: one definition of describe's options.
@@ -125,22 +128,29 @@ class Description:
 
     def to_open3d(self, field: str = "texture", **options):
         """An Open3D mesh or point cloud coloured by ``field`` ("texture", "potential",
-        "kernel", "distance", "sources"); see :func:`o3d_schrodinger.io.export.to_open3d`."""
-        from o3d_schrodinger.io.export import to_open3d
+        "kernel", "distance", "sources"); see :func:`o3d_schrodinger.export.to_open3d`."""
+        from o3d_schrodinger.export import to_open3d
 
         return to_open3d(self, field, **options)
+
+    def markers(self, field: str = "kernel", **options) -> list:
+        """The marker spheres of ``field`` (the source of a kernel, the signature's sources) as
+        separate Open3D meshes; see :func:`o3d_schrodinger.export.marker_geometries`."""
+        from o3d_schrodinger.export import marker_geometries
+
+        return marker_geometries(self, field, **options)
 
     def params_json(self) -> str:
         return json.dumps(self.params, sort_keys=True)
 
     def save(self, path) -> None:
         """Write the ``.npz`` the CLI writes (``signature``, ``eigenvalues``, ``samples``,
-        ``potential``, ``intensity``, ``params`` and more)."""
-        np.savez_compressed(
-            path, signature=self.signature, eigenvalues=self.eigenvalues, samples=self.samples,
-            potential=self.potential, intensity=self.intensity, gradient=self.gradient,
-            vertex_map=self.mesh.vertex_map if self.mesh is not None else np.arange(len(self.potential)),
-            params=np.array(self.params_json()), timings=np.array(json.dumps(self.timings)))
+        ``potential``, ``intensity``, ``params`` and more), atomically: a full disk or an
+        unwritable folder raises :class:`~o3d_schrodinger.files.OutputFileError` naming the file
+        and the cause, and leaves nothing under its name (:func:`o3d_schrodinger.export.save_npz`)."""
+        from o3d_schrodinger.export import save_npz
+
+        save_npz(self, path)
 
 
 def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
@@ -329,11 +339,11 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
-        intensity before its gradient, see :mod:`~o3d_schrodinger.discretization.smoothing`; 0 turns it off.
+        intensity before its gradient, see :mod:`~o3d_schrodinger.spectral.smoothing`; 0 turns it off.
     texture_scale : float
         The texture length ``ell = max(texture_scale * sqrt(area), median edge)`` over which
         colours are smoothed and with which ``beta = beta0 * ell``
-        (:func:`~o3d_schrodinger.discretization.smoothing.texture_length`); 0 gives the median edge.
+        (:func:`~o3d_schrodinger.spectral.smoothing.texture_length`); 0 gives the median edge.
 
     Returns
     -------
@@ -357,7 +367,8 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         min_component=min_component, threads=threads, keep_eigenvectors=keep_eigenvectors,
         smoothing=smoothing, texture_scale=texture_scale)
     clock = StageClock()
-    disc = discretize(mesh, options.build_options(), clock=clock)
+    with progress.stage("mesh", "reading and checking the input"):
+        disc = discretize(mesh, options.build_options(), clock=clock)
     return describe_discretization(disc, options, clock=clock)
 
 
@@ -382,7 +393,8 @@ def describe_each(mesh, option_sets) -> list[tuple]:
     :class:`~o3d_schrodinger.discretization.base.Discretization`; a texture potential on an input
     without colours fails alone. Each description equals ``describe(mesh, **options)`` bit for
     bit. Two sets on one pattern also share the factorisation's ordering: the eigen-solve of the
-    first hands its factor to the next (see :mod:`~o3d_schrodinger.spectral.krylov`).
+    first hands its ordering to the next through one
+    :class:`~o3d_schrodinger.spectral.factor_cache.FactorCache`, dropped when this returns.
 
     Parameters
     ----------
@@ -404,6 +416,7 @@ def describe_each(mesh, option_sets) -> list[tuple]:
     defaults = describe_defaults()
     built: dict = {}  # build options -> (discretisation or error, its warnings)
     out = []
+    factors = FactorCache()  # orderings shared by the sets (each set's errors are caught below)
     for opts in option_sets:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -427,10 +440,11 @@ def describe_each(mesh, option_sets) -> list[tuple]:
                     caught.append(w)
                 if isinstance(disc, Exception):
                     raise disc
-                result = describe_discretization(disc, options, clock=clock)
+                result = describe_discretization(disc, options, clock=clock, factors=factors)
             except Exception as exc:  # noqa: BLE001 - one set's error, returned
                 result = exc
         out.append((result, list(caught)))
+    factors.close()  # nothing outlives the call
     return out
 
 
@@ -485,13 +499,159 @@ def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discr
     return mesh_discretization(obj, clock=clock, **options.as_dict())
 
 
+def texture_potential(disc: Discretization, options: Options, *, lap=None,
+                      factors: FactorCache | None = None) -> dict:
+    """The gradient stage and the potential of :func:`describe`: the intensity, smoothed by one
+    implicit heat step over ``smoothing`` squared texture lengths, its gradient norm, and
+    ``V`` with ``alpha = alpha0 kappa / area`` and ``beta = beta0 ell``.
+
+    Parameters
+    ----------
+    disc : Discretization
+    options : Options
+    lap : callable, optional
+        ``lap("gradient")`` is called when the gradient stage ends (a :class:`StageClock`'s).
+    factors : FactorCache, optional
+        Where the smoothing step leaves its factorisation's ordering for the eigen-solve.
+
+    Returns
+    -------
+    dict
+        ``intensity``, ``gradient``, ``potential`` ((n,) float64), ``texture_length``,
+        ``smoothing_tau``, ``alpha``, ``beta`` (floats).
+    """
+    md, n, potential = disc.data, disc.n, options.potential
+    kappa = disc.diffusivity
+    intensity = md.intensity if md.colors is not None else np.zeros(n)
+    ell = texture_length(disc.area, disc.spacing, options.texture_scale)
+    tau = smoothing_time(options.smoothing, kappa=kappa, length=ell)
+    if potential in ("log-gradient", "gradient"):
+        with progress.stage("gradient", f"smoothing the texture ({n} vertices) and its gradient"):
+            grad = disc.gradient_norm(heat_smooth(disc.stiffness, intensity, tau, mass=disc.mass,
+                                                  factors=factors))
+    else:
+        grad = np.zeros(n)
+    if lap is not None:
+        lap("gradient")
+    alpha = options.alpha0 * kappa / disc.area
+    beta = options.beta0 * ell
+    V = potential_of(potential, gradient=grad, intensity=intensity, alpha=alpha, beta=beta)
+    return {"intensity": intensity, "gradient": grad, "potential": V, "texture_length": ell,
+            "smoothing_tau": tau, "alpha": alpha, "beta": beta}
+
+
+def _operator_input(mesh, triangles, colors, extra):
+    if extra:
+        raise TypeError("o3d_schrodinger.laplacian and schrodinger_operator take a mesh (or "
+                        "vertices, triangles[, colors]) and describe's options, no bandwidth: "
+                        "they build describe's cotangent operator. Belkin's one-ring operator "
+                        "is o3d_schrodinger.belkin_laplacian(vertices, triangles, s) / "
+                        "belkin_operator(vertices, triangles, s, V)")
+    if triangles is None:
+        return mesh
+    return (mesh, triangles) if colors is None else (mesh, triangles, colors)
+
+
+def laplacian(mesh, triangles=None, *extra, backend: str = _D["backend"],
+              operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
+              min_component: float = _D["min_component"]):
+    """``(K, M)``: the stiffness and lumped mass :func:`describe` builds (its default
+    cotangent operator: ``K phi = lambda M phi`` has the Laplace-Beltrami eigenvalues, in
+    ``1 / length^2``).
+
+    Parameters
+    ----------
+    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor), path, MeshData, or (n, 3) vertices
+        Any input of :func:`describe`; with ``triangles``, the vertices.
+    triangles : (m, 3) array_like of int, optional
+        With vertices as ``mesh``.
+    backend, operator, keep_largest, min_component
+        As for :func:`describe` (``operator="belkin"`` gives Belkin's pointwise operator and
+        ``M`` the identity's diagonal).
+
+    Returns
+    -------
+    K : (n, n) scipy.sparse.csr_matrix
+        Symmetric positive semi-definite.
+    M : (n, n) scipy.sparse.csr_matrix
+        Diagonal, the lumped mass (``M.diagonal()``). ``n`` counts the vertices after
+        :func:`describe`'s checks and repairs (the same vertices as ``describe(...).mesh``).
+
+    Raises
+    ------
+    TypeError
+        A bandwidth passed as a third argument (Belkin's operator is :func:`belkin_laplacian`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> v = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> K, M = laplacian(v, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], backend="numpy")
+    >>> bool(abs(K.sum()) < 1e-12), round(float(M.diagonal().sum()), 6)   # zero row sums; area
+    (True, 2.366025)
+    """
+    options = resolve_options(backend=backend, operator=operator, keep_largest=keep_largest,
+                              min_component=min_component, potential="none")
+    build = dataclasses.replace(options.build_options(), min_vertices=3)
+    disc = discretize(_operator_input(mesh, triangles, None, extra), build)
+    mass = disc.mass if disc.mass is not None else np.ones(disc.n)
+    return sp.csr_matrix(disc.stiffness), sp.diags(np.asarray(mass, dtype=np.float64),
+                                                   format="csr")
+
+
+def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
+                         potential: str = _D["potential"], alpha0: float = _D["alpha0"],
+                         beta0: float = _D["beta0"], smoothing: float = _D["smoothing"],
+                         texture_scale: float = _D["texture_scale"], backend: str = _D["backend"],
+                         operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
+                         min_component: float = _D["min_component"]):
+    """``(S, M)`` with ``S = K + M diag(V)``: the operator whose lowest eigenpairs
+    :func:`describe` computes (``S phi = lambda M phi``), ``V`` the texture potential as
+    :func:`describe` makes it.
+
+    Parameters
+    ----------
+    mesh, triangles
+        As for :func:`laplacian`.
+    colors : (n, 3) array_like of float in [0, 1], optional
+        With vertices and triangles: the vertex colours.
+    potential, alpha0, beta0, smoothing, texture_scale, backend, operator, keep_largest, min_component
+        As for :func:`describe`.
+
+    Returns
+    -------
+    S : (n, n) scipy.sparse.csr_matrix
+    M : (n, n) scipy.sparse.csr_matrix
+        Diagonal lumped mass (the identity for ``operator="belkin"``).
+
+    Raises
+    ------
+    TypeError
+        A bandwidth passed as a further argument (Belkin's operator is :func:`belkin_operator`).
+    """
+    options = resolve_options(potential=potential, alpha0=alpha0, beta0=beta0,
+                              smoothing=smoothing, texture_scale=texture_scale, backend=backend,
+                              operator=operator, keep_largest=keep_largest,
+                              min_component=min_component)
+    build = dataclasses.replace(options.build_options(), min_vertices=3)
+    disc = discretize(_operator_input(mesh, triangles, colors, extra), build)
+    V = texture_potential(disc, options)["potential"]
+    mass = np.asarray(disc.mass if disc.mass is not None else np.ones(disc.n), dtype=np.float64)
+    S = sp.csr_matrix(disc.stiffness) + sp.diags(mass * V, format="csr")
+    return S.tocsr(), sp.diags(mass, format="csr")
+
+
+#: Block-column solves an eigen-solve takes per wanted pair, for its ETA: 2.96-3.7 measured
+#: (296 from the interior shift, 368 from below, at k = 100 on TOSCA and subdivided scans).
+SOLVES_PER_PAIR = 3.7
 #: Shift of the shift-invert solve below ``min(V)``, in eigenvalue units (``lambda_2`` of a
 #: closed surface is 0.2-30 units): far enough to keep the factorisation regular, near enough
 #: to separate the lowest modes well.
 SHIFT_UNITS = 0.1
 
 
-def describe_discretization(disc: Discretization, options: Options, *, clock=None) -> Description:
+def describe_discretization(disc: Discretization, options: Options, *, clock=None,
+                            factors: FactorCache | None = None) -> Description:
     """The stages every discretisation shares, and the one ``params`` record.
 
     intensity -> heat smoothing -> ``|grad I|`` -> potential ``V`` -> the lowest ``k`` eigenpairs
@@ -509,11 +669,24 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         From :func:`resolve_options`.
     clock : StageClock, optional
         Continues the laps of the builder (``timings``).
+    factors : FactorCache, optional
+        Orderings shared with other calls on the same discretisation (``describe_each``);
+        default: one for this call only, so the smoothing step hands its ordering to the
+        eigen-solve and nothing outlives the call.
 
     Returns
     -------
     Description
+
+    Raises
+    ------
+    InsufficientMemoryError
+        The estimated memory of the solve (:func:`~o3d_schrodinger.memory.check`) exceeds what
+        the machine has available: refused before the heavy stages.
     """
+    if factors is None:
+        with FactorCache() as own:
+            return describe_discretization(disc, options, clock=clock, factors=own)
     clock = StageClock() if clock is None else clock
     timings, lap = clock.timings, clock.lap
     md, n = disc.data, disc.n
@@ -524,22 +697,13 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     if potential != "none" and md.colors is None:
         raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
                                   "(use potential='none' for geometry only)")
+    memory.check(n, k, source=disc.source)
     kappa = disc.diffusivity
     unit = kappa / disc.area
     lap("operator")
-    # gradient stage: the intensity, denoised by a short heat diffusion (smoothing.py)
-    intensity = md.intensity if md.colors is not None else np.zeros(n)
-    ell = texture_length(disc.area, disc.spacing, options.texture_scale)
-    tau = smoothing_time(options.smoothing, kappa=kappa, length=ell)
-    if potential in ("log-gradient", "gradient"):
-        grad = disc.gradient_norm(heat_smooth(disc.stiffness, intensity, tau, mass=disc.mass))
-    else:
-        grad = np.zeros(n)
-    lap("gradient")
-
-    alpha = options.alpha0 * unit
-    beta = options.beta0 * ell
-    V = potential_of(potential, gradient=grad, intensity=intensity, alpha=alpha, beta=beta)
+    tex = texture_potential(disc, options, lap=lap, factors=factors)
+    intensity, grad, V = tex["intensity"], tex["gradient"], tex["potential"]
+    ell, tau, alpha, beta = tex["texture_length"], tex["smoothing_tau"], tex["alpha"], tex["beta"]
     L, mass = disc.stiffness, disc.mass
     # the parts signature solves the operator without potential (its geometry parts) and reads
     # the texture through the Schrodinger resolvent (signature/parts.py)
@@ -556,7 +720,17 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         S = (sp.csr_matrix(L) + sp.diags(mass * V_eigen, format="csr")).tocsr() if np.any(V_eigen) else sp.csr_matrix(L)
         shift = float(V_eigen.min()) - SHIFT_UNITS * unit
     lap("potential")
-    vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads)
+    task = progress.Task("eigen-solve", k, unit="pairs converged")
+
+    def report(done, total, solves):  # the ETA from the solves: about SOLVES_PER_PAIR k in all
+        task.update(done, f"{solves} solves", fraction=min(solves / (SOLVES_PER_PAIR * k), 0.99)
+                    if done < total else 1.0)
+
+    with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
+                        f"({factor_choice('auto', n)} factorisation)"):
+        vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads,
+                                factors=factors, progress=report)
+        task.close()
     lap("eigen")
     t = options.t0 / unit
     # lambda_2 / unit is 0.4-3.5 on TOSCA (a tube of length/radius 300 still has ~0.2); an
@@ -577,6 +751,7 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     info = None
     src = farthest_point_sampling(disc.points, options.samples)
     if options.signature in ("histogram", "both"):
+        log.info("stage distances: diffusion distances from %d sources", len(src))
         D = diffusion_distances(vals, vecs, src, t)
         lap("distances")
         scale = rms_distance(vals, vecs, t, weights=weight)
@@ -593,7 +768,10 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         parts.append(spectrum_part(vals / kappa, disc.area))
         parts.append(shape_part(disc.points, mass, vals / kappa, vecs, disc.area))
         if potential != "none":
-            colour, survival = texture_parts(L, mass, V, md.colors, disc.area, ell)
+            with progress.stage("parts", f"the texture parts: {len(TEXTURE_TIMES)} resolvents "
+                                f"of {n} rows"):
+                colour, survival = texture_parts(L, mass, V, md.colors, disc.area, ell,
+                                                 factors=factors)
             shifts = potential_part(vals, vecs, mass, V, disc.area / kappa)
         else:  # geometry only: the texture parts are zero
             colour, survival = np.zeros(sizes["colour"]), np.zeros(sizes["survival"])

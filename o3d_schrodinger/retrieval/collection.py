@@ -35,9 +35,11 @@ from pathlib import Path
 import numpy as np
 
 from o3d_schrodinger._version import __version__
+from o3d_schrodinger.errors import CacheWarning
+from o3d_schrodinger.files import os_reason
 from o3d_schrodinger.retrieval.cache import SignatureCache, default_cache_dir, evict, json_default
 from o3d_schrodinger.retrieval.executor import Executor, WorkerPool, open_executor, resolve_workers
-from o3d_schrodinger.discretization.opencl import ensure_pocl_cache
+from o3d_schrodinger.discretization.opencl import ensure_pocl_cache, prepare_environment
 from o3d_schrodinger.parameters import resolve as resolve_option_values
 from o3d_schrodinger.pipeline import describe, describe_defaults, describe_each
 from o3d_schrodinger.spectral.spectrum import usable_cpus
@@ -54,7 +56,7 @@ MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 #: describe() keywords that change no signature and are left out of the cache key.
 #: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
 _NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
-_CACHE_FORMAT = 1  # bump when the layout of a cache entry changes
+_CACHE_FORMAT = 2  # bump when the layout of a cache entry changes (2: digest and params_key)
 #: Bump when the numbers a signature is computed from change within one version (2: the eigen-
 #: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
 #: entry computed by the earlier code is not read as this code's.
@@ -345,46 +347,53 @@ def signature_set_task(path: str, param_sets: list) -> list:
 
 # --------------------------------------------------------------------------- driver
 class Progress:
-    """A one-line progress bar on stderr: ``step()`` per finished item, ``close()`` at the end.
+    """Progress of a run over files on stderr: ``step()`` per finished item, ``close()`` at the
+    end (:class:`o3d_schrodinger.progress.Task`: counts, time so far and ETA).
 
     Parameters
     ----------
     total : int
         How many items.
     enabled : bool, optional
-        Draw it; ``None``: only when stderr is a terminal.
+        ``True``: a bar redrawn in place; ``None``: a bar when stderr is a terminal, otherwise,
+        inside :func:`o3d_schrodinger.progress.reporting` (the command line), a line every few
+        seconds (:data:`o3d_schrodinger.progress.INTERVAL`) once the run has taken
+        :data:`o3d_schrodinger.progress.MIN_SECONDS`; ``False``: nothing.
     label : str
         The word before the bar.
     """
 
     def __init__(self, total, enabled=None, label="signatures"):
-        if enabled is None:
-            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
-        self.label = label
-        self.total, self.enabled, self.done, self.cached = total, enabled, 0, 0
-        self.start = time.perf_counter()
+        from o3d_schrodinger.progress import MIN_SECONDS, Task
+        from o3d_schrodinger.progress import enabled as reporting_on
+
+        tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        bar = True if enabled else tty
+        self.label, self.total, self.cached = label, total, 0
+        # None: a bar on a terminal; lines elsewhere only where reporting is on (the command
+        # line), so a library call stays quiet
+        self.enabled = bool(enabled) or (enabled is None and (tty or reporting_on()))
+        self._task = Task(label, total, enabled=self.enabled, bar=bar,
+                          min_seconds=0.0 if bar else MIN_SECONDS)
+        self.start = self._task.start
+
+    @property
+    def done(self):
+        return self._task.done
 
     def step(self, cached=False):
         """One more item done (``cached``: read from the cache)."""
-        self.done += 1
         self.cached += bool(cached)
-        if self.enabled:
-            width = 30
-            fill = int(width * self.done / max(self.total, 1))
-            sys.stderr.write(f"\r{self.label} [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}"
-                             f" ({self.cached} cached, {time.perf_counter() - self.start:.0f} s)")
-            sys.stderr.flush()
+        self._task.step(extra=f"{self.cached} cached")
 
     def break_line(self):
         """End the bar's line so that a message can follow on its own line."""
-        if self.enabled:
-            sys.stderr.write("\n")
+        self._task.break_line()
 
     def close(self):
-        """End the bar's line."""
-        if self.enabled and self.total:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        """End the bar's line (or print the last line)."""
+        if self.total:
+            self._task.close()
 
 
 def rewarn(result: dict, stacklevel: int = 2) -> None:
@@ -541,7 +550,9 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
     nworkers = resolve_workers(workers)
     if executor is not None and not isinstance(executor, Executor):
         raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
+    prepare_environment()
     cache = None if cache_dir is False else SignatureCache(cache_dir)
+    store = _CacheWriter(cache)
     bar = Progress(len(paths) * len(sets), progress)
 
     results: list[list[dict | None]] = [[None] * len(paths) for _ in sets]
@@ -590,9 +601,7 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                         if isinstance(one, BaseException):
                             failed = failed or one
                             continue
-                        if cache is not None:
-                            cache.store(keys[s], one["digest"], one)
-                            written += 1
+                        written += store(keys[s], one["digest"], one)
                         results[s][i] = {**one, "path": str(paths[i]), "cached": False}
                         rewarn(results[s][i])
                         bar.step()
@@ -604,5 +613,39 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
     finally:
         bar.close()
         if written:
-            evict(cache.root)
+            try:
+                evict(cache.root)
+            except OSError as exc:
+                warnings.warn(f"signature cache {cache.root}: its size limit could not be "
+                              f"applied ({exc})", CacheWarning, stacklevel=2)
     return results
+
+
+class _CacheWriter:
+    """``store(key, digest, result) -> 1 or 0``: writes cache entries while it can. The cache
+    is an optimisation: a folder that cannot be written (a file, read-only, full, damaged) gets
+    one :class:`~o3d_schrodinger.errors.CacheWarning`, at the start when it can be seen then,
+    and the run goes on without storing."""
+
+    def __init__(self, cache):
+        self.cache, self.off = cache, cache is None
+        if cache is not None:
+            why = cache.unwritable()
+            if why is not None:
+                self._give_up(why)
+
+    def _give_up(self, why):
+        self.off = True
+        warnings.warn(f"signature cache {self.cache.root} cannot be written ({why}): the "
+                      "signatures are computed but not stored (--cache DIR moves the cache, "
+                      "--no-cache turns it off)", CacheWarning, stacklevel=4)
+
+    def __call__(self, key, digest, result) -> int:
+        if self.off:
+            return 0
+        try:
+            self.cache.store(key, digest, result)
+        except OSError as exc:
+            self._give_up(os_reason(exc))
+            return 0
+        return 1

@@ -227,7 +227,7 @@ def weighted_quantiles(values, weights, levels=LEVELS) -> np.ndarray:
 
 
 def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *,
-                  times=TEXTURE_TIMES, solver=None) -> tuple:
+                  times=TEXTURE_TIMES, factors=None) -> tuple:
     """The colour and survival parts (module docstring).
 
     Parameters
@@ -245,10 +245,11 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
         The texture length (``tau = times * ell^2``).
     times : sequence of float
         In ``ell^2``.
-    solver : callable, optional
-        ``solver(A) -> solve`` factorising a symmetric positive definite ``A``; the project's
-        sparse Cholesky / LDL^T when omitted (whose QDLDL factor is refactorised in place for
-        the later times: one ordering for the three).
+    factors : FactorCache, optional
+        The pipeline's :class:`~o3d_schrodinger.spectral.factor_cache.FactorCache`: ``M + tau H``
+        has the pattern of the eigen-solve's matrix, so every time reuses one ordering (the
+        factorisation is the smoothing step's: QDLDL, or CHOLMOD through cvxopt on large
+        meshes). Without it each time starts afresh.
 
     Returns
     -------
@@ -257,8 +258,6 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
     survival : (len(LEVELS) * len(times),) float64
         Quantiles of ``s_tau``, per ``tau``.
     """
-    if solver is None:
-        solver = _default_solver
     K = sp.csr_matrix(stiffness)
     m = np.asarray(mass, dtype=np.float64)
     V = np.asarray(potential, dtype=np.float64)
@@ -266,29 +265,33 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
     H = (K + sp.diags(m * V)).tocsr()
     rhs = np.column_stack([m, m[:, None] * F])
     colour, survival = [], []
-    solve = None
     for t in times:
         tau = float(t) * float(ell) ** 2
-        A = (sp.diags(m) + tau * H).tocsc()
-        solve = _refactored(solve, A, solver)
-        U = np.asarray(solve(rhs)).reshape(len(m), -1)
+        U = _solve(sp.diags(m) + tau * H, rhs, factors)
         C = (F * m[:, None]).T @ U[:, 1:] / float(area)
         colour.append(0.5 * (C + C.T)[_IU])
         survival.append(weighted_quantiles(U[:, 0], m))
     return np.concatenate(colour), np.concatenate(survival)
 
 
-def _refactored(previous, A, solver):
-    """A solver of ``A``: the previous one refactorised in place when it can be (the times share
-    one sparsity pattern, so the fill-reducing ordering is computed once), else a new one."""
-    refactor = getattr(previous, "refactor", None)
-    if refactor is not None:
-        try:
-            refactor(A)
-            return previous
-        except ValueError:  # another pattern (an entry cancelled): factorise anew
-            pass
-    return solver(A)
+def _solve(A, B, factors):
+    """``A^-1 B`` for the symmetric positive definite ``A``, by the factorisation the smoothing
+    step uses, its ordering taken from and handed back to ``factors``."""
+    from o3d_schrodinger.spectral.factorization import (CVXOPT_MIN, QDLDL_MAX, cvxopt_available,
+                                                        qdldl_available, shift_invert)
+
+    n = A.shape[0]
+    if n >= CVXOPT_MIN and cvxopt_available():
+        factor = "cvxopt"
+    elif n <= QDLDL_MAX and qdldl_available():
+        factor = "qdldl"
+    else:
+        factor = "auto"
+    solve, name = shift_invert(sp.csc_matrix(A), factor=factor, cache=factors)
+    U = np.asarray(solve(B)).reshape(n, -1)
+    if name in ("qdldl", "cvxopt"):
+        solve.release()  # into `factors`: the next time reuses the ordering
+    return U
 
 
 def potential_part(eigenvalues, eigenvectors, mass, potential, area: float) -> np.ndarray:
@@ -326,11 +329,3 @@ def potential_part(eigenvalues, eigenvectors, mass, potential, area: float) -> n
     P = phi.T @ (mv[:, None] * phi)
     mu = np.linalg.eigvalsh(np.diag(lam) + 0.5 * (P + P.T))
     return (mu[1:] - lam[1:]) * float(area)
-
-
-def _default_solver(A):
-    from o3d_schrodinger.spectral.krylov import QDLDL_MAX, qdldl_available, shift_invert
-
-    small = A.shape[0] <= QDLDL_MAX and qdldl_available()
-    solve, _ = shift_invert(A, factor="qdldl" if small else "auto")
-    return solve

@@ -155,4 +155,33 @@ def test_potentials():
     with pytest.raises(ValueError):
         potential("bogus", gradient=g)
     with pytest.raises(ValueError):
-        potential("gradient", gradient=g, alpha=-1)
+        potential("gradient", gradient=g, alpha=-1, beta=1)
+    # no silent zeros: the strengths are the surface's, so they must be given
+    with pytest.raises(TypeError, match="needs alpha and beta.*alpha0 \\* kappa / area"):
+        potential("log-gradient", gradient=g)
+    with pytest.raises(TypeError, match="needs alpha:"):
+        potential("intensity", intensity=i)
+
+
+def test_potential_with_describes_values_is_describes_potential(textured_sphere):
+    from o3d_schrodinger import describe
+
+    v, f, c = textured_sphere
+    for name in ("log-gradient", "gradient", "intensity", "log-intensity"):
+        d = describe((v, f, c), potential=name, k=10, samples=10, backend="numpy")
+        V = potential(name, gradient=d.gradient, intensity=d.intensity, alpha=d.params["alpha"],
+                      beta=d.params["beta"])
+        np.testing.assert_array_equal(V, d.potential)
+        assert d.params["alpha"] == pytest.approx(100.0 / d.params["area"], rel=1e-12)
+
+
+def test_intensity_is_bt601_luma():
+    """ITU-R BT.601: Y = 0.299 R + 0.587 G + 0.114 B (the weights of the standard, not ours)."""
+    from o3d_schrodinger import describe, intensity_from_colors
+
+    np.testing.assert_allclose(intensity_from_colors(np.eye(3)), [0.299, 0.587, 0.114], rtol=0,
+                               atol=1e-15)
+    v, f = icosphere(2)
+    c = np.random.default_rng(5).random((len(v), 3))
+    d = describe((v, f, c), k=10, samples=10, backend="numpy")
+    np.testing.assert_allclose(d.intensity, c @ [0.299, 0.587, 0.114], rtol=1e-14)

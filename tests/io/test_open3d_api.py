@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import open3d as o3d
 import pytest
 
 import o3d_schrodinger as o3s
 from conftest import icosphere, striped_colors
-from o3d_schrodinger.io.export import MARKER_COLOR, field_values, source_vertex, to_open3d
+from o3d_schrodinger.export import MARKER_COLOR, field_values, source_vertex, to_open3d
 from o3d_schrodinger.io.mesh import as_mesh
 from o3d_schrodinger.io.o3d_tensor import class_path
 from o3d_schrodinger.discretization.pointcloud import as_points, is_point_cloud
-from test_uvtexture_smoothing import uv_sphere, write_obj
+from textured import uv_sphere, write_obj  # noqa: E402
 
 SMALL = dict(k=12, samples=8, signature="histogram")
 
@@ -81,12 +83,16 @@ def test_tensor_mesh_uv_texture_from_the_material(tmp_path):
     path = write_obj(tmp_path, V, F, UV, rows)
     tensor = o3d.t.io.read_triangle_mesh(str(path))
     assert "colors" not in tensor.vertex and "texture_uvs" in tensor.triangle
-    with pytest.warns(o3s.RepairWarning, match="t.geometry.TriangleMesh>: merged"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", o3s.RepairWarning)   # UV seams are normal: no warning
         md = as_mesh(tensor)                                # the reader splits some seams too
+    assert any("UV texture's seams" in r for r in md.repairs)   # but they are recorded
     v = np.arccos(np.clip(-md.vertices[:, 2], -1, 1)) / np.pi     # 0 south .. 1 north
     assert np.all(md.colors[v > 0.6] > 0.99) and np.all(md.colors[v < 0.4] < 0.01)
-    with pytest.warns(o3s.RepairWarning, match="duplicated vertices"):   # legacy splits seams
-        legacy = as_mesh(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", o3s.RepairWarning)
+        legacy = as_mesh(path)                               # legacy splits the seams
+    assert any("UV texture's seams" in r for r in legacy.repairs)
     # the same colour at the same position, whichever API read the file
     key = {tuple(np.round(p, 5)): c for p, c in zip(legacy.vertices, legacy.colors)}
     ours = np.array([key[tuple(np.round(p, 5))] for p in md.vertices])
@@ -127,13 +133,18 @@ def test_empty_tensor_point_cloud_is_a_clear_error():
 @pytest.mark.parametrize("field", ["texture", "potential", "kernel", "distance", "sources"])
 def test_to_open3d_legacy_fields(mesh_description, field):
     d = mesh_description
-    m = d.to_open3d(field)
-    assert isinstance(m, o3d.geometry.TriangleMesh)
+    plain = d.to_open3d(field)                       # by default the described mesh, no more
+    assert isinstance(plain, o3d.geometry.TriangleMesh)
+    assert len(plain.vertices) == d.mesh.n and len(plain.triangles) == len(d.mesh.triangles)
+    np.testing.assert_array_equal(np.asarray(plain.triangles), d.mesh.triangles)
+    m = d.to_open3d(field, markers="auto")           # markers merged only when asked
     n = d.mesh.n
     assert len(m.vertices) >= n and m.has_vertex_colors() and m.has_vertex_normals()
     np.testing.assert_allclose(np.asarray(m.vertices)[:n], d.mesh.vertices)
     c = np.asarray(m.vertex_colors)
     assert c.min() >= 0 and c.max() <= 1
+    spheres = d.markers(field)
+    assert len(m.vertices) == n + sum(len(s.vertices) for s in spheres)
     if field == "texture":
         assert len(m.vertices) == n
         np.testing.assert_allclose(c, d.mesh.colors)
@@ -188,7 +199,8 @@ def test_to_open3d_tensor_mesh_and_write(mesh_description, tmp_path):
 
 def test_to_open3d_point_cloud(tmp_path):
     d = o3s.describe(legacy_cloud(), **SMALL)
-    pc = d.to_open3d("kernel")
+    assert len(d.to_open3d("kernel").points) == d.mesh.n   # the described cloud by default
+    pc = d.to_open3d("kernel", markers="auto")
     assert isinstance(pc, o3d.geometry.PointCloud) and len(pc.points) > d.mesh.n
     path = str(tmp_path / "kernel.ply")
     assert o3d.io.write_point_cloud(path, pc)

@@ -4,68 +4,18 @@ heat diffusion before the gradient."""
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 import pytest
 import scipy.sparse as sp
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.errors import RepairWarning
 from o3d_schrodinger.io.mesh import as_mesh
-from o3d_schrodinger.discretization.smoothing import heat_smooth, smoothing_time
+from o3d_schrodinger.spectral.smoothing import heat_smooth, smoothing_time
 from o3d_schrodinger.io.uvtexture import barycentric_grid, sample_image
 
 from conftest import icosphere
+from textured import latitude_v, stripe, uv_sphere, write_obj  # noqa: E402
 
 KW = dict(k=20, samples=20, bins=60, backend="numpy")
-
-
-def stripe(v):
-    """Grey level as a smooth function of the texture coordinate v (latitude)."""
-    return 0.5 + 0.4 * np.sin(2 * np.pi * 3 * v)
-
-
-def uv_sphere(nlat=24, nlon=48):
-    """Lat-long sphere: positions once, texture coordinates per corner (u = longitude / 2 pi,
-    v = latitude from the south pole, 0..1), so the seam and the poles need no duplicate position."""
-    theta = np.linspace(0, np.pi, nlat + 1)
-    V = [[0.0, 0.0, -1.0]]
-    for i in range(1, nlat):
-        for j in range(nlon):
-            ph = 2 * np.pi * j / nlon
-            V.append([np.sin(theta[i]) * np.cos(ph), np.sin(theta[i]) * np.sin(ph), -np.cos(theta[i])])
-    V.append([0.0, 0.0, 1.0])
-    V = np.array(V)
-
-    def vid(i, j):
-        return 0 if i == 0 else (len(V) - 1 if i == nlat else 1 + (i - 1) * nlon + j % nlon)
-
-    faces, uvs = [], []
-    for i in range(nlat):
-        for j in range(nlon):
-            quad = [(i, j), (i, j + 1), (i + 1, j + 1), (i + 1, j)]
-            for tri in ((quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])):
-                ids = [vid(*p) for p in tri]
-                if len(set(ids)) == 3:
-                    faces.append(ids)
-                    uvs.append([(b / nlon, a / nlat) for a, b in tri])
-    return V, np.array(faces), np.array(uvs)
-
-
-def write_obj(folder, V, F, UV, image_rows):
-    """OBJ + MTL + PNG; ``image_rows`` is the grey level of each image row, top row first
-    (the OBJ convention: v = 1 at the top of the image)."""
-    img = np.repeat(np.repeat(image_rows[:, None, None], 8, axis=1), 3, axis=2)
-    o3d.io.write_image(str(folder / "tex.png"), o3d.geometry.Image((img * 255 + 0.5).astype(np.uint8)))
-    (folder / "s.mtl").write_text("newmtl m\nKd 1 1 1\nmap_Kd tex.png\n")
-    lines = ["mtllib s.mtl"] + [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in V]
-    lines += [f"vt {u:.17g} {v:.17g}" for u, v in UV.reshape(-1, 2)] + ["usemtl m"]
-    lines += ["f " + " ".join(f"{f[c] + 1}/{3 * k + c + 1}" for c in range(3)) for k, f in enumerate(F)]
-    (folder / "s.obj").write_text("\n".join(lines) + "\n")
-    return folder / "s.obj"
-
-
-def latitude_v(vertices):
-    return np.arccos(np.clip(-vertices[:, 2], -1, 1)) / np.pi
 
 
 def test_barycentric_grid_and_bilinear_lookup():
@@ -84,8 +34,8 @@ def test_barycentric_grid_and_bilinear_lookup():
 def test_texture_orientation_follows_the_obj_convention(tmp_path):
     V, F, UV = uv_sphere(12, 24)
     rows = np.r_[np.ones(32), np.zeros(32)]                  # top half of the image white
-    with pytest.warns(RepairWarning, match="duplicated vertices"):   # Open3D splits UV seams
-        md = as_mesh(write_obj(tmp_path, V, F, UV, rows))
+    md = as_mesh(write_obj(tmp_path, V, F, UV, rows))       # Open3D splits UV seams: no warning
+    assert any("UV texture's seams" in r for r in md.repairs)
     v = latitude_v(md.vertices)
     assert np.all(md.colors[v > 0.6] > 0.99) and np.all(md.colors[v < 0.4] < 0.01)
 
@@ -95,8 +45,8 @@ def test_uv_texture_gives_nearly_the_per_vertex_potential(tmp_path):
     H = 512
     rows = stripe((np.arange(H) + 0.5)[::-1] / H)            # row 0 (top) holds v ~ 1
     path = write_obj(tmp_path, V, F, UV, rows)
-    with pytest.warns(RepairWarning, match="duplicated vertices"):
-        tex = describe(path, **KW)
+    tex = describe(path, **KW)
+    assert any("UV texture's seams" in r for r in tex.params["repairs"])
     assert tex.params["n_vertices"] == len(V)
     order = np.argsort(tex.mesh.vertex_map)                  # back to the order of V
     ref_colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
@@ -148,31 +98,53 @@ def test_smoothing_brings_the_noisy_potential_closer_to_the_clean_one():
 @pytest.fixture
 def qdldl_takes(monkeypatch):
     """A textured icosphere(4) (2562 vertices: the block solver, not the dense one) and the list
-    that records, for each QDLDL factorisation, whether it reused a handed-back ordering (the
-    pool starts empty); skipped where the eigen-solve does not use QDLDL."""
-    from o3d_schrodinger.spectral import krylov
+    that records, for each QDLDL factorisation, whether it reused an ordering held in the
+    describe's FactorCache; skipped where the eigen-solve does not use QDLDL."""
+    from o3d_schrodinger.spectral import factor_cache, factorization
 
-    if krylov.factor_choice("auto", 2562) != "qdldl":
+    if factorization.factor_choice("auto", 2562) != "qdldl":
         pytest.skip("the eigen-solve does not use QDLDL here (scikit-sparse or no OpenCL device)")
     V, F = icosphere(4)
     colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
     taken = []
-    original = krylov._take_released
+    original = factor_cache.FactorCache.take
 
-    def spy(U):
-        solver = original(U)
-        taken.append(solver is not None)
+    def spy(self, kind, pattern):
+        solver = original(self, kind, pattern)
+        if kind == "qdldl":
+            taken.append(solver is not None)
         return solver
 
-    monkeypatch.setattr(krylov, "_RELEASED", [])  # nothing left by an earlier solve
-    monkeypatch.setattr(krylov, "_take_released", spy)
+    monkeypatch.setattr(factor_cache.FactorCache, "take", spy)
     return (V, F, colors), taken
 
 
 def _no_reuse(monkeypatch):
-    from o3d_schrodinger.spectral import krylov
+    from o3d_schrodinger.spectral import factor_cache
 
-    monkeypatch.setattr(krylov, "_take_released", lambda U: None)
+    monkeypatch.setattr(factor_cache.FactorCache, "take", lambda self, kind, pattern: None)
+
+
+def test_no_factor_outlives_describe(qdldl_takes, monkeypatch):
+    """The orderings live in one FactorCache per describe, emptied when it returns: the module
+    holds no factor pool, and a second describe starts from a fresh factorisation."""
+    from o3d_schrodinger.spectral import factor_cache, krylov
+
+    caches = []
+    original = factor_cache.FactorCache.__init__
+
+    def record(self):
+        original(self)
+        caches.append(self)
+
+    monkeypatch.setattr(factor_cache.FactorCache, "__init__", record)
+    mesh, taken = qdldl_takes
+    describe(mesh, **KW)
+    describe(mesh, **KW)
+    assert taken == [False, True, False, True]  # each describe: fresh, then reused
+    assert len(caches) == 2 and all(len(c) == 0 for c in caches)
+    assert not [name for name, value in vars(krylov).items()
+                if isinstance(value, (list, dict)) and not name.startswith("__")]
 
 
 def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(qdldl_takes, monkeypatch):
@@ -189,8 +161,9 @@ def test_describe_reuses_the_smoothing_ordering_for_its_eigen_solve(qdldl_takes,
 
 def test_two_potentials_of_one_mesh_share_one_ordering(qdldl_takes, monkeypatch):
     """describe_each with V = 0 and the texture potential: the V = 0 eigen-solve's factor goes
-    to the smoothing step and then to the second eigen-solve (one AMD ordering for three
-    factorisations); every eigenpair is the same, to the bit, as with fresh factorisations."""
+    to the smoothing step and then to the second eigen-solve through the one FactorCache of the
+    call (one AMD ordering for three factorisations); every eigenpair is the same, to the bit,
+    as with fresh factorisations."""
     from o3d_schrodinger.pipeline import describe_each
 
     mesh, taken = qdldl_takes
