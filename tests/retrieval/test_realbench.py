@@ -111,3 +111,53 @@ def test_evaluate_baselines_refuses_bad_options(tmp_path, cli):
     assert code == 1 and "--compare" in err
     code, _, err = cli("evaluate", tmp_path / "shapes", "--weights", "texture")
     assert code == 1 and "--weights is for --signature parts" in err
+
+
+def test_score_benchmark_counts_hits_and_classes():
+    """Decimated copies equal to their originals up to noise find them all; clouds that are
+    the next file's original find none, and their class only where the next file shares it."""
+    from o3d_schrodinger.retrieval.realbench import score_benchmark
+    from o3d_schrodinger.signature.parts import parts_length
+
+    rng = np.random.default_rng(4)
+    n, bins, k = 6, 8, 5
+    labels = ["a", "a", "b", "b", "b", "c"]
+    length = sum(parts_length(k).values())
+
+    def hist():
+        h = rng.random(bins)
+        return h / h.sum()
+
+    originals = []
+    for _ in range(n):
+        sig = {}
+        for pot in ("none", "log-gradient"):
+            sig[("both", pot)] = np.concatenate([hist(), 10 * rng.random(k)])
+            sig[("parts", pot)] = rng.standard_normal(length)
+        originals.append((sig, {"D2": hist(), "RGB": hist()}))
+
+    def noisy(sig):
+        out = {}
+        for key, v in sig.items():
+            w = v.copy()
+            if key[0] == "both":
+                w[bins:] += 1e-6
+            else:
+                w += 1e-6
+            out[key] = w
+        return out
+
+    results = []
+    for i, (sig, base) in enumerate(originals):
+        nxt_sig, nxt_base = originals[(i + 1) % n]
+        results.append({"file": f"f{i}.ply", "bins": bins,
+                        "signatures": {"original": sig, "decimated": noisy(sig), "cloud": nxt_sig},
+                        "baselines": {"original": base, "decimated": base, "cloud": nxt_base}})
+    doc = score_benchmark(results, labels)["protocols"]
+    same_class_next = sum(labels[i] == labels[(i + 1) % n] for i in range(n))
+    for name, res in doc["decimated"].items():
+        assert res["hits"] == n and res["class_hits"] == n, name
+    for name, res in doc["cloud"].items():
+        assert res["hits"] == 0 and res["class_hits"] == same_class_next, name
+        assert res["nearest"] == [f"f{(i + 1) % n}.ply" for i in range(n)]
+    assert set(doc["category"]) == set(doc["cloud"])
