@@ -183,3 +183,19 @@ def test_describe_each_returns_each_sets_error(bumpy):
     assert isinstance(out[2][0], TypeError) and "kk" in str(out[2][0])
     with pytest.raises(InvalidTextureError):
         describe((v, f), **SMALL)
+
+
+def test_constant_potential_shifts_every_eigenvalue_by_alpha_times_it(bumpy):
+    """(K + M c) phi = (lambda + c) M phi: a constant potential moves the whole spectrum by c,
+    on an irregular mesh too. With the potential 'intensity' and one grey, c = alpha I with
+    describe's documented alpha = alpha0 / area (cotangent operator: kappa = 1)."""
+    v, f, _ = bumpy
+    grey = np.full((len(v), 3), 0.4)
+    a, b, c = (v[f[:, i]] for i in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = describe((v, f, grey), potential="none", k=20)
+        shifted = describe((v, f, grey), potential="intensity", k=20, alpha0=50.0)
+    expected = 50.0 / area * 0.4
+    assert np.allclose(shifted.eigenvalues - plain.eigenvalues, expected, rtol=1e-7, atol=0)

@@ -78,6 +78,11 @@ def test_sphere_eigenvalues_follow_the_harmonics():
     d = describe(cloud_of(v), potential="none", k=10, samples=10, backend="numpy")
     ratio = d.eigenvalues[1:4].mean() / d.eigenvalues[4:9].mean()
     assert abs(ratio - 1 / 3) < 0.02
+    # and the values themselves on the unit sphere: l (l + 1) = 2 and 6, the operator measured
+    # as the Laplace-Beltrami operator (diffusivity 1), not up to a factor
+    assert np.allclose(d.eigenvalues[1:4], 2.0, rtol=0.02)
+    assert np.allclose(d.eigenvalues[4:9], 6.0, rtol=0.02)
+    assert abs(d.params["diffusivity"] - 1.0) < 0.02
 
 
 def test_uniformly_sampled_cloud_is_closer_to_its_mesh_than_another_class():
