@@ -17,12 +17,12 @@ from __future__ import annotations
 
 from o3d_schrodinger.discretization.assembly import segment_sums
 from o3d_schrodinger.discretization.belkin import (BANDWIDTH_RULES, MAX_EXPONENT, bandwidth,
-                                                   diffusivity, edge_lengths, laplacian,
-                                                   natural_scale, portable_exp,
-                                                   schrodinger_operator, triangle_areas)
+                                                   laplacian, portable_exp, schrodinger_operator)
 from o3d_schrodinger.discretization.cotangent import (DEGENERATE, cotangent_laplacian,
                                                       cotangent_operator)
 from o3d_schrodinger.discretization.gradient import vertex_gradient_norm
+from o3d_schrodinger.discretization.measures import (diffusivity, edge_lengths, natural_scale,
+                                                     triangle_areas)
 from o3d_schrodinger.discretization.potentials import POTENTIALS, potential
 
 __all__ = [
