@@ -58,10 +58,12 @@ from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_po
 from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
 from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError,
                                     InvalidTextureError)
+from o3d_schrodinger.io.cloud import Points
 from o3d_schrodinger.io.mesh import MeshData
+from o3d_schrodinger.io.read import read_input
 from o3d_schrodinger.discretization.operators import (POTENTIALS,
                                                       potential as potential_of)
-from o3d_schrodinger.discretization.pointcloud import Points, is_point_cloud, point_discretization
+from o3d_schrodinger.discretization.pointcloud import cloud_options, point_discretization
 from o3d_schrodinger.signature.descriptors import (distance_histogram, rms_distance,
                                                    spectrum_signature)
 from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, potential_part,
@@ -281,7 +283,7 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
     mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor API), path, tuple, MeshData, Points, Discretizable or Discretization
         A triangle mesh (object, file, ``(vertices, triangles[, colors])`` or
         :class:`~o3d_schrodinger.io.mesh.MeshData`), a point cloud (object, a file that holds
-        points and no faces, or :class:`~o3d_schrodinger.discretization.pointcloud.Points` to choose its
+        points and no faces, or :class:`~o3d_schrodinger.io.cloud.Points` to choose its
         neighbour count), any other input with a ``discretize(options, clock)`` method, or a
         ready :class:`~o3d_schrodinger.discretization.base.Discretization` (used as it is: its
         operator, bandwidth and repairs are its own). Vertex colours in ``[0, 1]`` are needed
@@ -472,18 +474,23 @@ def describe_points(cloud, *, neighbors: int | None = None, **options) -> Descri
 def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discretization:
     """The :class:`~o3d_schrodinger.discretization.base.Discretization` of an input of :func:`describe`.
 
+    The input is read, checked and repaired once, at the door
+    (:func:`~o3d_schrodinger.io.read.read_input`: one
+    :class:`~o3d_schrodinger.io.mesh.MeshData` record), and the record goes to the builder of
+    its kind: :func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization` or
+    :func:`~o3d_schrodinger.discretization.pointcloud.point_discretization`.
+
     Parameters
     ----------
     obj
         A :class:`~o3d_schrodinger.discretization.base.Discretization` (returned as it is), an input
         with a ``discretize(options, clock)`` method
-        (:class:`~o3d_schrodinger.discretization.base.Discretizable`), a point cloud
-        (:func:`~o3d_schrodinger.discretization.pointcloud.is_point_cloud`:
-        :func:`~o3d_schrodinger.discretization.pointcloud.point_discretization`) or a triangle mesh
-        (:func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization`).
+        (:class:`~o3d_schrodinger.discretization.base.Discretizable`), a
+        :class:`~o3d_schrodinger.io.cloud.Points`, or anything
+        :func:`~o3d_schrodinger.io.read.read_input` takes (a mesh or a point cloud).
     options : BuildOptions, optional
     clock : StageClock, optional
-        Given to the builder, which laps its input stages.
+        Lapped ``"mesh"`` after the door, then by the builder.
 
     Returns
     -------
@@ -494,9 +501,20 @@ def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discr
         return obj
     if isinstance(obj, Discretizable):
         return obj.discretize(options, clock)
-    if is_point_cloud(obj):
-        return point_discretization(obj, clock=clock, **options.as_dict())
-    return mesh_discretization(obj, clock=clock, **options.as_dict())
+    source, neighbors, normals, kind = obj, None, "auto", None
+    if isinstance(obj, Points):
+        source, neighbors, normals, kind = obj.cloud, obj.neighbors, obj.normals, "cloud"
+    neighbors, normals = cloud_options(options.operator, neighbors, normals)
+    record = read_input(source, neighbors=neighbors, kind=kind, **options.reading())
+    if clock is not None:
+        clock.lap("mesh")
+    if record.kind == "cloud":
+        return point_discretization(record, neighbors=neighbors, normals=normals, clock=clock,
+                                    min_vertices=options.min_vertices,
+                                    keep_largest=options.keep_largest,
+                                    min_component=options.min_component, **options.building())
+    return mesh_discretization(record, min_component=options.min_component, clock=clock,
+                               **options.building())
 
 
 def texture_potential(disc: Discretization, options: Options, *, lap=None,

@@ -14,12 +14,19 @@ Builders
 * :func:`~o3d_schrodinger.discretization.pointcloud.point_discretization`: a point cloud (the cotangent
   operator of its local Delaunay triangulations, or a Gaussian ``K``-NN operator).
 
+Both take the checked record the door made (:func:`~o3d_schrodinger.io.read.read_input`,
+:class:`~o3d_schrodinger.io.mesh.MeshData`) and never read, check or repair an input
+(:func:`require_record`). The operators themselves are one module each:
+:mod:`~o3d_schrodinger.discretization.cotangent` (cotangent stiffness, lumped mass),
+:mod:`~o3d_schrodinger.discretization.belkin` (the paper's Gaussian one-ring) and the point
+cloud's local triangulations and Gaussian ``K``-NN operator in
+:mod:`~o3d_schrodinger.discretization.pointcloud`.
+
 A third representation (voxels, an implicit surface) is one new module: a builder that returns a
 :class:`Discretization`, and, to take ``describe``'s options, an input type with a
-``discretize(options, clock)`` method (:class:`Discretizable`, as
-:class:`~o3d_schrodinger.discretization.pointcloud.Points` is). ``describe(that_input, ...)`` (or
-``describe(that_discretization, ...)``) then runs every later stage unchanged and records the
-same ``params``.
+``discretize(options, clock)`` method (:class:`Discretizable`). ``describe(that_input, ...)``
+(or ``describe(that_discretization, ...)``) then runs every later stage unchanged and records
+the same ``params``.
 
 Bandwidth rule of the Gaussian operators
 ----------------------------------------
@@ -46,7 +53,8 @@ from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData
 from o3d_schrodinger.discretization.operators import BANDWIDTH_RULES, MAX_EXPONENT, diffusivity
 
-__all__ = ["Discretization", "GradientNorm", "BuildOptions", "Discretizable", "gaussian_bandwidth",
+__all__ = ["Discretization", "GradientNorm", "BuildOptions", "Discretizable", "require_record",
+           "gaussian_bandwidth",
            "bandwidth_rule_name"]
 
 
@@ -192,8 +200,42 @@ class BuildOptions:
     min_component: float = MIN_COMPONENT
 
     def as_dict(self) -> dict:
-        """The options as keywords of a builder."""
+        """Every option, as keywords."""
         return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+    def reading(self) -> dict:
+        """The options of the door (:func:`~o3d_schrodinger.io.read.read_input`)."""
+        return {"need_colors": self.need_colors, "min_vertices": self.min_vertices,
+                "keep_largest": self.keep_largest, "min_component": self.min_component}
+
+    def building(self) -> dict:
+        """The options of a builder (what a record does not settle)."""
+        return {"operator": self.operator, "bandwidth": self.bandwidth, "backend": self.backend}
+
+
+def require_record(record, kind: str, who: str) -> MeshData:
+    """``record`` when it is a checked input record of ``kind``; else a ``TypeError`` that says
+    where records come from (a builder never reads or repairs an input itself).
+
+    Parameters
+    ----------
+    record : MeshData
+    kind : {"mesh", "cloud"}
+    who : str
+        The builder's name, for the message.
+
+    Returns
+    -------
+    MeshData
+    """
+    if not isinstance(record, MeshData) or not record.checked or record.kind != kind:
+        what = (f"a {record.kind} record" if isinstance(record, MeshData) and record.checked
+                else "a record built by hand" if isinstance(record, MeshData)
+                else type(record).__name__)
+        name = "mesh" if kind == "mesh" else "point cloud"
+        raise TypeError(f"{who} takes the checked record of a {name} (o3d_schrodinger.io.read_input"
+                        f" returns it), got {what}")
+    return record
 
 
 @runtime_checkable

@@ -38,37 +38,29 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from o3d_schrodinger.discretization.base import (BuildOptions, Discretization,
-                                                 bandwidth_rule_name, gaussian_bandwidth)
-from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError, MeshFileError,
-                                    RepairWarning)
-from o3d_schrodinger.io.mesh import (MIN_COMPONENT, MeshData, check_colors, components_to_keep,
-                                     merge_duplicate_points)
-from o3d_schrodinger.io.meshfile import check_ply_size, native_output_captured
+from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_name,
+                                                 gaussian_bandwidth, require_record)
+from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidMeshError
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, components_to_keep
+from o3d_schrodinger.io.meshfile import native_output_captured
 from o3d_schrodinger.discretization.opencl import resolve_backend
 from o3d_schrodinger.discretization.operators import OPERATORS, cotangent_laplacian
-from o3d_schrodinger.io.plyoff import ply_header
 from o3d_schrodinger.discretization.topology import build_topology
 from o3d_schrodinger.discretization.triangle_mesh import TriangleGradient
 
-__all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
-           "point_laplacian", "point_gradient_norm", "local_triangulation", "cloud_operator",
-           "point_discretization", "Points", "PointGradient", "NEIGHBORS", "BELKIN_NEIGHBORS",
-           "NORMAL_COS", "NORMAL_MODES", "input_normals", "estimate_normals", "flipped_fraction",
-           "point_normals", "normal_neighbours"]
+__all__ = ["point_laplacian", "point_gradient_norm", "local_triangulation", "cloud_operator",
+           "point_discretization", "cloud_options", "PointGradient", "NEIGHBORS",
+           "BELKIN_NEIGHBORS", "NORMAL_COS", "NORMAL_MODES", "estimate_normals",
+           "flipped_fraction", "point_normals", "normal_neighbours"]
 
 log = logging.getLogger(__name__)
-#: File types that hold points only (a ``.ply`` counts when its header declares no faces).
-POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 #: Default number of neighbours ``K`` of the cotangent operator's local triangulations: fewer
 #: miss Delaunay neighbours of unevenly sampled points (uniform random points on the unit
 #: sphere: 16 neighbours recover 93 % of its area, 30 recover 100.01 %, as robust-laplacian's
@@ -98,202 +90,6 @@ MAX_FLIPPED = 0.03
 NORMAL_MODES = ("auto", "input", "estimate", "off")
 
 
-# --------------------------------------------------------------------------- input
-def is_point_cloud(obj) -> bool:
-    """True for an ``open3d.geometry.PointCloud`` or a file that holds points and no faces.
-
-    Parameters
-    ----------
-    obj : str, os.PathLike or object
-        A file name (point-cloud suffixes, or a PLY whose header declares vertices and no faces),
-        a legacy ``open3d.geometry.PointCloud`` or a tensor ``open3d.t.geometry.PointCloud``.
-
-    Returns
-    -------
-    bool
-        False for anything else, an unreadable PLY header included.
-    """
-    if isinstance(obj, (str, os.PathLike)):
-        p = Path(os.fspath(obj))
-        if p.suffix.lower() in POINT_SUFFIXES:
-            return True
-        if p.suffix.lower() == ".ply" and p.is_file() and p.stat().st_size > 0:
-            try:
-                info = ply_header(p)
-            except MeshFileError:
-                return False  # the mesh reader reports the bad file
-            return info.get("vertex", 0) > 0 and not info.get("face", 0)
-        return False
-    try:
-        import open3d as o3d
-    except ImportError:  # pragma: no cover - open3d is a dependency
-        return False
-    from o3d_schrodinger.io.o3d_tensor import is_tensor_point_cloud
-
-    return isinstance(obj, o3d.geometry.PointCloud) or is_tensor_point_cloud(obj)
-
-
-def read_point_cloud_file(path):
-    """Read a point-cloud file (PLY by :func:`~o3d_schrodinger.io.plyoff.read_ply`, others by
-    Open3D); :class:`MeshFileError` naming the file when it is missing, empty, unreadable, holds
-    no points or fewer than its PLY header declares.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-
-    Returns
-    -------
-    open3d.geometry.PointCloud
-        The points, with their colours when the file has them.
-
-    Raises
-    ------
-    MeshFileError
-        As above, and for a header that declares more points than the file can hold.
-    """
-    import open3d as o3d
-
-    p = Path(os.fspath(path))
-    if not p.is_file():
-        raise MeshFileError(f"{p}: no such file")
-    if p.stat().st_size == 0:
-        raise MeshFileError(f"{p}: file is empty")
-    declared = _check_point_file_size(p, p.stat().st_size)
-    if p.suffix.lower() == ".ply":  # our reader: colours scaled by their stored type
-        from o3d_schrodinger.io.plyoff import read_ply
-
-        data = read_ply(p)
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(data["vertices"]))
-        if data["colors"] is not None:
-            cloud.colors = o3d.utility.Vector3dVector(data["colors"])
-        if len(cloud.points) == 0:
-            raise MeshFileError(f"{p}: not a point cloud (0 points)")
-        return cloud
-    with native_output_captured():
-        try:
-            cloud = o3d.io.read_point_cloud(str(p))
-        except Exception as exc:  # Open3D raises RuntimeError for unknown formats
-            raise MeshFileError(f"{p}: cannot be read as a point cloud ({exc})") from exc
-    if len(cloud.points) == 0:
-        raise MeshFileError(f"{p}: not a point cloud, or unreadable (Open3D read 0 points)")
-    if declared is not None and len(cloud.points) != declared:
-        raise MeshFileError(f"{p}: truncated or corrupt (header declares {declared} points, "
-                            f"file holds {len(cloud.points)})")
-    return cloud
-
-
-def _check_point_file_size(path: Path, size: int):
-    """Refuse headers that declare more points than the file can hold (a hostile count would make
-    Open3D allocate gigabytes); returns the declared count of a PLY, else None."""
-    suffix = path.suffix.lower()
-    if suffix == ".ply":
-        info = ply_header(path)
-        check_ply_size(path, size, info)
-        return info.get("vertex")
-    with open(path, "rb") as fh:
-        head = fh.read(4096).decode("ascii", "replace")
-    lines = head.splitlines()
-    declared, need = None, 0
-    if suffix == ".pts" and lines and lines[0].strip().isdigit():
-        declared = int(lines[0].strip())
-        need = 6 * declared                       # "0 0 0\n" per point at least
-    elif suffix == ".pcd":
-        fields = {ln.split()[0].upper(): ln.split()[1:] for ln in lines if ln.split()}
-        try:
-            declared = int(fields.get("POINTS", ["0"])[0])
-            data = fields.get("DATA", ["ascii"])[0].lower()
-            if data == "ascii":
-                need = 2 * len(fields.get("FIELDS", ["x"])) * declared
-            elif data == "binary":
-                sizes = [int(a) * int(b) for a, b in zip(fields.get("SIZE", []), fields.get("COUNT", []))]
-                need = sum(sizes) * declared
-        except ValueError:
-            raise MeshFileError(f"{path}: corrupt PCD header") from None
-    if need > size:
-        raise MeshFileError(f"{path}: truncated or corrupt ({size} bytes cannot hold the "
-                            f"{declared} points its header declares)")
-    return None
-
-
-def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors: int = NEIGHBORS,
-              warn: bool = True) -> MeshData:
-    """A checked point cloud as :class:`~o3d_schrodinger.io.mesh.MeshData` with no triangles.
-
-    Errors (``ValueError`` subclasses): wrong shapes, NaN/inf points, bad colours, fewer points
-    than ``neighbors + 1`` or ``min_points``. Repair (one :class:`RepairWarning`): exact duplicate
-    points merged, colours averaged
-    (:func:`~o3d_schrodinger.io.mesh.merge_duplicate_points`).
-
-    Parameters
-    ----------
-    obj : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
-        ``points`` ``(n, 3)``, ``colors`` ``(n, 3)`` in ``[0, 1]``.
-    need_colors : bool
-    min_points : int
-        Fewest distinct points.
-    neighbors : int
-        ``K``: at least ``K + 1`` distinct points are needed.
-    warn : bool
-        Issue the repair warnings (they are logged either way).
-
-    Returns
-    -------
-    MeshData
-        ``p`` distinct points: ``vertices`` ``(p, 3)``, ``triangles`` ``(0, 3)``, ``inverse``
-        ``(n,)``.
-    """
-    source = "<array>"
-    if isinstance(obj, (str, os.PathLike)):
-        source = str(obj)
-        obj = read_point_cloud_file(obj)
-    import open3d as o3d
-
-    from o3d_schrodinger.io.o3d_tensor import (class_path, is_tensor_point_cloud,
-                                               tensor_point_arrays)
-
-    if is_tensor_point_cloud(obj):                # Open3D's tensor API: same checks as arrays
-        obj, source = tensor_point_arrays(obj), "<t.geometry.PointCloud>"
-    if isinstance(obj, o3d.geometry.PointCloud):
-        points = np.asarray(obj.points, dtype=np.float64).copy()
-        colors = np.asarray(obj.colors, dtype=np.float64).copy() if obj.has_colors() else None
-        source = "<PointCloud>" if source == "<array>" else source
-    elif isinstance(obj, (tuple, list)) and len(obj) in (1, 2):
-        points, colors = obj[0], (obj[1] if len(obj) == 2 else None)
-    else:
-        raise TypeError("expected an open3d.geometry.PointCloud, an open3d.t.geometry.PointCloud, "
-                        f"a point-cloud file or a (points[, colors]) tuple, got {class_path(obj)}")
-    tag = f"{source}: " if source != "<array>" else ""
-    p = np.asarray(points)
-    if p.ndim != 2 or p.shape[1] != 3 or not np.issubdtype(p.dtype, np.number) or p.dtype == bool:
-        raise InvalidMeshError(f"{tag}points must be an (n, 3) array of float, got shape {p.shape} "
-                               f"and dtype {p.dtype}")
-    p = p.astype(np.float64, copy=True)
-    n0 = p.shape[0]
-    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
-    if bad.size:
-        raise InvalidMeshError(f"{tag}{bad.size} points have NaN or infinite coordinates; first "
-                               f"indices: {bad[:5].tolist()}")
-    c = check_colors(colors, n0, tag, need_colors)
-    repairs = []
-    p, c, inverse, merged = merge_duplicate_points(p, c)
-    if merged:
-        repairs.append(f"merged {merged} duplicated points (colours averaged)")
-    need = max(int(min_points), int(neighbors) + 1)
-    if p.shape[0] < need:
-        raise InvalidMeshError(f"{tag}point cloud has {p.shape[0]} distinct points, at least {need} "
-                               f"are needed ({neighbors} neighbours each, k + 2 for k eigenpairs)")
-    for line in repairs:
-        log.info("%s%s", tag, line)
-        if warn:
-            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
-    vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
-    vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
-    return MeshData(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
-                    vertex_map=vertex_map, n_input_vertices=n0, repairs=tuple(repairs),
-                    source=source, components=1, inverse=inverse)
-
-
 # --------------------------------------------------------------------------- operator and gradient
 def _neighbours(points, neighbors):
     from scipy.spatial import cKDTree
@@ -303,49 +99,6 @@ def _neighbours(points, neighbors):
 
 
 # --------------------------------------------------------------------------- normals
-def input_normals(obj):
-    """The normals an input carries, or None: a legacy or tensor Open3D point cloud's, or those
-    of a point-cloud file Open3D reads (PLY files, read by our own reader, give none).
-
-    Parameters
-    ----------
-    obj : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or tuple
-
-    Returns
-    -------
-    (n, 3) float64 or None
-        One row per input point (before duplicates are merged).
-    """
-    import open3d as o3d
-
-    from o3d_schrodinger.io.o3d_tensor import is_tensor_point_cloud
-
-    if isinstance(obj, (str, os.PathLike)):
-        p = Path(os.fspath(obj))
-        if p.suffix.lower() == ".ply" or not p.is_file():
-            return None
-        with native_output_captured():
-            try:
-                obj = o3d.io.read_point_cloud(str(p))
-            except Exception:  # noqa: BLE001 - the reader of the points reports bad files
-                return None
-    if is_tensor_point_cloud(obj):
-        try:
-            if "normals" not in obj.point:
-                return None
-            n = obj.point["normals"].cpu().numpy()
-        except (AttributeError, RuntimeError, KeyError):
-            return None
-    elif isinstance(obj, o3d.geometry.PointCloud):
-        if not obj.has_normals():
-            return None
-        n = np.asarray(obj.normals)
-    else:
-        return None
-    n = np.asarray(n, dtype=np.float64)
-    return n if n.ndim == 2 and n.shape[1] == 3 else None
-
-
 def estimate_normals(points, *, neighbors: int = NEIGHBORS) -> np.ndarray:
     """Open3D's normals of a point cloud: PCA over ``neighbors`` nearest points, oriented
     consistently over a minimum spanning tree of the neighbour graph
@@ -697,55 +450,26 @@ class PointGradient:
         return point_gradient_norm(self.points, intensity, s=self.s, knn=self.knn)
 
 
-def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robust",
-                         backend: str = "auto", need_colors: bool = False, min_vertices: int = 3,
-                         keep_largest: bool = False, min_component: float = MIN_COMPONENT,
-                         neighbors: int | None = None, normals: str = "auto",
-                         clock=None) -> Discretization:
-    """The discretisation of a coloured point cloud.
-
-    ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
-    local Delaunay triangulations (:func:`cloud_operator`), the same operator family as a
-    mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
-    Gaussian ``K``-NN Laplacian of the module docstring (NumPy only). Components of the
-    neighbour graph are dropped or kept as
-    :func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization` does with a mesh's.
+def cloud_options(operator: str = "cotangent", neighbors: int | None = None,
+                  normals: str = "auto") -> tuple[int, str]:
+    """``(K, normals)`` of a point cloud's discretisation, checked: ``K`` defaults to
+    :data:`NEIGHBORS` for the cotangent operator and :data:`BELKIN_NEIGHBORS` for Belkin's (the
+    record's reader needs ``K + 1`` points, so this comes first).
 
     Parameters
     ----------
-    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
-        Anything :func:`as_points` takes.
     operator : {"cotangent", "belkin"}
-    bandwidth : {"robust", "paper"} or float
-        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`
-        with the median spacing).
-    backend : {"auto", "opencl", "numpy"}
-        Of the cotangent operator and its gradient (Belkin's is NumPy only).
-    need_colors : bool
-    min_vertices : int
-        Fewest distinct points.
-    keep_largest : bool
-        Keep only the largest component of the neighbour graph.
-    min_component : float
-        Drop components under this fraction of the area.
     neighbors : int, optional
-        ``K``; default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS`
-        for Belkin's.
     normals : {"auto", "input", "estimate", "off"}
-        Normal-aware neighbourhoods of the cotangent operator (:func:`point_normals`,
-        :func:`normal_neighbours`): ``"auto"`` uses the input's normals when they are
-        consistently oriented, else Open3D's oriented estimate when that is; ``"off"`` takes the
-        plain ``K`` nearest points. Belkin's operator ignores it.
-    clock : StageClock, optional
-        Laps ``"mesh"`` (input checked).
 
     Returns
     -------
-    Discretization
-        ``n`` points: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's operator);
-        ``data.triangles`` is empty; ``record`` holds ``neighbors``, ``input`` and, for the
-        cotangent operator, ``normals`` (``"input"``, ``"estimated"`` or ``"none"``) with the
-        ``normals_check`` behind it.
+    (int, str)
+
+    Raises
+    ------
+    ValueError
+        An unknown operator or normals mode, or ``neighbors`` not an integer of at least 3.
     """
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
@@ -757,19 +481,77 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
         raise ValueError(f"neighbors must be at least 3 (a tangent plane needs them), got {neighbors}")
     if normals not in NORMAL_MODES:
         raise ValueError(f"normals must be one of {NORMAL_MODES}, got {normals!r}")
+    return int(neighbors), normals
+
+
+def point_discretization(record, *, operator: str = "cotangent", bandwidth="robust",
+                         backend: str = "auto", min_vertices: int = 3,
+                         keep_largest: bool = False, min_component: float = MIN_COMPONENT,
+                         neighbors: int | None = None, normals: str = "auto",
+                         clock=None) -> Discretization:
+    """The discretisation of a coloured point cloud's record.
+
+    ``operator="cotangent"`` (default) builds the cotangent operator and mass of the points'
+    local Delaunay triangulations (:func:`cloud_operator`), the same operator family as a
+    mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
+    Gaussian ``K``-NN Laplacian of the module docstring (NumPy only). Components of the
+    neighbour graph are dropped or kept as the checks do with a mesh's
+    (:meth:`~o3d_schrodinger.io.mesh.MeshData.subset`, one repair line).
+
+    Parameters
+    ----------
+    record : MeshData
+        Of kind ``"cloud"``, from :func:`~o3d_schrodinger.io.read.read_input` (or
+        :func:`~o3d_schrodinger.io.cloud.as_points`).
+    operator : {"cotangent", "belkin"}
+    bandwidth : {"robust", "paper"} or float
+        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`
+        with the median spacing).
+    backend : {"auto", "opencl", "numpy"}
+        Of the cotangent operator and its gradient (Belkin's is NumPy only).
+    min_vertices : int
+        Fewest points left when only the largest component is kept.
+    keep_largest : bool
+        Keep only the largest component of the neighbour graph.
+    min_component : float
+        Drop components under this fraction of the area.
+    neighbors : int, optional
+        ``K``; default :data:`NEIGHBORS` for the cotangent operator, :data:`BELKIN_NEIGHBORS`
+        for Belkin's.
+    normals : {"auto", "input", "estimate", "off"}
+        Normal-aware neighbourhoods of the cotangent operator (:func:`point_normals`,
+        :func:`normal_neighbours`): ``"auto"`` uses the record's normals (the input's) when they
+        are consistently oriented, else Open3D's oriented estimate when that is; ``"off"``
+        takes the plain ``K`` nearest points. Belkin's operator ignores it.
+    clock : StageClock, optional
+        Accepted for the builders' common signature (the input stages are lapped at the door).
+
+    Returns
+    -------
+    Discretization
+        ``n`` points: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's operator);
+        ``data.triangles`` is empty; ``record`` holds ``neighbors``, ``input`` and, for the
+        cotangent operator, ``normals`` (``"input"``, ``"estimated"`` or ``"none"``) with the
+        ``normals_check`` behind it.
+
+    Raises
+    ------
+    TypeError
+        ``record`` is not a checked point cloud's record.
+    """
+    md = require_record(record, "cloud", "point_discretization")
+    neighbors, normals = cloud_options(operator, neighbors, normals)
     which = resolve_backend(backend) if operator == "cotangent" else "numpy"
-    md = as_points(cloud, need_colors=need_colors, min_points=min_vertices, neighbors=neighbors)
-    given = input_normals(cloud) if operator == "cotangent" and normals in ("auto", "input") else None
-    if given is not None and len(given) != md.n_input_vertices:
-        given = None
-    if clock is not None:
-        clock.lap("mesh")
+    if md.n < neighbors + 1:
+        raise InvalidMeshError(f"{md.source}: point cloud has {md.n} distinct points, at least "
+                               f"{neighbors + 1} are needed ({neighbors} neighbours each)")
+    given = md.normals if operator == "cotangent" and normals in ("auto", "input") else None
     record = {"neighbors": int(neighbors), "input": "point cloud"}
 
     def build(md):
         knn = _neighbours(md.vertices, neighbors)
         if operator == "cotangent":
-            mine = given[md.vertex_map] if given is not None else None
+            mine = md.normals if given is not None else None
             nrm, how = point_normals(md.vertices, mine, mode=normals, neighbors=neighbors,
                                      knn=knn)
             record.update(normals=how["normals"], normals_check=how)
@@ -795,7 +577,7 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
             else:
                 line = (f"dropped {int((~keep_comp).sum())} floating fragment(s) of {ncomp} "
                         f"neighbour-graph components ({keep.size} of {labels.size} points kept)")
-            md = _subset(md, keep, line)
+            md = md.subset(keep, line)
             if keep_largest and md.n < max(min_vertices, neighbors + 1):
                 raise InvalidMeshError(f"{md.source}: the largest component has {md.n} points, at "
                                        f"least {max(min_vertices, neighbors + 1)} are needed")
@@ -815,43 +597,3 @@ def point_discretization(cloud, *, operator: str = "cotangent", bandwidth="robus
         backend=which, components=int(ncomp), operator_components=int(ncomp), bandwidth=s,
         bandwidth_rule=bandwidth_rule_name(bandwidth) if operator == "belkin" else None,
         n_triangles=0, record=record)
-
-
-@dataclass(frozen=True)
-class Points:
-    """A point cloud with its own options, as an input of :func:`~o3d_schrodinger.describe`.
-
-    ``describe(Points(cloud, neighbors=8), **options)`` describes ``cloud`` with ``K = 8``
-    neighbours; ``describe(cloud)`` uses the default ``K``.
-
-    Attributes
-    ----------
-    cloud : open3d.geometry.PointCloud, open3d.t.geometry.PointCloud, path or (points[, colors])
-    neighbors : int, optional
-        ``K`` (default :data:`NEIGHBORS`, or :data:`BELKIN_NEIGHBORS` for Belkin's operator).
-    normals : {"auto", "input", "estimate", "off"}
-        How normals shape the neighbourhoods (:func:`point_discretization`).
-    """
-
-    cloud: object
-    neighbors: int | None = None
-    normals: str = "auto"
-
-    def discretize(self, options: BuildOptions, clock=None) -> Discretization:
-        """:func:`point_discretization` of the cloud with ``describe``'s ``options``."""
-        return point_discretization(self.cloud, neighbors=self.neighbors, normals=self.normals,
-                                    clock=clock, **options.as_dict())
-
-
-def _subset(md: MeshData, keep, line):
-    new_index = np.full(md.n, -1)
-    new_index[keep] = np.arange(keep.size)
-    inverse = md.inverse
-    inverse = np.where(inverse >= 0, new_index[inverse], -1)
-    warnings.warn(f"{md.source}: {line}", RepairWarning, stacklevel=4)
-    log.info("%s: %s", md.source, line)
-    return MeshData(vertices=md.vertices[keep], triangles=md.triangles,
-                    colors=None if md.colors is None else md.colors[keep],
-                    vertex_map=md.vertex_map[keep], n_input_vertices=md.n_input_vertices,
-                    repairs=md.repairs + (line,), source=md.source, components=1,
-                    inverse=inverse)

@@ -1,7 +1,8 @@
 """Triangle meshes as a :class:`~o3d_schrodinger.discretization.base.Discretization`.
 
-:func:`mesh_discretization` checks and repairs the input (:func:`~o3d_schrodinger.io.mesh.as_mesh`),
-builds its topology and the operator of :func:`triangle_operator`: the cotangent stiffness with
+:func:`mesh_discretization` takes the checked record of a mesh
+(:func:`~o3d_schrodinger.io.read.read_input`), builds its topology and the operator of
+:func:`triangle_operator`: the cotangent stiffness with
 its lumped mass (default), or Belkin's Gaussian one-ring operator (a standard eigenproblem,
 to reproduce the paper; see :mod:`~o3d_schrodinger.discretization.operators`). The texture gradient is the
 paper's per-triangle formula averaged over each one-ring (:class:`TriangleGradient`).
@@ -16,8 +17,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_name,
-                                                 gaussian_bandwidth)
-from o3d_schrodinger.io.mesh import MIN_COMPONENT, as_mesh
+                                                 gaussian_bandwidth, require_record)
+from o3d_schrodinger.io.mesh import MIN_COMPONENT
 from o3d_schrodinger.discretization.opencl import resolve_backend
 from o3d_schrodinger.discretization.operators import (OPERATORS, cotangent_laplacian,
                                                       edge_lengths, laplacian, triangle_areas,
@@ -52,44 +53,40 @@ class TriangleGradient:
                                     topology=self.topology)
 
 
-def mesh_discretization(mesh, *, operator: str = "cotangent", bandwidth="robust",
-                        backend: str = "auto", need_colors: bool = False, min_vertices: int = 3,
-                        keep_largest: bool = False, min_component: float = MIN_COMPONENT,
+def mesh_discretization(record, *, operator: str = "cotangent", bandwidth="robust",
+                        backend: str = "auto", min_component: float = MIN_COMPONENT,
                         clock=None) -> Discretization:
-    """The discretisation of a triangle mesh.
+    """The discretisation of a triangle mesh's record.
 
     Parameters
     ----------
-    mesh : open3d.geometry.TriangleMesh, path, (vertices, triangles[, colors]) or MeshData
-        Anything :func:`~o3d_schrodinger.io.mesh.as_mesh` takes.
+    record : MeshData
+        Of kind ``"mesh"``, from :func:`~o3d_schrodinger.io.read.read_input` (or
+        :func:`~o3d_schrodinger.io.mesh.as_mesh`).
     operator : {"cotangent", "belkin"}
     bandwidth : {"robust", "paper"} or float
         Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`).
     backend : {"auto", "opencl", "numpy"}
-    need_colors : bool
-        Raise when the input has no vertex colours.
-    min_vertices : int
-        Fewest vertices left after the repairs.
-    keep_largest : bool
-        Keep only the largest connected component.
     min_component : float
-        Drop components under this fraction of the area.
+        The fraction the door dropped components under, recorded in ``record``.
     clock : StageClock, optional
-        Laps ``"mesh"`` (input checked) and ``"topology"``.
+        Laps ``"topology"``.
 
     Returns
     -------
     Discretization
         ``n`` vertices: ``stiffness`` ``(n, n)``; ``mass`` ``(n,)`` (None for Belkin's
         operator); ``record`` holds ``min_component`` and ``defects``.
+
+    Raises
+    ------
+    TypeError
+        ``record`` is not a checked mesh's record.
     """
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
-    md = as_mesh(mesh, need_colors=need_colors, min_vertices=min_vertices, keep_largest=keep_largest,
-                 min_component=min_component)
+    md = require_record(record, "mesh", "mesh_discretization")
     which = resolve_backend(backend)
-    if clock is not None:
-        clock.lap("mesh")
     v, tri = md.vertices, md.triangles
     topo = build_topology(tri, md.n)
     lengths = edge_lengths(v, tri, topo)

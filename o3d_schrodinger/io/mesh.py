@@ -17,7 +17,7 @@ import logging
 import os
 import sys
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +45,11 @@ MIN_COMPONENT = 0.05
 
 @dataclass(frozen=True)
 class MeshData:
-    """A checked triangle mesh as plain arrays.
+    """The input record: a checked triangle mesh or point cloud as plain arrays.
+
+    Made at the door (:func:`~o3d_schrodinger.io.read.read_input`, :func:`as_mesh`,
+    :func:`~o3d_schrodinger.io.cloud.as_points`) and read by every stage below: no module under
+    ``io`` reads a file, checks an Open3D type or repairs an input.
 
     Attributes
     ----------
@@ -67,6 +71,12 @@ class MeshData:
     defects : dict of int, or None
         The accepted topological defects (:func:`~o3d_schrodinger.io.defects.mesh_defects`) of a
         triangle mesh; None for a point cloud.
+    kind : {"mesh", "cloud"}
+        A triangle mesh, or a point cloud (``triangles`` empty).
+    normals : (n, 3) float64, or None
+        A point cloud's own normals, one per point kept (None when the input has none).
+    checked : bool
+        Made by the checks (False for a record built by hand: :func:`as_mesh` checks it again).
     """
 
     vertices: np.ndarray
@@ -79,6 +89,9 @@ class MeshData:
     components: int = 1
     inverse: np.ndarray | None = None
     defects: dict | None = None
+    kind: str = "mesh"
+    normals: np.ndarray | None = None
+    checked: bool = field(default=False, repr=False, compare=False)
 
     @property
     def n(self) -> int:
@@ -101,6 +114,34 @@ class MeshData:
             ok = inverse >= 0
             out[ok] = values[inverse[ok]]
         return out
+
+    def subset(self, keep, repair: str) -> "MeshData":
+        """The points ``keep`` of a point cloud's record, with the repair line added (the
+        discretisation drops the components of its neighbour graph this way).
+
+        Parameters
+        ----------
+        keep : (p,) int
+            Indices of the points kept, ascending.
+        repair : str
+            What was dropped and why (warned as a :class:`RepairWarning` and logged).
+        """
+        if self.kind != "cloud":
+            raise ValueError("subset() is for a point cloud's record (a mesh's components are "
+                             "dropped by the checks)")
+        keep = np.asarray(keep, dtype=np.int64)
+        new_index = np.full(self.n, -1)
+        new_index[keep] = np.arange(keep.size)
+        inverse = np.where(self.inverse >= 0, new_index[self.inverse], -1)
+        warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=4)
+        log.info("%s: %s", self.source, repair)
+        return MeshData(vertices=self.vertices[keep], triangles=self.triangles,
+                        colors=None if self.colors is None else self.colors[keep],
+                        vertex_map=self.vertex_map[keep], n_input_vertices=self.n_input_vertices,
+                        repairs=self.repairs + (repair,), source=self.source, components=1,
+                        inverse=inverse, kind="cloud",
+                        normals=None if self.normals is None else self.normals[keep],
+                        checked=self.checked)
 
 
 def intensity_from_colors(colors) -> np.ndarray:
@@ -160,6 +201,9 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
         Arrays or colours that fail the checks of :func:`check_mesh`.
     """
     if isinstance(obj, MeshData):
+        if obj.kind == "cloud":
+            raise TypeError(f"{obj.source}: a point cloud's record, not a mesh (read_input takes "
+                            "either)")
         return _recheck(obj, need_colors=need_colors, min_vertices=min_vertices,
                         keep_largest=keep_largest, min_component=min_component, warn=warn)
     source = "<array>"
@@ -237,7 +281,8 @@ def _recheck(md: MeshData, **checks) -> MeshData:
     return MeshData(vertices=again.vertices, triangles=again.triangles, colors=again.colors,
                     vertex_map=vertex_map, n_input_vertices=md.n_input_vertices,
                     repairs=tuple(md.repairs) + again.repairs, source=md.source,
-                    components=again.components, inverse=inverse, defects=again.defects)
+                    components=again.components, inverse=inverse, defects=again.defects,
+                    checked=True)
 
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
@@ -383,7 +428,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
                  ", ".join(f"{count} {name.replace('_', ' ')}" for name, count in defects.items() if count))
     return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
-                    inverse=inverse, defects=defects)
+                    inverse=inverse, defects=defects, checked=True)
 
 
 def _first_of_each_triangle(t, n):

@@ -2,7 +2,7 @@
 
 Open3D has two geometry APIs: the legacy ``open3d.geometry`` classes and the tensor classes of
 ``open3d.t.geometry`` that Open3D recommends for new code. :func:`~o3d_schrodinger.io.mesh.as_mesh`
-and :func:`~o3d_schrodinger.discretization.pointcloud.as_points` accept both; this module turns a tensor
+and :func:`~o3d_schrodinger.io.cloud.as_points` accept both; this module turns a tensor
 geometry into the plain arrays those functions check, and nothing else.
 
 What is read

@@ -13,7 +13,9 @@ from o3d_schrodinger.discretization.base import (BuildOptions, Discretizable, Di
                                                  gaussian_bandwidth)
 from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError
 from o3d_schrodinger.pipeline import describe_points, discretize
-from o3d_schrodinger.discretization.pointcloud import Points, point_discretization
+from o3d_schrodinger.discretization.pointcloud import point_discretization
+from o3d_schrodinger.io import read_input
+from o3d_schrodinger.io.cloud import Points
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
 KW = dict(k=12, samples=10, bins=16, backend="numpy", signature="both")
@@ -33,8 +35,9 @@ def striped():
 
 def test_both_builders_fill_the_same_fields(striped):
     v, t, c = striped
-    mesh = mesh_discretization((v, t, c), backend="numpy", need_colors=True)
-    cloud = point_discretization((v, c), backend="numpy", need_colors=True)
+    mesh = mesh_discretization(read_input((v, t, c), need_colors=True), backend="numpy")
+    cloud = point_discretization(read_input((v, c), need_colors=True, kind="cloud"),
+                                 backend="numpy")
     for disc, triangles in ((mesh, len(t)), (cloud, 0)):
         n = disc.n
         assert disc.stiffness.shape == (n, n) and disc.mass.shape == (n,)
@@ -52,8 +55,8 @@ def test_both_builders_fill_the_same_fields(striped):
 def test_a_ready_discretisation_is_described_like_its_input(striped):
     """A third representation only has to build a Discretization: describe does the rest."""
     v, t, c = striped
-    disc = mesh_discretization((v, t, c), backend="numpy", need_colors=True,
-                               min_vertices=KW["k"] + 2)
+    disc = mesh_discretization(read_input((v, t, c), need_colors=True, min_vertices=KW["k"] + 2),
+                               backend="numpy")
     _same(describe(disc, **KW), describe((v, t, c), **KW))
     # a hand-made gradient operator is used as it is: the stages read only the common fields
     flat = dataclasses.replace(disc, gradient_norm=lambda intensity: np.zeros_like(intensity))
@@ -72,8 +75,8 @@ def test_an_input_with_a_discretize_method_takes_describes_options(striped):
 
         def discretize(self, options, clock=None):
             seen.append(options)
-            return point_discretization((self.points, self.colors), clock=clock,
-                                        **options.as_dict())
+            record = read_input((self.points, self.colors), kind="cloud", **options.reading())
+            return point_discretization(record, clock=clock, **options.building())
 
     grid = Grid(v, c)
     assert isinstance(grid, Discretizable)
@@ -92,7 +95,7 @@ def test_points_carries_the_neighbour_count(striped):
 
 def test_a_ready_discretisation_is_checked_against_the_options(striped):
     v, t, c = striped
-    disc = mesh_discretization((v, t), backend="numpy")
+    disc = mesh_discretization(read_input((v, t)), backend="numpy")
     with pytest.raises(InvalidTextureError, match="no colours"):
         describe(disc, **KW)
     with pytest.raises(InvalidMeshError, match="at least"):
@@ -116,3 +119,39 @@ def test_gaussian_bandwidth_rule():
     for bad in ("wide", -1.0, float("inf")):
         with pytest.raises(ValueError):
             gaussian_bandwidth(bad, 1.0)
+
+
+def test_builders_take_only_the_door_s_records(striped):
+    """Reading, checking and repairing happen once, in io: a builder given a raw input, a
+    record built by hand or a record of the other kind says where records come from."""
+    from o3d_schrodinger.io.mesh import MeshData
+
+    v, t, c = striped
+    with pytest.raises(TypeError, match="read_input"):
+        mesh_discretization((v, t, c), backend="numpy")
+    with pytest.raises(TypeError, match="read_input"):
+        point_discretization((v, c), backend="numpy")
+    by_hand = MeshData(vertices=v, triangles=t, colors=c, vertex_map=np.arange(len(v)),
+                       n_input_vertices=len(v))
+    with pytest.raises(TypeError, match="built by hand"):
+        mesh_discretization(by_hand, backend="numpy")
+    with pytest.raises(TypeError, match="a mesh record"):
+        point_discretization(read_input((v, t, c)), backend="numpy")
+    # describe checks a hand-built record at the door, as any input
+    assert describe(by_hand, **KW).params["n_vertices"] == len(v)
+
+
+def test_the_door_reads_a_cloud_s_normals_once(tmp_path, striped):
+    import open3d as o3d
+
+    v, _, c = striped
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(v))
+    pc.colors = o3d.utility.Vector3dVector(c)
+    pc.normals = o3d.utility.Vector3dVector(v / np.linalg.norm(v, axis=1, keepdims=True))
+    path = tmp_path / "sphere.pcd"
+    o3d.io.write_point_cloud(str(path), pc)
+    for given in (pc, path):
+        record = read_input(given)
+        assert record.kind == "cloud" and record.triangles.shape == (0, 3)
+        np.testing.assert_allclose(record.normals, np.asarray(pc.normals)[record.vertex_map])
+        assert point_discretization(record, backend="numpy").record["normals"] == "input"

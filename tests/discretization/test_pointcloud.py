@@ -10,8 +10,8 @@ import scipy.sparse as sp
 from o3d_schrodinger import compare, describe
 from o3d_schrodinger.errors import DisconnectedOperatorWarning, MeshFileError, RepairWarning
 from o3d_schrodinger.pipeline import describe_points
-from o3d_schrodinger.discretization.pointcloud import (is_point_cloud, point_gradient_norm,
-                                                       point_laplacian)
+from o3d_schrodinger.discretization.pointcloud import point_gradient_norm, point_laplacian
+from o3d_schrodinger.io.cloud import is_point_cloud
 
 from conftest import icosphere
 

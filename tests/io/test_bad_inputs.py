@@ -21,7 +21,7 @@ from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperator
 from o3d_schrodinger.io.mesh import as_mesh
 from o3d_schrodinger.discretization.operators import laplacian, vertex_gradient_norm
 from o3d_schrodinger.pipeline import describe_points
-from o3d_schrodinger.discretization.pointcloud import as_points
+from o3d_schrodinger.io.cloud import as_points
 
 from conftest import icosphere, striped_colors
 

@@ -13,7 +13,7 @@ from conftest import icosphere, striped_colors
 from o3d_schrodinger.export import MARKER_COLOR, field_values, source_vertex, to_open3d
 from o3d_schrodinger.io.mesh import as_mesh
 from o3d_schrodinger.io.o3d_tensor import class_path
-from o3d_schrodinger.discretization.pointcloud import as_points, is_point_cloud
+from o3d_schrodinger.io.cloud import as_points, is_point_cloud
 from textured import uv_sphere, write_obj  # noqa: E402
 
 SMALL = dict(k=12, samples=8, signature="histogram")
