@@ -10,10 +10,10 @@ the checkout; nothing is written into the repository):
 * ``twins`` (c): the ``patterns`` set plus the 20 michael poses painted with a second kind,
   as a class of their own: the same geometries in two classes that only texture separates;
 * ``scanlike``: every shape at its own resolution (as ``mixres``) with holes, floating
-  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.retrieval.fairsets.scan_like`);
+  fragments, vertex jitter and colour noise (:func:`o3d_schrodinger.retrieval.measuring.fairsets.scan_like`);
 * ``sumner-twins``: the 52 Sumner-Popovic poses (``--sumner``, default the folder beside the
   checkout), each class painted in two ways, each way a class of its own (10 classes, 104
-  meshes: :func:`o3d_schrodinger.retrieval.fairsets.twin_set`; one paint job per class and way,
+  meshes: :func:`o3d_schrodinger.retrieval.measuring.fairsets.twin_set`; one paint job per class and way,
   carried to every pose by vertex index); ``sumner-twins-fresh``: the same with a fresh
   instance of the pattern kind on every pose (harder: the paint varies within a class too).
 
@@ -65,7 +65,7 @@ def load_labels(folder: Path):
 def build_sumner_twins(folder: Path, shared: bool = True, seed: int = 0):
     """The Sumner-Popovic twin set (module docstring)."""
     from o3d_schrodinger.io.meshfile import read_mesh_arrays
-    from o3d_schrodinger.retrieval.fairsets import SUMNER_TWIN_KINDS, twin_set
+    from o3d_schrodinger.retrieval.measuring.fairsets import SUMNER_TWIN_KINDS, twin_set
 
     shapes = []
     for path, cls in load_labels(folder):
@@ -80,7 +80,7 @@ def build_shapes(folder: Path, which: str, seed: int = 0, max_vertices: int | No
     decimated to at most ``max_vertices``, for quick parameter studies)."""
     import open3d as o3d
 
-    from o3d_schrodinger.retrieval.fairsets import (decimate, mixed_resolution_counts,
+    from o3d_schrodinger.retrieval.measuring.fairsets import (decimate, mixed_resolution_counts,
                                                     paint_pattern, scan_like)
 
     if which.startswith("sumner-twins"):
@@ -129,7 +129,7 @@ def _describe(args):
 
 def _baselines(args):
     name, (v, t, c) = args
-    from o3d_schrodinger.retrieval.baselines import d2_histogram, rgb_histogram
+    from o3d_schrodinger.retrieval.measuring.baselines import d2_histogram, rgb_histogram
 
     return name, d2_histogram(v, t), rgb_histogram(v, t, c)
 
@@ -150,7 +150,7 @@ def _shapedna(args):
 
 
 def score(D, labels):
-    from o3d_schrodinger.retrieval.metrics import retrieval_metrics
+    from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics
 
     m = retrieval_metrics(D, labels)
     return {k: m[k] for k in ("nearest_correct", "second_nearest_correct", "mean_within",
@@ -160,8 +160,8 @@ def score(D, labels):
 def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
             potentials=("none", "log-gradient"), baselines=True, sumner=DEFAULT_SUMNER,
             keep=None):
-    from o3d_schrodinger.retrieval.baselines import l1_matrix
-    from o3d_schrodinger.retrieval.metrics import signature_distance_matrix
+    from o3d_schrodinger.retrieval.measuring.baselines import l1_matrix
+    from o3d_schrodinger.retrieval.measuring.metrics import signature_distance_matrix
 
     shapes = build_shapes(folder, which, max_vertices=max_vertices, sumner=sumner)
     names = [s[0] for s in shapes]

@@ -2,7 +2,7 @@
 
 Both use the exact closed-form 1-D EMD of :mod:`o3d_schrodinger.signature.emd`. Targets: a query in
 under 1 s and the 1,000 x 1,000 matrix in under 1 s. Also times loading signatures from an
-SQLite index (:mod:`o3d_schrodinger.retrieval.index`) and a ranked :func:`~o3d_schrodinger.retrieval.index.query`.
+SQLite index (:mod:`o3d_schrodinger.retrieval.storing.index`) and a ranked :func:`~o3d_schrodinger.retrieval.storing.index.query`.
 
 Run::
 
@@ -65,7 +65,7 @@ def bench_pairs(n, bins, rng, repeat):
 
 
 def bench_sqlite(n, bins, rng):
-    from o3d_schrodinger.retrieval.index import SignatureIndex
+    from o3d_schrodinger.retrieval.storing.index import SignatureIndex
 
     H = random_signatures(n, bins, rng)
     with tempfile.TemporaryDirectory() as tmp:

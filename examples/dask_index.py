@@ -4,7 +4,7 @@
     python examples/dask_index.py --small --out DIR          # the embedded data set, for CI
 
 Starts a Dask ``LocalCluster`` of N single-threaded worker processes
-(``open_executor("dask-local")``) and runs :func:`o3d_schrodinger.retrieval.index.index_folder` on it, the
+(``open_executor("dask-local")``) and runs :func:`o3d_schrodinger.retrieval.running.indexing.index_folder` on it, the
 library code of ``o3d-schrodinger index DIR --db INDEX.sqlite --scheduler ADDRESS``: one shape
 per task, every finished shape committed to SQLite by this process as it arrives (an
 interrupted run loses nothing and a rerun skips what is done). Give
@@ -25,9 +25,10 @@ import time
 from pathlib import Path
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.retrieval.collection import signature_task
-from o3d_schrodinger.retrieval.executor import open_executor
-from o3d_schrodinger.retrieval.index import index_folder, open_index
+from o3d_schrodinger.retrieval.running.collection import signature_task
+from o3d_schrodinger.retrieval.running.executor import open_executor
+from o3d_schrodinger.retrieval.running.indexing import index_folder
+from o3d_schrodinger.retrieval.storing.index import open_index
 
 
 def main(argv=None) -> int:

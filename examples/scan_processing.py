@@ -31,8 +31,8 @@ import numpy as np
 import open3d as o3d
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.retrieval.collection import signature_task
-from o3d_schrodinger.retrieval.index import open_index
+from o3d_schrodinger.retrieval.running.collection import signature_task
+from o3d_schrodinger.retrieval.storing.index import open_index
 
 
 def make_scan(path, *, seed=0):

@@ -1,7 +1,7 @@
 """Table 1 of Iglesias & Kimmel on the textured TOSCA set: V = 0 against the texture potential.
 
 Runs the library code of ``o3d-schrodinger evaluate DIR --compare``
-(:mod:`o3d_schrodinger.retrieval.evaluation`) and prints our numbers next to the paper's. The data (academic use only, never copied into the repository) is looked for in
+(:mod:`o3d_schrodinger.retrieval.measuring.evaluation`) and prints our numbers next to the paper's. The data (academic use only, never copied into the repository) is looked for in
 ``shared/data/tosca_textured`` beside the checkout, or wherever ``--data`` points::
 
     python examples/tosca_table1.py                       # all 76 shapes: takes a while
@@ -17,7 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from o3d_schrodinger.retrieval.evaluation import (evaluate_folder, format_table, results_document,
+from o3d_schrodinger.retrieval.measuring.evaluation import (evaluate_folder, format_table, results_document,
                                                   write_figure, write_json)
 from o3d_schrodinger.cli.options import (add_run_options, add_signature_options, run_kwargs,
                                          signature_kwargs)

@@ -10,8 +10,8 @@ One pipeline (``pipeline.describe``), data flowing one way, a subpackage per sta
 """
 
 from o3d_schrodinger._version import __version__
-from o3d_schrodinger.retrieval.collection import compute_signature_sets, compute_signatures
-from o3d_schrodinger.retrieval.datasets import embedded_dataset, write_dataset
+from o3d_schrodinger.retrieval.running.collection import compute_signature_sets, compute_signatures
+from o3d_schrodinger.retrieval.measuring.datasets import embedded_dataset, write_dataset
 from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
                                                 heat_kernel)
 from o3d_schrodinger.signature.emd import emd, emd_closed_form, emd_pyemd, pairwise_emd
@@ -26,7 +26,7 @@ from o3d_schrodinger.discretization.operators import laplacian as belkin_laplaci
 from o3d_schrodinger.discretization.operators import schrodinger_operator as belkin_operator
 from o3d_schrodinger.pipeline import (DEFAULTS, Description, describe, describe_each, laplacian,
                                       schrodinger_operator)
-from o3d_schrodinger.retrieval.metrics import (compare, distance_matrix, ranking,
+from o3d_schrodinger.retrieval.measuring.metrics import (compare, distance_matrix, ranking,
                                                retrieval_metrics, signature_distance_matrix)
 from o3d_schrodinger.signature.descriptors import distance_histogram
 from o3d_schrodinger.spectral.spectrum import eigenpairs

@@ -63,7 +63,7 @@ def self_check() -> dict:
 
     from o3d_schrodinger.discretization import opencl
     from o3d_schrodinger.pipeline import describe
-    from o3d_schrodinger.retrieval.datasets import embedded_dataset
+    from o3d_schrodinger.retrieval.measuring.datasets import embedded_dataset
 
     shape = embedded_dataset(poses=1)[0]
     mesh = (shape.vertices, shape.triangles, shape.colors)

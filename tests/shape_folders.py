@@ -72,7 +72,7 @@ def run_cli(*args, timeout: float = 120) -> subprocess.CompletedProcess:
 def rankings(db) -> dict:
     """``{file name: [file names by ascending distance to it]}`` over every shape of the index
     ``db`` (names, not the paths the index keys by, so indexes of copies compare equal)."""
-    from o3d_schrodinger.retrieval.index import load_signatures, query
+    from o3d_schrodinger.retrieval.storing.index import load_signatures, query
 
     files, _, H = load_signatures(db)
     # the index's own signatures, made with its parameters

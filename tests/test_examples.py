@@ -60,7 +60,7 @@ def test_scan_processing(tmp_path):
     report = json.loads((out / "query.json").read_text())
     assert report["clean"]["fragments_removed"] == 1 and report["clean"]["colours_kept"]
     assert report["results"][0]["class"] == "zebra"            # the scan was a zebra
-    from o3d_schrodinger.retrieval.index import open_index
+    from o3d_schrodinger.retrieval.storing.index import open_index
 
     with open_index(out / "index.sqlite") as index:
         files, classes, _ = index.load()

@@ -15,7 +15,7 @@ import pytest
 
 from o3d_schrodinger import describe
 from o3d_schrodinger.errors import CacheWarning, InvalidMeshError, InvalidTextureError, MeshFileError
-from o3d_schrodinger.retrieval.index import (IndexFileError, IndexResetError, SignatureIndex)
+from o3d_schrodinger.retrieval.storing.index import (IndexFileError, IndexResetError, SignatureIndex)
 
 from conftest import icosphere, striped_colors
 from shape_folders import cli_env, write_folder  # noqa: E402  (tests dir is on sys.path)
@@ -56,7 +56,7 @@ def test_a_writer_stops_when_another_process_resets_the_index(tmp_path):
 
 # ---------------------------------------------------------------- 2. cache entries checked
 def test_a_cache_entry_of_another_shape_is_recomputed_with_a_warning(tmp_path):
-    from o3d_schrodinger.retrieval.collection import compute_signatures, file_digest, params_key
+    from o3d_schrodinger.retrieval.running.collection import compute_signatures, file_digest, params_key
 
     folder = tmp_path / "f"
     write_folder(folder, 3)
@@ -118,8 +118,8 @@ def test_a_nan_signature_in_the_index_is_named_and_left_out(tmp_path):
 
 # ---------------------------------------------------------------- 5. unwritable caches
 def test_an_unwritable_signature_cache_warns_once_and_the_run_finishes(tmp_path, monkeypatch):
-    from o3d_schrodinger.retrieval import cache as cache_mod
-    from o3d_schrodinger.retrieval.collection import compute_signatures
+    from o3d_schrodinger.retrieval.storing import cache as cache_mod
+    from o3d_schrodinger.retrieval.running.collection import compute_signatures
 
     folder = tmp_path / "f"
     write_folder(folder, 3)
@@ -191,7 +191,7 @@ def test_describe_on_a_full_disk_leaves_no_file_and_says_why(tmp_path, cli, monk
 
 def test_write_json_on_a_full_disk_leaves_no_empty_file(tmp_path, monkeypatch):
     from o3d_schrodinger import files
-    from o3d_schrodinger.retrieval.evaluation import write_json
+    from o3d_schrodinger.retrieval.measuring.evaluation import write_json
 
     def full(fd):
         raise OSError(errno.ENOSPC, "No space left on device")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.retrieval.fairsets import decimate
+from o3d_schrodinger.retrieval.measuring.fairsets import decimate
 
 pytestmark = [pytest.mark.tosca, pytest.mark.slow]
 

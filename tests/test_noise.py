@@ -63,8 +63,8 @@ def test_default_smoothing_reduces_the_potentials_noise():
 def test_noisy_embedded_retrieval_stays_at_least_as_good_as_heat_diffusion():
     """Issue contract: sigma = 0.08 colour noise on the embedded set, the same defaults as for
     clean data, and the texture potential still retrieves at least as well as V = 0."""
-    from o3d_schrodinger.retrieval.datasets import embedded_dataset
-    from o3d_schrodinger.retrieval.metrics import retrieval_metrics, signature_distance_matrix
+    from o3d_schrodinger.retrieval.measuring.datasets import embedded_dataset
+    from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics, signature_distance_matrix
 
     shapes = embedded_dataset()
     labels = [s.label for s in shapes]

@@ -22,7 +22,7 @@ def test_the_readme_has_python_blocks():
 
 @pytest.fixture(scope="module")
 def demo_data(tmp_path_factory):
-    from o3d_schrodinger.retrieval.datasets import write_dataset
+    from o3d_schrodinger.retrieval.measuring.datasets import write_dataset
 
     return write_dataset(tmp_path_factory.mktemp("o3ds-demo") / "data")
 

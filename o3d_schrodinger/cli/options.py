@@ -4,7 +4,7 @@ options, for the command line and for scripts (``examples/tosca_table1.py``).
 :func:`add_signature_options` / :func:`signature_kwargs` turn the describe keywords into options
 and back; :func:`add_run_options` / :func:`run_kwargs` do the same for how a collection is
 computed (workers, cache, EMD solver: the keywords of
-:func:`~o3d_schrodinger.retrieval.evaluation.evaluate_potentials`).
+:func:`~o3d_schrodinger.retrieval.measuring.evaluation.evaluate_potentials`).
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def add_run_options(p):
 
 
 def run_kwargs(args) -> dict:
-    """Keywords of :func:`~o3d_schrodinger.retrieval.evaluation.evaluate_potentials` (``workers``,
+    """Keywords of :func:`~o3d_schrodinger.retrieval.measuring.evaluation.evaluate_potentials` (``workers``,
     ``cache_dir``, ``method``) from parsed :func:`add_run_options`."""
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")

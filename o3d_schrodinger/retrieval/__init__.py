@@ -1,7 +1,11 @@
-"""Stage 5, retrieval: many shapes, their signatures, rankings and scores.
+"""Stage 5, retrieval: many shapes, their signatures, rankings and scores, by concern.
 
-``metrics`` (distance matrices, rankings, nearest/tier/DCG scores), ``collection`` (labelled
-folders, cached signatures), ``executor`` (serial, process pool, Dask), ``cache``, ``index``
-(SQLite), ``evaluation`` (Table 1), and the data sets: ``datasets`` (embedded), ``fairsets``
-(benchmarks that break shared triangulations and paint), ``baselines`` (D2, colour histograms).
+* ``storing``: the SQLite ``index`` and the signature ``cache``;
+* ``running``: the ``executor`` (serial, process pool, Dask), the ``collection`` of labelled
+  folders and their signature tasks, ``indexing`` (a folder into an index);
+* ``measuring``: ``metrics`` (each kind's distance, rankings, scores), ``baselines``,
+  ``datasets`` (embedded), ``fairsets``, ``evaluation`` (Table 1) and ``realbench`` (real scans
+  against the baselines).
+
+The modules' old paths (``o3d_schrodinger.retrieval.index`` and the others) re-export them.
 """

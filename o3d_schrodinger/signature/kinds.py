@@ -1,7 +1,7 @@
 """Each signature kind and the one distance that compares it.
 
 A signature's kind (``params["signature"]``) decides its distance, everywhere: ``compare``,
-the distance matrices of :mod:`~o3d_schrodinger.retrieval.metrics`, ``evaluate``, ``query``
+the distance matrices of :mod:`~o3d_schrodinger.retrieval.measuring.metrics`, ``evaluate``, ``query``
 and the labels of tables and figures all read it here, so two spectra are never compared by
 the EMD of a histogram, nor a histogram by a Euclidean distance.
 

@@ -67,7 +67,7 @@ THREADS_ENV = "O3DS_THREADS"
 #: BLAS threads against 3.5 s as two workers with one) and shares its basis products by rows
 #: among its own threads (:class:`~o3d_schrodinger.spectral.krylov._Rows`), with the same numbers
 #: for any count. Our worker pools give each task ``cpus // workers`` (see
-#: :func:`~o3d_schrodinger.retrieval.collection.task_params`), and a child process of
+#: :func:`~o3d_schrodinger.retrieval.running.collection.task_params`), and a child process of
 #: ``multiprocessing`` (someone else's pool) gets one.
 AUTO_THREADS_MAX = ROW_PARTS
 

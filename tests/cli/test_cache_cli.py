@@ -11,10 +11,10 @@ import warnings
 import numpy as np
 import pytest
 
-from o3d_schrodinger.retrieval.cache import (DEFAULT_MAX_MB, ENV_MAX_MB, SignatureCache,
+from o3d_schrodinger.retrieval.storing.cache import (DEFAULT_MAX_MB, ENV_MAX_MB, SignatureCache,
                                              cache_entries, cache_info, clear_cache, evict,
                                              max_cache_bytes)
-from o3d_schrodinger.retrieval.collection import compute_signatures, list_meshes
+from o3d_schrodinger.retrieval.running.collection import compute_signatures, list_meshes
 from o3d_schrodinger.errors import CacheWarning
 from shape_folders import write_folder
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from o3d_schrodinger.cli.main import main
-from o3d_schrodinger.retrieval.datasets import write_dataset
+from o3d_schrodinger.retrieval.measuring.datasets import write_dataset
 
 from conftest import ROOT
 

@@ -210,7 +210,7 @@ def test_pocl_extra_build_flags_make_every_build_fail_and_describe_falls_back(op
     """The documented simulation: every PoCL build fails, the distro's and the wheel's alike."""
     code = ("import json, warnings\n"
             "import numpy as np\n"
-            "from o3d_schrodinger.retrieval.datasets import embedded_dataset\n"
+            "from o3d_schrodinger.retrieval.measuring.datasets import embedded_dataset\n"
             "from o3d_schrodinger import describe\n"
             "from o3d_schrodinger.discretization import opencl\n"
             "s = embedded_dataset(poses=1)[0]\n"

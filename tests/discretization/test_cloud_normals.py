@@ -143,7 +143,7 @@ def test_tosca_cloud_is_nearer_its_own_mesh_than_the_other_poses(tosca_dir):
     import csv
 
     from o3d_schrodinger.pipeline import describe_each
-    from o3d_schrodinger.retrieval.realbench import derived_copies
+    from o3d_schrodinger.retrieval.measuring.realbench import derived_copies
     from o3d_schrodinger.signature.kinds import kind_of
 
     with open(tosca_dir / "labels.csv", newline="", encoding="utf-8") as fh:

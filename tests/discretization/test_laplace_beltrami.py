@@ -192,7 +192,7 @@ def test_point_cloud_signature_matches_its_mesh():
     the same surface with another texture pattern is."""
     import open3d as o3d
 
-    from o3d_schrodinger.retrieval.fairsets import paint_pattern
+    from o3d_schrodinger.retrieval.measuring.fairsets import paint_pattern
 
     v, t = icosphere(5)                       # 10k vertices
     v = v * [1.0, 0.8, 0.6]

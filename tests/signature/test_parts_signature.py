@@ -8,7 +8,7 @@ import pytest
 import scipy.sparse as sp
 
 from o3d_schrodinger import compare, describe
-from o3d_schrodinger.retrieval.metrics import (ParameterMismatchError, signature_distance_matrix,
+from o3d_schrodinger.retrieval.measuring.metrics import (ParameterMismatchError, signature_distance_matrix,
                                                signature_distances_to)
 from o3d_schrodinger.signature.kinds import (PART_SCALES, WEIGHTS, kind_of, part_distances,
                                              part_weights)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.retrieval.metrics import signature_distance_matrix
+from o3d_schrodinger.retrieval.measuring.metrics import signature_distance_matrix
 
 from shape_folders import write_folder
 

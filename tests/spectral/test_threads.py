@@ -64,8 +64,8 @@ def test_describe_records_threads_and_leaves_blas_as_it_was(monkeypatch):
 
 
 def test_tasks_of_a_pool_share_the_cpus():
-    from o3d_schrodinger.retrieval.collection import task_params
-    from o3d_schrodinger.retrieval.executor import Executor, SerialExecutor
+    from o3d_schrodinger.retrieval.running.collection import task_params
+    from o3d_schrodinger.retrieval.running.executor import Executor, SerialExecutor
 
     class Pool(Executor):
         mode, workers = "processes", 2

@@ -1,7 +1,7 @@
 """``o3d-schrodinger cache info|clear``: what the cache folder holds, and emptying it.
 
 The folder, its layout and its size limit (``O3DS_CACHE_MAX_MB``) are described in
-:mod:`o3d_schrodinger.retrieval.cache`; this command parses, calls it and prints.
+:mod:`o3d_schrodinger.retrieval.storing.cache`; this command parses, calls it and prints.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def _mib(n) -> str:
 
 
 def run(args) -> int:
-    from o3d_schrodinger.retrieval.cache import ENV_MAX_MB, cache_info, clear_cache
+    from o3d_schrodinger.retrieval.storing.cache import ENV_MAX_MB, cache_info, clear_cache
 
     if args.action == "clear":
         res = clear_cache(args.cache)

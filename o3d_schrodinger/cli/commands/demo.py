@@ -52,7 +52,7 @@ def field_figure_data(path, params):
 
 
 def run(args) -> int:
-    from o3d_schrodinger.retrieval.datasets import write_dataset
+    from o3d_schrodinger.retrieval.measuring.datasets import write_dataset
     from o3d_schrodinger.viz.figures import field_figure
 
     out = Path(args.out)

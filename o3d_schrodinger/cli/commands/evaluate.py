@@ -1,7 +1,7 @@
 """``o3d-schrodinger evaluate DIR``: retrieval scores of a labelled folder of meshes.
 
-Parses the options and prints; the work is :mod:`o3d_schrodinger.retrieval.evaluation`
-(:func:`~o3d_schrodinger.retrieval.evaluation.evaluate_folder` -> ``format_table`` / ``results_document``
+Parses the options and prints; the work is :mod:`o3d_schrodinger.retrieval.measuring.evaluation`
+(:func:`~o3d_schrodinger.retrieval.measuring.evaluation.evaluate_folder` -> ``format_table`` / ``results_document``
 / ``write_json`` / ``write_figure``), shared with ``demo`` and ``examples/tosca_table1.py``.
 """
 
@@ -56,8 +56,8 @@ def add_parser(sub):
 def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, figure_path=None,
                        compare=True, out=None):
     """The whole of ``evaluate`` from parsed options: compute, print the table, write JSON and
-    figure. Returns the results of :func:`~o3d_schrodinger.retrieval.evaluation.evaluate_potentials`."""
-    from o3d_schrodinger.retrieval.evaluation import (evaluate_folder, format_table,
+    figure. Returns the results of :func:`~o3d_schrodinger.retrieval.measuring.evaluation.evaluate_potentials`."""
+    from o3d_schrodinger.retrieval.measuring.evaluation import (evaluate_folder, format_table,
                                                       results_document, write_figure, write_json)
 
     out = sys.stdout if out is None else out
@@ -77,11 +77,11 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
 
 
 def run_baselines(args, out=None) -> dict:
-    """``evaluate DIR --baselines``: :func:`~o3d_schrodinger.retrieval.realbench.run_benchmark`
+    """``evaluate DIR --baselines``: :func:`~o3d_schrodinger.retrieval.measuring.realbench.run_benchmark`
     on the folder, its tables printed, its JSON written with ``--json``."""
-    from o3d_schrodinger.retrieval.collection import Progress
-    from o3d_schrodinger.retrieval.evaluation import load_collection, write_json
-    from o3d_schrodinger.retrieval.realbench import (CLOUD_POINTS, DECIMATE, benchmark_document,
+    from o3d_schrodinger.retrieval.running.collection import Progress
+    from o3d_schrodinger.retrieval.measuring.evaluation import load_collection, write_json
+    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, benchmark_document,
                                                      format_benchmark, run_benchmark)
 
     out = sys.stdout if out is None else out

@@ -1,7 +1,7 @@
 """``o3d-schrodinger index DIR --db FILE.sqlite``: signatures of a folder of meshes into SQLite.
 
-Parses the options and prints; the work is :func:`~o3d_schrodinger.retrieval.index.index_folder` on an
-:class:`~o3d_schrodinger.retrieval.executor.Executor`.
+Parses the options and prints; the work is :func:`~o3d_schrodinger.retrieval.running.indexing.index_folder` on an
+:class:`~o3d_schrodinger.retrieval.running.executor.Executor`.
 
 Incremental: files already indexed with the same bytes are skipped, changed files replaced.
 Shapes are keyed by their path relative to the folder of FILE.sqlite. Each shape is committed
@@ -64,8 +64,8 @@ def _print_failure(name, message, removed):
 def run(args) -> int:
     import contextlib
 
-    from o3d_schrodinger.retrieval.executor import open_executor
-    from o3d_schrodinger.retrieval.index import index_folder
+    from o3d_schrodinger.retrieval.running.executor import open_executor
+    from o3d_schrodinger.retrieval.running.indexing import index_folder
 
     if not Path(args.dir).is_dir():
         raise ValueError(f"DIR must be a folder of mesh files, got {args.dir!r}")

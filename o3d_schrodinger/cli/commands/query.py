@@ -23,8 +23,8 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from o3d_schrodinger.retrieval.collection import rewarn, signature_task
-    from o3d_schrodinger.retrieval.index import SignatureIndex
+    from o3d_schrodinger.retrieval.running.collection import rewarn, signature_task
+    from o3d_schrodinger.retrieval.storing.index import SignatureIndex
     from o3d_schrodinger.signature.kinds import kind_of
 
     if args.k < 1:

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from o3d_schrodinger.retrieval.collection import compute_signatures, params_key, read_labels
+from o3d_schrodinger.retrieval.running.collection import compute_signatures, params_key, read_labels
 from o3d_schrodinger.errors import CacheWarning, WorkerCrashError
-from o3d_schrodinger.retrieval.executor import WorkerPool, _probe
-from o3d_schrodinger.retrieval.index import IndexFileError, SignatureIndex
+from o3d_schrodinger.retrieval.running.executor import WorkerPool, _probe
+from o3d_schrodinger.retrieval.storing.index import IndexFileError, SignatureIndex
 from shape_folders import FAST, cli_command, cli_env, write_folder, write_shape
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -145,7 +145,7 @@ def test_same_names_in_two_folders_and_prune(tmp_path, cli):
 @pytest.mark.slow
 def test_concurrent_creation_of_one_new_index(tmp_path):
     db = tmp_path / "new.sqlite"
-    code = ("import sys; from o3d_schrodinger.retrieval.index import SignatureIndex; "
+    code = ("import sys; from o3d_schrodinger.retrieval.storing.index import SignatureIndex; "
             f"SignatureIndex(sys.argv[1], {PARAMS!r}).close()")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(db)], env=cli_env(),
                               stderr=subprocess.PIPE, text=True) for _ in range(6)]

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from o3d_schrodinger.retrieval.baselines import (D2_BINS, baseline_descriptors, d2_histogram,
+from o3d_schrodinger.retrieval.measuring.baselines import (D2_BINS, baseline_descriptors, d2_histogram,
                                                  d2_of_points, rgb_of_colors)
 
 from conftest import icosphere
@@ -116,7 +116,7 @@ def test_evaluate_baselines_refuses_bad_options(tmp_path, cli):
 def test_score_benchmark_counts_hits_and_classes():
     """Decimated copies equal to their originals up to noise find them all; clouds that are
     the next file's original find none, and their class only where the next file shares it."""
-    from o3d_schrodinger.retrieval.realbench import score_benchmark
+    from o3d_schrodinger.retrieval.measuring.realbench import score_benchmark
     from o3d_schrodinger.signature.parts import parts_length
 
     rng = np.random.default_rng(4)

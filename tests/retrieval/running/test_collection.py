@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from conftest import icosphere, striped_colors
-from o3d_schrodinger.retrieval import collection
+from o3d_schrodinger.retrieval.running import collection
 from o3d_schrodinger.discretization import opencl
-from o3d_schrodinger.retrieval.collection import (compute_signature_sets, compute_signatures,
+from o3d_schrodinger.retrieval.running.collection import (compute_signature_sets, compute_signatures,
                                                   default_cache_dir, file_digest,
                                                   labels_from_names, largest_first, list_meshes,
                                                   params_key, read_labels, signature_set_task,

@@ -8,9 +8,9 @@ import pytest
 
 from conftest import IN_CI
 from o3d_schrodinger.errors import WorkerCrashError
-from o3d_schrodinger.retrieval.executor import (MODES, DaskExecutor, Executor, SerialExecutor,
+from o3d_schrodinger.retrieval.running.executor import (MODES, DaskExecutor, Executor, SerialExecutor,
                                                 WorkerPool, open_executor, resolve_workers)
-from o3d_schrodinger.retrieval.executor import _probe
+from o3d_schrodinger.retrieval.running.executor import _probe
 
 TASKS = [(("value", 0), {}), (("value",), {"value": 1}), (("nope",), {"value": 2})]
 

@@ -8,9 +8,9 @@ import pytest
 
 from o3d_schrodinger import compare, describe, distance_matrix, signature_distance_matrix
 from o3d_schrodinger.parameters import mismatches
-from o3d_schrodinger.retrieval.metrics import (ParameterMismatchError, retrieval_metrics,
+from o3d_schrodinger.retrieval.measuring.metrics import (ParameterMismatchError, retrieval_metrics,
                                                signature_distances_to)
-from o3d_schrodinger.retrieval.datasets import embedded_dataset
+from o3d_schrodinger.retrieval.measuring.datasets import embedded_dataset
 
 FAST = dict(k=20, samples=20, bins=40, backend="numpy")
 
@@ -43,8 +43,8 @@ def test_descriptions_carry_their_kind_into_the_distance(spectra):
 
 def test_a_users_table_equals_evaluates(shapes, spectra, tmp_path):
     """Within/between means from the user's own matrix equal ``evaluate``'s on the same files."""
-    from o3d_schrodinger.retrieval.datasets import write_dataset
-    from o3d_schrodinger.retrieval.evaluation import evaluate_folder
+    from o3d_schrodinger.retrieval.measuring.datasets import write_dataset
+    from o3d_schrodinger.retrieval.measuring.evaluation import evaluate_folder
 
     folder = write_dataset(tmp_path / "data", poses=2)
     results, _ = evaluate_folder(folder, dict(FAST, potential="log-gradient"), compare=False,
@@ -95,7 +95,7 @@ def test_mismatches_read_only_what_is_used():
 
 
 def test_index_query_checks_the_parameters(shapes, tmp_path):
-    from o3d_schrodinger.retrieval.index import SignatureIndex
+    from o3d_schrodinger.retrieval.storing.index import SignatureIndex
 
     params = dict(FAST, potential="log-gradient")
     descs = [describe((s.vertices, s.triangles, s.colors), **params) for s in shapes]

@@ -10,7 +10,7 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
-from o3d_schrodinger.retrieval.datasets import CLASSES, Shape, embedded_dataset, write_dataset
+from o3d_schrodinger.retrieval.measuring.datasets import CLASSES, Shape, embedded_dataset, write_dataset
 from o3d_schrodinger.io.mesh import as_mesh
 
 

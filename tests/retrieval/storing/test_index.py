@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from o3d_schrodinger.errors import InvalidHistogramError
-from o3d_schrodinger.retrieval.index import (IndexFileError, IndexParameterError, SignatureIndex,
+from o3d_schrodinger.retrieval.storing.index import (IndexFileError, IndexParameterError, SignatureIndex,
                                              query)
 
 from shape_folders import (FAST, cli_command, cli_env, rankings, run_cli, write_folder,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from o3d_schrodinger.retrieval.metrics import (METRIC_KEYS, distance_matrix, nearest, ranking,
+from o3d_schrodinger.retrieval.measuring.metrics import (METRIC_KEYS, distance_matrix, nearest, ranking,
                                                retrieval_metrics)
 
 

@@ -1,0 +1,359 @@
+"""The real-scan benchmark: the signatures beside simple baselines, and two identity protocols.
+
+For a labelled folder of textured meshes (``labels.csv``; the library behind
+``o3d-schrodinger evaluate DIR --baselines``), every mesh is described as it is and through two
+copies made with Open3D:
+
+* ``decimated``: quadric decimation to :data:`DECIMATE` of its triangles, colours kept
+  (``simplify_quadric_decimation``: Open3D interpolates them);
+* ``cloud``: a Poisson-disk cloud of :data:`CLOUD_POINTS` points with the colours and the
+  interpolated normals of the mesh (``sample_points_poisson_disk``), as a scanner would give it.
+
+Three protocols are scored (:func:`score_benchmark`):
+
+* ``category``: the originals among themselves, by class (nearest, second nearest, first and
+  second tier, DCG, mAP: :func:`~o3d_schrodinger.retrieval.measuring.metrics.retrieval_metrics`);
+* ``decimated`` and ``cloud`` (identity): each copy queries the originals; ``hits`` counts the
+  copies whose nearest original is their own, ``class_hits`` those whose nearest original is of
+  their class.
+
+Methods, each with its own distance:
+
+* the project's signatures, each kind (:data:`KINDS_RUN`) with ``V = 0`` and with the texture
+  potential; the ``parts`` kind with the weights of every task
+  (:data:`~o3d_schrodinger.signature.kinds.WEIGHTS`);
+* ``ShapeDNA``: the ``V = 0`` spectrum of the same operator (the ``spectrum`` kind with
+  ``potential="none"``, Euclidean distance: ShapeDNA of the cotangent operator);
+* ``D2`` (:data:`~o3d_schrodinger.retrieval.measuring.baselines.D2_PAIRS` random point pairs over their
+  mean), ``RGB`` (6 x 6 x 6 histogram of 6,000 area-weighted surface samples) and ``D2+RGB``
+  (the sum of the two distances), each compared by L1 (:mod:`~o3d_schrodinger.retrieval.measuring.baselines`);
+  for a cloud, its points are the samples.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics
+from o3d_schrodinger.signature.kinds import WEIGHTS
+
+__all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
+           "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
+           "format_benchmark", "benchmark_document"]
+
+#: Fraction of the triangles the decimated copy keeps.
+DECIMATE = 0.3
+#: Points of the Poisson-disk cloud.
+CLOUD_POINTS = 8000
+#: Signature kinds scored (one describe of signature ``both`` serves ``histogram``, ``spectrum``
+#: and ``both``; ``parts`` is a describe of its own).
+KINDS_RUN = ("parts", "spectrum", "histogram", "both")
+POTENTIALS_RUN = ("none", "log-gradient")
+COPIES = ("original", "decimated", "cloud")
+PROTOCOLS = ("category", "decimated", "cloud")
+_METRICS = ("nearest_correct", "second_nearest_correct", "first_tier", "second_tier", "dcg",
+            "map")
+
+
+def derived_copies(path, *, decimate: float = DECIMATE, points: int = CLOUD_POINTS, seed: int = 0):
+    """The decimated copy and the coloured cloud of a mesh file (module docstring).
+
+    Parameters
+    ----------
+    path : path-like
+        A mesh file (read and checked as :func:`~o3d_schrodinger.describe` reads it; UV
+        textures become vertex colours).
+    decimate : float
+        Fraction of the triangles kept, in ``(0, 1]``.
+    points : int
+        Points of the cloud.
+    seed : int
+        Seed of Open3D's sampler.
+
+    Returns
+    -------
+    decimated : open3d.geometry.TriangleMesh
+    cloud : open3d.geometry.PointCloud
+        With colours (when the mesh has them) and normals.
+    """
+    import open3d as o3d
+
+    from o3d_schrodinger.io.mesh import as_mesh
+    from o3d_schrodinger.io.meshfile import mesh_from_arrays
+
+    md = as_mesh(path, warn=False, min_component=0.0)
+    mesh = mesh_from_arrays(md.vertices, md.triangles, md.colors)
+    target = max(4, int(round(decimate * len(md.triangles))))
+    dec = mesh.simplify_quadric_decimation(target_number_of_triangles=target)
+    dec.remove_unreferenced_vertices()
+    mesh.compute_vertex_normals()
+    o3d.utility.random.seed(int(seed))
+    cloud = mesh.sample_points_poisson_disk(int(points))
+    return dec, cloud
+
+
+def _arrays(mesh):
+    v = np.asarray(mesh.vertices, dtype=np.float64).copy()
+    t = np.asarray(mesh.triangles, dtype=np.int64).copy()
+    c = np.asarray(mesh.vertex_colors, dtype=np.float64).copy() if mesh.has_vertex_colors() else None
+    return v, t, c
+
+
+def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: int = CLOUD_POINTS,
+                   seed: int = 0) -> dict:
+    """Every signature and baseline of one mesh file and its two copies.
+
+    Parameters
+    ----------
+    path : str
+    params : dict
+        :func:`~o3d_schrodinger.describe` keywords (``potential`` and ``signature`` are set by
+        the benchmark).
+    decimate, points, seed
+        As :func:`derived_copies`.
+
+    Returns
+    -------
+    dict
+        ``{"file", "seconds", "signatures": {copy: {(kind_run, potential): signature}},
+        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}}``, where
+        ``kind_run`` is ``"both"`` (histogram and spectrum) or ``"parts"``.
+    """
+    from o3d_schrodinger.pipeline import Points, describe_each
+    from o3d_schrodinger.retrieval.measuring.baselines import baseline_descriptors
+
+    start = time.perf_counter()
+    params = {k: v for k, v in params.items() if k not in ("potential", "signature")}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        dec, cloud = derived_copies(path, decimate=decimate, points=points, seed=seed)
+        inputs = {"original": str(path), "decimated": _arrays(dec), "cloud": Points(cloud)}
+        sets = [dict(params, signature=s, potential=p) for p in POTENTIALS_RUN
+                for s in ("both", "parts")]
+        out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {}}
+        for copy, obj in inputs.items():
+            sigs = {}
+            for opts, (desc, _) in zip(sets, describe_each(obj, sets)):
+                if isinstance(desc, Exception):
+                    raise desc
+                sigs[(opts["signature"], opts["potential"])] = desc.signature
+                out["sizes"][copy] = int(desc.params["n_vertices"])
+                if opts["signature"] == "both":
+                    out.setdefault("bins", int(desc.params["bins"]))
+            out["signatures"][copy] = sigs
+        v, t, c = _arrays_of_original(path)
+        out["baselines"]["original"] = baseline_descriptors(v, t, c, rng=seed)
+        out["baselines"]["decimated"] = baseline_descriptors(*_arrays(dec), rng=seed)
+        out["baselines"]["cloud"] = baseline_descriptors(
+            np.asarray(cloud.points), None,
+            np.asarray(cloud.colors) if cloud.has_colors() else None, rng=seed)
+    out["seconds"] = time.perf_counter() - start
+    return out
+
+
+def _arrays_of_original(path):
+    from o3d_schrodinger.io.mesh import as_mesh
+
+    md = as_mesh(path, warn=False, min_component=0.0)
+    return md.vertices, md.triangles, md.colors
+
+
+def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, executor=None,
+                  decimate: float = DECIMATE, points: int = CLOUD_POINTS, seed: int = 0,
+                  progress=None, keep_results: bool = False) -> dict:
+    """:func:`benchmark_task` of every file, then :func:`score_benchmark`.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        ``N`` mesh files.
+    labels : sequence of str
+        Their classes.
+    params : dict, optional
+        :func:`~o3d_schrodinger.describe` keywords for every signature.
+    workers : int, optional
+        Processes (default: the usable CPUs; 1: this process); ignored with ``executor``.
+    executor : Executor, optional
+    decimate, points, seed
+        As :func:`derived_copies`.
+    progress : callable, optional
+        Called with ``(done, total, file)`` after each file.
+    keep_results : bool
+        Keep the tasks' signatures and baselines under ``"results"`` (not JSON-able).
+
+    Returns
+    -------
+    dict
+        :func:`score_benchmark`'s document, with ``"files"``, ``"labels"``, ``"setup"`` and
+        ``"wall_time_s"``.
+    """
+    from o3d_schrodinger.retrieval.running.collection import task_params
+    from o3d_schrodinger.retrieval.running.executor import open_executor
+
+    paths = [str(p) for p in paths]
+    start = time.perf_counter()
+    results = [None] * len(paths)
+    with contextlib.ExitStack() as stack:
+        if executor is None:
+            executor = stack.enter_context(open_executor(workers=workers, tasks=len(paths)))
+        kw = task_params(dict(params or {}), executor)
+        tasks = [((p, kw), dict(decimate=decimate, points=points, seed=seed)) for p in paths]
+        for done, (i, outcome) in enumerate(executor.run(benchmark_task, tasks, labels=paths), 1):
+            if isinstance(outcome, BaseException):
+                raise outcome
+            results[i] = outcome
+            if progress is not None:
+                progress(done, len(paths), outcome["file"])
+    doc = score_benchmark(results, list(labels))
+    doc["files"] = [r["file"] for r in results]
+    doc["labels"] = list(labels)
+    doc["setup"] = {"decimate": decimate, "cloud_points": points, "seed": seed,
+                    "params": {k: v for k, v in (params or {}).items()},
+                    "sizes": {c: [r["sizes"][c] for r in results] for c in COPIES}}
+    doc["wall_time_s"] = time.perf_counter() - start
+    if keep_results:
+        doc["results"] = results
+    return doc
+
+
+def _methods(results):
+    """``{method: (kind or "L1", weights, getter(result, copy) -> vector)}``, in table order."""
+    bins = results[0].get("bins", 120)
+    out = {}
+    for pot in POTENTIALS_RUN:
+        tag = "V=0" if pot == "none" else "texture"
+        for weights in WEIGHTS:
+            out[f"parts ({weights} weights), {tag}"] = (
+                "parts", weights, lambda r, c, p=pot: r["signatures"][c][("parts", p)])
+        out[f"spectrum, {tag}"] = (
+            "spectrum", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][bins:])
+        out[f"histogram, {tag}"] = (
+            "histogram", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][:bins])
+        out[f"both, {tag}"] = ("both", None, lambda r, c, p=pot: r["signatures"][c][("both", p)])
+    out["ShapeDNA (V=0 spectrum of the same operator)"] = out["spectrum, V=0"]
+    out["D2"] = ("L1", None, lambda r, c: r["baselines"][c]["D2"])
+    out["RGB"] = ("L1", None, lambda r, c: r["baselines"][c]["RGB"])
+    out["D2+RGB"] = ("L1+", None, None)
+    return out, bins
+
+
+def _query_matrix(kind, weights, Q, B, bins):
+    """``(NQ, NB)`` distances from each row of ``Q`` to each row of ``B``."""
+    from o3d_schrodinger.signature.kinds import kind_of
+
+    if kind == "L1":
+        return np.abs(Q[:, None, :] - B[None, :, :]).sum(axis=2)
+    k = kind_of(kind)
+    return np.stack([k.to_many(q, B, bins=bins, weights=weights) for q in Q])
+
+
+def _self_matrix(kind, weights, S, bins):
+    from o3d_schrodinger.signature.kinds import kind_of
+
+    if kind == "L1":
+        return np.abs(S[:, None, :] - S[None, :, :]).sum(axis=2)
+    return kind_of(kind).matrix(S, bins=bins, weights=weights)
+
+
+def score_benchmark(results, labels) -> dict:
+    """Scores of every method in every protocol.
+
+    Parameters
+    ----------
+    results : list of dict
+        :func:`benchmark_task` of each file, in the order of ``labels``.
+    labels : list of str
+
+    Returns
+    -------
+    dict
+        ``{"protocols": {protocol: {method: scores}}}``; ``category`` scores are those of
+        :func:`~o3d_schrodinger.retrieval.measuring.metrics.retrieval_metrics` (without the matrix),
+        ``decimated`` and ``cloud`` scores are ``hits``, ``class_hits``, ``n`` and
+        ``nearest`` (the file each query found).
+    """
+    methods, bins = _methods(results)
+    lab = np.asarray(labels)
+    names = [r["file"] for r in results]
+    n = len(results)
+    mats = {}
+    out = {p: {} for p in PROTOCOLS}
+    for name, (kind, weights, get) in methods.items():
+        if kind == "L1+":
+            continue
+        base = np.stack([get(r, "original") for r in results]) if get else None
+        if base is None or any(v is None for v in base):
+            continue
+        D = _self_matrix(kind, weights, base, bins)
+        mats[name] = {"category": D}
+        for copy in ("decimated", "cloud"):
+            Q = np.stack([get(r, copy) for r in results])
+            mats[name][copy] = _query_matrix(kind, weights, Q, base, bins)
+    if "D2" in mats and "RGB" in mats:
+        mats["D2+RGB"] = {p: mats["D2"][p] + mats["RGB"][p] for p in PROTOCOLS}
+    for name in methods:
+        if name not in mats:
+            continue
+        m = retrieval_metrics(mats[name]["category"], labels)
+        out["category"][name] = {key: m[key] for key in ("n", "queries", *_METRICS)}
+        for copy in ("decimated", "cloud"):
+            Dq = mats[name][copy]
+            nearest = np.argmin(Dq, axis=1)
+            out[copy][name] = {"n": n, "hits": int(np.sum(nearest == np.arange(n))),
+                               "class_hits": int(np.sum(lab[nearest] == lab)),
+                               "nearest": [names[j] for j in nearest]}
+    return {"protocols": out}
+
+
+def format_benchmark(doc: dict) -> str:
+    """The three tables of a benchmark document (markdown), one row per method.
+
+    Parameters
+    ----------
+    doc : dict
+        :func:`run_benchmark`'s document.
+
+    Returns
+    -------
+    str
+    """
+    cat, dec, cld = (doc["protocols"][p] for p in PROTOCOLS)
+    n = len(doc.get("files", ())) or next(iter(dec.values()))["n"]
+    lines = [f"| method | category: nearest | second | FT | mAP | decimated copy finds its "
+             f"original | cloud finds its mesh | cloud finds its class |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for name, c in cat.items():
+        q = c["queries"]
+        lines.append(f"| {name} | {c['nearest_correct']}/{q} | {c['second_nearest_correct']}/{q} | "
+                     f"{c['first_tier']:.3f} | {c['map']:.3f} | {dec[name]['hits']}/{n} | "
+                     f"{cld[name]['hits']}/{n} | {cld[name]['class_hits']}/{n} |")
+    return "\n".join(lines)
+
+
+def benchmark_document(doc: dict) -> dict:
+    """``doc`` with plain JSON types (for :func:`~o3d_schrodinger.retrieval.measuring.evaluation.write_json`).
+
+    Parameters
+    ----------
+    doc : dict
+
+    Returns
+    -------
+    dict
+    """
+    def plain(x):
+        if isinstance(x, dict):
+            return {str(k): plain(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [plain(v) for v in x]
+        if isinstance(x, np.generic):
+            return x.item()
+        if isinstance(x, np.ndarray):
+            return x.tolist()
+        return x
+    return plain(doc)

@@ -1,0 +1,651 @@
+"""Folders of meshes: listing, labels, and signatures computed in parallel with an on-disk cache.
+
+Folder contract
+---------------
+* Meshes are the files directly in the folder (not in sub-folders) whose suffix is one of
+  :data:`MESH_SUFFIXES` (case-insensitive), sorted by name.
+* ``labels.csv`` (optional): a header row with at least the columns ``file`` and ``class``
+  (other columns are ignored); ``file`` is the mesh's file name inside the folder.
+
+Cache
+-----
+One ``.npz`` per (file content, parameters): ``<cache>/<params_key>/<sha256 of the file>.npz``
+(:class:`~o3d_schrodinger.retrieval.storing.cache.SignatureCache`). Renaming or copying a file reuses its entry;
+changing one byte of it, or any signature parameter, or the package version, computes it anew.
+Files are written to a temporary name, flushed to disk (``fsync``) and moved into place with
+``os.replace``, so an interrupted run or a crash never leaves a partial entry; an entry that
+cannot be read all the same (cut short, not a zip) is a miss with one
+:class:`~o3d_schrodinger.errors.CacheWarning`, and is written anew. The default folder is
+``$XDG_CACHE_HOME/o3d_schrodinger`` (``~/.cache/o3d_schrodinger``); after each run that wrote
+entries the folder is trimmed to ``O3DS_CACHE_MAX_MB`` (:func:`~o3d_schrodinger.retrieval.storing.cache.evict`).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import logging
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from o3d_schrodinger._version import __version__
+from o3d_schrodinger.errors import CacheWarning
+from o3d_schrodinger.files import os_reason
+from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cache_dir, evict, json_default
+from o3d_schrodinger.retrieval.running.executor import Executor, WorkerPool, open_executor, resolve_workers
+from o3d_schrodinger.discretization.opencl import ensure_pocl_cache, prepare_environment
+from o3d_schrodinger.parameters import resolve as resolve_option_values
+from o3d_schrodinger.pipeline import describe, describe_defaults, describe_each
+from o3d_schrodinger.spectral.spectrum import usable_cpus
+
+__all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
+           "params_key", "normalize_params", "signature_task", "signature_set_task",
+           "compute_signatures", "compute_signature_sets", "task_params", "largest_first",
+           "default_cache_dir", "worker_pool", "Progress", "rewarn"]
+
+log = logging.getLogger(__name__)
+
+#: File suffixes Open3D reads as triangle meshes.
+MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
+#: describe() keywords that change no signature and are left out of the cache key.
+#: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
+_NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
+_CACHE_FORMAT = 2  # bump when the layout of a cache entry changes (2: digest and params_key)
+#: Bump when the numbers a signature is computed from change within one version (2: the eigen-
+#: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
+#: entry computed by the earlier code is not read as this code's.
+_NUMERICS = 2
+
+
+def list_meshes(folder) -> list[Path]:
+    """Mesh files directly inside ``folder``, sorted by name.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+
+    Returns
+    -------
+    list of pathlib.Path
+        Files whose suffix (any case) is in :data:`MESH_SUFFIXES`; subfolders are not searched.
+
+    Raises
+    ------
+    NotADirectoryError
+        ``folder`` is not a directory.
+    FileNotFoundError
+        It holds no file with a suffix of :data:`MESH_SUFFIXES`.
+    """
+    folder = Path(os.fspath(folder))
+    if not folder.is_dir():
+        raise NotADirectoryError(f"{folder}: not a directory")
+    paths = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES),
+                   key=lambda p: p.name)
+    if not paths:
+        raise FileNotFoundError(f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)})")
+    return paths
+
+
+def read_labels(csv_path) -> dict[str, str]:
+    """``{file name: class}`` from a CSV with the columns ``file`` and ``class``.
+
+    Other columns are ignored; surrounding spaces are stripped. Blank lines are skipped.
+
+    Parameters
+    ----------
+    csv_path : str or os.PathLike
+        A UTF-8 CSV file.
+
+    Returns
+    -------
+    dict of str to str
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        Missing header or columns, an empty ``file`` or ``class`` cell, or a file listed twice;
+        the message names the CSV file and the line. Also for a file that is not UTF-8 text.
+    """
+    csv_path = Path(os.fspath(csv_path))
+    if not csv_path.is_file():
+        raise FileNotFoundError(f"{csv_path}: no such labels file")
+    try:
+        return _read_labels(csv_path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{csv_path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save the "
+                         "labels file as UTF-8") from None
+
+
+def _read_labels(csv_path: Path) -> dict[str, str]:
+    with open(csv_path, newline="", encoding="utf-8-sig") as fh:
+        reader = csv.DictReader(fh)
+        fields = [f.strip() for f in (reader.fieldnames or [])]
+        missing = [c for c in ("file", "class") if c not in fields]
+        if missing:
+            raise ValueError(f"{csv_path}: the header must name the columns 'file' and 'class', "
+                             f"got {fields or 'no header'}")
+        reader.fieldnames = fields
+        labels: dict[str, str] = {}
+        for row in reader:
+            line = reader.line_num
+            if not any((v or "").strip() for v in row.values() if isinstance(v, str)):
+                continue
+            name = (row.get("file") or "").strip()
+            cls = (row.get("class") or "").strip()
+            if not name or not cls:
+                raise ValueError(f"{csv_path}, line {line}: empty 'file' or 'class' cell "
+                                 f"(file={name!r}, class={cls!r})")
+            if name in labels:
+                raise ValueError(f"{csv_path}, line {line}: {name!r} is listed twice")
+            labels[name] = cls
+    if not labels:
+        raise ValueError(f"{csv_path}: no label rows")
+    return labels
+
+
+def labels_from_names(paths) -> list[str]:
+    """Class of each file guessed from its name: the stem without trailing digits, ``_`` or ``-``
+    (``cat10.ply`` -> ``cat``, ``horse_3.obj`` -> ``horse``).
+
+    Parameters
+    ----------
+    paths : iterable of str or os.PathLike
+
+    Returns
+    -------
+    list of str
+        One class per path (the whole stem when nothing would be left).
+    """
+    out = []
+    for p in paths:
+        stem = Path(p).stem
+        cls = stem.rstrip("0123456789").rstrip("_-") or stem
+        out.append(cls)
+    return out
+
+
+def file_digest(path) -> str:
+    """SHA-256 of the file's bytes, as 64 hex digits.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened or read.
+    """
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def normalize_params(params) -> dict:
+    """``params`` checked (:func:`o3d_schrodinger.parameters.resolve`), with every
+    :func:`~o3d_schrodinger.describe` default filled in (``t0=None`` becomes the current default
+    value) and the keywords that change no signature left out; ``TypeError`` for a name
+    ``describe`` does not take.
+
+    Parameters
+    ----------
+    params : dict or None
+        :func:`~o3d_schrodinger.describe` keyword arguments (None: all defaults).
+
+    Returns
+    -------
+    dict
+        A new dict; ``smoothing`` is 0.0 for a potential that does not use the gradient.
+
+    Raises
+    ------
+    TypeError
+        ``params`` not a dict, or a name ``describe`` does not take.
+    ValueError
+        A value out of range (an unknown ``potential``, ``k=0``, ...).
+    """
+    if params is None:
+        params = {}
+    if not isinstance(params, dict):
+        raise TypeError(f"params must be a dict of describe() keywords, got {type(params).__name__}")
+    defaults = describe_defaults()  # pipeline's own describe, also while a test wraps ours
+    unknown = sorted(set(params) - set(defaults))
+    if unknown:
+        raise TypeError(f"params has names describe() does not take: {unknown}; "
+                        f"expected some of {sorted(defaults)}")
+    full = resolve_option_values({**defaults, **params})
+    if full["potential"] not in ("log-gradient", "gradient"):
+        full["smoothing"] = 0.0  # smoothing acts on the gradient only: same signature, same key
+    return {k: v for k, v in full.items() if k not in _NOT_IN_KEY}
+
+
+def params_key(params: dict) -> str:
+    """Stable hash (16 hex digits of SHA-256) of the signature parameters.
+
+    The hashed text is the JSON (sorted keys) of :func:`normalize_params` plus the package
+    version, so ``{}`` and ``{"k": 100}`` give the same key while the default is 100, and a new
+    default or a new version gives a new key.
+
+    Parameters
+    ----------
+    params : dict or None
+        :func:`~o3d_schrodinger.describe` keyword arguments.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    TypeError
+        As :func:`normalize_params`, or a value that is not JSON-able (see
+        :func:`~o3d_schrodinger.retrieval.storing.cache.json_default`).
+    ValueError
+        As :func:`normalize_params`.
+    """
+    payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT,
+               "numerics": _NUMERICS}
+    text = json.dumps(payload, sort_keys=True, default=json_default)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def signature_task(path: str, params: dict) -> dict:
+    """Signature of one mesh file: the unit of work of :func:`compute_signatures` (picklable).
+
+    Sets a private ``POCL_CACHE_DIR`` when unset (see
+    :func:`~o3d_schrodinger.discretization.opencl.ensure_pocl_cache`), and calls
+    ``describe(path, **params)``. Warnings raised inside are caught and returned (a worker's
+    stderr is not the user's).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The mesh file.
+    params : dict or None
+        :func:`~o3d_schrodinger.describe` keyword arguments.
+
+    Returns
+    -------
+    dict
+        ``file`` (name), ``digest`` (:func:`file_digest`), ``signature`` ``(bins,)`` ndarray,
+        ``params`` (``Description.params``), ``timings`` (seconds per stage, plus ``total``) and
+        ``warnings`` (list of ``(category, message)``).
+
+    Raises
+    ------
+    Exception
+        Whatever :func:`~o3d_schrodinger.describe` raises for the file (e.g.
+        :class:`~o3d_schrodinger.errors.MeshFileError`, ``InvalidMeshError``, ``TypeError`` for
+        a bad keyword), and ``OSError`` when the file cannot be read.
+    """
+    ensure_pocl_cache()
+    path = os.fspath(path)
+    digest = file_digest(path)
+    start = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        desc = describe(path, **(params or {}))
+    timings = dict(desc.timings)
+    timings["total"] = time.perf_counter() - start
+    return {"file": Path(path).name, "digest": digest, "signature": np.asarray(desc.signature),
+            "params": desc.params, "timings": timings,
+            "warnings": [(w.category, str(w.message)) for w in caught]}
+
+
+def signature_set_task(path: str, param_sets: list) -> list:
+    """Signatures of one mesh file under several parameter sets (picklable): the file is read
+    and discretised once for the sets that build it alike (:func:`~o3d_schrodinger.describe_each`),
+    so two potentials of one shape cost one input stage.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    param_sets : list of dict
+        :func:`~o3d_schrodinger.describe` keyword arguments, one dict per signature.
+
+    Returns
+    -------
+    list
+        Per set, a dict as :func:`signature_task` returns (each with the warnings of the shared
+        stages, and ``timings["total"]`` its own stages' time), or the exception that
+        :func:`signature_task` would have raised for it: a set that fails costs no other set.
+
+    Raises
+    ------
+    OSError
+        The file cannot be read for its digest.
+    """
+    ensure_pocl_cache()
+    path = os.fspath(path)
+    digest = file_digest(path)
+    out = []
+    for desc, caught in describe_each(path, [dict(p or {}) for p in param_sets]):
+        if isinstance(desc, Exception):
+            out.append(desc)
+            continue
+        timings = dict(desc.timings)
+        timings["total"] = float(sum(desc.timings.values()))
+        out.append({"file": Path(path).name, "digest": digest,
+                    "signature": np.asarray(desc.signature), "params": desc.params,
+                    "timings": timings, "warnings": [(w.category, str(w.message)) for w in caught]})
+    return out
+
+
+# --------------------------------------------------------------------------- driver
+class Progress:
+    """Progress of a run over files on stderr: ``step()`` per finished item, ``close()`` at the
+    end (:class:`o3d_schrodinger.progress.Task`: counts, time so far and ETA).
+
+    Parameters
+    ----------
+    total : int
+        How many items.
+    enabled : bool, optional
+        ``True``: a bar redrawn in place; ``None``: a bar when stderr is a terminal, otherwise,
+        inside :func:`o3d_schrodinger.progress.reporting` (the command line), a line every few
+        seconds (:data:`o3d_schrodinger.progress.INTERVAL`) once the run has taken
+        :data:`o3d_schrodinger.progress.MIN_SECONDS`; ``False``: nothing.
+    label : str
+        The word before the bar.
+    """
+
+    def __init__(self, total, enabled=None, label="signatures"):
+        from o3d_schrodinger.progress import MIN_SECONDS, Task
+        from o3d_schrodinger.progress import enabled as reporting_on
+
+        tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        bar = True if enabled else tty
+        self.label, self.total, self.cached = label, total, 0
+        # None: a bar on a terminal; lines elsewhere only where reporting is on (the command
+        # line), so a library call stays quiet
+        self.enabled = bool(enabled) or (enabled is None and (tty or reporting_on()))
+        self._task = Task(label, total, enabled=self.enabled, bar=bar,
+                          min_seconds=0.0 if bar else MIN_SECONDS)
+        self.start = self._task.start
+
+    @property
+    def done(self):
+        return self._task.done
+
+    def step(self, cached=False):
+        """One more item done (``cached``: read from the cache)."""
+        self.cached += bool(cached)
+        self._task.step(extra=f"{self.cached} cached")
+
+    def break_line(self):
+        """End the bar's line so that a message can follow on its own line."""
+        self._task.break_line()
+
+    def close(self):
+        """End the bar's line (or print the last line)."""
+        if self.total:
+            self._task.close()
+
+
+def rewarn(result: dict, stacklevel: int = 2) -> None:
+    """Raise again here the warnings :func:`signature_task` caught, naming the file.
+
+    Parameters
+    ----------
+    result : dict
+        A result of :func:`signature_task` (or :func:`compute_signatures`): its ``file`` and
+        ``warnings`` (list of ``(category, message)``) are read.
+    stacklevel : int
+        As for :func:`warnings.warn`, counted from the caller of this function.
+    """
+    name = result["file"]
+    for category, message in result.get("warnings", ()):
+        warnings.warn(message if name in message else f"{name}: {message}", category,
+                      stacklevel=stacklevel + 1)
+
+
+def task_params(params: dict, executor: Executor) -> dict:
+    """``params`` for one task run by ``executor``: with ``threads`` set to the task's share of
+    the CPUs (``cpus // workers``, 1 on a Dask scheduler's machines) unless given, so that
+    parallel tasks do not each take every core (two processes with two solver threads each on
+    two cores took 5-10 % longer than with one; ``threads`` changes no signature).
+
+    Parameters
+    ----------
+    params : dict
+        :func:`~o3d_schrodinger.describe` keywords.
+    executor : Executor
+
+    Returns
+    -------
+    dict
+        A new dict.
+    """
+    out = dict(params)
+    if "threads" not in out and executor.workers > 1:
+        out["threads"] = 1 if executor.mode == "dask" else max(1, usable_cpus() // executor.workers)
+    return out
+
+
+def largest_first(paths, executor: Executor) -> list[int]:
+    """The order in which to hand the files ``paths`` to ``executor``: largest first when it
+    runs several tasks at once (a run then ends on a short task, not on a long one that started
+    last), as given otherwise.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+    executor : Executor
+
+    Returns
+    -------
+    list of int
+        Indices into ``paths``.
+    """
+    order = list(range(len(paths)))
+    if executor.workers > 1:
+        order.sort(key=lambda i: -os.stat(paths[i]).st_size)
+    return order
+
+
+def worker_pool(workers=None) -> WorkerPool:
+    """A :class:`~o3d_schrodinger.retrieval.running.executor.WorkerPool` of ``workers`` processes
+    (default: the usable CPUs), to share between several :func:`compute_signatures` calls
+    (``executor=``).
+
+    Parameters
+    ----------
+    workers : int, optional
+        A positive number of processes.
+
+    Returns
+    -------
+    WorkerPool
+        To be closed by the caller (a context manager).
+
+    Raises
+    ------
+    ValueError
+        ``workers`` not a positive integer nor None.
+    """
+    return WorkerPool(resolve_workers(workers))
+
+
+def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
+                       executor=None) -> list[dict]:
+    """Signatures of many mesh files: one file per task, cached on disk.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        ``N`` mesh files.
+    params : dict
+        Keywords of :func:`~o3d_schrodinger.describe` (``{}`` for the defaults).
+    workers : int, optional
+        Worker processes (:class:`~o3d_schrodinger.retrieval.running.executor.WorkerPool`); default: the CPUs
+        this process may use. ``1`` computes in this process. Never more processes than files
+        to compute.
+    cache_dir : path-like, None or False
+        Cache folder; ``None``: :func:`default_cache_dir`; ``False``: no cache. After a run that
+        wrote entries the folder is trimmed to its size limit
+        (:func:`~o3d_schrodinger.retrieval.storing.cache.evict`).
+    progress : bool, optional
+        Progress bar on stderr; ``None``: only when stderr is a terminal.
+    executor : Executor, optional
+        Where to compute (any :class:`~o3d_schrodinger.retrieval.running.executor.Executor`: a pool to reuse, see
+        :func:`worker_pool`, or a Dask one) instead of an executor opened for this call;
+        ``workers`` is then ignored. The first task that fails raises its exception here.
+
+    Returns
+    -------
+    list of dict
+        ``N`` dicts in the order of ``paths``: the keys of :func:`signature_task` (``signature``
+        a ``(bins,)`` ndarray) plus ``path`` (str) and ``cached`` (bool). Warnings caught in the
+        workers (repairs, for example) are stored with the cache entry and raised again here on
+        every run, naming their file.
+    """
+    return compute_signature_sets(paths, [params], workers=workers, cache_dir=cache_dir,
+                                  progress=progress, executor=executor)[0]
+
+
+def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, progress=None,
+                           executor=None) -> list[list[dict]]:
+    """:func:`compute_signatures` for several parameter sets at once (the potentials of an
+    evaluation): one task per file computes every set not in the cache
+    (:func:`signature_set_task`), reading and discretising the file once.
+
+    Parameters
+    ----------
+    paths : sequence of str or path-like
+        ``N`` mesh files.
+    param_sets : sequence of dict
+        ``P`` dicts of :func:`~o3d_schrodinger.describe` keywords.
+    workers, cache_dir, progress, executor
+        As for :func:`compute_signatures` (the progress bar counts ``N P`` signatures).
+
+    Returns
+    -------
+    list of list of dict
+        ``P`` lists (in the order of ``param_sets``), each as :func:`compute_signatures` returns
+        for its set. Every signature equals the one :func:`compute_signatures` computes for that
+        set alone, bit for bit, and has its own cache entry.
+    """
+    paths = [Path(os.fspath(p)) for p in paths]
+    for p in paths:
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: no such mesh file")
+    sets = [dict(params or {}) for params in param_sets]
+    if not sets:
+        raise ValueError("param_sets is empty: give at least one dict of describe() keywords")
+    keys = [params_key(params) for params in sets]  # also validates the names
+    nworkers = resolve_workers(workers)
+    if executor is not None and not isinstance(executor, Executor):
+        raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
+    prepare_environment()
+    cache = None if cache_dir is False else SignatureCache(cache_dir)
+    store = _CacheWriter(cache)
+    bar = Progress(len(paths) * len(sets), progress)
+
+    results: list[list[dict | None]] = [[None] * len(paths) for _ in sets]
+    todo = []  # (file index, indices of the sets it still needs)
+    for i, p in enumerate(paths):
+        missing = list(range(len(sets)))
+        if cache is not None:
+            digest = file_digest(p)
+            missing = []
+            for s, key in enumerate(keys):
+                hit = cache.load(key, digest)
+                if hit is None:
+                    missing.append(s)
+                    continue
+                results[s][i] = {"file": p.name, "digest": digest, **hit, "path": str(p),
+                                 "cached": True}
+                rewarn(results[s][i])
+                bar.step(cached=True)
+        if missing:
+            todo.append((i, missing))
+    log.info("%d of %d signatures cached, %d to compute (params keys %s)",
+             len(paths) * len(sets) - sum(len(m) for _, m in todo), len(paths) * len(sets),
+             sum(len(m) for _, m in todo), ", ".join(keys))
+
+    written = 0
+    try:
+        if todo:
+            own = executor is None
+            ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
+            todo = [todo[j] for j in largest_first([paths[i] for i, _ in todo], ex)]
+            try:
+                if len(sets) == 1:  # one set: the plain task
+                    fn = signature_task
+                    tasks = [((str(paths[i]), task_params(sets[0], ex)), {}) for i, _ in todo]
+                else:
+                    fn = signature_set_task
+                    tasks = [((str(paths[i]), [task_params(sets[s], ex) for s in missing]), {})
+                             for i, missing in todo]
+                for j, outcome in ex.run(fn, tasks, [str(paths[i]) for i, _ in todo]):
+                    if isinstance(outcome, BaseException):
+                        raise outcome
+                    i, missing = todo[j]
+                    outcomes = [outcome] if fn is signature_task else outcome
+                    failed = None  # a set that failed: raised after the file's other sets are kept
+                    for s, one in zip(missing, outcomes):
+                        if isinstance(one, BaseException):
+                            failed = failed or one
+                            continue
+                        written += store(keys[s], one["digest"], one)
+                        results[s][i] = {**one, "path": str(paths[i]), "cached": False}
+                        rewarn(results[s][i])
+                        bar.step()
+                    if failed is not None:
+                        raise failed
+            finally:
+                if own:
+                    ex.close()
+    finally:
+        bar.close()
+        if written:
+            try:
+                evict(cache.root)
+            except OSError as exc:
+                warnings.warn(f"signature cache {cache.root}: its size limit could not be "
+                              f"applied ({exc})", CacheWarning, stacklevel=2)
+    return results
+
+
+class _CacheWriter:
+    """``store(key, digest, result) -> 1 or 0``: writes cache entries while it can. The cache
+    is an optimisation: a folder that cannot be written (a file, read-only, full, damaged) gets
+    one :class:`~o3d_schrodinger.errors.CacheWarning`, at the start when it can be seen then,
+    and the run goes on without storing."""
+
+    def __init__(self, cache):
+        self.cache, self.off = cache, cache is None
+        if cache is not None:
+            why = cache.unwritable()
+            if why is not None:
+                self._give_up(why)
+
+    def _give_up(self, why):
+        self.off = True
+        warnings.warn(f"signature cache {self.cache.root} cannot be written ({why}): the "
+                      "signatures are computed but not stored (--cache DIR moves the cache, "
+                      "--no-cache turns it off)", CacheWarning, stacklevel=4)
+
+    def __call__(self, key, digest, result) -> int:
+        if self.off:
+            return 0
+        try:
+            self.cache.store(key, digest, result)
+        except OSError as exc:
+            self._give_up(os_reason(exc))
+            return 0
+        return 1

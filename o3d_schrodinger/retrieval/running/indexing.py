@@ -1,0 +1,172 @@
+"""A folder into an index: the signatures an index lacks computed on an executor and stored.
+
+:func:`index_folder` plans with the index (:meth:`~o3d_schrodinger.retrieval.storing.index.SignatureIndex.plan`:
+only new or changed files), runs the signature tasks
+(:func:`~o3d_schrodinger.retrieval.running.collection.signature_task`) on any executor and
+commits each shape as it arrives.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import warnings
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from o3d_schrodinger.retrieval.running.collection import (Progress, largest_first, list_meshes,
+                                                          read_labels, rewarn, signature_task,
+                                                          task_params)
+from o3d_schrodinger.retrieval.running.executor import open_executor
+from o3d_schrodinger.retrieval.storing.index import SignatureIndex
+
+__all__ = ["IndexSummary", "index_folder"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class IndexSummary:
+    """What :func:`index_folder` did.
+
+    Attributes
+    ----------
+    added, replaced, skipped, relabelled : int
+        Shapes new in the index, rewritten because their file changed, left as they were
+        (same bytes), and left but given another class.
+    pruned : list of str
+        Keys removed because their file is gone (``prune=True``).
+    failed : list of (str, str)
+        ``(file name, one-line error)`` of each file whose signature could not be computed.
+    missing : list of str
+        Keys whose file is gone, kept (``prune=False``).
+    duplicates : int
+        Indexed shapes with the same bytes as another indexed file.
+    total : int
+        Shapes in the index afterwards.
+    """
+
+    added: int = 0
+    replaced: int = 0
+    skipped: int = 0
+    relabelled: int = 0
+    pruned: list = field(default_factory=list)
+    failed: list = field(default_factory=list)
+    missing: list = field(default_factory=list)
+    duplicates: int = 0
+    total: int = 0
+
+
+def _one_line(exc) -> str:
+    text = " ".join(str(exc).split("\n")[0].split())
+    return text or type(exc).__name__
+
+
+def _folder_labels(folder: Path, labels) -> dict:
+    if isinstance(labels, dict):
+        return dict(labels)
+    label_file = Path(os.fspath(labels)) if labels is not None else folder / "labels.csv"
+    return read_labels(label_file) if labels is not None or label_file.is_file() else {}
+
+
+def index_folder(folder, db, params, *, labels=None, executor=None, workers=None, new=False,
+                 prune=False, progress=None, on_failure=None) -> IndexSummary:
+    """Compute the signature of every mesh in ``folder`` that ``db`` lacks, and store it.
+
+    Incremental: files already indexed with the same bytes are skipped, changed files replaced.
+    Each shape is committed as soon as its signature arrives (an interrupted run loses nothing
+    finished; a rerun completes it), and a file that fails never costs another file its entry:
+    its own stale entry is removed and the others go on.
+
+    Parameters
+    ----------
+    folder : path-like
+        Folder of mesh files (:func:`~o3d_schrodinger.retrieval.running.collection.list_meshes`).
+    db : path-like
+        Index file, created when missing (:class:`SignatureIndex`).
+    params : dict
+        :func:`~o3d_schrodinger.describe` keywords of the index.
+    labels : path-like or dict, optional
+        A labels CSV (``file,class``) or ``{file name: class}``; default ``folder/labels.csv``
+        when present.
+    executor : Executor, optional
+        Where signatures are computed (:mod:`~o3d_schrodinger.retrieval.running.executor`; any mode). Default:
+        one opened for this call from ``workers``.
+    workers : int, optional
+        Processes of that default executor (default: the usable CPUs; ``1``: this process).
+    new : bool
+        Discard what ``db`` holds (needed to change the parameters of an index).
+    prune : bool
+        Remove indexed shapes whose file no longer exists; without it they are kept and one
+        ``UserWarning`` counts them.
+    progress : bool, optional
+        Progress bar on stderr; ``None``: when stderr is a terminal.
+    on_failure : callable, optional
+        ``on_failure(name, message, removed)`` as each file fails (``removed``: its previous
+        entry was deleted); default: a log record at WARNING.
+
+    Returns
+    -------
+    IndexSummary
+    """
+    from o3d_schrodinger.discretization.opencl import prepare_environment
+
+    folder = Path(os.fspath(folder))
+    if not folder.is_dir():
+        raise ValueError(f"must be a folder of mesh files, got {os.fspath(folder)!r}")
+    prepare_environment()
+    table = _folder_labels(folder, labels)
+    paths = [Path(p).absolute() for p in list_meshes(folder)]  # keep link names
+    if on_failure is None:
+        def on_failure(name, message, removed):
+            log.warning("failed: %s: %s%s", name, message,
+                        " (its previous entry is removed)" if removed else "")
+    out = IndexSummary()
+    counts = Counter()
+    with SignatureIndex(db, params, new=new) as idx:
+        out.pruned = idx.prune() if prune else []
+        todo, skipped = idx.plan(paths)
+        out.skipped = len(skipped)
+        out.relabelled = idx.set_classes({idx.key(p): table[p.name] for p in skipped
+                                          if p.name in table})
+        log.info("%d mesh files: %d to compute, %d already indexed", len(paths), len(todo),
+                 len(skipped))
+        bar = Progress(len(todo), progress)
+        own = executor is None and bool(todo)
+        ex = open_executor(workers=workers, tasks=len(todo)) if own else executor
+        try:
+            if todo:
+                todo = [todo[j] for j in largest_first(todo, ex)]
+                tasks = [((str(p), task_params(params, ex)), {}) for p in todo]
+                for i, outcome in ex.run(signature_task, tasks, [str(p) for p in todo]):
+                    path = todo[i]
+                    bar.step()
+                    if isinstance(outcome, BaseException):  # this file's own stale entry only
+                        out.failed.append((path.name, _one_line(outcome)))
+                        removed = idx.remove(idx.key(path))
+                        bar.break_line()
+                        on_failure(path.name, _one_line(outcome), removed)
+                        continue
+                    rewarn(outcome, stacklevel=2)
+                    what = idx.add({**outcome, "path": str(path)}, label=table.get(path.name))
+                    counts[what] += 1
+                    log.info("%s %s", what, outcome["file"])
+        finally:
+            bar.close()
+            if own:
+                ex.close()
+        out.added, out.replaced = counts["added"], counts["replaced"]
+        out.missing = [] if prune else idx.missing()
+        if out.missing:
+            shown = ", ".join(out.missing[:3]) + (", ..." if len(out.missing) > 3 else "")
+            warnings.warn(f"{db}: {len(out.missing)} indexed shapes have no file any more "
+                          f"({shown}); `index --prune` removes them", UserWarning, stacklevel=2)
+        digests = Counter(idx.digests().values())
+        out.duplicates = sum(n - 1 for n in digests.values() if n > 1)
+        if out.duplicates:
+            warnings.warn(f"{db}: {out.duplicates} indexed shapes have the same bytes as another "
+                          "indexed file (the same shape under two names)", UserWarning,
+                          stacklevel=2)
+        out.total = len(idx)
+    return out

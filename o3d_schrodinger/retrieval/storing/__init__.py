@@ -1,0 +1,5 @@
+"""Retrieval, storing: what outlives a run.
+
+``index`` (the SQLite index of signatures, labels and their parameter set, queried by the
+signature's distance) and ``cache`` (signatures cached per file digest and parameter set).
+"""

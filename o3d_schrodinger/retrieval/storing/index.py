@@ -1,0 +1,651 @@
+"""A SQLite index of signatures, labels and the parameter set they were computed with.
+
+Layout (stdlib :mod:`sqlite3`, WAL journal)
+-------------------------------------------
+``meta(key, value)``
+    ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.retrieval.running.collection.params_key` of the
+    :func:`~o3d_schrodinger.describe` keyword arguments), ``params_json`` (those arguments) and
+    ``bins``. One index holds signatures of one parameter set only: opening it with other
+    parameters raises :class:`IndexParameterError` unless a new index is asked for.
+``shapes(file, digest, class, bins, signature, params_json, timings_json, added)``
+    One row per shape, keyed by the file's path *relative to the folder of the index file*
+    (``shapes/cat0.ply``; POSIX separators), so same-named files of two folders are two
+    shapes and a file that no longer exists can be found (:meth:`SignatureIndex.missing`,
+    :meth:`SignatureIndex.prune`); ``signature`` is a little-endian float64 BLOB of
+    ``bins`` values, ``digest`` the sha256 of the mesh file's bytes, ``params_json`` the
+    shape's own :attr:`~o3d_schrodinger.Description.params`.
+
+Durability
+----------
+Every shape is written in its own transaction (``BEGIN IMMEDIATE`` ... ``COMMIT``) with
+``synchronous=FULL``: a process killed at any moment (SIGKILL included) loses no committed
+shape and leaves no partial row, and a rerun with :meth:`SignatureIndex.plan` computes only
+what is missing or changed.
+
+Damage
+------
+Opening runs ``PRAGMA quick_check`` and checks the tables' columns: a damaged file, or a
+database whose tables have another layout, is refused with :class:`IndexFileError` before
+anything is written, and every later SQLite error is an :class:`IndexFileError` naming the
+file. Without ``params`` the file is opened read-only (a read-only folder works). A busy
+timeout is set before anything else and switching to WAL is retried, so processes creating the
+same new index at once wait for each other.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import os
+import sqlite3
+import time
+import urllib.parse
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from o3d_schrodinger.retrieval.measuring.metrics import (check_comparable, described, is_description,
+                                               signature_distances_to)
+from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, signature_length
+from o3d_schrodinger.errors import O3DSchrodingerError
+
+__all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
+           "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
+
+log = logging.getLogger(__name__)
+SCHEMA_VERSION = 2  # 2: shapes keyed by path relative to the index folder
+_COLUMNS = {"meta": {"key", "value"},
+            "shapes": {"file", "digest", "class", "bins", "signature", "params_json",
+                       "timings_json", "added"}}
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS shapes (
+    file TEXT PRIMARY KEY,
+    digest TEXT NOT NULL,
+    class TEXT,
+    bins INTEGER NOT NULL CHECK (bins > 0),
+    signature BLOB NOT NULL CHECK (length(signature) = 8 * bins),
+    params_json TEXT NOT NULL,
+    timings_json TEXT NOT NULL,
+    added REAL NOT NULL
+);
+"""
+
+
+class IndexParameterError(O3DSchrodingerError, ValueError):
+    """The index holds signatures of another parameter set than the one asked for."""
+
+
+class IndexFileError(O3DSchrodingerError, ValueError):
+    """The file is missing, not an SQLite database or not a signature index."""
+
+
+class IndexResetError(IndexParameterError):
+    """Another process started a new index (``--new``, other parameters) in the file while this
+    one was writing to it: this writer stops, and adds nothing to the new index."""
+
+
+def _params_key(params: dict) -> str:
+    from o3d_schrodinger.retrieval.running.collection import params_key
+
+    return params_key(params)
+
+
+def _canonical(params: dict) -> str:
+    if not isinstance(params, dict):
+        raise TypeError(f"params must be a dict of describe() keyword arguments, got {type(params).__name__}")
+    try:
+        return json.dumps(params, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"params must be JSON-serialisable, got {params!r} ({exc})") from exc
+
+
+def _difference(stored_json: str, params: dict) -> str:
+    """``"k: index 20, asked 21; ..."`` for the keys whose values differ."""
+    try:
+        stored = json.loads(stored_json)
+    except ValueError:
+        stored = {}
+    keys = sorted(set(stored) | set(params), key=str)
+    diff = [f"{k}: index {stored.get(k, '(unset)')!r}, asked {params.get(k, '(unset)')!r}"
+            for k in keys if stored.get(k, "(unset)") != params.get(k, "(unset)")]
+    return "; ".join(diff) or "same values but a different parameter key (another version?)"
+
+
+def _disk_full(exc) -> bool:
+    code = getattr(exc, "sqlite_errorcode", None)
+    return code == getattr(sqlite3, "SQLITE_FULL", 13) or "disk is full" in str(exc)
+
+
+def _guarded(method):
+    """Any ``sqlite3.Error`` inside ``method`` becomes an :class:`IndexFileError` naming the file
+    (a full disk says so: the transaction was rolled back, committed shapes are kept)."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.Error as exc:
+            if _disk_full(exc):
+                raise IndexFileError(f"{self.path}: cannot write the index (no space left on "
+                                     "device); the shapes committed so far are kept") from exc
+            raise IndexFileError(f"{self.path}: SQLite error ({type(exc).__name__}: {exc}); the "
+                                 "index may be damaged: rebuild it with --new") from exc
+    return wrapper
+
+
+def _retry_busy(fn, attempts: int = 50):
+    for i in range(attempts):
+        try:
+            return fn()
+        except sqlite3.OperationalError as exc:
+            text = str(exc).lower()
+            if ("locked" not in text and "busy" not in text) or i == attempts - 1:
+                raise
+            time.sleep(0.02 * (i + 1))
+
+
+class SignatureIndex:
+    """An open signature index (use as a context manager, or call :meth:`close`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.sqlite`` file.
+    params : dict, optional
+        :func:`~o3d_schrodinger.describe` keyword arguments. Given, the file is created when
+        missing and must otherwise hold signatures of exactly these parameters; omitted, the
+        file must exist and its stored parameters are used (:attr:`params`).
+    new : bool
+        With ``params``: discard what the file holds (any parameters) and start a new index.
+
+    Attributes
+    ----------
+    params : dict
+        The keyword arguments the index was built with (as given).
+    params_key : str
+        Their :func:`~o3d_schrodinger.retrieval.running.collection.params_key` at build time.
+    bins : int
+        Length of every stored signature.
+
+    Raises
+    ------
+    IndexParameterError
+        The file holds signatures of other parameters (and ``new`` is false).
+    IndexFileError
+        ``params`` omitted and the file is missing, or the file is not a signature index.
+    """
+
+    def __init__(self, path, params: dict | None = None, *, new: bool = False):
+        self.path = Path(path)
+        if params is None and not self.path.is_file():
+            raise IndexFileError(f"{self.path}: no such index file (build one with "
+                                 "`o3d-schrodinger index DIR --db FILE`)")
+        if params is None and new:
+            raise ValueError("new=True needs the params of the new index")
+        self.root = self.path.absolute().parent
+        self._con = None
+        existed = self.path.exists()
+        try:
+            self._connect(read_only=params is None)
+            self._setup(params, new)
+        except sqlite3.DatabaseError as exc:
+            self.close()
+            if not existed:
+                self._remove_new_file()
+            if _disk_full(exc):
+                raise IndexFileError(f"{self.path}: cannot write the index (no space left on "
+                                     "device)" + ("" if existed else "; no file was left")) from exc
+            raise IndexFileError(f"{self.path}: not a usable SQLite database ({exc})") from exc
+        except BaseException:
+            self.close()
+            if not existed:
+                self._remove_new_file()
+            raise
+
+    def _remove_new_file(self) -> None:
+        """Remove the file this object created before it could hold an index (and SQLite's
+        journal files), so a failed creation leaves no empty database behind."""
+        for suffix in ("", "-wal", "-shm", "-journal"):
+            try:
+                os.unlink(f"{self.path}{suffix}")
+            except OSError:
+                pass
+
+    def _connect(self, *, read_only: bool) -> None:
+        try:
+            if read_only:
+                uri = "file:" + urllib.parse.quote(str(self.path.absolute())) + "?mode=ro"
+                self._con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None)
+                try:
+                    self._con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+                except sqlite3.OperationalError:  # WAL in a read-only folder: no -shm file
+                    self._con.close()
+                    self._con = sqlite3.connect(uri + "&immutable=1", uri=True, timeout=60.0,
+                                                isolation_level=None)
+            else:
+                self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
+            self._con.execute("PRAGMA busy_timeout = 60000")
+        except sqlite3.Error as exc:
+            raise IndexFileError(f"{self.path}: cannot be opened as SQLite ({exc})") from exc
+
+    # -- opening ---------------------------------------------------------------------------
+    def _check_file(self, tables):
+        con = self._con
+        rows = [r[0] for r in con.execute("PRAGMA quick_check").fetchall()]
+        if rows != ["ok"]:
+            raise IndexFileError(f"{self.path}: the SQLite file is damaged ({rows[0][:120]}); "
+                                 "rebuild it with `o3d-schrodinger index DIR --db FILE --new` or "
+                                 "another --db file")
+        for name, want in _COLUMNS.items():
+            if name in tables:
+                have = {r[1] for r in con.execute(f"PRAGMA table_info({name})").fetchall()}
+                if have != want:
+                    raise IndexFileError(f"{self.path}: an SQLite database but not a signature "
+                                         f"index (table {name!r} has columns {sorted(have)})")
+
+    def _setup(self, params, new):
+        con = self._con
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        self._check_file(tables)
+        if params is None:
+            if "meta" not in tables or "shapes" not in tables:
+                raise IndexFileError(f"{self.path}: not a signature index (no meta/shapes tables)")
+            self._read_meta()
+            return
+        con.execute("PRAGMA synchronous=FULL")
+        text = _canonical(params)
+        key = _params_key(params)
+        bins = params.get("bins", 120)
+        if not isinstance(bins, int) or isinstance(bins, bool) or bins < 1:
+            raise ValueError(f"params['bins'] must be a positive integer, got {bins!r}")
+        # the "bins" column and meta value hold the signature's length, which is the number of
+        # bins for the paper's histogram, k for the spectrum and bins + k for both
+        bins = signature_length(params.get("signature", DEFAULT_SIGNATURE), bins=bins,
+                                k=params.get("k", 100))
+        if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
+            raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
+                                 f"(tables {sorted(tables)})")
+        _retry_busy(lambda: con.execute("PRAGMA journal_mode=WAL").fetchall())
+        with self._transaction():
+            for stmt in filter(str.strip, _SCHEMA.split(";")):
+                con.execute(stmt)
+            stored = dict(con.execute("SELECT key, value FROM meta").fetchall())
+            if stored and stored.get("params_key") != key and not new:
+                raise IndexParameterError(
+                    f"{self.path} holds signatures of other parameters: "
+                    f"{_difference(stored.get('params_json', '{}'), params)}; use the index's options, "
+                    "another --db file, or --new to discard it and start again")
+            if stored and not new and stored.get("schema_version") != str(SCHEMA_VERSION):
+                raise IndexFileError(f"{self.path}: index schema version "
+                                     f"{stored.get('schema_version')}, this version writes "
+                                     f"{SCHEMA_VERSION}; rebuild it with --new")
+            if new or not stored:
+                n_old = con.execute("SELECT count(*) FROM shapes").fetchone()[0]
+                if n_old:
+                    log.warning("%s: discarding %d shapes of the previous index", self.path, n_old)
+                con.execute("DELETE FROM shapes")
+                con.execute("DELETE FROM meta")
+                con.executemany("INSERT INTO meta(key, value) VALUES (?, ?)", [
+                    ("schema_version", str(SCHEMA_VERSION)), ("params_key", key),
+                    ("params_json", text), ("bins", str(bins)),
+                    ("created", f"{time.time_ns()}-{os.getpid()}")])
+        self._read_meta()
+
+    def _read_meta(self):
+        meta = dict(self._con.execute("SELECT key, value FROM meta").fetchall())
+        missing = {"schema_version", "params_key", "params_json", "bins"} - meta.keys()
+        if missing:
+            raise IndexFileError(f"{self.path}: index metadata lacks {sorted(missing)}")
+        damaged = (f"{self.path}: the index metadata is damaged ({{}}); rebuild it with "
+                   "`o3d-schrodinger index DIR --db FILE --new`")
+        if str(meta["schema_version"]) != str(SCHEMA_VERSION):
+            raise IndexFileError(f"{self.path}: index schema version {meta['schema_version']!r}, "
+                                 f"this version reads {SCHEMA_VERSION}")
+        try:
+            params = json.loads(meta["params_json"])
+        except (TypeError, ValueError) as exc:
+            raise IndexFileError(damaged.format(f"params_json is not JSON: {exc}")) from None
+        if not isinstance(params, dict):
+            raise IndexFileError(damaged.format("params_json is not an object"))
+        try:
+            bins = int(meta["bins"])
+        except (TypeError, ValueError):
+            raise IndexFileError(damaged.format(f"bins is {meta['bins']!r}, not a number")) from None
+        try:
+            expected = signature_length(params.get("signature", DEFAULT_SIGNATURE),
+                                        bins=params.get("bins", 120), k=params.get("k", 100))
+        except (TypeError, ValueError) as exc:
+            raise IndexFileError(damaged.format(f"params_json holds {exc}")) from None
+        if bins != expected:
+            raise IndexFileError(damaged.format(
+                f"it says signatures have {bins} values, its parameters give {expected}"))
+        bad = self._con.execute("SELECT file, length(signature) FROM shapes WHERE bins != ? OR "
+                                "length(signature) != 8 * ? LIMIT 1", (bins, bins)).fetchone()
+        if bad is not None:
+            raise IndexFileError(damaged.format(
+                f"the entry {bad[0]!r} holds {bad[1]} bytes where {8 * bins} are expected"))
+        self.params = params
+        self.params_key = meta["params_key"]
+        self.bins = bins
+        created = meta.get("created")
+        self._created = created
+
+    @_guarded
+    def check_current(self) -> None:
+        """:class:`IndexParameterError` when this version of the package would compute the stored
+        parameters differently (their key changed: new defaults or a new version), so that a
+        new signature must not be compared with the indexed ones."""
+        now = _params_key(self.params)
+        if now != self.params_key:
+            raise IndexParameterError(
+                f"{self.path} was built with parameter key {self.params_key} but its parameters "
+                f"now give key {now} (another package version or defaults); rebuild it with "
+                "`o3d-schrodinger index DIR --db FILE --new`")
+
+    def _transaction(self, *, check=False):
+        """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on an error). With ``check``, the
+        meta table is read inside the write lock first: when another process has reset the index
+        (other parameters, ``--new``) since this one opened it, :class:`IndexResetError` is
+        raised before anything is written, so no row of the old parameters lands in the new
+        index."""
+        con = self._con
+        index = self
+
+        class _Tx:
+            def __enter__(self_):
+                _retry_busy(lambda: con.execute("BEGIN IMMEDIATE"))
+                if check:
+                    try:
+                        index._check_not_reset()
+                    except BaseException:
+                        con.execute("ROLLBACK")
+                        raise
+
+            def __exit__(self_, exc_type, exc, tb):
+                con.execute("COMMIT" if exc_type is None else "ROLLBACK")
+                return False
+
+        return _Tx()
+
+    def _check_not_reset(self) -> None:
+        row = self._con.execute("SELECT value FROM meta WHERE key = 'params_key'").fetchone()
+        created = self._con.execute("SELECT value FROM meta WHERE key = 'created'").fetchone()
+        if row is None or row[0] != self.params_key or \
+                (created[0] if created else None) != self._created:
+            raise IndexResetError(
+                f"{self.path}: the index was reset by another process (a new index"
+                + (f" with parameter key {row[0]}" if row and row[0] != self.params_key else "")
+                + ") while this one was writing to it; nothing more is added: run `index` "
+                "again with the new index's options, or another --db file")
+
+    def close(self) -> None:
+        if self._con is not None:
+            self._con.close()
+            self._con = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- contents --------------------------------------------------------------------------
+    @_guarded
+    def __len__(self) -> int:
+        return int(self._con.execute("SELECT count(*) FROM shapes").fetchone()[0])
+
+    @_guarded
+    def digests(self) -> dict:
+        """``{file name: sha256}`` of every indexed shape."""
+        return dict(self._con.execute("SELECT file, digest FROM shapes").fetchall())
+
+    @_guarded
+    def plan(self, paths, *, digest=None):
+        """Split mesh files into those to compute and those already indexed unchanged.
+
+        Parameters
+        ----------
+        paths : sequence of path
+        digest : callable, optional
+            ``path -> str``; default :func:`~o3d_schrodinger.retrieval.running.collection.file_digest`.
+
+        Returns
+        -------
+        todo, skipped : list of Path
+            ``todo`` holds new files and files whose bytes changed since they were indexed.
+        """
+        if digest is None:
+            from o3d_schrodinger.retrieval.running.collection import file_digest as digest
+        known = self.digests()
+        todo, skipped = [], []
+        for p in map(Path, paths):
+            (skipped if known.get(self.key(p)) == digest(p) else todo).append(p)
+        return todo, skipped
+
+    def key(self, path) -> str:
+        """The key of a mesh file: its path relative to the index file's folder (POSIX)."""
+        return Path(os.path.relpath(Path(path).absolute(), self.root)).as_posix()
+
+    @_guarded
+    def missing(self) -> list:
+        """Keys of indexed shapes whose file no longer exists (sorted)."""
+        return sorted(k for k in self.digests() if not (self.root / k).is_file())
+
+    @_guarded
+    def prune(self) -> list:
+        """Remove the shapes whose file no longer exists; returns their keys."""
+        gone = self.missing()
+        with self._transaction(check=True):
+            self._con.executemany("DELETE FROM shapes WHERE file = ?", [(k,) for k in gone])
+        return gone
+
+    @_guarded
+    def add(self, result: dict, *, label: str | None = None) -> str:
+        """Write one shape atomically (a changed file's row is replaced).
+
+        Parameters
+        ----------
+        result : dict
+            :func:`~o3d_schrodinger.retrieval.running.collection.signature_task` output: ``file`` (stored under
+            :meth:`key` of ``result["path"]`` when given, else as given), ``digest``,
+            ``signature`` ((bins,) float), ``params``, ``timings``.
+        label : str, optional
+            The shape's class.
+
+        Returns
+        -------
+        str
+            ``"added"`` or ``"replaced"``.
+        """
+        try:
+            name = self.key(result["path"]) if result.get("path") else str(result["file"])
+            digest = str(result["digest"])
+            sig = np.asarray(result["signature"], dtype=np.float64)
+            shape_params = json.dumps(result.get("params", {}), sort_keys=True, default=str)
+            timings = json.dumps(result.get("timings", {}), sort_keys=True, default=str)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"result must be a signature_task dict with file, digest and "
+                             f"signature; got keys {sorted(result) if isinstance(result, dict) else result!r}"
+                             f" ({exc})") from exc
+        if sig.shape != (self.bins,) or not np.all(np.isfinite(sig)):
+            raise ValueError(f"{name}: signature must be {self.bins} finite values (the index's "
+                             f"bins), got shape {sig.shape}")
+        blob = np.ascontiguousarray(sig, dtype="<f8").tobytes()
+        with self._transaction(check=True):
+            old = self._con.execute("SELECT 1 FROM shapes WHERE file = ?", (name,)).fetchone()
+            self._con.execute(
+                "INSERT OR REPLACE INTO shapes(file, digest, class, bins, signature, params_json, "
+                "timings_json, added) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                (name, digest, label, self.bins, blob, shape_params, timings, time.time()))
+        return "replaced" if old else "added"
+
+    @_guarded
+    def remove(self, file: str) -> bool:
+        """Delete the shape named ``file``; whether there was one."""
+        with self._transaction(check=True):
+            return self._con.execute("DELETE FROM shapes WHERE file = ?", (str(file),)).rowcount > 0
+
+    @_guarded
+    def set_classes(self, labels: dict) -> int:
+        """Update the class of indexed shapes named in ``labels``; returns how many changed."""
+        with self._transaction(check=True):
+            cur = self._con.executemany(
+                "UPDATE shapes SET class = ? WHERE file = ? AND class IS NOT ?",
+                [(str(c), str(f), str(c)) for f, c in labels.items()])
+            return max(cur.rowcount, 0)
+
+    @_guarded
+    def load(self):
+        """Every indexed shape, sorted by file name.
+
+        Returns
+        -------
+        files : list of str
+        classes : list of str or None
+        H : (N, bins) float64
+        """
+        rows = self._con.execute("SELECT file, class, signature FROM shapes ORDER BY file").fetchall()
+        files = [r[0] for r in rows]
+        classes = [r[1] for r in rows]
+        H = np.frombuffer(b"".join(r[2] for r in rows), dtype="<f8").astype(np.float64)
+        return files, classes, H.reshape(len(rows), self.bins)
+
+    @property
+    def kind(self) -> str:
+        """The signature kind of the indexed shapes (it decides the distance)."""
+        return self.params.get("signature", DEFAULT_SIGNATURE)
+
+    def query(self, signature, k: int = 10, *, allow_mismatch: bool = False) -> list:
+        """The ``k`` indexed shapes nearest to ``signature`` (see :func:`query`).
+
+        ``signature`` is a :class:`~o3d_schrodinger.pipeline.Description` made with the index's
+        parameters (``describe(mesh, **index.params)``): its parameters are checked against the
+        index's, as ``index`` does for a folder. A bare array carries no parameters to check,
+        so it is refused unless ``allow_mismatch=True``, which also ranks a Description of
+        other parameters. Entries whose stored signature is not finite are left out with one
+        warning naming them.
+        """
+        if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+            raise ValueError(f"k must be a positive integer, got {k!r}")
+        if is_description(signature):
+            signature = described(signature)
+            if not allow_mismatch:
+                check_comparable(self.params, signature.params,
+                                 what=(f"index {self.path}'s", "query's"))
+            signature = signature.signature
+        elif not allow_mismatch:
+            raise TypeError("query() takes a Description made with the index's parameters "
+                            "(describe(mesh, **index.params)): a bare array carries no "
+                            "parameters to check against the index's; pass allow_mismatch=True "
+                            "to rank it as it is")
+        files, classes, H = self.load()
+        if not files:
+            raise IndexFileError(f"{self.path}: the index holds no shapes")
+        q = np.asarray(signature, dtype=np.float64)
+        if q.shape != (H.shape[1],):
+            raise ValueError(f"the query signature has shape {q.shape}, the index's signatures "
+                             f"({self.kind}) have {H.shape[1]} values")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("the query signature has NaN or infinite values")
+        good = np.all(np.isfinite(H), axis=1)
+        if not good.all():
+            bad = [files[i] for i in np.flatnonzero(~good)]
+            warnings.warn(f"{self.path}: {len(bad)} indexed signature(s) hold NaN or infinite "
+                          f"values and are left out of the ranking: {', '.join(bad[:5])}"
+                          + (" ..." if len(bad) > 5 else "") + "; re-index them (index "
+                          "--new, or delete the file's entry)", RuntimeWarning, stacklevel=2)
+            keep = np.flatnonzero(good)
+            files, classes, H = [files[i] for i in keep], [classes[i] for i in keep], H[keep]
+            if not files:
+                raise IndexFileError(f"{self.path}: no indexed signature is usable")
+        d = signature_distances_to(q, H, kind=self.kind, bins=self.params.get("bins", 120))
+        cand = np.arange(d.size)
+        if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
+            cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()
+            cand = np.flatnonzero(d <= cut)
+        order = cand[np.lexsort((cand, d[cand]))][:int(k)]
+        return [{"file": files[i], "class": classes[i], "distance": float(d[i])} for i in order]
+
+
+def open_index(path, params: dict | None = None, *, new: bool = False) -> SignatureIndex:
+    """Open (or, with ``params``, create) a signature index; see :class:`SignatureIndex`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The ``.sqlite`` file.
+    params : dict, optional
+        :func:`~o3d_schrodinger.describe` keyword arguments of a new or existing index; omitted,
+        the file must exist and its stored parameters are used.
+    new : bool
+        With ``params``: discard what the file holds and start a new index.
+
+    Returns
+    -------
+    SignatureIndex
+        Open; close it (or use it as a context manager).
+
+    Raises
+    ------
+    IndexParameterError
+        The file holds signatures of other parameters (and ``new`` is false).
+    IndexFileError
+        ``params`` omitted and the file is missing, or the file is not a signature index.
+    ValueError
+        ``new`` without ``params``.
+    """
+    return SignatureIndex(path, params, new=new)
+
+
+def load_signatures(db):
+    """``(files, classes, H)`` of an index file or open :class:`SignatureIndex` (sorted by file).
+
+    Parameters
+    ----------
+    db : str, os.PathLike or SignatureIndex
+        An index file (opened read-only and closed again) or an open index.
+
+    Returns
+    -------
+    files : list of str
+    classes : list of str or None
+    H : (N, bins) float64
+
+    Raises
+    ------
+    IndexFileError
+        The file is missing or not a signature index.
+    """
+    if isinstance(db, SignatureIndex):
+        return db.load()
+    with SignatureIndex(db) as idx:
+        return idx.load()
+
+
+def query(db, signature, k: int = 10, *, allow_mismatch: bool = False) -> list:
+    """Rank the indexed shapes by their signature kind's distance to ``signature``.
+
+    Parameters
+    ----------
+    db : str, Path or SignatureIndex
+    signature : Description
+        Made with the index's :attr:`SignatureIndex.params` (checked); a bare array only with
+        ``allow_mismatch=True``.
+    k : int
+        How many to return; every shape when ``k`` exceeds the index size.
+    allow_mismatch : bool
+        Rank a bare array, or a Description of other parameters, all the same.
+
+    Returns
+    -------
+    list of dict
+        ``{"file", "class", "distance"}`` by ascending distance (ties by file name): Euclidean
+        for spectra, EMD in bins for histograms (:mod:`o3d_schrodinger.signature.kinds`).
+    """
+    if isinstance(db, SignatureIndex):
+        return db.query(signature, k, allow_mismatch=allow_mismatch)
+    with SignatureIndex(db) as idx:
+        return idx.query(signature, k, allow_mismatch=allow_mismatch)
