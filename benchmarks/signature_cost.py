@@ -1,7 +1,7 @@
 """What a signature kind costs: ``describe`` of one mesh with each kind, runs interleaved.
 
 By default ``michael0`` of the textured TOSCA beside the checkout (52k vertices) with the texture
-potential, ``signature="spectrum"`` (the earlier default) against ``"parts"`` (the default now),
+potential, ``signature="spectrum"`` (the default) against ``"parts"``,
 one after the other ``--repeat`` times each (old, new, old, new, ...: a shared machine's load then
 falls on both alike); prints the best and the median of the wall times and the stages of the
 best run. ``--other-checkout DIR`` runs the first kind with the package of another checkout

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import json
 import logging
 import warnings
 from dataclasses import dataclass, field
@@ -59,7 +58,7 @@ from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Dis
 from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError,
                                     InvalidTextureError)
 from o3d_schrodinger.io.cloud import Points
-from o3d_schrodinger.io.mesh import MeshData
+from o3d_schrodinger.description import Description
 from o3d_schrodinger.io.read import read_input
 from o3d_schrodinger.discretization.operators import (POTENTIALS,
                                                       potential as potential_of)
@@ -93,66 +92,6 @@ NEAR_ZERO = 1e-2
 #: ``{option: default}`` of :func:`describe` (:data:`o3d_schrodinger.parameters.DEFAULTS`).
 DEFAULTS = dict(_parameters.DEFAULTS)
 _D = _parameters.DEFAULTS
-
-
-@dataclass
-class Description:
-    """Everything :func:`describe` computed for one shape.
-
-    Attributes
-    ----------
-    signature : (d,) float64
-        The histogram (``bins``), the spectrum signature (``k``) or both concatenated.
-    eigenvalues : (k,) float64
-    eigenvectors : (n, k) float64, or None
-        ``M``-orthonormal; None with ``keep_eigenvectors=False``.
-    samples : (samples,) int
-        Farthest-point sources, indices into ``mesh``.
-    potential, intensity, gradient : (n,) float64
-    params : dict
-        JSON-able record of every choice and derived constant.
-    timings : dict
-        Seconds per stage.
-    mesh : MeshData
-        The checked input the indices refer to (no triangles for a point cloud).
-    """
-
-    signature: np.ndarray
-    eigenvalues: np.ndarray
-    eigenvectors: np.ndarray
-    samples: np.ndarray
-    potential: np.ndarray
-    intensity: np.ndarray
-    gradient: np.ndarray
-    params: dict
-    timings: dict = field(default_factory=dict)
-    mesh: MeshData | None = None
-
-    def to_open3d(self, field: str = "texture", **options):
-        """An Open3D mesh or point cloud coloured by ``field`` ("texture", "potential",
-        "kernel", "distance", "sources"); see :func:`o3d_schrodinger.export.to_open3d`."""
-        from o3d_schrodinger.export import to_open3d
-
-        return to_open3d(self, field, **options)
-
-    def markers(self, field: str = "kernel", **options) -> list:
-        """The marker spheres of ``field`` (the source of a kernel, the signature's sources) as
-        separate Open3D meshes; see :func:`o3d_schrodinger.export.marker_geometries`."""
-        from o3d_schrodinger.export import marker_geometries
-
-        return marker_geometries(self, field, **options)
-
-    def params_json(self) -> str:
-        return json.dumps(self.params, sort_keys=True)
-
-    def save(self, path) -> None:
-        """Write the ``.npz`` the CLI writes (``signature``, ``eigenvalues``, ``samples``,
-        ``potential``, ``intensity``, ``params`` and more), atomically: a full disk or an
-        unwritable folder raises :class:`~o3d_schrodinger.files.OutputFileError` naming the file
-        and the cause, and leaves nothing under its name (:func:`o3d_schrodinger.export.save_npz`)."""
-        from o3d_schrodinger.export import save_npz
-
-        save_npz(self, path)
 
 
 def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
