@@ -39,7 +39,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.spectral.factorization import factor_choice
-from o3d_schrodinger.spectral.factor_cache import forget_released
 from o3d_schrodinger.discretization.operators import (cotangent_operator,
                                                       vertex_gradient_norm)
 from o3d_schrodinger.pipeline import describe
@@ -50,11 +49,10 @@ DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 
 
 def best_of(fn, repeat):
-    """Best time of ``repeat`` calls of ``fn``, each from scratch: a factor that an earlier call
-    handed back for reuse is dropped first (one describe still reuses its smoothing step's)."""
+    """Best time of ``repeat`` calls of ``fn``, each from scratch (no factor outlives a describe;
+    one describe still reuses its smoothing step's ordering)."""
     times, out = [], None
     for _ in range(max(repeat, 1)):
-        forget_released()
         start = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - start)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FactorCache", "forget_released"]
+__all__ = ["FactorCache"]
 
 
 class FactorCache:
@@ -79,8 +79,3 @@ class FactorCache:
     def __exit__(self, *exc):
         self.close()
         return False
-
-
-def forget_released() -> None:
-    """Kept for scripts written against earlier releases: there is no process-wide factor pool
-    any more (a :class:`FactorCache` lives for one ``describe``), so there is nothing to drop."""

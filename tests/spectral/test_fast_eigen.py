@@ -325,7 +325,6 @@ def test_a_released_qdldl_factor_is_reused_for_the_same_pattern(bumpy):
     fourth, _ = shift_invert(other, factor="qdldl")  # no cache: fresh
     assert fourth._factor is not held
     fourth.release()  # without a cache the factor is simply dropped
-    factor_cache.forget_released()  # kept for old scripts: a no-op
 
 
 @pytest.mark.skipif(not factorization.cvxopt_available(), reason="cvxopt is not installed")
