@@ -15,8 +15,8 @@ __all__ = ["machine_report", "self_check", "DEPENDENCIES"]
 
 #: Distributions whose versions the report lists (absent ones show as None).
 DEPENDENCIES = ("numpy", "scipy", "open3d-cpu", "open3d", "pyopencl", "pocl-binary-distribution",
-                "pyemd", "cholespy", "qdldl", "scikit-sparse", "threadpoolctl", "matplotlib",
-                "dask", "distributed", "robust-laplacian")
+                "pyemd", "cholespy", "qdldl", "cvxopt", "pymetis", "scikit-sparse", "pillow",
+                "threadpoolctl", "matplotlib", "dask", "distributed", "robust-laplacian")
 
 
 def _version(dist: str):
