@@ -16,7 +16,7 @@ from o3d_schrodinger import memory, progress
 from o3d_schrodinger.errors import InsufficientMemoryError
 from o3d_schrodinger.pipeline import describe
 
-from conftest import icosphere, striped_colors
+from conftest import IN_CI, icosphere, require_module, striped_colors
 from shape_folders import cli_command, cli_env
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -174,6 +174,9 @@ def test_the_eigen_solve_reports_its_progress(ply, monkeypatch):
 def subdivided_scan(times):
     path = ROOT.parent / "shared" / "data" / "real_dev" / "ycb16k_pitcher_base.ply"
     if not path.exists():
+        if IN_CI:
+            pytest.fail("the real scans are not beside the checkout (CI must have "
+                        "../shared/data/real_dev)", pytrace=False)
         pytest.skip("the real scans are not beside the checkout")
     mesh = o3d.io.read_triangle_mesh(str(path))
     return mesh.subdivide_loop(number_of_iterations=times)
@@ -186,11 +189,10 @@ def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(factor):
     vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
     auto takes above 250k), against scipy's eigsh to 1e-8 relative."""
     from o3d_schrodinger.discretization.operators import cotangent_laplacian
-    from o3d_schrodinger.spectral import factorization
     from o3d_schrodinger.spectral.spectrum import eigenpairs
 
-    if factor == "cvxopt" and not factorization.cvxopt_available():
-        pytest.skip("cvxopt is not installed")
+    if factor == "cvxopt":
+        require_module("cvxopt", "cvxopt is not installed")
     mesh = subdivided_scan(2)
     K, mass = cotangent_laplacian(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
                                   backend="numpy")

@@ -12,7 +12,7 @@ from o3d_schrodinger.io.mesh import as_mesh
 from o3d_schrodinger.spectral.smoothing import heat_smooth, smoothing_time
 from o3d_schrodinger.io.uvtexture import barycentric_grid, sample_image
 
-from conftest import icosphere
+from conftest import IN_CI, icosphere
 from textured import latitude_v, stripe, uv_sphere, write_obj  # noqa: E402
 
 KW = dict(k=20, samples=20, bins=60, backend="numpy")
@@ -103,7 +103,10 @@ def qdldl_takes(monkeypatch):
     from o3d_schrodinger.spectral import factor_cache, factorization
 
     if factorization.factor_choice("auto", 2562) != "qdldl":
-        pytest.skip("the eigen-solve does not use QDLDL here (scikit-sparse or no OpenCL device)")
+        why = "the eigen-solve does not use QDLDL here (scikit-sparse or no OpenCL device)"
+        if IN_CI:  # CI installs neither: there the reuse must be checked, not skipped
+            pytest.fail(why + " (must run in CI)", pytrace=False)
+        pytest.skip(why)
     V, F = icosphere(4)
     colors = np.repeat(stripe(latitude_v(V))[:, None], 3, axis=1)
     taken = []

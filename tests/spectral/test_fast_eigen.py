@@ -17,7 +17,7 @@ from o3d_schrodinger.discretization.operators import (bandwidth, edge_lengths, l
 from o3d_schrodinger.spectral.spectrum import check_converged, default_shift, eigenpairs
 from o3d_schrodinger.discretization.topology import build_topology
 
-from conftest import cluster_angles, icosphere
+from conftest import cluster_angles, icosphere, require_module
 
 FACTORS = (["superlu"] + (["cholmod"] if cholmod_available() else [])
            + (["cholespy"] if cholespy_available() else [])
@@ -327,14 +327,14 @@ def test_a_released_qdldl_factor_is_reused_for_the_same_pattern(bumpy):
     fourth.release()  # without a cache the factor is simply dropped
 
 
-@pytest.mark.skipif(not factorization.cvxopt_available(), reason="cvxopt is not installed")
 @pytest.mark.parametrize("ordering", ["amd", "metis"])
 def test_cvxopt_cholmod_matches_lapack(bumpy, ordering, monkeypatch):
     """CHOLMOD's supernodal LL^T (cvxopt), its permutation read back and its factor rewritten as
     L D L^T for the block solve: the eigenpairs of LAPACK, and a solve to round-off, with AMD and
     with METIS's nested dissection."""
-    if ordering == "metis" and not factorization._pymetis_available():
-        pytest.skip("pymetis is not installed")
+    require_module("cvxopt", "cvxopt (a dependency) is not installed")
+    if ordering == "metis":
+        require_module("pymetis", "pymetis (a dependency) is not installed")
     monkeypatch.setattr(factorization, "ND_MIN", 0 if ordering == "metis" else 10 ** 9)
     S, dvals, dvecs = bumpy
     k = 20
