@@ -113,8 +113,21 @@ def _as_flags(message: str) -> str:
     return message
 
 
-def _print_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"warning: {message}", file=sys.stderr)
+def _warning_printer():
+    """``warnings.showwarning`` for one command: ``warning: <message>`` on stderr, and a
+    machine-wide warning (OpenCL's fallback, raised again for every worker) only once."""
+    from o3d_schrodinger.errors import BackendFallbackWarning
+
+    seen = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, BackendFallbackWarning):
+            if str(message) in seen:
+                return
+            seen.add(str(message))
+        print(f"warning: {message}", file=sys.stderr)
+
+    return show
 
 
 def _log_handler(verbose):
@@ -158,7 +171,7 @@ def main(argv=None) -> int:
     try:
         # long stages report on stderr (a bar on a terminal, lines every few seconds otherwise)
         with warnings.catch_warnings(), reporting(True):  # both undone on the way out
-            warnings.showwarning = _print_warning
+            warnings.showwarning = _warning_printer()
             return int(args.run(args) or 0)
     except Terminated:
         print("error: terminated (SIGTERM)", file=sys.stderr)

@@ -233,3 +233,22 @@ def test_pocl_extra_build_flags_make_every_build_fail_and_describe_falls_back(op
     assert got["backend"] == "numpy" and got["same"]
     assert len(got["warnings"]) == 1 and "-mcpu=x86-64" in got["warnings"][0]
     assert got["error"].startswith("KernelBuildError") and "POCL_EXTRA_BUILD_FLAGS" in got["error"]
+
+
+def test_a_command_over_many_files_prints_the_fallback_once(tmp_path, opencl_required):
+    """Every worker process falls back and warns; the command prints the machine's warning
+    once, not once per file or per worker (the simulated PoCL failure, in a child process)."""
+    from o3d_schrodinger.retrieval.measuring.datasets import write_dataset
+
+    folder = tmp_path / "shapes"
+    write_dataset(folder, poses=1)
+    env = {k: v for k, v in os.environ.items() if k not in opencl.CONFIG_ENV}
+    env.update(POCL_EXTRA_BUILD_FLAGS="-mcpu=x86-64", PYTHONPATH=str(ROOT),
+               XDG_CACHE_HOME=str(tmp_path / "cache"))
+    r = subprocess.run([sys.executable, "-m", "o3d_schrodinger", "evaluate", str(folder),
+                        "--workers", "2", "--no-cache", "--k", "10", "--samples", "10"],
+                       env=env, capture_output=True, text=True, timeout=600, cwd=str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "OpenCL unusable" in ln]
+    assert len(lines) == 1 and "-mcpu=x86-64" in lines[0], r.stderr
+    assert "nearest in class" in r.stdout

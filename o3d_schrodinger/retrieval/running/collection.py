@@ -407,10 +407,14 @@ def rewarn(result: dict, stacklevel: int = 2) -> None:
     stacklevel : int
         As for :func:`warnings.warn`, counted from the caller of this function.
     """
+    from o3d_schrodinger.errors import BackendFallbackWarning
+
     name = result["file"]
     for category, message in result.get("warnings", ()):
-        warnings.warn(message if name in message else f"{name}: {message}", category,
-                      stacklevel=stacklevel + 1)
+        # a fallback is about the machine, not the file: the same text from every worker
+        about_file = not (isinstance(category, type) and issubclass(category, BackendFallbackWarning))
+        text = f"{name}: {message}" if about_file and name not in message else message
+        warnings.warn(text, category, stacklevel=stacklevel + 1)
 
 
 def task_params(params: dict, executor: Executor) -> dict:
