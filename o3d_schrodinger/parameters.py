@@ -18,16 +18,18 @@ import math
 import numbers
 from dataclasses import dataclass, field
 
+from o3d_schrodinger.discretization.base import BuildOptions
 from o3d_schrodinger.discretization.opencl import BACKENDS
 from o3d_schrodinger.discretization.operators import OPERATORS, POTENTIALS
 from o3d_schrodinger.spectral.smoothing import TEXTURE_SCALE
 from o3d_schrodinger.io.checks import check_bandwidth, check_histogram_upper
 from o3d_schrodinger.io.mesh import MIN_COMPONENT
 from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, HISTOGRAM_RULES, SIGNATURES
+from o3d_schrodinger.spectral.spectrum import solver_threads
 
 __all__ = ["Parameter", "PARAMETERS", "DEFAULTS", "T0", "ALPHA0", "BETA0", "SMOOTHING0",
            "TEXTURE_SCALE", "resolve", "signature_options", "mismatches", "add_arguments",
-           "from_arguments", "parameter", "used"]
+           "from_arguments", "parameter", "used", "Options", "resolve_options"]
 
 #: Dimensionless time (in ``1 / lambda_u``): the 100-term expansion has converged (the last
 #: mode's weight is about e^-25) while the first modes keep weights above 0.6.
@@ -417,3 +419,59 @@ def from_arguments(args) -> dict:
     dict
     """
     return {p.name: getattr(args, p.name) for p in PARAMETERS if hasattr(args, p.name)}
+
+
+# --------------------------------------------------------------------------- one call's options
+@dataclass(frozen=True)
+class Options:
+    """The checked options of one :func:`describe` call (each documented there), made by
+    :func:`resolve_options`; ``t0``, ``alpha0`` and ``beta0`` are resolved to numbers."""
+
+    potential: str
+    k: int
+    samples: int
+    bins: int
+    backend: str
+    operator: str
+    signature: str
+    bandwidth: object
+    t0: float
+    alpha0: float
+    beta0: float
+    histogram: str
+    histogram_upper: float
+    keep_largest: bool
+    min_component: float
+    threads: int | None
+    keep_eigenvectors: bool
+    smoothing: float
+    texture_scale: float
+    #: Every option as resolved (``threads`` as given), the JSON-able ``params["options"]``.
+    values: dict = field(default_factory=dict, compare=False)
+
+    def build_options(self) -> BuildOptions:
+        """What a discretisation builder reads of these options."""
+        return BuildOptions(operator=self.operator, bandwidth=self.bandwidth, backend=self.backend,
+                            need_colors=self.potential != "none", min_vertices=self.k + 2,
+                            keep_largest=self.keep_largest, min_component=self.min_component)
+
+
+def resolve_options(**options) -> Options:
+    """Check :func:`describe`'s options before any work and resolve the defaults.
+
+    Every option is checked, whether this call reads it or not
+    (:func:`resolve`): each error names the option, what was
+    expected and what arrived (``ValueError`` for an unknown choice or a number out of range,
+    ``TypeError`` for a value of the wrong type or an unknown name).
+
+    Parameters
+    ----------
+    **options
+        :func:`describe`'s keyword-only options (missing ones take their defaults).
+
+    Returns
+    -------
+    Options
+    """
+    values = resolve(options)
+    return Options(**{**values, "threads": solver_threads(values["threads"])}, values=values)

@@ -46,12 +46,12 @@ import dataclasses
 import inspect
 import logging
 import warnings
-from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
 from o3d_schrodinger import parameters as _parameters
+from o3d_schrodinger.parameters import Options, resolve_options
 from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
                                                 source_areas)
 from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
@@ -72,7 +72,7 @@ from o3d_schrodinger.spectral.smoothing import (heat_smooth, smoothing_time,
 from o3d_schrodinger import memory, progress
 from o3d_schrodinger.spectral.factorization import factor_choice
 from o3d_schrodinger.spectral.factor_cache import FactorCache
-from o3d_schrodinger.spectral.spectrum import eigenpairs, solver_threads
+from o3d_schrodinger.spectral.spectrum import eigenpairs
 from o3d_schrodinger.timing import StageClock
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
@@ -114,95 +114,8 @@ def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
             BETA0 if beta0 is None else float(beta0))
 
 
-def check_fraction(name, value) -> float:
-    """``value`` as a float in ``[0, 1]``.
-
-    Parameters
-    ----------
-    name : str
-        The option, named in the error.
-    value : float
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    TypeError
-        Not a number.
-    ValueError
-        Outside ``[0, 1]``.
-    """
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a number in [0, 1], got {type(value).__name__}")
-    if not 0.0 <= float(value) <= 1.0:
-        raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
-    return float(value)
-
-
-def _check_choice(name, value, choices):
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {choices}, got {value!r}")
-
-
 #: ``params["intensity_rule"]``: how colours become the intensity (:mod:`~o3d_schrodinger.io.mesh`).
 INTENSITY_RULE = "BT.601 luma 0.299 r + 0.587 g + 0.114 b"
-
-
-@dataclass(frozen=True)
-class Options:
-    """The checked options of one :func:`describe` call (each documented there), made by
-    :func:`resolve_options`; ``t0``, ``alpha0`` and ``beta0`` are resolved to numbers."""
-
-    potential: str
-    k: int
-    samples: int
-    bins: int
-    backend: str
-    operator: str
-    signature: str
-    bandwidth: object
-    t0: float
-    alpha0: float
-    beta0: float
-    histogram: str
-    histogram_upper: float
-    keep_largest: bool
-    min_component: float
-    threads: int | None
-    keep_eigenvectors: bool
-    smoothing: float
-    texture_scale: float
-    #: Every option as resolved (``threads`` as given), the JSON-able ``params["options"]``.
-    values: dict = field(default_factory=dict, compare=False)
-
-    def build_options(self) -> BuildOptions:
-        """What a discretisation builder reads of these options."""
-        return BuildOptions(operator=self.operator, bandwidth=self.bandwidth, backend=self.backend,
-                            need_colors=self.potential != "none", min_vertices=self.k + 2,
-                            keep_largest=self.keep_largest, min_component=self.min_component)
-
-
-def resolve_options(**options) -> Options:
-    """Check :func:`describe`'s options before any work and resolve the defaults.
-
-    Every option is checked, whether this call reads it or not
-    (:func:`o3d_schrodinger.parameters.resolve`): each error names the option, what was
-    expected and what arrived (``ValueError`` for an unknown choice or a number out of range,
-    ``TypeError`` for a value of the wrong type or an unknown name).
-
-    Parameters
-    ----------
-    **options
-        :func:`describe`'s keyword-only options (missing ones take their defaults).
-
-    Returns
-    -------
-    Options
-    """
-    values = _parameters.resolve(options)
-    return Options(**{**values, "threads": solver_threads(values["threads"])}, values=values)
 
 
 def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
