@@ -407,6 +407,12 @@ class _CvxoptSolve(_LdlTables):
 
     def _device_tables(self):
         if self._device is None and self._tables is None:
+            from o3d_schrodinger.discretization import opencl
+
+            if not opencl.available():  # the host keeps solving with F (still numeric)
+                self._device = False
+                return None
+            # reading the factor back leaves F symbolic: only when the device takes the tables
             self._tables = self._ldl_tables()
         return super()._device_tables()
 

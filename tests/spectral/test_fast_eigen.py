@@ -141,6 +141,23 @@ def test_shift_invert_solves(bumpy):
         np.testing.assert_allclose(A @ solve(B), B, atol=1e-9)
 
 
+def test_cvxopt_solves_blocks_without_a_device(bumpy, monkeypatch):
+    """Without an OpenCL device cvxopt's CHOLMOD solves blocks on the host, again and again
+    (reading its factor back for the device would leave it symbolic: only a device may)."""
+    require_module("cvxopt", "cvxopt (a dependency) is not installed")
+    from o3d_schrodinger.discretization import opencl
+
+    monkeypatch.setattr(opencl, "available", lambda: False)
+    S, _, _ = bumpy
+    A = (S - default_shift(S) * sp.eye(S.shape[0])).tocsc()
+    B = np.random.default_rng(1).standard_normal((S.shape[0], 4))
+    solve, name = shift_invert(A, factor="cvxopt")
+    assert name.startswith("cvxopt")
+    for _ in range(2):
+        np.testing.assert_allclose(A @ solve(B), B, atol=1e-9)
+    np.testing.assert_allclose(A @ solve(B[:, 0]), B[:, 0], atol=1e-9)
+
+
 def test_an_indefinite_matrix_falls_back_to_superlu(bumpy):
     S, _, _ = bumpy
     vals = np.linalg.eigvalsh(S.toarray())
