@@ -74,7 +74,9 @@ def test_the_cli_prints_the_refusal_as_one_error_line(ply, tmp_path):
     env = dict(cli_env(), O3DS_MEMORY="0.01")
     r = subprocess.run(cli_command("describe", ply, "-o", tmp_path / "o.npz", "--k", "20"),
                        capture_output=True, text=True, timeout=180, env=env, cwd=str(ROOT))
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    # (a machine without OpenCL adds its one fallback warning: not part of this contract)
+    lines = [ln for ln in r.stderr.splitlines()
+             if ln.strip() and not ln.startswith("warning: OpenCL unusable")]
     assert r.returncode == 1 and len(lines) == 1, r.stderr
     assert lines[0].startswith("error: ") and "GiB" in lines[0]
     assert "need about" in lines[0] and "decimate" in lines[0]
