@@ -11,7 +11,7 @@ colours, checks everything, makes and reports the repairs, and returns one
 from __future__ import annotations
 
 from o3d_schrodinger.io.cloud import as_points, is_point_cloud
-from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData, as_mesh
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData, as_mesh, check_colors
 
 __all__ = ["read_input"]
 
@@ -58,8 +58,7 @@ def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
     if kind not in (None, "mesh", "cloud"):
         raise ValueError(f"kind must be 'mesh', 'cloud' or None, got {kind!r}")
     if isinstance(obj, MeshData) and obj.kind == "cloud":
-        if need_colors and obj.colors is None:
-            return as_points((obj.vertices, obj.colors), need_colors=True)  # its error
+        check_colors(obj.colors, obj.n, f"{obj.source}: ", need_colors)  # the same error
         return obj
     if kind == "cloud" or (kind is None and not isinstance(obj, MeshData) and is_point_cloud(obj)):
         return as_points(obj, need_colors=need_colors, min_points=min_vertices,
