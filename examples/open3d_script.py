@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     desc = o3s.describe(mesh, **options)
     desc.save(out / "signature.npz")
 
-    t = desc.params["t0"]                                   # the signature's own time
+    t = desc.params["t"]                # the signature's own time (absolute; t0 * desc.time_unit)
     potential = desc.to_open3d("potential")
     kernel = desc.to_open3d("kernel", t=t)
     for name, geometry in (("potential", potential), ("kernel", kernel)):
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
     md = desc.mesh
     field_figure(md.vertices, md.triangles,
                  [(f"potential, {v_info['label']}", V, dict(cmap="magma", vmax=v_info["vmax"])),
-                  (f"heat kernel, t = {t:g}", h, dict(cmap="inferno", vmin=0.0, vmax=1.0))],
+                  (f"heat kernel, t0 = {h_info['t0']:g}", h, dict(cmap="inferno", vmin=0.0, vmax=1.0))],
                  out / "fields.png", colors=md.colors, focus=h_info["source"],
                  title=f"{Path(path).name}: {md.n} vertices", dpi=80 if args.small else 120)
     print(f"{Path(path).name}: {md.n} vertices, potential {desc.params['potential']}, "

@@ -2,7 +2,16 @@
 
 Every error subclasses a builtin (``ValueError``, ``RuntimeError``) so that
 ``except ValueError`` in user code keeps working.
+
+Every warning the package issues names the caller's line: :func:`user_stacklevel` gives
+``warnings.warn`` the ``stacklevel`` of the first frame outside the package, however deep in
+the stages the warning arises (``describe`` -> the door -> the checks), so that
+``warnings.catch_warnings(record=True)`` and the default filters see the line of the user's
+script that called the library.
 """
+
+import os
+import sys
 
 __all__ = [
     "InsufficientMemoryError",
@@ -20,7 +29,43 @@ __all__ = [
     "RepairWarning",
     "BackendFallbackWarning",
     "DisconnectedOperatorWarning",
+    "user_stacklevel",
 ]
+
+#: The package's folder: frames of files under it are the library's, not the caller's.
+_PACKAGE_PREFIX = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def user_stacklevel() -> int:
+    """The ``stacklevel`` for ``warnings.warn`` that names the first frame outside the package.
+
+    Called by the function that then calls ``warnings.warn(..., stacklevel=user_stacklevel())``:
+    level 1 is that function, and each enclosing frame whose file lies in the package adds one,
+    so the warning is attributed to the user's code (a script, a notebook cell, a test) that
+    called the library, whatever the path through the stages.
+
+    Returns
+    -------
+    int
+        At least 1.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> def library_function():  # stands for a function of the package
+    ...     warnings.warn("a repair", UserWarning, stacklevel=user_stacklevel())
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     library_function()
+    >>> len(caught)
+    1
+    """
+    frame = sys._getframe(1)
+    level = 1
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_PREFIX):
+        frame = frame.f_back
+        level += 1
+    return level
 
 
 class O3DSchrodingerError(Exception):

@@ -17,9 +17,11 @@ field          colours
 =============  ==========================================================================
 
 The geometry is the mesh ``describe`` worked on (after its repairs: ``desc.mesh``), so vertex
-``i`` of the output is ``desc.mesh.vertices[i]``; marker spheres are appended after those
-vertices. Times are dimensionless, in the unit of ``t0`` (``t = t0 / lambda_u`` is the
-signature's time, ``desc.params["t"]``).
+``i`` of the output is ``desc.mesh.vertices[i]``, and every ``source=`` is such an index (the
+space of ``desc.samples``; an input index converts with ``desc.index_from_input(i)``); marker
+spheres are appended after those vertices. ``t=`` is the absolute diffusion time, as
+:func:`~o3d_schrodinger.heat_kernel` takes it (default the signature's ``desc.params["t"]``);
+``t0=`` gives it in units of ``1 / lambda_u`` instead (``t = t0 * desc.time_unit``).
 
 Nothing here imports Open3D at module level, and the description is never modified.
 """
@@ -28,38 +30,64 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["FIELDS", "save_npz", "to_open3d", "marker_geometries", "field_values",
-           "source_vertex", "MARKER_COLOR", "SAMPLE_COLOR"]
+__all__ = ["FIELDS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
+           "field_time", "source_vertex", "MARKER_COLOR", "SAMPLE_COLOR"]
 
 
-def save_npz(desc, path) -> None:
-    """Write the ``.npz`` of ``describe -o``: ``signature``, ``eigenvalues``, ``samples``,
-    ``potential``, ``intensity``, ``gradient``, ``vertex_map``, ``params`` (JSON) and
-    ``timings`` (JSON), atomically (:func:`~o3d_schrodinger.files.write_atomically`).
+#: Written into every ``.npz`` of :func:`save_npz` (key ``format``).
+FILE_FORMAT = "o3d-schrodinger description 1"
+
+
+def save_npz(desc, path, *, eigenvectors: bool = True, mesh: bool = True) -> None:
+    """Write the ``.npz`` of :meth:`~o3d_schrodinger.Description.save` (and ``describe -o``),
+    atomically (:func:`~o3d_schrodinger.files.write_atomically`).
+
+    Keys: ``signature``, ``eigenvalues``, ``samples``, ``potential``, ``intensity``,
+    ``gradient``, ``vertex_map`` (the input index of each described vertex), ``params`` (JSON),
+    ``timings`` (JSON), ``format``; with ``eigenvectors`` (and the description has them)
+    ``eigenvectors``; with ``mesh`` the input record: ``mesh_vertices``, ``mesh_triangles``,
+    ``mesh_colors``, ``mesh_vertex_map``, ... (its arrays) and ``mesh_json`` (its other fields).
 
     Parameters
     ----------
     desc : Description
     path : str or os.PathLike
-        The file (written as given, ``.npz`` or not).
+        The file, written as given (``.npz`` or not: no suffix is added).
+    eigenvectors : bool
+        Write the eigenvectors.
+    mesh : bool
+        Write the input record.
 
     Raises
     ------
     OutputFileError
         The file cannot be written (it names the file and the cause; nothing is left).
     """
+    import dataclasses
     import json
 
     from o3d_schrodinger.files import write_atomically
 
-    vertex_map = (desc.mesh.vertex_map if desc.mesh is not None
-                  else np.arange(len(desc.potential)))
+    md = desc.mesh
+    arrays = dict(signature=desc.signature, eigenvalues=desc.eigenvalues, samples=desc.samples,
+                  potential=desc.potential, intensity=desc.intensity, gradient=desc.gradient,
+                  vertex_map=desc.vertex_map)
+    if eigenvectors and desc.eigenvectors is not None:
+        arrays["eigenvectors"] = desc.eigenvectors
+    if mesh and md is not None:
+        meta = {}
+        for f in dataclasses.fields(md):
+            value = getattr(md, f.name)
+            if isinstance(value, np.ndarray):
+                arrays[f"mesh_{f.name}"] = value
+            else:
+                meta[f.name] = list(value) if isinstance(value, tuple) else value
+        arrays["mesh_json"] = np.array(json.dumps(meta, sort_keys=True))
     with write_atomically(path, what="signature file") as fh:
-        np.savez_compressed(
-            fh, signature=desc.signature, eigenvalues=desc.eigenvalues, samples=desc.samples,
-            potential=desc.potential, intensity=desc.intensity, gradient=desc.gradient,
-            vertex_map=vertex_map, params=np.array(desc.params_json()),
-            timings=np.array(json.dumps(desc.timings)))
+        np.savez_compressed(fh, params=np.array(desc.params_json()),
+                            timings=np.array(json.dumps(desc.timings)),
+                            format=np.array(FILE_FORMAT), **arrays)
+
 
 FIELDS = ("texture", "potential", "kernel", "distance", "sources")
 #: Colour of the sphere that marks a kernel's or distance map's source (cyan).
@@ -75,13 +103,15 @@ _GREY = 0.7
 
 
 def source_vertex(desc, source=None) -> int:
-    """Index in ``desc.mesh`` of the caller's vertex ``source`` (default: the first sample).
+    """The source vertex of a field, checked: an index of the described vertices.
 
     Parameters
     ----------
     desc : Description
     source : int, optional
-        Vertex index in the input that was described (before repairs).
+        Index into ``desc.mesh`` (the described vertices, the space of ``desc.samples``);
+        default the signature's first farthest-point sample ``desc.samples[0]``. An index of
+        the input converts with :meth:`~o3d_schrodinger.Description.index_from_input`.
 
     Returns
     -------
@@ -93,24 +123,20 @@ def source_vertex(desc, source=None) -> int:
     TypeError
         ``source`` not an integer (a bool included).
     ValueError
-        ``source`` outside the input's vertices, or a vertex the repairs dropped.
+        ``source`` outside ``[0, n)``.
     """
-    md = desc.mesh
     if source is None:
         return int(desc.samples[0])
-    if isinstance(source, bool) or not isinstance(source, (int, np.integer)):
+    if isinstance(source, (bool, np.bool_)) or not isinstance(source, (int, np.integer)):
         raise TypeError(f"source must be an integer vertex index, got {type(source).__name__}")
-    n_in = md.n_input_vertices
-    if not 0 <= source < n_in:
-        raise ValueError(f"source must be a vertex index in [0, {n_in}), got {source}")
-    inverse = md.inverse
-    if inverse is None:
-        return int(source)
-    i = int(inverse[source])
-    if i < 0:
-        raise ValueError(f"source {source}: that vertex was dropped while repairing the mesh "
-                         f"({'; '.join(md.repairs)})")
-    return i
+    n = int(np.shape(desc.potential)[0])
+    if not 0 <= source < n:
+        n_in = desc.params.get("n_input_vertices", n) if isinstance(desc.params, dict) else n
+        hint = (f"; the input had {n_in} vertices: convert an input index with "
+                "d.index_from_input(i)") if n_in != n else ""
+        raise ValueError(f"source must be a vertex index in [0, {n}) of the described vertices "
+                         f"(the space of d.samples and d.mesh), got {source}{hint}")
+    return int(source)
 
 
 def _check_description(desc, field):
@@ -121,7 +147,44 @@ def _check_description(desc, field):
                          "keep_eigenvectors=True")
 
 
-def field_values(desc, field, *, source=None, t=None):
+def field_time(desc, t=None, t0=None) -> float:
+    """The absolute diffusion time of a field: ``t`` as given, or ``t0`` converted.
+
+    Parameters
+    ----------
+    desc : Description
+    t : float, optional
+        Absolute time (``1 / eigenvalue`` = length², as :func:`~o3d_schrodinger.heat_kernel`).
+    t0 : float, optional
+        Dimensionless time, in ``1 / lambda_u`` (as ``describe``'s ``t0``):
+        ``t = t0 * desc.time_unit``. Neither given: the signature's own ``params["t"]``.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    TypeError
+        Both ``t`` and ``t0`` given.
+    ValueError
+        A time that is not positive and finite.
+    """
+    if t is not None and t0 is not None:
+        raise TypeError("give t (absolute time) or t0 (in 1/lambda_u), not both")
+    params = desc.params
+    unit = float(params["eigenvalue_unit"])
+    if t0 is not None:
+        if isinstance(t0, bool) or not (np.isfinite(t0) and t0 > 0):
+            raise ValueError(f"t0 must be positive and finite, got {t0!r}")
+        return float(t0) / unit
+    tt = float(params["t"]) if t is None else t
+    if isinstance(tt, bool) or not (np.isfinite(tt) and tt > 0):
+        raise ValueError(f"t must be positive and finite, got {t!r}")
+    return float(tt)
+
+
+def field_values(desc, field, *, source=None, t=None, t0=None):
     """Per-vertex values of ``field`` and how to colour them.
 
     Parameters
@@ -129,22 +192,28 @@ def field_values(desc, field, *, source=None, t=None):
     desc : Description
     field : {"potential", "kernel", "distance"}
     source : int, optional
-        See :func:`source_vertex`.
+        A described vertex (:func:`source_vertex`); default ``desc.samples[0]``.
     t : float, optional
-        Dimensionless time (unit of ``t0``); default the signature's ``t0``.
+        Absolute diffusion time, as :func:`~o3d_schrodinger.heat_kernel` and
+        :func:`~o3d_schrodinger.diffusion_distances` take it (``params["t"]`` is the
+        signature's); default the signature's ``params["t"]``.
+    t0 : float, optional
+        The time in units of ``1 / lambda_u`` instead (``t = t0 * desc.time_unit``).
 
     Returns
     -------
     values : (n,) float64
     info : dict
         ``label`` (with units), ``cmap``, ``vmin``, ``vmax``, ``source`` (index in ``desc.mesh``
-        or None) and ``t`` (dimensionless, or None).
+        or None), ``t`` (absolute) and ``t0`` (dimensionless; both None for the potential).
 
     Notes
     -----
-    The kernel is computed with the shift ``exp(lambda_1 t)`` (no underflow under a strong
-    potential) and divided by its maximum, so it reads as "fraction of the peak"; the distance
-    is divided by the RMS diffusion distance over all vertex pairs (the histogram's unit).
+    The kernel is ``heat_kernel(desc.eigenvalues, desc.eigenvectors, [source], t)`` divided by
+    its maximum, so it reads as "fraction of the peak" (computed with the shift
+    ``exp(lambda_1 t)``, which the division cancels: no underflow under a strong potential); the
+    distance is ``diffusion_distances(...)`` at the same ``t`` divided by the RMS diffusion
+    distance over all vertex pairs (the histogram's unit).
     """
     from o3d_schrodinger.spectral.diffusion import diffusion_distances, heat_kernel
     from o3d_schrodinger.signature.descriptors import rms_distance
@@ -156,26 +225,24 @@ def field_values(desc, field, *, source=None, t=None):
         V = np.asarray(desc.potential, dtype=np.float64) / unit
         top = float(np.percentile(V, ROBUST_PERCENTILE)) if V.size else 0.0
         return V, dict(label="V / lambda_u", cmap=_CMAPS[field], vmin=0.0,
-                       vmax=top if top > 0 else None, source=None, t=None)
+                       vmax=top if top > 0 else None, source=None, t=None, t0=None)
     if field not in ("kernel", "distance"):
         raise ValueError(f"field must be one of {FIELDS}, got {field!r}")
-    tt = float(params["t0"] if t is None else t)
-    if not (np.isfinite(tt) and tt > 0):
-        raise ValueError(f"t must be positive and finite, got {t!r}")
+    tt = field_time(desc, t, t0)
     src = source_vertex(desc, source)
     vals, vecs = desc.eigenvalues, desc.eigenvectors
     if field == "kernel":
-        h = heat_kernel(vals, vecs, np.array([src]), tt / unit, shifted=True)[0]
+        h = heat_kernel(vals, vecs, np.array([src]), tt, shifted=True)[0]
         top = float(np.abs(h).max())
         h = h / top if top > 0 else h
         return h, dict(label="h_t(s, x) / max_x", cmap=_CMAPS[field], vmin=0.0, vmax=1.0,
-                       source=src, t=tt)
-    d = diffusion_distances(vals, vecs, np.array([src]), tt / unit)[0]
-    scale = rms_distance(vals, vecs, tt / unit)
+                       source=src, t=tt, t0=tt * unit)
+    d = diffusion_distances(vals, vecs, np.array([src]), tt)[0]
+    scale = rms_distance(vals, vecs, tt)
     d = d / scale if scale > 0 else d
     top = float(np.percentile(d, ROBUST_PERCENTILE))
     return d, dict(label="d_t(s, x) / RMS distance", cmap=_CMAPS[field], vmin=0.0,
-                   vmax=top if top > 0 else None, source=src, t=tt)
+                   vmax=top if top > 0 else None, source=src, t=tt, t0=tt * unit)
 
 
 def _colorize(values, cmap, vmin, vmax):
@@ -206,7 +273,7 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
     desc : Description
     field : {"texture", "potential", "kernel", "distance", "sources"}
     source : int, optional
-        As for :func:`to_open3d`.
+        A described vertex, as for :func:`to_open3d` (default ``desc.samples[0]``).
     markers : {"auto", "none", "source", "samples"}
         ``"auto"``: the source of ``kernel`` and ``distance`` (cyan), the signature's sources
         for ``sources`` (magenta), none otherwise.
@@ -232,7 +299,7 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
     return []
 
 
-def to_open3d(desc, field: str = "texture", *, source=None, t=None, tensor: bool = False,
+def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, tensor: bool = False,
               markers: str = "none", cmap=None, vmin=None, vmax=None, normals: bool = True):
     """An Open3D mesh (or point cloud) coloured by one field of a description.
 
@@ -243,10 +310,13 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, tensor: bool
     field : {"texture", "potential", "kernel", "distance", "sources"}
         What the vertex colours show (module docstring).
     source : int, optional
-        Source vertex of ``kernel`` and ``distance``, as an index in the described input;
-        default the signature's first farthest-point sample.
+        Source vertex of ``kernel`` and ``distance``: an index of the described vertices
+        (``desc.mesh``, the space of ``desc.samples``); default ``desc.samples[0]``.
     t : float, optional
-        Dimensionless time of ``kernel`` and ``distance`` (unit of ``t0``); default ``t0``.
+        Absolute diffusion time of ``kernel`` and ``distance`` (as
+        :func:`~o3d_schrodinger.heat_kernel` takes it); default the signature's ``params["t"]``.
+    t0 : float, optional
+        The time in units of ``1 / lambda_u`` instead (``t = t0 * desc.time_unit``).
     tensor : bool
         False (default): ``open3d.geometry.TriangleMesh`` / ``PointCloud``; True: the
         ``open3d.t.geometry`` classes, which also carry the raw values as the vertex (point)
@@ -300,7 +370,7 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, tensor: bool
         else:
             colors = np.asarray(md.colors, dtype=np.float64)
     else:
-        values, info = field_values(desc, field, source=source, t=t)
+        values, info = field_values(desc, field, source=source, t=t, t0=t0)
         colors = _colorize(values, cmap or info["cmap"], info["vmin"] if vmin is None else vmin,
                            info["vmax"] if vmax is None else vmax)
     src = info["source"] if info["source"] is not None else source

@@ -42,10 +42,12 @@ values serves every data set.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
 import logging
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -56,7 +58,7 @@ from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_po
                                                 source_areas)
 from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
 from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError,
-                                    InvalidTextureError)
+                                    InvalidTextureError, user_stacklevel)
 from o3d_schrodinger.io.cloud import Points
 from o3d_schrodinger.description import Description
 from o3d_schrodinger.io.read import read_input
@@ -70,13 +72,15 @@ from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, potent
 from o3d_schrodinger.spectral.smoothing import (heat_smooth, smoothing_time,
                                                       texture_length)
 from o3d_schrodinger import memory, progress
+from o3d_schrodinger import progress as _progress  # describe's keyword ``progress`` hides the name
 from o3d_schrodinger.spectral.factorization import factor_choice
 from o3d_schrodinger.spectral.factor_cache import FactorCache
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 from o3d_schrodinger.timing import StageClock
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
-__all__ = ["describe", "describe_defaults", "describe_each", "describe_points",
+__all__ = ["describe", "describe_defaults", "describe_each", "Described", "DescribedList",
+           "NOT_OPTIONS", "describe_points",
            "describe_discretization", "discretize", "Description", "DEFAULTS", "Options",
            "resolve_options", "resolve_parameters", "laplacian", "schrodinger_operator",
            "texture_potential"]
@@ -127,7 +131,8 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
              keep_largest: bool = _D["keep_largest"], min_component: float = _D["min_component"],
              threads: int | str | None = _D["threads"],
              keep_eigenvectors: bool = _D["keep_eigenvectors"], smoothing: float = _D["smoothing"],
-             texture_scale: float = _D["texture_scale"]) -> Description:
+             texture_scale: float = _D["texture_scale"],
+             progress: bool | None = None) -> Description:
     """Schrodinger diffusion signature of a textured mesh or a coloured point cloud.
 
     Parameters
@@ -198,6 +203,12 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         The texture length ``ell = max(texture_scale * sqrt(area), median edge)`` over which
         colours are smoothed and with which ``beta = beta0 * ell``
         (:func:`~o3d_schrodinger.spectral.smoothing.texture_length`); 0 gives the median edge.
+    progress : bool, optional
+        True: report the long stages on stderr as the command line does (each stage's time
+        when it took :data:`~o3d_schrodinger.progress.MIN_SECONDS` or more, the eigen-solve's
+        pairs converged with an ETA: :mod:`~o3d_schrodinger.progress`); False: silent; None
+        (default): silent unless inside ``with o3d_schrodinger.progress.reporting():``. Changes
+        no result and is not an option of the signature.
 
     Returns
     -------
@@ -220,10 +231,20 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         histogram=histogram, histogram_upper=histogram_upper, keep_largest=keep_largest,
         min_component=min_component, threads=threads, keep_eigenvectors=keep_eigenvectors,
         smoothing=smoothing, texture_scale=texture_scale)
-    clock = StageClock()
-    with progress.stage("mesh", "reading and checking the input"):
-        disc = discretize(mesh, options.build_options(), clock=clock)
-    return describe_discretization(disc, options, clock=clock)
+    with _reporting(progress):
+        clock = StageClock()
+        with _progress.stage("mesh", "reading and checking the input"):
+            disc = discretize(mesh, options.build_options(), clock=clock)
+        return describe_discretization(disc, options, clock=clock)
+
+
+def _reporting(on: bool | None):
+    """``progress.reporting(on)``, or no change for None (the caller's setting holds)."""
+    if on is None:
+        return contextlib.nullcontext()
+    if not isinstance(on, bool):
+        raise TypeError(f"progress must be True, False or None, got {type(on).__name__}")
+    return _progress.reporting(on)
 
 
 def describe_defaults() -> dict:
@@ -235,20 +256,62 @@ def describe_defaults() -> dict:
     dict
     """
     return {name: p.default for name, p in inspect.signature(describe).parameters.items()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY}
+            if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in NOT_OPTIONS}
 
 
-def describe_each(mesh, option_sets) -> list[tuple]:
+#: Keywords of :func:`describe` that are not options of the signature (how it reports, not what
+#: it computes): left out of :func:`describe_defaults`, of ``params`` and of every key.
+NOT_OPTIONS = ("progress",)
+
+
+class Described(NamedTuple):
+    """One option set's outcome in :func:`describe_each`: ``(description, warnings)``.
+
+    Attributes
+    ----------
+    description : Description or None
+        None only for a set that failed with ``errors="return"`` (its error is in
+        :attr:`DescribedList.errors`).
+    warnings : list of warnings.WarningMessage
+        The warnings of this set, those of the shared stages included.
+    """
+
+    description: Description | None
+    warnings: list
+
+
+class DescribedList(list):
+    """What :func:`describe_each` returns: a list of :class:`Described` pairs, one per option
+    set in order, with the errors of the sets that failed (``errors="return"``).
+
+    Attributes
+    ----------
+    errors : dict of int to Exception
+        ``{index of the option set: its error}``; empty with ``errors="raise"``.
+    """
+
+    def __init__(self, items=(), errors: dict | None = None):
+        super().__init__(items)
+        self.errors: dict[int, Exception] = dict(errors or {})
+
+    @property
+    def descriptions(self) -> list:
+        """The descriptions alone, in order (None where a set failed)."""
+        return [d.description for d in self]
+
+
+def describe_each(mesh, option_sets, *, errors: str = "raise",
+                  progress: bool | None = None) -> DescribedList:
     """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
     checked and discretised once for every set that builds it alike.
 
     Sets that differ only in the stages after the operator (``potential``, ``t0``, ``alpha0``,
     ``beta0``, ``smoothing``, ``signature``, ...) share one
-    :class:`~o3d_schrodinger.discretization.base.Discretization`; a texture potential on an input
-    without colours fails alone. Each description equals ``describe(mesh, **options)`` bit for
-    bit. Two sets on one pattern also share the factorisation's ordering: the eigen-solve of the
-    first hands its ordering to the next through one
-    :class:`~o3d_schrodinger.spectral.factor_cache.FactorCache`, dropped when this returns.
+    :class:`~o3d_schrodinger.discretization.base.Discretization`. Each description equals
+    ``describe(mesh, **options)`` bit for bit. Two sets on one pattern also share the
+    factorisation's ordering: the eigen-solve of the first hands its ordering to the next
+    through one :class:`~o3d_schrodinger.spectral.factor_cache.FactorCache`, dropped when this
+    returns.
 
     Parameters
     ----------
@@ -256,49 +319,81 @@ def describe_each(mesh, option_sets) -> list[tuple]:
         Any input of :func:`describe`.
     option_sets : sequence of dict
         :func:`describe` keywords, one dict per description.
+    errors : {"raise", "return"}
+        ``"raise"`` (default): the first set that fails raises its error (with a note naming the
+        set), so every pair returned holds a description. ``"return"``: a set that fails costs
+        no other set; its pair holds None and its error is in the result's ``errors``
+        (``{set index: exception}``), a texture potential on an input without colours, say.
+    progress : bool, optional
+        As for :func:`describe`.
 
     Returns
     -------
-    list of (Description or Exception, list of warnings.WarningMessage)
-        In the order of ``option_sets``: the description, or the error that ``describe`` would
-        have raised for that set (the other sets are unaffected), and the warnings of the set.
-        The warnings of a shared stage (repairs of the input, say) are in every set's list and
-        are not shown (re-raise them with :func:`warnings.warn_explicit` or as you like). The
-        ``timings`` of a description hold the shared stages (``mesh``, ``topology``,
-        ``operator``) only for the first set that built them.
+    DescribedList
+        A list of :class:`Described` ``(description, warnings)`` pairs, in the order of
+        ``option_sets`` (so ``(plain, _), (textured, _) = describe_each(mesh, [a, b])``), with
+        ``.errors`` and ``.descriptions``. The ``timings`` of a description hold the shared
+        stages (``mesh``, ``topology``, ``operator``) only for the first set that built them.
+
+    Raises
+    ------
+    Exception
+        With ``errors="raise"``: the error of the first set that fails, as :func:`describe`
+        raises it.
+
+    Warnings
+    --------
+    Every warning is issued as :func:`describe` issues it, attributed to the caller's line:
+    those of a shared stage (a repair of the input, say) once, not once per set. Each pair's
+    ``warnings`` also lists the warnings of its set, those of the shared stages included.
     """
+    if errors not in ("raise", "return"):
+        raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
     defaults = describe_defaults()
     built: dict = {}  # build options -> (discretisation or error, its warnings)
-    out = []
-    factors = FactorCache()  # orderings shared by the sets (each set's errors are caught below)
-    for opts in option_sets:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                unknown = sorted(set(opts) - set(defaults))
-                if unknown:
-                    raise TypeError(f"describe() got unexpected keyword argument(s) {unknown}")
-                options = resolve_options(**{**defaults, **opts})
-                key = dataclasses.replace(options.build_options(), need_colors=False)
-                clock = StageClock()
-                if key not in built:
-                    with warnings.catch_warnings(record=True) as shared:
-                        warnings.simplefilter("always")
-                        try:
-                            disc = discretize(mesh, key, clock=clock)
-                        except Exception as exc:  # noqa: BLE001 - returned to the caller
-                            disc = exc
-                    built[key] = (disc, list(shared))
-                disc, shared = built[key]
-                for w in shared:  # this set's record gets them too, in the order they came
-                    caught.append(w)
-                if isinstance(disc, Exception):
-                    raise disc
-                result = describe_discretization(disc, options, clock=clock, factors=factors)
-            except Exception as exc:  # noqa: BLE001 - one set's error, returned
-                result = exc
-        out.append((result, list(caught)))
-    factors.close()  # nothing outlives the call
+    out = DescribedList()
+    shown: set = set()  # the warnings already issued (a shared stage's are issued once)
+    level = user_stacklevel()
+    with _reporting(progress), FactorCache() as factors:  # nothing outlives the call
+        for i, opts in enumerate(option_sets):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    unknown = sorted(set(opts) - set(defaults))
+                    if unknown:
+                        raise TypeError(f"describe() got unexpected keyword argument(s) {unknown}")
+                    options = resolve_options(**{**defaults, **opts})
+                    key = dataclasses.replace(options.build_options(), need_colors=False)
+                    clock = StageClock()
+                    if key not in built:
+                        with warnings.catch_warnings(record=True) as shared:
+                            warnings.simplefilter("always")
+                            try:
+                                disc = discretize(mesh, key, clock=clock)
+                            except Exception as exc:  # noqa: BLE001 - this set's error
+                                disc = exc
+                        built[key] = (disc, list(shared))
+                    disc, shared = built[key]
+                    for w in shared:  # this set's record gets them too, in the order they came
+                        caught.append(w)
+                    if isinstance(disc, Exception):
+                        raise disc
+                    result, error = describe_discretization(disc, options, clock=clock,
+                                                            factors=factors), None
+                except Exception as exc:  # noqa: BLE001 - one set's error
+                    result, error = None, exc
+            record = list(caught)
+            for w in record:  # issued here, at the caller's line, each once
+                tag = (id(w.message), w.category, str(w.message))
+                if tag not in shown:
+                    shown.add(tag)
+                    warnings.warn(w.message, w.category, stacklevel=level)
+            if error is not None:
+                if errors == "raise":
+                    error.add_note(f"(describe_each: option set {i}, {opts!r})")
+                    raise error
+                out.errors[i] = error
+            out.append(Described(result, record))
     return out
 
 
@@ -615,7 +710,7 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
                       f"({near_zero} near-zero eigenvalues, {op_components} numerical components) "
                       f"but the input has {components} connected component(s): the Gaussian "
                       "weights of long edges vanish with this bandwidth; use bandwidth='robust'",
-                      DisconnectedOperatorWarning, stacklevel=3)
+                      DisconnectedOperatorWarning, stacklevel=user_stacklevel())
     weight = disc.vertex_area
     parts = []
     info = None

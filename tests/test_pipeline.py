@@ -174,13 +174,20 @@ def test_describe_each_equals_describe_per_set(bumpy):
 
 
 def test_describe_each_returns_each_sets_error(bumpy):
-    """No colours: V = 0 is described, the texture potential gets describe's error; a bad
-    keyword fails alone too."""
+    """No colours: with errors="return", V = 0 is described, the texture potential gets
+    describe's error and a bad keyword fails alone too, each error in ``errors`` (its pair
+    holds None, never the exception); by default the first error is raised."""
     v, f, _ = bumpy
-    out = describe_each((v, f), [dict(potential="none", **SMALL), dict(SMALL), dict(kk=1)])
-    assert isinstance(out[0][0], Description)
-    assert isinstance(out[1][0], InvalidTextureError) and "colour" in str(out[1][0])
-    assert isinstance(out[2][0], TypeError) and "kk" in str(out[2][0])
+    sets = [dict(potential="none", **SMALL), dict(SMALL), dict(kk=1)]
+    out = describe_each((v, f), sets, errors="return")
+    assert isinstance(out[0][0], Description) and out[1][0] is None and out[2][0] is None
+    assert sorted(out.errors) == [1, 2]
+    assert isinstance(out.errors[1], InvalidTextureError) and "colour" in str(out.errors[1])
+    assert isinstance(out.errors[2], TypeError) and "kk" in str(out.errors[2])
+    assert out.descriptions[0] is out[0].description
+    with pytest.raises(InvalidTextureError, match="colour") as exc:
+        describe_each((v, f), sets)
+    assert "option set 1" in " ".join(getattr(exc.value, "__notes__", []))
     with pytest.raises(InvalidTextureError):
         describe((v, f), **SMALL)
 

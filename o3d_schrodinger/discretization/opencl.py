@@ -46,7 +46,8 @@ import threading
 import warnings
 from pathlib import Path
 
-from o3d_schrodinger.errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
+from o3d_schrodinger.errors import (BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError,
+                                    user_stacklevel)
 
 __all__ = ["available", "ensure_pocl_cache", "prepare_environment", "kernel_dir", "kernel_source", "kernel_files",
            "get_context", "get_program", "get_kernel", "launch", "list_devices", "select_device",
@@ -144,7 +145,7 @@ def ensure_pocl_cache() -> None:
             return
         warnings.warn(f"POCL_CACHE_DIR={given} is not a writable folder; PoCL's kernel cache goes "
                       "to a temporary folder instead (set POCL_CACHE_DIR to a writable folder to "
-                      "keep compiled kernels)", RuntimeWarning, stacklevel=2)
+                      "keep compiled kernels)", RuntimeWarning, stacklevel=user_stacklevel())
         _POCL["dir"] = _temporary_slot()
         os.environ["POCL_CACHE_DIR"] = _POCL["dir"]
         return
@@ -477,7 +478,7 @@ def _pyopencl_cache_usable() -> None:
     os.environ["PYOPENCL_NO_CACHE"] = "1"
     warnings.warn(f"{folder} cannot be written (XDG_CACHE_HOME moves it): PyOpenCL's cache is "
                   "off for this process (PYOPENCL_NO_CACHE=1), kernels are built as usual",
-                  RuntimeWarning, stacklevel=4)
+                  RuntimeWarning, stacklevel=user_stacklevel())
 
 
 def _can_create_in(folder) -> bool:
@@ -804,7 +805,7 @@ def resolve_backend(backend: str = "auto") -> str:
         warn, outcome.warned = not outcome.warned, True
     if warn:
         warnings.warn(f"OpenCL unusable, using the NumPy backend: {outcome.message()}",
-                      BackendFallbackWarning, stacklevel=3)
+                      BackendFallbackWarning, stacklevel=user_stacklevel())
     return "numpy"
 
 

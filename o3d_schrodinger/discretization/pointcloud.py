@@ -47,7 +47,7 @@ from scipy.sparse.csgraph import connected_components
 
 from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_name,
                                                  gaussian_bandwidth, require_record)
-from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidMeshError
+from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidMeshError, user_stacklevel
 from o3d_schrodinger.io.mesh import MIN_COMPONENT, components_to_keep
 from o3d_schrodinger.io.meshfile import native_output_captured
 from o3d_schrodinger.discretization.opencl import resolve_backend
@@ -586,7 +586,7 @@ def point_discretization(record, *, operator: str = "cotangent", bandwidth="robu
     if ncomp > 1 and not keep_largest:
         warnings.warn(f"{md.source}: the neighbour graph of the point cloud has {ncomp} connected "
                       "components; each adds a zero eigenvalue (use keep_largest=True / "
-                      "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=3)
+                      "--keep-largest to keep the largest)", DisconnectedOperatorWarning, stacklevel=user_stacklevel())
     if operator == "cotangent" and np.any(areas <= 0):
         lone = int(np.sum(areas <= 0))
         areas = np.where(areas > 0, areas, areas[areas > 0].min())

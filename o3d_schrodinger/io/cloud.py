@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning
+from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning, user_stacklevel
 from o3d_schrodinger.io.mesh import MeshData, check_colors, merge_duplicate_points
 from o3d_schrodinger.io.meshfile import check_ply_size, native_output_captured
 from o3d_schrodinger.io.plyoff import ply_header
@@ -224,7 +224,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     for line in repairs:
         log.info("%s%s", tag, line)
         if warn:
-            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=user_stacklevel())
     vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
     vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
     normals = given[vertex_map] if given is not None and len(given) == n0 else None

@@ -24,7 +24,7 @@ import numpy as np
 
 from o3d_schrodinger.io.defects import mesh_defects
 from o3d_schrodinger.io.checks import validate_arrays
-from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, RepairWarning
+from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, RepairWarning, user_stacklevel
 from o3d_schrodinger.io.meshfile import (NATIVE_SUFFIXES, native_output_captured, read_mesh_arrays,
                                          read_mesh_file)
 
@@ -133,7 +133,7 @@ class MeshData:
         new_index = np.full(self.n, -1)
         new_index[keep] = np.arange(keep.size)
         inverse = np.where(self.inverse >= 0, new_index[self.inverse], -1)
-        warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=4)
+        warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=user_stacklevel())
         log.info("%s: %s", self.source, repair)
         return MeshData(vertices=self.vertices[keep], triangles=self.triangles,
                         colors=None if self.colors is None else self.colors[keep],
@@ -407,7 +407,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
             from o3d_schrodinger.errors import DisconnectedOperatorWarning
             warnings.warn(f"{tag}mesh has {ncomp} connected components; each adds a zero eigenvalue "
                           "(use keep_largest=True / --keep-largest to keep the largest)",
-                          DisconnectedOperatorWarning, stacklevel=3)
+                          DisconnectedOperatorWarning, stacklevel=user_stacklevel())
     if v.shape[0] < min_vertices:
         raise InvalidMeshError(f"{tag}mesh has {v.shape[0]} usable vertices, at least {min_vertices} "
                                "are needed (k eigenpairs need k + 2 vertices)")
@@ -419,7 +419,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     if warn:
         for line in repairs:
             if line not in quiet:
-                warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+                warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=user_stacklevel())
     for line in repairs:
         log.info("%s%s", tag, line)
     defects = mesh_defects(t, v.shape[0])

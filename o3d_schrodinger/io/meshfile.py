@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.errors import MeshFileError, RepairWarning
+from o3d_schrodinger.errors import MeshFileError, RepairWarning, user_stacklevel
 from o3d_schrodinger.io.plyoff import PLY_TYPES, read_off, read_ply
 
 __all__ = ["read_mesh_file", "read_mesh_arrays", "NATIVE_SUFFIXES", "native_output_captured",
@@ -134,7 +134,7 @@ def read_mesh_file(path) -> "object":
 def _note_polygons(p, polygons):
     if polygons:
         warnings.warn(f"{p}: triangulated {polygons} polygon faces (4 or more vertices) as fans",
-                      RepairWarning, stacklevel=4)
+                      RepairWarning, stacklevel=user_stacklevel())
 
 
 def mesh_from_arrays(vertices, triangles, colors=None):

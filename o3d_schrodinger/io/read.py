@@ -10,10 +10,27 @@ colours, checks everything, makes and reports the repairs, and returns one
 
 from __future__ import annotations
 
+import os
+
 from o3d_schrodinger.io.cloud import as_points, is_point_cloud
 from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData, as_mesh, check_colors
 
-__all__ = ["read_input"]
+__all__ = ["read_input", "ACCEPTED"]
+
+#: What :func:`read_input` (and so ``describe``, ``laplacian``, ...) takes, for error messages.
+ACCEPTED = ("an open3d.geometry.TriangleMesh or PointCloud, their open3d.t.geometry twins, a "
+            "mesh or point-cloud file path, (vertices, triangles[, colors]) arrays, "
+            "o3d_schrodinger.Points((points[, colors])) for a cloud's arrays, or a MeshData "
+            "record")
+
+
+def _known_type(obj) -> bool:
+    """Whether ``obj`` is of a type :func:`read_input` reads (its values are checked later)."""
+    if isinstance(obj, (str, os.PathLike, tuple, list, MeshData)):
+        return True
+    cls = type(obj)
+    return cls.__module__.split(".")[0] == "open3d" and cls.__name__ in ("TriangleMesh",
+                                                                          "PointCloud")
 
 
 def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
@@ -57,6 +74,10 @@ def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
     """
     if kind not in (None, "mesh", "cloud"):
         raise ValueError(f"kind must be 'mesh', 'cloud' or None, got {kind!r}")
+    if not _known_type(obj):
+        from o3d_schrodinger.io.o3d_tensor import class_path
+
+        raise TypeError(f"expected {ACCEPTED}; got {class_path(obj)}")
     if isinstance(obj, MeshData) and obj.kind == "cloud":
         check_colors(obj.colors, obj.n, f"{obj.source}: ", need_colors)  # the same error
         return obj

@@ -23,7 +23,7 @@ import warnings
 
 import numpy as np
 
-from o3d_schrodinger.errors import InvalidTextureError, RepairWarning
+from o3d_schrodinger.errors import InvalidTextureError, RepairWarning, user_stacklevel
 
 __all__ = ["has_uv_texture", "texture_vertex_colors", "sample_image", "barycentric_grid"]
 
@@ -220,7 +220,7 @@ def texture_vertex_colors(mesh, *, subdivisions: int = 4, chunk: int = 20000) ->
     if missing.size:
         colors[missing] = sums.sum(axis=0) / max(weights.sum(), 1e-300)
         warnings.warn(f"{missing.size} vertices have no textured triangle: given the mean texture "
-                      "colour", RepairWarning, stacklevel=3)
+                      "colour", RepairWarning, stacklevel=user_stacklevel())
     log.info("vertex colours from the texture image: %d vertices, %d samples per triangle",
              n, bary.shape[0])
     return np.clip(colors, 0.0, 1.0)

@@ -509,6 +509,27 @@ def _solve_scipy(S, k, shift, tol, rng, maxiter):
     return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
 
 
+def _mass_diagonal(mass, n: int) -> np.ndarray:
+    """The diagonal of a lumped mass given as its ``(n,)`` diagonal or as a diagonal
+    ``(n, n)`` matrix (sparse or dense); a matrix with off-diagonal entries is refused."""
+    if sp.issparse(mass) or np.ndim(mass) == 2:
+        M = sp.csr_matrix(mass)
+        if M.shape != (n, n):
+            raise SpectrumError(f"mass must be the (n,) diagonal of M or an (n, n) diagonal "
+                                f"matrix, n = {n}; got a matrix of shape {M.shape}")
+        off = (M - sp.diags(M.diagonal(), format="csr")).count_nonzero()
+        if off:
+            raise SpectrumError(f"mass must be a lumped (diagonal) mass matrix: this one has "
+                                f"{off} off-diagonal entries (a consistent mass matrix is not "
+                                "supported; lump it: its row sums are the diagonal)")
+        return np.asarray(M.diagonal(), dtype=np.float64)
+    try:
+        return np.asarray(mass, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise SpectrumError(f"mass must be the (n,) diagonal of a lumped mass matrix (n = {n}) "
+                            f"or a diagonal sparse matrix, got {type(mass).__name__} ({exc})") from None
+
+
 def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
                tol: float = 0.0, threads: int | None = 1, seed: int = 0, rng=None,
                psd_rtol: float = 1e-8,
@@ -520,8 +541,9 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     Parameters
     ----------
     S : (n, n) sparse symmetric positive semi-definite matrix
-    mass : (n,) array_like of float, optional
-        The positive diagonal of a lumped mass matrix ``M`` (identity when omitted). The
+    mass : (n,) array_like of float, or (n, n) diagonal sparse matrix, optional
+        The positive diagonal of a lumped mass matrix ``M`` (identity when omitted), or ``M``
+        itself when it is diagonal (the ``M`` of :func:`~o3d_schrodinger.laplacian`). The
         generalised problem is solved exactly as the standard problem of
         ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors ``psi`` give
         ``phi = M^-1/2 psi``.
@@ -610,7 +632,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     S = sp.csc_matrix(S)
     scale = None
     if mass is not None:
-        mass = np.asarray(mass, dtype=np.float64).reshape(-1)
+        mass = _mass_diagonal(mass, n)
         if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
             bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
             raise SpectrumError(f"mass must be {n} positive finite values, got shape "

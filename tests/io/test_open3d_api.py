@@ -159,10 +159,10 @@ def test_to_open3d_legacy_fields(mesh_description, field):
 
 def test_kernel_colours_follow_the_kernel(mesh_description):
     d = mesh_description
-    values, info = field_values(d, "kernel", t=0.005)
+    values, info = field_values(d, "kernel", t0=0.005)
     assert info["source"] == d.samples[0] and values.max() == pytest.approx(1.0)
     assert np.argmax(values) == d.samples[0]
-    m = d.to_open3d("kernel", t=0.005, markers="none")
+    m = d.to_open3d("kernel", t0=0.005, markers="none")
     lum = np.asarray(m.vertex_colors) @ [0.299, 0.587, 0.114]
     hot, cold = np.argsort(values)[-10:], np.argsort(values)[:10]
     assert lum[hot].mean() > lum[cold].mean() + 0.3   # inferno: bright where the heat is

@@ -33,9 +33,10 @@ def add_parser(sub):
     p.add_argument("--source", type=int, default=None,
                    help="source vertex (index in the file) of kernel and distance (default: the "
                         "first farthest-point sample)")
-    p.add_argument("--t", type=float, nargs="+", default=None, metavar="T",
-                   help="dimensionless times of the kernel panels, same unit as --t0 "
-                        "(default: t0/3, t0, 3 t0)")
+    p.add_argument("--kernel-t0", "--t", dest="t", type=float, nargs="+", default=None,
+                   metavar="T0",
+                   help="times of the kernel panels, dimensionless like --t0 (in 1/lambda_u; "
+                        "default: t0/3, t0, 3 t0); --t is the older spelling")
     p.add_argument("--view", type=float, nargs=2, default=None, metavar=("ELEV", "AZIM"),
                    help="camera elevation and azimuth in degrees, z up (default: along the "
                         "mesh's thinnest principal axis)")
@@ -60,7 +61,7 @@ def run(args) -> int:
     times = args.t if args.t is not None else [f * t0 for f in DEFAULT_T_FACTORS]
     for t in times:
         if not (math.isfinite(t) and t > 0):
-            raise ValueError(f"--t values must be positive and finite, got {t!r}")
+            raise ValueError(f"--kernel-t0 (--t) values must be positive and finite, got {t!r}")
     out = Path(args.output)
     if out.suffix.lower() != ".png":
         raise ValueError(f"-o must name a .png file, got {args.output!r}")
@@ -69,10 +70,11 @@ def run(args) -> int:
     options = signature_kwargs(args)
     desc = describe(args.mesh, **options)
     md = desc.mesh
-    try:
-        src = source_vertex(desc, args.source)
+    try:  # --source is an index in the file; the library's indices are the described vertices'
+        src = source_vertex(desc, None if args.source is None
+                            else desc.index_from_input(args.source))
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"--{exc}") from None
+        raise ValueError(f"--source {args.source}: {exc}") from None
     src_input = int(md.vertex_map[src])
 
     colors = None
@@ -88,8 +90,8 @@ def run(args) -> int:
         panels.append((f"potential V ({p['potential']})", V,
                        dict(cmap=info["cmap"], vmin=0.0, vmax=info["vmax"], label=info["label"])))
     if "distance" in fields:
-        d, info = field_values(desc, "distance", source=src_input)
-        panels.append((f"diffusion distance, t = {p['t0']:.3g}", d,
+        d, info = field_values(desc, "distance", source=src)
+        panels.append((f"diffusion distance, t0 = {p['t0']:.3g}", d,
                        dict(cmap=info["cmap"], vmin=0.0, vmax=info["vmax"], label=info["label"],
                             mark=src)))
     if "kernel" in fields:
@@ -98,8 +100,9 @@ def run(args) -> int:
             rows.append(("V = 0", describe(args.mesh, **dict(options, potential="none"))))
         for name, dd in rows:
             for t in times:
-                h, info = field_values(dd, "kernel", source=src_input, t=t)
-                panels.append((f"heat kernel, {name}, t = {t:.3g}", h,
+                h, info = field_values(dd, "kernel", source=dd.index_from_input(src_input),
+                                       t0=t)
+                panels.append((f"heat kernel, {name}, t0 = {t:.3g}", h,
                                dict(cmap=info["cmap"], vmin=0.0, vmax=1.0, label=info["label"],
                                     mark=src)))
     title = args.title
@@ -107,7 +110,7 @@ def run(args) -> int:
         kind = "points" if md.triangles.shape[0] == 0 else "vertices"
         title = f"{Path(md.source).name}: {p['n_vertices']} {kind}, potential {p['potential']}"
         if any(f in fields for f in ("kernel", "distance")):
-            title += f", source vertex {src_input} (cyan); t in units of 1/lambda_u"
+            title += f", source vertex {src_input} (cyan); t0 in units of 1/lambda_u"
     ncols, starts = None, ()      # kernels: one row per potential, one column per time
     if "kernel" in fields:
         lead = len(panels) - len(times) * len(rows)

@@ -169,7 +169,8 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     allow_mismatch : bool
         Compare Descriptions made with other parameters all the same.
     weights : str or dict, optional
-        ``"parts"`` only: the task (``"category"``, ``"identity"``) or ``{part: weight}``
+        ``"parts"`` only: the task (``"category"``, ``"articulated"``, ``"texture"``) or
+        ``{part: weight}``
         (:func:`~o3d_schrodinger.signature.kinds.part_weights`); default the category task's.
 
     Returns
@@ -256,13 +257,19 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
                         "o3d_schrodinger.signature.kinds.kind_of(kind).pair(a, b)")
     a, b = described(a), described(b)
     kind, bins = a.params.get("signature"), a.params.get("bins")
-    split = kind == "both" and bins != b.params.get("bins")  # the histogram part's length
-    if kind != b.params.get("signature") or split or \
-            np.shape(a.signature) != np.shape(b.signature):
-        raise ValueError(f"signatures of other kinds cannot be compared: {kind!r} ({np.size(a.signature)} "
-                         f"values) against {b.params.get('signature')!r} ({np.size(b.signature)})")
-    if not allow_mismatch:
+    if kind != b.params.get("signature"):
+        raise ValueError(f"signatures of other kinds cannot be compared: {kind!r} "
+                         f"({np.size(a.signature)} values) against {b.params.get('signature')!r} "
+                         f"({np.size(b.signature)})")
+    if not allow_mismatch:  # names each option that differs (k, bins, ...)
         check_comparable(a.params, b.params)
+    split = kind == "both" and bins != b.params.get("bins")  # the histogram part's length
+    if split or np.shape(a.signature) != np.shape(b.signature):
+        sizes = "; ".join(f"{key} {a.params.get(key)!r} against {b.params.get(key)!r}"
+                          for key in ("k", "bins") if a.params.get(key) != b.params.get(key))
+        raise ValueError(f"{kind!r} signatures of other lengths cannot be compared, even with "
+                         f"allow_mismatch: {np.size(a.signature)} values against "
+                         f"{np.size(b.signature)}" + (f" ({sizes})" if sizes else ""))
     return kind_of(kind).pair(a.signature, b.signature, bins=bins, weights=weights)
 
 

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from o3d_schrodinger._version import __version__
-from o3d_schrodinger.errors import CacheWarning
+from o3d_schrodinger.errors import CacheWarning, user_stacklevel
 from o3d_schrodinger.files import os_reason
 from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cache_dir, evict, json_default
 from o3d_schrodinger.retrieval.running.executor import Executor, WorkerPool, open_executor, resolve_workers
@@ -333,9 +333,12 @@ def signature_set_task(path: str, param_sets: list) -> list:
     path = os.fspath(path)
     digest = file_digest(path)
     out = []
-    for desc, caught in describe_each(path, [dict(p or {}) for p in param_sets]):
-        if isinstance(desc, Exception):
-            out.append(desc)
+    with warnings.catch_warnings(record=True):  # each set's warnings come back in its record
+        warnings.simplefilter("always")
+        each = describe_each(path, [dict(p or {}) for p in param_sets], errors="return")
+    for i, (desc, caught) in enumerate(each):
+        if desc is None:
+            out.append(each.errors[i])
             continue
         timings = dict(desc.timings)
         timings["total"] = float(sum(desc.timings.values()))
@@ -396,25 +399,30 @@ class Progress:
             self._task.close()
 
 
-def rewarn(result: dict, stacklevel: int = 2) -> None:
-    """Raise again here the warnings :func:`signature_task` caught, naming the file.
+def rewarn(result: dict, stacklevel: int | None = None) -> None:
+    """Raise again the warnings :func:`signature_task` caught, naming the file, at the line of
+    the caller's code (the first frame outside the package,
+    :func:`~o3d_schrodinger.errors.user_stacklevel`).
 
     Parameters
     ----------
     result : dict
         A result of :func:`signature_task` (or :func:`compute_signatures`): its ``file`` and
         ``warnings`` (list of ``(category, message)``) are read.
-    stacklevel : int
-        As for :func:`warnings.warn`, counted from the caller of this function.
+    stacklevel : int, optional
+        As for :func:`warnings.warn`, counted from the caller of this function; default: the
+        first frame outside the package.
     """
     from o3d_schrodinger.errors import BackendFallbackWarning
+
+    level = user_stacklevel() if stacklevel is None else stacklevel + 1
 
     name = result["file"]
     for category, message in result.get("warnings", ()):
         # a fallback is about the machine, not the file: the same text from every worker
         about_file = not (isinstance(category, type) and issubclass(category, BackendFallbackWarning))
         text = f"{name}: {message}" if about_file and name not in message else message
-        warnings.warn(text, category, stacklevel=stacklevel + 1)
+        warnings.warn(text, category, stacklevel=level)
 
 
 def task_params(params: dict, executor: Executor) -> dict:
@@ -621,7 +629,7 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                 evict(cache.root)
             except OSError as exc:
                 warnings.warn(f"signature cache {cache.root}: its size limit could not be "
-                              f"applied ({exc})", CacheWarning, stacklevel=2)
+                              f"applied ({exc})", CacheWarning, stacklevel=user_stacklevel())
     return results
 
 
@@ -642,7 +650,7 @@ class _CacheWriter:
         self.off = True
         warnings.warn(f"signature cache {self.cache.root} cannot be written ({why}): the "
                       "signatures are computed but not stored (--cache DIR moves the cache, "
-                      "--no-cache turns it off)", CacheWarning, stacklevel=4)
+                      "--no-cache turns it off)", CacheWarning, stacklevel=user_stacklevel())
 
     def __call__(self, key, digest, result) -> int:
         if self.off:

@@ -18,6 +18,7 @@ from pathlib import Path
 from o3d_schrodinger.retrieval.running.collection import (Progress, largest_first, list_meshes,
                                                           read_labels, rewarn, signature_task,
                                                           task_params)
+from o3d_schrodinger.errors import user_stacklevel
 from o3d_schrodinger.retrieval.running.executor import open_executor
 from o3d_schrodinger.retrieval.storing.index import SignatureIndex
 
@@ -148,7 +149,7 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
                         bar.break_line()
                         on_failure(path.name, _one_line(outcome), removed)
                         continue
-                    rewarn(outcome, stacklevel=2)
+                    rewarn(outcome)
                     what = idx.add({**outcome, "path": str(path)}, label=table.get(path.name))
                     counts[what] += 1
                     log.info("%s %s", what, outcome["file"])
@@ -161,12 +162,12 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
         if out.missing:
             shown = ", ".join(out.missing[:3]) + (", ..." if len(out.missing) > 3 else "")
             warnings.warn(f"{db}: {len(out.missing)} indexed shapes have no file any more "
-                          f"({shown}); `index --prune` removes them", UserWarning, stacklevel=2)
+                          f"({shown}); `index --prune` removes them", UserWarning, stacklevel=user_stacklevel())
         digests = Counter(idx.digests().values())
         out.duplicates = sum(n - 1 for n in digests.values() if n > 1)
         if out.duplicates:
             warnings.warn(f"{db}: {out.duplicates} indexed shapes have the same bytes as another "
                           "indexed file (the same shape under two names)", UserWarning,
-                          stacklevel=2)
+                          stacklevel=user_stacklevel())
         out.total = len(idx)
     return out

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.errors import CacheWarning
+from o3d_schrodinger.errors import CacheWarning, user_stacklevel
 from o3d_schrodinger.files import fsync_dir, os_reason
 
 __all__ = ["ENV_MAX_MB", "DEFAULT_MAX_MB", "default_cache_dir", "max_cache_bytes", "CacheEntry",
@@ -94,7 +94,7 @@ def max_cache_bytes() -> int | None:
                 raise ValueError(text)
         except ValueError:
             warnings.warn(f"{ENV_MAX_MB}={text!r} is not a number of MiB >= 0; using the default "
-                          f"{DEFAULT_MAX_MB}", CacheWarning, stacklevel=2)
+                          f"{DEFAULT_MAX_MB}", CacheWarning, stacklevel=user_stacklevel())
             mb = float(DEFAULT_MAX_MB)
     return None if mb == 0 else int(mb * 2 ** 20)
 
@@ -199,13 +199,13 @@ class SignatureCache:
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
             warnings.warn(f"unreadable signature cache entry {path} ({type(exc).__name__}: "
                           f"{' '.join(str(exc).split())[:120]}): computing it again", CacheWarning,
-                          stacklevel=3)
+                          stacklevel=user_stacklevel())
             return None
         if made_from != (digest, pkey):
             what = "another file" if made_from[0] != digest else "other parameters"
             warnings.warn(f"signature cache entry {path} was computed from {what} (file "
                           f"{made_from[0][:12]}..., parameters {made_from[1]}): not used, "
-                          "computing it again", CacheWarning, stacklevel=3)
+                          "computing it again", CacheWarning, stacklevel=user_stacklevel())
             return None
         try:
             os.utime(path)

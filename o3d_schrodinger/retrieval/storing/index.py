@@ -49,7 +49,7 @@ import numpy as np
 from o3d_schrodinger.retrieval.measuring.metrics import (check_comparable, described, is_description,
                                                signature_distances_to)
 from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, signature_length
-from o3d_schrodinger.errors import O3DSchrodingerError
+from o3d_schrodinger.errors import O3DSchrodingerError, user_stacklevel
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
            "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
@@ -556,7 +556,7 @@ class SignatureIndex:
             warnings.warn(f"{self.path}: {len(bad)} indexed signature(s) hold NaN or infinite "
                           f"values and are left out of the ranking: {', '.join(bad[:5])}"
                           + (" ..." if len(bad) > 5 else "") + "; re-index them (index "
-                          "--new, or delete the file's entry)", RuntimeWarning, stacklevel=2)
+                          "--new, or delete the file's entry)", RuntimeWarning, stacklevel=user_stacklevel())
             keep = np.flatnonzero(good)
             files, classes, H = [files[i] for i in keep], [classes[i] for i in keep], H[keep]
             if not files:
