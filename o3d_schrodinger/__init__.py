@@ -24,8 +24,11 @@ from o3d_schrodinger.discretization.operators import (bandwidth, potential, vert
 from o3d_schrodinger.discretization.operators import bandwidth as belkin_bandwidth
 from o3d_schrodinger.discretization.operators import laplacian as belkin_laplacian
 from o3d_schrodinger.discretization.operators import schrodinger_operator as belkin_operator
-from o3d_schrodinger.pipeline import (DEFAULTS, Description, describe, describe_each, laplacian,
+from o3d_schrodinger.pipeline import (DEFAULTS, Described, DescribedList, Description, Points,
+                                      describe, describe_each, describe_points, laplacian,
                                       schrodinger_operator)
+from o3d_schrodinger.description import load
+from o3d_schrodinger import progress
 from o3d_schrodinger.retrieval.measuring.metrics import (compare, distance_matrix, ranking,
                                                retrieval_metrics, signature_distance_matrix)
 from o3d_schrodinger.signature.descriptors import distance_histogram
@@ -33,7 +36,8 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 
 __all__ = [
-    "__version__", "describe", "describe_each", "Description", "DEFAULTS", "as_mesh", "MeshData",
+    "__version__", "describe", "describe_each", "describe_points", "Points", "Description",
+    "Described", "DescribedList", "load", "progress", "DEFAULTS", "as_mesh", "MeshData",
     "embedded_dataset", "write_dataset", "compute_signatures", "compute_signature_sets",
     "distance_matrix", "ranking",
     "compare", "signature_distance_matrix",

@@ -210,7 +210,7 @@ def test_to_open3d_point_cloud(tmp_path):
     assert tpc.point["potential"].shape[0] == d.mesh.n
 
 
-def test_to_open3d_source_is_an_input_index(mesh_description):
+def test_to_open3d_source_is_a_described_vertex(mesh_description):
     d = mesh_description
     assert source_vertex(d, 5) == 5 and source_vertex(d) == d.samples[0]
     _, info = field_values(d, "kernel", source=5)
