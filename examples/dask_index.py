@@ -4,7 +4,7 @@
     python examples/dask_index.py --small --out DIR          # the embedded data set, for CI
 
 Starts a Dask ``LocalCluster`` of N single-threaded worker processes
-(``open_executor("dask-local")``) and runs :func:`o3d_schrodinger.retrieval.running.indexing.index_folder` on it, the
+(``open_executor("dask-local")``) and runs ``o3s.index_folder`` on it, the
 library code of ``o3d-schrodinger index DIR --db INDEX.sqlite --scheduler ADDRESS``: one shape
 per task, every finished shape committed to SQLite by this process as it arrives (an
 interrupted run loses nothing and a rerun skips what is done). Give
@@ -25,10 +25,7 @@ import time
 from pathlib import Path
 
 import o3d_schrodinger as o3s
-from o3d_schrodinger.retrieval.running.collection import signature_task
 from o3d_schrodinger.retrieval.running.executor import open_executor
-from o3d_schrodinger.retrieval.running.indexing import index_folder
-from o3d_schrodinger.retrieval.storing.index import open_index
 
 
 def main(argv=None) -> int:
@@ -55,7 +52,7 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     mode = "dask" if args.scheduler else "dask-local"
     with open_executor(mode, workers=args.workers, scheduler=args.scheduler) as executor:
-        summary = index_folder(folder, db, params, executor=executor)
+        summary = o3s.index_folder(folder, db, params, executor=executor)
         workers = executor.workers
     if summary.failed:
         for name, message in summary.failed:
@@ -65,9 +62,8 @@ def main(argv=None) -> int:
           f"{summary.total} shapes indexed")
     elapsed = time.perf_counter() - start
     query = args.query or str(sorted(p for p in folder.iterdir() if p.suffix == ".ply")[0])
-    with open_index(db) as index:
-        index.check_current()
-        results = index.query(signature_task(query, index.params), 5)
+    with o3s.open_index(db) as index:   # a file, an indexed key or a Description
+        results = index.query(query, 5)
     print(f"indexed {folder} with {workers} Dask workers in {elapsed:.1f} s; "
           f"nearest to {Path(query).name}:")
     for r in results:

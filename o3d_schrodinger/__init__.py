@@ -29,6 +29,8 @@ from o3d_schrodinger.pipeline import (DEFAULTS, Described, DescribedList, Descri
                                       schrodinger_operator)
 from o3d_schrodinger.description import load
 from o3d_schrodinger import progress
+from o3d_schrodinger.retrieval.running.indexing import IndexSummary, index_folder
+from o3d_schrodinger.retrieval.storing.index import SignatureIndex, open_index
 from o3d_schrodinger.retrieval.measuring.metrics import (compare, distance_matrix, ranking,
                                                retrieval_metrics, signature_distance_matrix)
 from o3d_schrodinger.signature.descriptors import distance_histogram
@@ -38,6 +40,7 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs
 __all__ = [
     "__version__", "describe", "describe_each", "describe_points", "Points", "Description",
     "Described", "DescribedList", "load", "progress", "DEFAULTS", "as_mesh", "MeshData",
+    "index_folder", "open_index", "IndexSummary", "SignatureIndex",
     "embedded_dataset", "write_dataset", "compute_signatures", "compute_signature_sets",
     "distance_matrix", "ranking",
     "compare", "signature_distance_matrix",

@@ -401,8 +401,9 @@ def add_arguments(parser, *, defaults: dict | None = None, skip=()) -> None:
         if isinstance(p.default, bool):
             parser.add_argument(p.flag, action="store_true", default=defaults[p.name],
                                 help=help_text)
-        else:
-            parser.add_argument(p.flag, type=_cli_type(p), choices=p.choices,
+        else:  # a one-letter option also takes one dash (-k as --k, as query's -k)
+            flags = [p.flag] + ([f"-{p.name}"] if len(p.name) == 1 else [])
+            parser.add_argument(*flags, type=_cli_type(p), choices=p.choices,
                                 default=defaults[p.name], help=help_text,
                                 metavar=None if p.choices else p.name.upper())
 

@@ -16,6 +16,9 @@ def add_parser(sub):
     add_signature_options(p)
     p.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="output file (.npz is appended when missing; a folder gets MESH's name)")
     p.add_argument("--timings", action="store_true", help="print each stage's time")
+    p.add_argument("--eigenvectors", action="store_true",
+                   help="also write the eigenvectors (n k values; o3d_schrodinger.load then gives "
+                        "the whole description back)")
     p.set_defaults(run=run)
 
 
@@ -33,7 +36,8 @@ def run(args) -> int:
 
     output = output_path(args.output, args.mesh)
     desc = describe(args.mesh, **signature_kwargs(args))
-    desc.save(output)
+    # the description without its eigenvectors (n k values, the bulk), loadable by o3s.load
+    desc.save(output, eigenvectors=args.eigenvectors)
     args.output = str(output)
     p = desc.params
     print(f"{args.mesh}: {p['n_vertices']} vertices, potential {p['potential']}, backend "

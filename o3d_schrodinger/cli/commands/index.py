@@ -4,7 +4,9 @@ Parses the options and prints; the work is :func:`~o3d_schrodinger.retrieval.run
 :class:`~o3d_schrodinger.retrieval.running.executor.Executor`.
 
 Incremental: files already indexed with the same bytes are skipped, changed files replaced.
-Shapes are keyed by their path relative to the folder of FILE.sqlite. Each shape is committed
+Shapes are keyed by their path relative to the folder of FILE.sqlite, and ``query`` names them
+as they were given here (DIR/NAME). Files without a class in the labels are counted in the
+summary and listed on stderr. Each shape is committed
 by this process as soon as its signature arrives, so an interrupted run (Ctrl-C, SIGTERM,
 SIGKILL) loses nothing finished and a rerun completes it. Signatures are computed here
 (``--workers 1``), on a pool of worker processes (``--workers N``, default: the usable CPUs;
@@ -83,6 +85,11 @@ def run(args) -> int:
                            prune=args.prune, on_failure=_print_failure)
     extra = f", {res.relabelled} relabelled" if res.relabelled else ""
     extra += f", {len(res.pruned)} pruned" if res.pruned else ""
+    unlabelled = f", {len(res.unlabelled)} of them without a class" if res.unlabelled else ""
     print(f"{args.db}: {res.added} added, {res.replaced} replaced, {res.skipped} skipped"
-          f"{extra}, {len(res.failed)} failed; {res.total} shapes indexed")
+          f"{extra}, {len(res.failed)} failed; {res.total} shapes indexed{unlabelled}")
+    if res.unlabelled:
+        shown = ", ".join(res.unlabelled[:5]) + (", ..." if len(res.unlabelled) > 5 else "")
+        print(f"without a class: {shown} (labels: --labels CSV or DIR/labels.csv with the "
+              "columns file,class)", file=sys.stderr)
     return 1 if res.failed else 0

@@ -3,39 +3,45 @@
 from __future__ import annotations
 
 import json
-from types import SimpleNamespace
+
+from o3d_schrodinger.signature.kinds import WEIGHTS
 
 
 def add_parser(sub):
     p = sub.add_parser("query", help="rank indexed shapes by distance to a mesh's signature",
                        description="Compute the signature of MESH with the parameters FILE.sqlite "
-                                   "was built with and list the K nearest indexed shapes, "
+                                   "was built with (an indexed, unchanged file: its stored "
+                                   "signature) and list the K nearest indexed shapes, "
                                    "nearest first, by the distance of the index's signature "
                                    "kind (Euclidean for spectra, closed-form EMD in bins for "
-                                   "histograms).")
-    p.add_argument("mesh", metavar="MESH", help="mesh file Open3D reads (PLY, OBJ, OFF, ...)")
+                                   "histograms). Files are named as they were given to `index`.")
+    p.add_argument("mesh", metavar="MESH",
+                   help="mesh file Open3D reads (PLY, OBJ, OFF, ...), or an indexed shape as a "
+                        "result names it")
     p.add_argument("--db", metavar="FILE.sqlite", required=True, help="index built by `index`")
-    p.add_argument("-k", type=int, default=10, help="how many shapes (default: %(default)s; "
-                                                    "all when K exceeds the index size)")
+    p.add_argument("-k", "--k", dest="k", type=int, default=10,
+                   help="how many shapes (default: %(default)s; all when K exceeds the index "
+                        "size)")
+    p.add_argument("--weights", choices=sorted(WEIGHTS), default=None,
+                   help="'parts' indexes only: the task whose part weights the distance uses "
+                        "(default: category)")
     p.add_argument("--json", action="store_true",
-                   help='print {"results": [{"file", "class", "distance"}, ...]}')
+                   help='print {"results": [{"file", "key", "class", "distance"}, ...]}')
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from o3d_schrodinger.retrieval.running.collection import rewarn, signature_task
     from o3d_schrodinger.retrieval.storing.index import SignatureIndex
     from o3d_schrodinger.signature.kinds import kind_of
 
     if args.k < 1:
         raise ValueError(f"-k must be a positive integer, got {args.k}")
     with SignatureIndex(args.db) as idx:
-        idx.check_current()
-        result = signature_task(str(args.mesh), idx.params)
-        rewarn(result)
         kind = idx.kind
-        made = SimpleNamespace(signature=result["signature"], params=result["params"])
-        ranked = idx.query(made, args.k)
+        if args.weights is not None and kind != "parts":
+            raise ValueError(f"--weights is for 'parts' indexes; {args.db} holds {kind!r} "
+                             "signatures")
+        ranked = idx.query(args.mesh, args.k, weights=args.weights)
     if args.json:
         print(json.dumps({"results": ranked}))
         return 0

@@ -44,6 +44,9 @@ class IndexSummary:
         Keys whose file is gone, kept (``prune=False``).
     duplicates : int
         Indexed shapes with the same bytes as another indexed file.
+    unlabelled : list of str
+        Files of the folder whose indexed shape has no class (not in the labels, or no labels
+        at all); when a labels table was given or found, a ``UserWarning`` names them.
     total : int
         Shapes in the index afterwards.
     """
@@ -56,6 +59,7 @@ class IndexSummary:
     failed: list = field(default_factory=list)
     missing: list = field(default_factory=list)
     duplicates: int = 0
+    unlabelled: list = field(default_factory=list)
     total: int = 0
 
 
@@ -71,7 +75,7 @@ def _folder_labels(folder: Path, labels) -> dict:
     return read_labels(label_file) if labels is not None or label_file.is_file() else {}
 
 
-def index_folder(folder, db, params, *, labels=None, executor=None, workers=None, new=False,
+def index_folder(folder, db, params=None, *, labels=None, executor=None, workers=None, new=False,
                  prune=False, progress=None, on_failure=None) -> IndexSummary:
     """Compute the signature of every mesh in ``folder`` that ``db`` lacks, and store it.
 
@@ -86,8 +90,9 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
         Folder of mesh files (:func:`~o3d_schrodinger.retrieval.running.collection.list_meshes`).
     db : path-like
         Index file, created when missing (:class:`SignatureIndex`).
-    params : dict
-        :func:`~o3d_schrodinger.describe` keywords of the index.
+    params : dict, optional
+        :func:`~o3d_schrodinger.describe` keywords of the index; default: those ``db`` was built
+        with when it exists, else describe's defaults (``{}``).
     labels : path-like or dict, optional
         A labels CSV (``file,class``) or ``{file name: class}``; default ``folder/labels.csv``
         when present.
@@ -110,15 +115,43 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
     Returns
     -------
     IndexSummary
+
+    Notes
+    -----
+    Each shape is stored under its path relative to the index file's folder (the key) and
+    with the path as given here (``folder`` joined with the file name), which query results
+    report as their ``file``.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import o3d_schrodinger as o3s
+    >>> folder = tempfile.mkdtemp()
+    >>> _ = o3s.write_dataset(folder, poses=1)
+    >>> db = os.path.join(folder, "index.sqlite")
+    >>> summary = o3s.index_folder(folder, db, dict(k=20, samples=10), workers=1)
+    >>> summary.total, summary.unlabelled
+    (6, [])
+    >>> with o3s.open_index(db) as index:
+    ...     best = index.query(os.path.join(folder, "zebra0.ply"), k=2)
+    >>> best[0]["file"] == os.path.join(folder, "zebra0.ply"), round(best[0]["distance"], 9)
+    (True, 0.0)
     """
     from o3d_schrodinger.discretization.opencl import prepare_environment
 
     folder = Path(os.fspath(folder))
     if not folder.is_dir():
         raise ValueError(f"must be a folder of mesh files, got {os.fspath(folder)!r}")
+    if params is None:
+        params = {}
+        if not new and Path(os.fspath(db)).is_file():
+            with SignatureIndex(db) as existing:
+                params = dict(existing.params)
     prepare_environment()
     table = _folder_labels(folder, labels)
-    paths = [Path(p).absolute() for p in list_meshes(folder)]  # keep link names
+    listed = list_meshes(folder)                                # as given: folder / name
+    paths = [Path(p).absolute() for p in listed]  # keep link names
+    given = {p: str(q) for p, q in zip(paths, listed)}
     if on_failure is None:
         def on_failure(name, message, removed):
             log.warning("failed: %s: %s%s", name, message,
@@ -131,6 +164,7 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
         out.skipped = len(skipped)
         out.relabelled = idx.set_classes({idx.key(p): table[p.name] for p in skipped
                                           if p.name in table})
+        idx.set_paths({idx.key(p): given[p] for p in skipped})
         log.info("%d mesh files: %d to compute, %d already indexed", len(paths), len(todo),
                  len(skipped))
         bar = Progress(len(todo), progress)
@@ -150,7 +184,7 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
                         on_failure(path.name, _one_line(outcome), removed)
                         continue
                     rewarn(outcome)
-                    what = idx.add({**outcome, "path": str(path)}, label=table.get(path.name))
+                    what = idx.add({**outcome, "path": given[path]}, label=table.get(path.name))
                     counts[what] += 1
                     log.info("%s %s", what, outcome["file"])
         finally:
@@ -163,6 +197,17 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
             shown = ", ".join(out.missing[:3]) + (", ..." if len(out.missing) > 3 else "")
             warnings.warn(f"{db}: {len(out.missing)} indexed shapes have no file any more "
                           f"({shown}); `index --prune` removes them", UserWarning, stacklevel=user_stacklevel())
+        classes = idx.classes()
+        out.unlabelled = [p.name for p in paths if idx.key(p) in classes
+                          and classes[idx.key(p)] is None]
+        if out.unlabelled and table:
+            shown = ", ".join(out.unlabelled[:5]) + (", ..." if len(out.unlabelled) > 5 else "")
+            warnings.warn(f"{db}: {len(out.unlabelled)} indexed file(s) of {folder} have no "
+                          f"class in the labels ({shown}); add them to the labels CSV "
+                          "(file,class) to label them", UserWarning, stacklevel=user_stacklevel())
+        elif out.unlabelled:
+            log.info("%s: no labels (%s/labels.csv or labels=): %d files indexed without a class",
+                     db, folder, len(out.unlabelled))
         digests = Counter(idx.digests().values())
         out.duplicates = sum(n - 1 for n in digests.values() if n > 1)
         if out.duplicates:

@@ -4,16 +4,22 @@ Layout (stdlib :mod:`sqlite3`, WAL journal)
 -------------------------------------------
 ``meta(key, value)``
     ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.retrieval.running.collection.params_key` of the
-    :func:`~o3d_schrodinger.describe` keyword arguments), ``params_json`` (those arguments) and
-    ``bins``. One index holds signatures of one parameter set only: opening it with other
-    parameters raises :class:`IndexParameterError` unless a new index is asked for.
-``shapes(file, digest, class, bins, signature, params_json, timings_json, added)``
+    :func:`~o3d_schrodinger.describe` keyword arguments), ``params_json`` (those arguments),
+    ``bins`` and ``package_version`` (the o3d-schrodinger that built it). One index holds
+    signatures of one parameter set, computed by one version, only: opening it with other
+    parameters raises :class:`IndexParameterError` unless a new index is asked for, and a
+    signature computed now is compared with the stored ones only when this version computes
+    them alike (:meth:`SignatureIndex.check_current`).
+``shapes(file, digest, class, bins, signature, params_json, timings_json, added, path)``
     One row per shape, keyed by the file's path *relative to the folder of the index file*
     (``shapes/cat0.ply``; POSIX separators), so same-named files of two folders are two
     shapes and a file that no longer exists can be found (:meth:`SignatureIndex.missing`,
-    :meth:`SignatureIndex.prune`); ``signature`` is a little-endian float64 BLOB of
-    ``bins`` values, ``digest`` the sha256 of the mesh file's bytes, ``params_json`` the
-    shape's own :attr:`~o3d_schrodinger.Description.params`.
+    :meth:`SignatureIndex.prune`); ``path`` is the file's path as the user gave it when it was
+    indexed (``scans/cat0.ply`` for ``index_folder("scans", ...)``), the ``file`` of every
+    query result; ``signature`` is a little-endian float64 BLOB of ``bins`` values,
+    ``digest`` the sha256 of the mesh file's bytes, ``params_json`` the shape's own
+    :attr:`~o3d_schrodinger.Description.params`. An index of schema 2 (no ``path``) is read
+    as it is (its results give absolute paths) and gains the column when opened for writing.
 
 Durability
 ----------
@@ -49,16 +55,20 @@ import numpy as np
 from o3d_schrodinger.retrieval.measuring.metrics import (check_comparable, described, is_description,
                                                signature_distances_to)
 from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, signature_length
+from o3d_schrodinger._version import __version__
 from o3d_schrodinger.errors import O3DSchrodingerError, user_stacklevel
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
            "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
 
 log = logging.getLogger(__name__)
-SCHEMA_VERSION = 2  # 2: shapes keyed by path relative to the index folder
+SCHEMA_VERSION = 3  # 2: shapes keyed by path relative to the index folder; 3: + path as given
+#: Schema versions this version reads (2 is upgraded when opened for writing).
+READABLE_SCHEMAS = ("2", "3")
 _COLUMNS = {"meta": {"key", "value"},
             "shapes": {"file", "digest", "class", "bins", "signature", "params_json",
-                       "timings_json", "added"}}
+                       "timings_json", "added", "path"}}
+_V2_SHAPES = _COLUMNS["shapes"] - {"path"}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -70,7 +80,8 @@ CREATE TABLE IF NOT EXISTS shapes (
     signature BLOB NOT NULL CHECK (length(signature) = 8 * bins),
     params_json TEXT NOT NULL,
     timings_json TEXT NOT NULL,
-    added REAL NOT NULL
+    added REAL NOT NULL,
+    path TEXT
 );
 """
 
@@ -242,7 +253,7 @@ class SignatureIndex:
         for name, want in _COLUMNS.items():
             if name in tables:
                 have = {r[1] for r in con.execute(f"PRAGMA table_info({name})").fetchall()}
-                if have != want:
+                if have != want and not (name == "shapes" and have == _V2_SHAPES):
                     raise IndexFileError(f"{self.path}: an SQLite database but not a signature "
                                          f"index (table {name!r} has columns {sorted(have)})")
 
@@ -274,14 +285,30 @@ class SignatureIndex:
                 con.execute(stmt)
             stored = dict(con.execute("SELECT key, value FROM meta").fetchall())
             if stored and stored.get("params_key") != key and not new:
+                built = stored.get("package_version")
+                if built is not None and built != __version__ and \
+                        _difference(stored.get("params_json", "{}"), params).startswith("same"):
+                    raise IndexParameterError(
+                        f"{self.path} was built by o3d-schrodinger {built}, this is "
+                        f"{__version__}: its signatures may differ from this version's; "
+                        "rebuild it with --new (or use another --db file)")
                 raise IndexParameterError(
                     f"{self.path} holds signatures of other parameters: "
                     f"{_difference(stored.get('params_json', '{}'), params)}; use the index's options, "
                     "another --db file, or --new to discard it and start again")
-            if stored and not new and stored.get("schema_version") != str(SCHEMA_VERSION):
+            if stored and not new and stored.get("schema_version") not in READABLE_SCHEMAS:
                 raise IndexFileError(f"{self.path}: index schema version "
                                      f"{stored.get('schema_version')}, this version writes "
                                      f"{SCHEMA_VERSION}; rebuild it with --new")
+            columns = {r[1] for r in con.execute("PRAGMA table_info(shapes)").fetchall()}
+            if "path" not in columns:  # schema 2: the paths as given are new in 3
+                con.execute("ALTER TABLE shapes ADD COLUMN path TEXT")
+            if stored and not new:
+                con.execute("INSERT OR REPLACE INTO meta(key, value) VALUES ('schema_version', ?)",
+                            (str(SCHEMA_VERSION),))
+                if "package_version" not in stored:  # same key: built by this version
+                    con.execute("INSERT INTO meta(key, value) VALUES ('package_version', ?)",
+                                (__version__,))
             if new or not stored:
                 n_old = con.execute("SELECT count(*) FROM shapes").fetchone()[0]
                 if n_old:
@@ -291,6 +318,7 @@ class SignatureIndex:
                 con.executemany("INSERT INTO meta(key, value) VALUES (?, ?)", [
                     ("schema_version", str(SCHEMA_VERSION)), ("params_key", key),
                     ("params_json", text), ("bins", str(bins)),
+                    ("package_version", __version__),
                     ("created", f"{time.time_ns()}-{os.getpid()}")])
         self._read_meta()
 
@@ -301,9 +329,9 @@ class SignatureIndex:
             raise IndexFileError(f"{self.path}: index metadata lacks {sorted(missing)}")
         damaged = (f"{self.path}: the index metadata is damaged ({{}}); rebuild it with "
                    "`o3d-schrodinger index DIR --db FILE --new`")
-        if str(meta["schema_version"]) != str(SCHEMA_VERSION):
+        if str(meta["schema_version"]) not in READABLE_SCHEMAS:
             raise IndexFileError(f"{self.path}: index schema version {meta['schema_version']!r}, "
-                                 f"this version reads {SCHEMA_VERSION}")
+                                 f"this version reads {', '.join(READABLE_SCHEMAS)}")
         try:
             params = json.loads(meta["params_json"])
         except (TypeError, ValueError) as exc:
@@ -330,6 +358,9 @@ class SignatureIndex:
         self.params = params
         self.params_key = meta["params_key"]
         self.bins = bins
+        self.package_version = meta.get("package_version")
+        self._has_path = "path" in {r[1] for r in self._con.execute(
+            "PRAGMA table_info(shapes)").fetchall()}
         created = meta.get("created")
         self._created = created
 
@@ -340,9 +371,12 @@ class SignatureIndex:
         new signature must not be compared with the indexed ones."""
         now = _params_key(self.params)
         if now != self.params_key:
+            built = self.package_version or "an earlier version"
             raise IndexParameterError(
-                f"{self.path} was built with parameter key {self.params_key} but its parameters "
-                f"now give key {now} (another package version or defaults); rebuild it with "
+                f"{self.path} was built by o3d-schrodinger {built} (parameter key "
+                f"{self.params_key}); this is o3d-schrodinger {__version__}, whose signatures of "
+                f"the same parameters have key {now}: a signature computed now would not be "
+                "comparable with the indexed ones; rebuild the index with "
                 "`o3d-schrodinger index DIR --db FILE --new`")
 
     def _transaction(self, *, check=False):
@@ -451,7 +485,8 @@ class SignatureIndex:
         result : dict
             :func:`~o3d_schrodinger.retrieval.running.collection.signature_task` output: ``file`` (stored under
             :meth:`key` of ``result["path"]`` when given, else as given), ``digest``,
-            ``signature`` ((bins,) float), ``params``, ``timings``.
+            ``signature`` ((bins,) float), ``params``, ``timings``; ``path`` (optional) is the
+            file as the user gave it, what query results call it.
         label : str, optional
             The shape's class.
 
@@ -462,6 +497,7 @@ class SignatureIndex:
         """
         try:
             name = self.key(result["path"]) if result.get("path") else str(result["file"])
+            given = os.fspath(result["path"]) if result.get("path") else name
             digest = str(result["digest"])
             sig = np.asarray(result["signature"], dtype=np.float64)
             shape_params = json.dumps(result.get("params", {}), sort_keys=True, default=str)
@@ -478,8 +514,8 @@ class SignatureIndex:
             old = self._con.execute("SELECT 1 FROM shapes WHERE file = ?", (name,)).fetchone()
             self._con.execute(
                 "INSERT OR REPLACE INTO shapes(file, digest, class, bins, signature, params_json, "
-                "timings_json, added) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                (name, digest, label, self.bins, blob, shape_params, timings, time.time()))
+                "timings_json, added, path) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (name, digest, label, self.bins, blob, shape_params, timings, time.time(), given))
         return "replaced" if old else "added"
 
     @_guarded
@@ -496,6 +532,47 @@ class SignatureIndex:
                 "UPDATE shapes SET class = ? WHERE file = ? AND class IS NOT ?",
                 [(str(c), str(f), str(c)) for f, c in labels.items()])
             return max(cur.rowcount, 0)
+
+    @_guarded
+    def set_paths(self, paths: dict) -> None:
+        """Record how the user now names indexed files: ``{key: path as given}``.
+
+        Parameters
+        ----------
+        paths : dict
+            Keys of indexed shapes and the paths to report for them.
+        """
+        with self._transaction(check=True):
+            self._con.executemany("UPDATE shapes SET path = ? WHERE file = ?",
+                                  [(str(p), str(k)) for k, p in paths.items()])
+
+    @_guarded
+    def classes(self) -> dict:
+        """``{key: class or None}`` of every indexed shape.
+
+        Returns
+        -------
+        dict
+        """
+        return dict(self._con.execute("SELECT file, class FROM shapes").fetchall())
+
+    def _given(self, key: str, path) -> str:
+        """The path a result reports: as the user gave it, or (an index of schema 2) the
+        absolute path of the key."""
+        return str(path) if path is not None else os.path.normpath(self.root / key)
+
+    @_guarded
+    def paths(self) -> dict:
+        """``{key: path as the user gave it when indexing}`` of every indexed shape.
+
+        Returns
+        -------
+        dict
+        """
+        if not self._has_path:
+            return {k: self._given(k, None) for k in self.digests()}
+        return {k: self._given(k, p) for k, p in
+                self._con.execute("SELECT file, path FROM shapes").fetchall()}
 
     @_guarded
     def load(self):
@@ -518,33 +595,103 @@ class SignatureIndex:
         """The signature kind of the indexed shapes (it decides the distance)."""
         return self.params.get("signature", DEFAULT_SIGNATURE)
 
-    def query(self, signature, k: int = 10, *, allow_mismatch: bool = False) -> list:
-        """The ``k`` indexed shapes nearest to ``signature`` (see :func:`query`).
+    @_guarded
+    def _stored(self, key: str):
+        row = self._con.execute("SELECT signature FROM shapes WHERE file = ?", (key,)).fetchone()
+        if row is None and self._has_path:
+            row = self._con.execute("SELECT signature FROM shapes WHERE path = ?",
+                                    (key,)).fetchone()
+        if row is None:
+            return None
+        return np.frombuffer(row[0], dtype="<f8").astype(np.float64)
 
-        ``signature`` is a :class:`~o3d_schrodinger.pipeline.Description` made with the index's
-        parameters (``describe(mesh, **index.params)``): its parameters are checked against the
-        index's, as ``index`` does for a folder. A bare array carries no parameters to check,
-        so it is refused unless ``allow_mismatch=True``, which also ranks a Description of
-        other parameters. Entries whose stored signature is not finite are left out with one
-        warning naming them.
+    def _query_signature(self, query, allow_mismatch: bool):
+        """The signature to rank against: a Description's (its parameters checked), an indexed
+        file's or key's (stored), or a mesh file's (described with the index's parameters)."""
+        if not allow_mismatch:  # built by another version: refused, whatever the query
+            self.check_current()
+        if is_description(query):
+            query = described(query)
+            if not allow_mismatch:
+                check_comparable(self.params, query.params,
+                                 what=(f"index {self.path}'s", "query's"))
+            return np.asarray(query.signature, dtype=np.float64)
+        if isinstance(query, (str, os.PathLike)):
+            path = Path(os.fspath(query))
+            if path.is_file():
+                from o3d_schrodinger.retrieval.running.collection import (file_digest, rewarn,
+                                                                          signature_task)
+
+                key = self.key(path)
+                if self.digests().get(key) == file_digest(path):  # indexed, unchanged
+                    return self._stored(key)
+                result = signature_task(str(path), self.params)
+                rewarn(result)
+                return np.asarray(result["signature"], dtype=np.float64)
+            stored = self._stored(os.fspath(query))
+            if stored is None:
+                keys = sorted(self.digests())[:3]
+                raise FileNotFoundError(
+                    f"{os.fspath(query)}: neither a mesh file nor a shape of the index "
+                    f"{self.path} (its keys look like {', '.join(keys) or '(none: it is empty)'})")
+            return stored
+        if not allow_mismatch:
+            raise TypeError("query() takes a mesh file, an indexed key or a Description made "
+                            "with the index's parameters (describe(mesh, **index.params)): a "
+                            "bare array carries no parameters to check against the index's; "
+                            "pass allow_mismatch=True to rank it as it is")
+        return np.asarray(query, dtype=np.float64)
+
+    def query(self, query, k: int = 10, *, weights=None, allow_mismatch: bool = False) -> list:
+        """The ``k`` indexed shapes nearest to ``query``, by the distance of the index's kind.
+
+        Parameters
+        ----------
+        query : str, os.PathLike, Description or dict
+            A mesh file (described with the index's :attr:`params`, or, when it is indexed
+            with the same bytes, its stored signature), an indexed key or path as a result
+            names it (its stored signature), or a
+            :class:`~o3d_schrodinger.Description` made with the index's parameters
+            (``describe(mesh, **index.params)``; its parameters are checked against the
+            index's, as ``index`` does for a folder). A bare signature array carries no
+            parameters to check, so it is refused unless ``allow_mismatch=True``.
+        k : int
+            How many to return; every shape when ``k`` exceeds the index size.
+        weights : str or dict, optional
+            ``"parts"`` indexes only: the task whose part weights the distance uses
+            (``"category"``, ``"articulated"``, ``"texture"`` or ``{part: weight}``,
+            :func:`~o3d_schrodinger.signature.kinds.part_weights`).
+        allow_mismatch : bool
+            Rank a bare array, a Description of other parameters or a signature computed by
+            another package version, all the same.
+
+        Returns
+        -------
+        list of dict
+            ``{"file", "key", "class", "distance"}`` by ascending distance (ties by key):
+            ``file`` is the path as the user gave it when indexing (relative paths are relative
+            to the folder the indexing ran from), ``key`` the index's own name for the shape.
+            Entries whose stored signature is not finite are left out with one warning naming
+            them.
+
+        Raises
+        ------
+        FileNotFoundError
+            ``query`` is a string that names neither a file nor an indexed shape.
+        TypeError
+            A bare array without ``allow_mismatch``.
+        ParameterMismatchError
+            A Description of other parameters.
+        IndexParameterError
+            The index was built by a version that computes its parameters differently
+            (:meth:`check_current`; ``allow_mismatch=True`` ranks all the same).
         """
         if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
             raise ValueError(f"k must be a positive integer, got {k!r}")
-        if is_description(signature):
-            signature = described(signature)
-            if not allow_mismatch:
-                check_comparable(self.params, signature.params,
-                                 what=(f"index {self.path}'s", "query's"))
-            signature = signature.signature
-        elif not allow_mismatch:
-            raise TypeError("query() takes a Description made with the index's parameters "
-                            "(describe(mesh, **index.params)): a bare array carries no "
-                            "parameters to check against the index's; pass allow_mismatch=True "
-                            "to rank it as it is")
+        q = self._query_signature(query, allow_mismatch)
         files, classes, H = self.load()
         if not files:
             raise IndexFileError(f"{self.path}: the index holds no shapes")
-        q = np.asarray(signature, dtype=np.float64)
         if q.shape != (H.shape[1],):
             raise ValueError(f"the query signature has shape {q.shape}, the index's signatures "
                              f"({self.kind}) have {H.shape[1]} values")
@@ -561,13 +708,16 @@ class SignatureIndex:
             files, classes, H = [files[i] for i in keep], [classes[i] for i in keep], H[keep]
             if not files:
                 raise IndexFileError(f"{self.path}: no indexed signature is usable")
-        d = signature_distances_to(q, H, kind=self.kind, bins=self.params.get("bins", 120))
+        d = signature_distances_to(q, H, kind=self.kind, bins=self.params.get("bins", 120),
+                                   weights=weights)
         cand = np.arange(d.size)
         if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
             cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()
             cand = np.flatnonzero(d <= cut)
         order = cand[np.lexsort((cand, d[cand]))][:int(k)]
-        return [{"file": files[i], "class": classes[i], "distance": float(d[i])} for i in order]
+        given = self.paths()
+        return [{"file": given.get(files[i], files[i]), "key": files[i], "class": classes[i],
+                 "distance": float(d[i])} for i in order]
 
 
 def open_index(path, params: dict | None = None, *, new: bool = False) -> SignatureIndex:
@@ -625,27 +775,30 @@ def load_signatures(db):
         return idx.load()
 
 
-def query(db, signature, k: int = 10, *, allow_mismatch: bool = False) -> list:
-    """Rank the indexed shapes by their signature kind's distance to ``signature``.
+def query(db, query, k: int = 10, *, weights=None, allow_mismatch: bool = False) -> list:
+    """Rank the indexed shapes by their signature kind's distance to ``query``.
 
     Parameters
     ----------
     db : str, Path or SignatureIndex
-    signature : Description
-        Made with the index's :attr:`SignatureIndex.params` (checked); a bare array only with
-        ``allow_mismatch=True``.
+    query : str, os.PathLike, Description or dict
+        A mesh file, an indexed key, or a Description made with the index's parameters
+        (:meth:`SignatureIndex.query`); a bare array only with ``allow_mismatch=True``.
     k : int
         How many to return; every shape when ``k`` exceeds the index size.
+    weights : str or dict, optional
+        ``"parts"`` indexes only: the part weights of the distance.
     allow_mismatch : bool
         Rank a bare array, or a Description of other parameters, all the same.
 
     Returns
     -------
     list of dict
-        ``{"file", "class", "distance"}`` by ascending distance (ties by file name): Euclidean
-        for spectra, EMD in bins for histograms (:mod:`o3d_schrodinger.signature.kinds`).
+        ``{"file", "key", "class", "distance"}`` by ascending distance (ties by key): Euclidean
+        for spectra, EMD in bins for histograms (:mod:`o3d_schrodinger.signature.kinds`);
+        ``file`` as the user gave it when indexing.
     """
     if isinstance(db, SignatureIndex):
-        return db.query(signature, k, allow_mismatch=allow_mismatch)
+        return db.query(query, k, weights=weights, allow_mismatch=allow_mismatch)
     with SignatureIndex(db) as idx:
-        return idx.query(signature, k, allow_mismatch=allow_mismatch)
+        return idx.query(query, k, weights=weights, allow_mismatch=allow_mismatch)

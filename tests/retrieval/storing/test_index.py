@@ -11,6 +11,7 @@ import csv
 import hashlib
 import json
 import re
+import warnings
 import signal
 import sqlite3
 import subprocess
@@ -111,13 +112,20 @@ def test_adds_are_incremental_and_idempotent(tmp_path, cli):
     before = rows(db)
     for i in (3, 4):
         write_shape(folder / f"shape{i:02d}.ply", i)
-    code, out, _ = cli("index", folder, "--db", db, *FAST)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")  # main() prints them on stderr
+        code, out, err = cli("index", folder, "--db", db, *FAST)   # not in labels.csv
     assert code == 0 and summary(out)["added"] == 2 and summary(out)["skipped"] == 3
+    assert "5 shapes indexed, 2 of them without a class" in out
+    assert re.search(r"warning: .*2 indexed file\(s\) .* no class .*shape03.ply", err)
+    assert "without a class: shape03.ply, shape04.ply" in err
     after = rows(db)
     assert sorted(after) == [f"shape{i:02d}.ply" for i in range(5)]
     for name, row in before.items():  # untouched: same write time
         assert after[name][3] == row[3]
-    code, out, _ = cli("index", folder, "--db", db, *FAST)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        code, out, err = cli("index", folder, "--db", db, *FAST)
     assert code == 0 and summary(out)["added"] == 0 and summary(out)["skipped"] == 5
     assert {f: r[3] for f, r in rows(db).items()} == {f: r[3] for f, r in after.items()}
 
@@ -222,7 +230,7 @@ def test_query_json_contract(folder8, serial_db, cli):
     code, out, _ = cli("query", folder8 / "shape03.ply", "--db", serial_db, "-k", "3", "--json")
     assert code == 0
     res = [{**r, "file": Path(r["file"]).name} for r in json.loads(out)["results"]]
-    assert len(res) == 3 and all(set(r) == {"file", "class", "distance"} for r in res)
+    assert len(res) == 3 and all(set(r) >= {"file", "class", "distance"} for r in res)
     assert res[0]["file"] == "shape03.ply" and abs(res[0]["distance"]) < 1e-12
     from scipy.stats import wasserstein_distance
 
