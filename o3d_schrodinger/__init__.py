@@ -20,6 +20,7 @@ from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperator
                                     KernelBuildError, MeshFileError, OpenCLUnavailableError,
                                     RepairWarning, SpectrumError)
 from o3d_schrodinger.io.mesh import MeshData, as_mesh, intensity_from_colors
+from o3d_schrodinger.io.sampling import sample_points, vertex_colors
 from o3d_schrodinger.discretization.operators import (bandwidth, potential, vertex_gradient_norm)
 from o3d_schrodinger.discretization.operators import bandwidth as belkin_bandwidth
 from o3d_schrodinger.discretization.operators import laplacian as belkin_laplacian
@@ -40,7 +41,8 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs
 __all__ = [
     "__version__", "describe", "describe_each", "describe_points", "Points", "Description",
     "Described", "DescribedList", "load", "progress", "DEFAULTS", "as_mesh", "MeshData",
-    "index_folder", "open_index", "IndexSummary", "SignatureIndex",
+    "index_folder", "open_index", "IndexSummary", "SignatureIndex", "vertex_colors",
+    "sample_points",
     "embedded_dataset", "write_dataset", "compute_signatures", "compute_signature_sets",
     "distance_matrix", "ranking",
     "compare", "signature_distance_matrix",
