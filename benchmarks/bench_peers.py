@@ -22,7 +22,8 @@ at one thread) and checks that the eigenpairs are the same bit for bit.
 The third mesh is ``michael0`` subdivided at its edge midpoints (210k vertices). Also measured: a
 batch of describes as 1 worker x 2 solver threads against 2 workers x 1 thread.
 
-Run::
+Needs the peers, which the ``bench`` extra installs (``pip install '.[bench]'``: LaPy and
+robust-laplacian); without one it says which and exits with status 2. Run::
 
     python benchmarks/bench_peers.py [--data DIR] [--repeat 3] [--meshes horse0,michael0,michael0x4]
 """
@@ -202,7 +203,30 @@ def print_rows(rows, repeat, k):
               f"{'bit for bit' if r['auto_same'] else 'DIFFERENT'} |")
 
 
+#: The peers this benchmark measures: (module, distribution), all in the ``bench`` extra.
+PEERS = (("lapy", "lapy"), ("robust_laplacian", "robust-laplacian"))
+
+
+def missing_peers() -> list:
+    """The distributions of :data:`PEERS` that cannot be imported here."""
+    import importlib
+
+    missing = []
+    for module, dist in PEERS:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            missing.append(dist)
+    return missing
+
+
 def main(argv=None):
+    missing = missing_peers()
+    if missing:
+        print(f"bench_peers.py measures against {', '.join(d for _, d in PEERS)}; missing here: "
+              f"{', '.join(missing)}. Install them with: pip install '.[bench]' (or pip install "
+              f"{' '.join(missing)})", file=sys.stderr)
+        return 2
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="textured TOSCA folder")
     ap.add_argument("--k", type=int, default=100)

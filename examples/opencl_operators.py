@@ -14,11 +14,16 @@ things that are not the signature:
 * **heat smoothing of the colours**: ``(Id + tau L)^{-1} c`` per channel, over about two edges
   (``smoothed.ply``, a denoised copy of the texture);
 * **a texture-aware heat kernel signature per vertex**: ``HKS(x, t) = sum_j exp(-lambda_j t)
-  phi_j(x)^2`` from the eigenpairs of ``S = -Delta_s + diag(V)`` with the texture potential,
-  at three times (``hks.npz``, and ``hks.ply`` coloured by the middle time). Unlike the plain
-  HKS it changes across colour edges, because heat is absorbed there.
+  phi_j(x)^2`` from the eigenpairs of ``S = -Delta_s + diag(V)``, Belkin's operator with the
+  texture potential ``V`` that ``describe(mesh, operator="belkin")`` uses, its defaults
+  included (``o3s.schrodinger_operator``: ``alpha0``, ``beta0``, the smoothing and the texture
+  length of ``o3s.DEFAULTS``), at ``t0 / 3``, ``t0`` and ``3 t0`` (``hks.npz`` with ``V``, and
+  ``hks.ply`` coloured by the middle time). Unlike the plain HKS it changes across colour
+  edges, because heat is absorbed there.
 
-Writes ``timings.json`` with the assembly times of both backends.
+A mesh whose colours are a UV texture (OBJ + MTL + image) is baked into vertex colours first
+(``o3s.vertex_colors``), as ``describe`` reads it: Open3D's subdivision keeps vertex colours
+and drops the texture. Writes ``timings.json`` with the assembly times of both backends.
 """
 
 from __future__ import annotations
@@ -31,7 +36,6 @@ from pathlib import Path
 
 import numpy as np
 import open3d as o3d
-import scipy.sparse as sp
 
 import o3d_schrodinger as o3s
 from o3d_schrodinger.viz.camera import colormap
@@ -69,6 +73,11 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if args.mesh:
         mesh = o3d.io.read_triangle_mesh(args.mesh)
+        if not mesh.has_vertex_colors():                    # a UV texture: its vertex colours
+            mesh.vertex_colors = o3d.utility.Vector3dVector(o3s.vertex_colors(mesh))
+            mesh.triangle_uvs = o3d.utility.Vector2dVector()   # subdivision cannot carry them
+            mesh.textures = []
+            mesh.remove_duplicated_vertices()   # the reader's copies at UV seams (same colours)
     else:
         mesh = next(s for s in o3s.embedded_dataset(poses=1) if s.name == "zebra0").to_open3d()
     levels = args.subdivide if args.subdivide is not None else (1 if args.small else 2)
@@ -104,14 +113,18 @@ def main(argv=None) -> int:
     out_mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(smoothed, 0, 1))
     o3d.io.write_triangle_mesh(str(out / "smoothed.ply"), out_mesh)
 
-    # 2. texture-aware HKS: eigenpairs of S = L + diag(V), V the default texture potential
-    unit = kappa / float(triangle_areas(v, t).sum())
-    V = o3s.potential("log-gradient", gradient=g, intensity=intensity, alpha=1000.0 * unit, beta=h)
+    # 2. texture-aware HKS: eigenpairs of S = L + diag(V), with describe's Belkin operator and
+    #    its default texture potential (the one options table: o3s.DEFAULTS); the same vertices
+    S, _ = o3s.schrodinger_operator((v, t, colors), operator="belkin", min_component=0.0)
+    L_desc, _ = o3s.laplacian((v, t), operator="belkin", min_component=0.0)
+    V = (S - L_desc).diagonal()
+    unit = diffusivity(L_desc, v) / float(triangle_areas(v, t).sum())
     k = 30 if args.small else 100
-    lam, phi = o3s.eigenpairs((L + sp.diags(V)).tocsr(), k)
-    times = np.array([0.003, 0.01, 0.03]) / unit
+    lam, phi = o3s.eigenpairs(S, k)
+    t0 = o3s.DEFAULTS["t0"]
+    times = np.array([t0 / 3, t0, 3 * t0]) / unit            # absolute times, t = t0 / lambda_u
     hks = np.stack([(np.exp(-(lam - lam[0]) * tt) * phi ** 2).sum(axis=1) for tt in times], axis=1)
-    np.savez_compressed(out / "hks.npz", hks=hks, times=times, eigenvalues=lam)
+    np.savez_compressed(out / "hks.npz", hks=hks, times=times, eigenvalues=lam, potential=V)
     mid = hks[:, 1]
     rgb = colormap("inferno")((mid - mid.min()) / max(np.ptp(mid), 1e-300))[:, :3]
     out_mesh.vertex_colors = o3d.utility.Vector3dVector(rgb)

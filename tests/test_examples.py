@@ -81,6 +81,46 @@ def test_opencl_operators(tmp_path, opencl_required):
         assert (out / name).stat().st_size > 0
 
 
+def test_opencl_operators_uses_describes_default_potential(tmp_path):
+    """The HKS operator is describe's (Belkin's operator, the default potential of the one
+    options table), not the old alpha = 1000 lambda_u, beta = h."""
+    out = tmp_path / "p"
+    run_example("opencl_operators.py", out)
+    with np.load(out / "hks.npz") as z:
+        V, lam = z["potential"], z["eigenvalues"]
+    import o3d_schrodinger as o3s
+
+    zebra = next(s for s in o3s.embedded_dataset(poses=1) if s.name == "zebra0")
+    d = o3s.describe(zebra.to_open3d().subdivide_midpoint(1), operator="belkin", k=len(lam))
+    np.testing.assert_allclose(V, d.potential, rtol=1e-9, atol=1e-12 * d.potential.max())
+    np.testing.assert_allclose(lam, d.eigenvalues, rtol=1e-8, atol=1e-10 * lam.max())
+
+
+def test_opencl_operators_on_a_textured_obj(tmp_path):
+    """An OBJ + MTL + PNG (colours only in the image) runs: its texture is baked first."""
+    from textured import stripe, uv_sphere, write_obj
+
+    V, F, UV = uv_sphere(16, 32)
+    (folder := tmp_path / "obj").mkdir()
+    obj = write_obj(folder, V, F, UV, stripe((np.arange(64) + 0.5)[::-1] / 64))
+    out = tmp_path / "t"
+    stdout = run_example("opencl_operators.py", out, str(obj))
+    assert "assembly NumPy" in stdout
+    with np.load(out / "hks.npz") as z:
+        assert np.all(z["hks"] > 0) and z["potential"].max() > 0   # the stripes' edges
+
+
+def test_bench_peers_says_what_it_needs(tmp_path):
+    """Without LaPy the peer benchmark names it and the extra that installs it."""
+    code = ("import sys; sys.modules['lapy'] = None; sys.path.insert(0, 'benchmarks'); "
+            "import bench_peers; sys.exit(bench_peers.main([]))")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=TIMEOUT)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "missing here: lapy" in proc.stderr and "pip install '.[bench]'" in proc.stderr
+
+
 @pytest.mark.slow
 def test_dask_index(tmp_path):
     require_module("dask.distributed", "the Dask example needs the test extra dask[distributed]")
