@@ -60,3 +60,12 @@ def test_installed_kernels_are_the_checkout_sources(tmp_path):
     assert sources and sorted(p.name for p in installed.glob("*.cl")) == sources
     stale = [n for n in sources if (installed / n).read_bytes() != (checkout / n).read_bytes()]
     assert not stale, f"the installed package has stale kernels {stale}: reinstall (scripts/setup)"
+
+
+def test_project_urls_say_where_the_documentation_and_source_are():
+    import tomllib
+
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    urls = meta.get("urls", {})
+    assert {"Documentation", "Source", "Issues"} <= set(urls)
+    assert all(u.startswith("https://") and " " not in u for u in urls.values())

@@ -32,7 +32,7 @@ __all__ = ["BANDWIDTH_RULES", "MAX_EXPONENT", "bandwidth", "portable_exp", "lapl
 BANDWIDTH_RULES = ("robust", "paper")
 
 
-#: Largest exponent |v_i - w|^2 / (4 s) the ``robust`` rule allows on any edge: the Gaussian may
+#: Largest exponent ``|v_i - w|^2 / (4 s)`` the ``robust`` rule allows on any edge: the Gaussian may
 #: reweight an edge by e^-4 ~ 2 % at most, never cut the operator apart.
 MAX_EXPONENT = 4.0
 

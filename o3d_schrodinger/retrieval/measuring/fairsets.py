@@ -4,7 +4,8 @@ A collection whose shapes of a class share one triangulation and one paint job f
 method (an RGB histogram alone retrieves textured TOSCA perfectly). The sets made here from any
 labelled collection of meshes break that sharing, procedurally and reproducibly (``rng``):
 
-* :func:`mixed_resolution`: every shape decimated to its own random vertex count;
+* :func:`mixed_resolution_counts` and :func:`decimate`: every shape decimated to its own
+  random vertex count;
 * :func:`paint_pattern`: a *kind* of pattern (stripes, spots, checks, rings, ...) per class in
   one shared two-colour palette, a fresh random instance (phase, frequency, centres) per shape;
 * twins: one class's geometry carrying two pattern kinds (see ``benchmarks/fair_benchmark.py``);
