@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from o3d_schrodinger.export import FILE_FORMAT
 from o3d_schrodinger.io.mesh import MeshData
@@ -153,7 +154,7 @@ class Description:
             return np.arange(self.n, dtype=np.int64)
         return np.asarray(self.mesh.vertex_map, dtype=np.int64)
 
-    def index_from_input(self, index):
+    def index_from_input(self, index: ArrayLike) -> int | np.ndarray:
         """The described vertex of each input vertex index (the inverse of :attr:`vertex_map`).
 
         Parameters
@@ -210,7 +211,7 @@ class Description:
                                  "has no described vertex")
         return int(out[0]) if scalar else out
 
-    def to_input(self, values, fill: float = np.nan) -> np.ndarray:
+    def to_input(self, values: ArrayLike, fill: float = np.nan) -> np.ndarray:
         """A per-vertex array scattered back onto the input's vertices.
 
         Parameters
@@ -258,7 +259,7 @@ class Description:
         return float(t0) * self.time_unit
 
     # -- output ------------------------------------------------------------------------------
-    def to_open3d(self, field: str = "texture", **options):
+    def to_open3d(self, field: str = "texture", **options: Any) -> Any:
         """An Open3D mesh or point cloud coloured by ``field``.
 
         Parameters
@@ -275,7 +276,7 @@ class Description:
 
         return to_open3d(self, field, **options)
 
-    def markers(self, field: str = "kernel", **options) -> list:
+    def markers(self, field: str = "kernel", **options: Any) -> list:
         """The marker spheres of ``field`` (the source of a kernel, the signature's sources) as
         separate Open3D meshes.
 
@@ -302,7 +303,8 @@ class Description:
         """
         return json.dumps(self.params, sort_keys=True)
 
-    def save(self, path, *, eigenvectors: bool = True, mesh: bool = True) -> None:
+    def save(self, path: str | os.PathLike, *, eigenvectors: bool = True,
+             mesh: bool = True) -> None:
         """Write the description to an ``.npz`` file at exactly ``path`` (no suffix is added),
         atomically; :func:`load` reads it back to an equal description.
 
@@ -328,7 +330,7 @@ class Description:
         save_npz(self, path, eigenvectors=eigenvectors, mesh=mesh)
 
     @classmethod
-    def load(cls, path) -> "Description":
+    def load(cls, path: str | os.PathLike) -> "Description":
         """The description saved at ``path`` (:func:`load`).
 
         Parameters
@@ -342,10 +344,10 @@ class Description:
         return load(path)
 
 
-def _mesh_from(z, meta) -> MeshData | None:
+def _mesh_from(z: Any, meta: dict | None) -> MeshData | None:
     if meta is None:
         return None
-    values = {}
+    values: dict[str, Any] = {}
     for f in dataclasses.fields(MeshData):
         key = f"mesh_{f.name}"
         if key in z.files:
@@ -358,7 +360,7 @@ def _mesh_from(z, meta) -> MeshData | None:
     return MeshData(**values)
 
 
-def load(path) -> Description:
+def load(path: str | os.PathLike) -> Description:
     """Read a description written by :meth:`Description.save` (or ``describe -o``).
 
     Parameters
@@ -404,7 +406,8 @@ def load(path) -> Description:
                    if k not in z.files]
         if missing:
             raise ValueError(f"{p}: not a description file: it lacks {missing}")
-        arrays = {k: (np.array(z[k]) if k in z.files else None) for k in _ARRAYS}
+        arrays: dict[str, Any] = {k: (np.array(z[k]) if k in z.files else None)
+                                  for k in _ARRAYS}
         params = json.loads(str(z["params"]))
         timings = json.loads(str(z["timings"])) if "timings" in z.files else {}
         meta = json.loads(str(z["mesh_json"])) if "mesh_json" in z.files else None

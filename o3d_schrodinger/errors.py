@@ -12,6 +12,7 @@ script that called the library.
 
 import os
 import sys
+from types import FrameType
 
 __all__ = [
     "InsufficientMemoryError",
@@ -60,7 +61,7 @@ def user_stacklevel() -> int:
     >>> len(caught)
     1
     """
-    frame = sys._getframe(1)
+    frame: FrameType | None = sys._getframe(1)
     level = 1
     while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_PREFIX):
         frame = frame.f_back

@@ -28,6 +28,9 @@ Nothing here imports Open3D at module level, and the description is never modifi
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import numpy as np
 
 __all__ = ["FIELDS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
@@ -38,7 +41,8 @@ __all__ = ["FIELDS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries"
 FILE_FORMAT = "o3d-schrodinger description 1"
 
 
-def save_npz(desc, path, *, eigenvectors: bool = True, mesh: bool = True) -> None:
+def save_npz(desc: Any, path: str | os.PathLike, *, eigenvectors: bool = True,
+             mesh: bool = True) -> None:
     """Write the ``.npz`` of :meth:`~o3d_schrodinger.Description.save` (and ``describe -o``),
     atomically (:func:`~o3d_schrodinger.files.write_atomically`).
 
@@ -102,7 +106,7 @@ _CMAPS = {"potential": "magma", "kernel": "inferno", "distance": "viridis"}
 _GREY = 0.7
 
 
-def source_vertex(desc, source=None) -> int:
+def source_vertex(desc: Any, source: int | np.integer | None = None) -> int:
     """The source vertex of a field, checked: an index of the described vertices.
 
     Parameters
@@ -147,7 +151,7 @@ def _check_description(desc, field):
                          "keep_eigenvectors=True")
 
 
-def field_time(desc, t=None, t0=None) -> float:
+def field_time(desc: Any, t: float | None = None, t0: float | None = None) -> float:
     """The absolute diffusion time of a field: ``t`` as given, or ``t0`` converted.
 
     Parameters
@@ -184,7 +188,8 @@ def field_time(desc, t=None, t0=None) -> float:
     return float(tt)
 
 
-def field_values(desc, field, *, source=None, t=None, t0=None):
+def field_values(desc: Any, field: str, *, source: int | np.integer | None = None,
+                 t: float | None = None, t0: float | None = None) -> tuple[np.ndarray, dict]:
     """Per-vertex values of ``field`` and how to colour them.
 
     Parameters

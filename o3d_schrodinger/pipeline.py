@@ -47,7 +47,8 @@ import dataclasses
 import inspect
 import logging
 import warnings
-from typing import NamedTuple
+from collections.abc import Iterable, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -238,7 +239,7 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         return describe_discretization(disc, options, clock=clock)
 
 
-def _reporting(on: bool | None):
+def _reporting(on: bool | None) -> contextlib.AbstractContextManager:
     """``progress.reporting(on)``, or no change for None (the caller's setting holds)."""
     if on is None:
         return contextlib.nullcontext()
@@ -290,17 +291,17 @@ class DescribedList(list):
         ``{index of the option set: its error}``; empty with ``errors="raise"``.
     """
 
-    def __init__(self, items=(), errors: dict | None = None):
+    def __init__(self, items: Iterable[Described] = (), errors: dict | None = None):
         super().__init__(items)
         self.errors: dict[int, Exception] = dict(errors or {})
 
     @property
-    def descriptions(self) -> list:
+    def descriptions(self) -> list[Description | None]:
         """The descriptions alone, in order (None where a set failed)."""
         return [d.description for d in self]
 
 
-def describe_each(mesh, option_sets, *, errors: str = "raise",
+def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: str = "raise",
                   progress: bool | None = None) -> DescribedList:
     """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
     checked and discretised once for every set that builds it alike.
@@ -352,7 +353,7 @@ def describe_each(mesh, option_sets, *, errors: str = "raise",
     defaults = describe_defaults()
     built: dict = {}  # build options -> (discretisation or error, its warnings)
     out = DescribedList()
-    shown: set = set()  # the warnings already issued (a shared stage's are issued once)
+    shown: set[tuple] = set()  # the warnings already issued (a shared stage's are issued once)
     level = user_stacklevel()
     with _reporting(progress), FactorCache() as factors:  # nothing outlives the call
         for i, opts in enumerate(option_sets):
@@ -366,6 +367,7 @@ def describe_each(mesh, option_sets, *, errors: str = "raise",
                     key = dataclasses.replace(options.build_options(), need_colors=False)
                     clock = StageClock()
                     if key not in built:
+                        disc: Discretization | Exception
                         with warnings.catch_warnings(record=True) as shared:
                             warnings.simplefilter("always")
                             try:

@@ -28,7 +28,7 @@ import numpy as np
 from o3d_schrodinger.errors import InvalidMeshError
 
 __all__ = ["class_path", "is_tensor_mesh", "is_tensor_point_cloud", "tensor_mesh_arrays",
-           "tensor_point_arrays"]
+           "tensor_point_arrays", "albedo_image"]
 
 
 def class_path(obj) -> str:
@@ -127,6 +127,22 @@ def _albedo(mesh):
         return None
     # open3d.t.io keeps the file's row order (row 0 = top = v 1); the legacy reader flips it
     return np.ascontiguousarray(image[::-1])
+
+
+def albedo_image(mesh):
+    """The albedo texture of an ``open3d.t.geometry.TriangleMesh``, rows in the order the
+    legacy reader gives them (row 0 at ``v = 0``).
+
+    Parameters
+    ----------
+    mesh : open3d.t.geometry.TriangleMesh
+
+    Returns
+    -------
+    (H, W, C) ndarray or None
+        None without a material or an albedo map.
+    """
+    return _albedo(mesh)
 
 
 def tensor_mesh_arrays(mesh):

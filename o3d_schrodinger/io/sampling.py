@@ -26,6 +26,7 @@ import os
 import sys
 import warnings
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -38,14 +39,14 @@ __all__ = ["vertex_colors", "sample_points", "SAMPLING_METHODS"]
 SAMPLING_METHODS = ("uniform", "poisson")
 
 
-def _textured(mesh) -> SimpleNamespace:
+def _textured(mesh: Any) -> SimpleNamespace:
     """The arrays of an Open3D mesh (legacy or tensor) or a mesh file: ``vertices`` ``(n, 3)``,
     ``triangles`` ``(m, 3)``, ``colors`` ``(n, 3)`` or None, ``uvs`` ``(m, 3, 2)`` or None,
     ``images`` (one ``(image, scale)`` or None per material), ``ids`` ``(m,)``, ``normals``
     ``(n, 3)`` or None."""
     from o3d_schrodinger.io.checks import validate_arrays
-    from o3d_schrodinger.io.o3d_tensor import _albedo, class_path, is_tensor_mesh
-    from o3d_schrodinger.io.uvtexture import _as_image
+    from o3d_schrodinger.io.o3d_tensor import albedo_image, class_path, is_tensor_mesh
+    from o3d_schrodinger.io.uvtexture import texture_image
 
     if isinstance(mesh, (str, os.PathLike)):
         from o3d_schrodinger.io.meshfile import read_mesh_file
@@ -55,8 +56,8 @@ def _textured(mesh) -> SimpleNamespace:
     if o3d is not None and is_tensor_mesh(mesh):
         m = mesh.cpu() if hasattr(mesh, "cpu") else mesh
         uvs = m.triangle["texture_uvs"].numpy() if "texture_uvs" in m.triangle else None
-        image = _albedo(m)
-        images = [None if image is None else _as_image(image)]
+        image = albedo_image(m)
+        images = [None if image is None else texture_image(image)]
         colors = None
         if "colors" in m.vertex:
             raw = m.vertex["colors"].numpy()
@@ -69,7 +70,7 @@ def _textured(mesh) -> SimpleNamespace:
     elif o3d is not None and isinstance(mesh, o3d.geometry.TriangleMesh):
         v, t = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
         uvs = np.asarray(mesh.triangle_uvs) if mesh.has_triangle_uvs() else None
-        images = [(_as_image(np.asarray(img)) if np.asarray(img).ndim >= 2
+        images = [(texture_image(np.asarray(img)) if np.asarray(img).ndim >= 2
                    and np.asarray(img).size else None) for img in mesh.textures]
         colors = np.asarray(mesh.vertex_colors, dtype=np.float64) if mesh.has_vertex_colors() \
             else None
@@ -101,7 +102,8 @@ def _textured(mesh) -> SimpleNamespace:
                            ids=ids, normals=normals)
 
 
-def vertex_colors(mesh, *, from_texture: bool | None = None, subdivisions: int = 4) -> np.ndarray:
+def vertex_colors(mesh: Any, *, from_texture: bool | None = None,
+                  subdivisions: int = 4) -> np.ndarray:
     """The colour of each vertex of an Open3D mesh, baked from its UV texture when it has one.
 
     Parameters
@@ -149,7 +151,8 @@ def vertex_colors(mesh, *, from_texture: bool | None = None, subdivisions: int =
     return texture_vertex_colors(legacy_like, subdivisions=int(subdivisions))
 
 
-def _uniform(tex, n: int, rng):
+def _uniform(tex: SimpleNamespace, n: int,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """``n`` area-weighted points: triangle indices and barycentric coordinates."""
     v, t = tex.vertices, tex.triangles
     area = 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
@@ -163,7 +166,7 @@ def _uniform(tex, n: int, rng):
     return tri, bary
 
 
-def _colours(tex, tri, bary):
+def _colours(tex: SimpleNamespace, tri: np.ndarray, bary: np.ndarray) -> np.ndarray | None:
     """The colour of each sample: the texture at its interpolated UV (bilinear), else the
     interpolated vertex colours, else None."""
     from o3d_schrodinger.io.uvtexture import sample_image
@@ -190,7 +193,7 @@ def _colours(tex, tri, bary):
     return np.clip(out, 0.0, 1.0)
 
 
-def _normals(tex, tri, bary):
+def _normals(tex: SimpleNamespace, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
     v, t = tex.vertices, tex.triangles
     if tex.normals is not None:
         nrm = np.einsum("pk,pkd->pd", bary, tex.normals[t[tri]])
@@ -200,8 +203,8 @@ def _normals(tex, tri, bary):
     return nrm / np.where(length > 0, length, 1.0)
 
 
-def sample_points(mesh, n: int, *, method: str = "uniform", seed: int | None = 0,
-                  normals: bool = True, init_factor: float = 5.0, tensor: bool = False):
+def sample_points(mesh: Any, n: int, *, method: str = "uniform", seed: int | None = 0,
+                  normals: bool = True, init_factor: float = 5.0, tensor: bool = False) -> Any:
     """Points on a textured mesh, coloured by the texture at each point.
 
     Parameters

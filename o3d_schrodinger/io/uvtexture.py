@@ -25,7 +25,8 @@ import numpy as np
 
 from o3d_schrodinger.errors import InvalidTextureError, RepairWarning, user_stacklevel
 
-__all__ = ["has_uv_texture", "texture_vertex_colors", "sample_image", "barycentric_grid"]
+__all__ = ["has_uv_texture", "texture_vertex_colors", "sample_image", "barycentric_grid",
+           "texture_image"]
 
 log = logging.getLogger(__name__)
 
@@ -67,6 +68,29 @@ def _as_image(img):
     if a.shape[2] < 3:
         a = np.repeat(a[:, :, :1], 3, axis=2)
     return a[:, :, :3], scale
+
+
+def texture_image(img) -> tuple:
+    """A texture image as :func:`sample_image` reads it, and the value of full intensity.
+
+    Parameters
+    ----------
+    img : array_like
+        ``(H, W)`` or ``(H, W, C)``: 8/16-bit or float, grey, RGB or RGBA.
+
+    Returns
+    -------
+    image : (H, W, 3) ndarray
+        Integer images stay integers (a view where possible).
+    scale : float
+        255 for 8 bits, 65535 for 16, 1 for float images (clipped to ``[0, 1]``).
+
+    Raises
+    ------
+    InvalidTextureError
+        Not an image.
+    """
+    return _as_image(img)
 
 
 def _as_float_image(img) -> np.ndarray:

@@ -157,7 +157,7 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
             log.warning("failed: %s: %s%s", name, message,
                         " (its previous entry is removed)" if removed else "")
     out = IndexSummary()
-    counts = Counter()
+    counts: Counter[str] = Counter()
     with SignatureIndex(db, params, new=new) as idx:
         out.pruned = idx.prune() if prune else []
         todo, skipped = idx.plan(paths)

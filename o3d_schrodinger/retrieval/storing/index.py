@@ -49,6 +49,7 @@ import time
 import urllib.parse
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -556,7 +557,7 @@ class SignatureIndex:
         """
         return dict(self._con.execute("SELECT file, class FROM shapes").fetchall())
 
-    def _given(self, key: str, path) -> str:
+    def _given(self, key: str, path: str | None) -> str:
         """The path a result reports: as the user gave it, or (an index of schema 2) the
         absolute path of the key."""
         return str(path) if path is not None else os.path.normpath(self.root / key)
@@ -596,7 +597,7 @@ class SignatureIndex:
         return self.params.get("signature", DEFAULT_SIGNATURE)
 
     @_guarded
-    def _stored(self, key: str):
+    def _stored(self, key: str) -> np.ndarray | None:
         row = self._con.execute("SELECT signature FROM shapes WHERE file = ?", (key,)).fetchone()
         if row is None and self._has_path:
             row = self._con.execute("SELECT signature FROM shapes WHERE path = ?",
@@ -605,7 +606,7 @@ class SignatureIndex:
             return None
         return np.frombuffer(row[0], dtype="<f8").astype(np.float64)
 
-    def _query_signature(self, query, allow_mismatch: bool):
+    def _query_signature(self, query: Any, allow_mismatch: bool) -> np.ndarray:
         """The signature to rank against: a Description's (its parameters checked), an indexed
         file's or key's (stored), or a mesh file's (described with the index's parameters)."""
         if not allow_mismatch:  # built by another version: refused, whatever the query
@@ -642,7 +643,8 @@ class SignatureIndex:
                             "pass allow_mismatch=True to rank it as it is")
         return np.asarray(query, dtype=np.float64)
 
-    def query(self, query, k: int = 10, *, weights=None, allow_mismatch: bool = False) -> list:
+    def query(self, query: Any, k: int = 10, *, weights: str | dict | None = None,
+              allow_mismatch: bool = False) -> list[dict]:
         """The ``k`` indexed shapes nearest to ``query``, by the distance of the index's kind.
 
         Parameters
@@ -775,7 +777,8 @@ def load_signatures(db):
         return idx.load()
 
 
-def query(db, query, k: int = 10, *, weights=None, allow_mismatch: bool = False) -> list:
+def query(db: Any, query: Any, k: int = 10, *, weights: str | dict | None = None,
+          allow_mismatch: bool = False) -> list[dict]:
     """Rank the indexed shapes by their signature kind's distance to ``query``.
 
     Parameters
