@@ -261,7 +261,8 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
         raise ValueError(f"signatures of other kinds cannot be compared: {kind!r} "
                          f"({np.size(a.signature)} values) against {b.params.get('signature')!r} "
                          f"({np.size(b.signature)})")
-    if not allow_mismatch:  # names each option that differs (k, bins, ...)
+    # the options that differ are named first (k, bins, ...), then a length that still differs
+    if not allow_mismatch:
         check_comparable(a.params, b.params)
     split = kind == "both" and bins != b.params.get("bins")  # the histogram part's length
     if split or np.shape(a.signature) != np.shape(b.signature):

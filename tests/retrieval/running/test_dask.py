@@ -158,6 +158,8 @@ def test_process_pool_without_dask(folder, serial_ranking, tmp_path, monkeypatch
     db = tmp_path / "pool.sqlite"
     code = main(["index", str(folder_bad), "--db", str(db), "--workers", "2", *FAST])
     out = capsys.readouterr()
-    assert code == 1 and out.err.startswith("failed: broken.ply: ") and out.err.count("\n") == 1
+    err = "".join(line for line in out.err.splitlines(keepends=True)
+                  if not line.startswith("signatures: "))  # a slow machine adds progress lines
+    assert code == 1 and err.startswith("failed: broken.ply: ") and err.count("\n") == 1
     assert re.search(rf"{N_SHAPES} added, 0 replaced, 0 skipped, 1 failed", out.out)
     assert rankings(db) == serial_ranking

@@ -41,6 +41,12 @@ def summary(text):
                 relabelled=int(relabelled or 0), failed=int(failed), total=int(total))
 
 
+def without_progress(err):
+    """stderr without the progress lines a run of more than a few seconds prints."""
+    return "".join(line for line in err.splitlines(keepends=True)
+                   if not line.startswith("signatures: "))
+
+
 def rows(db):
     """Every shape row as read by plain sqlite3: {file: (digest, class, signature, added)}."""
     con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
@@ -298,6 +304,7 @@ def test_bad_mesh_is_reported_and_skipped(tmp_path, cli):
     for _ in range(2):  # the rerun skips the good ones and fails on the bad one again
         code, out, err = cli("index", folder, "--db", db, *FAST)
         assert code == 1
+        err = without_progress(err)      # a slow machine adds progress lines
         assert err.count("\n") == 1 and err.startswith("failed: broken.ply: ")
         assert summary(out)["failed"] == 1 and summary(out)["total"] == 2
     assert sorted(rows(db)) == ["shape00.ply", "shape01.ply"]
