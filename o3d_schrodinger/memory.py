@@ -23,7 +23,7 @@ import os
 
 from o3d_schrodinger.errors import InsufficientMemoryError
 
-__all__ = ["estimate", "available", "check", "peak_rss", "MEMORY_ENV", "HEADROOM"]
+__all__ = ["estimate", "available", "check", "MEMORY_ENV", "HEADROOM"]
 
 #: Environment variable: the memory (GiB) describe may use, instead of what the machine has.
 MEMORY_ENV = "O3DS_MEMORY"
@@ -162,19 +162,4 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
             f"operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
             + " or ".join(hint))
     return est
-
-
-def peak_rss() -> int:
-    """Peak resident memory of this process so far.
-
-    Returns
-    -------
-    int
-        Bytes; 0 where unknown.
-    """
-    try:
-        import resource
-    except ImportError:  # pragma: no cover - not on POSIX
-        return 0
-    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 

@@ -60,8 +60,7 @@ from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshErro
 from o3d_schrodinger.io.cloud import Points
 from o3d_schrodinger.description import Description
 from o3d_schrodinger.io.read import read_input
-from o3d_schrodinger.discretization.operators import (POTENTIALS,
-                                                      potential as potential_of)
+from o3d_schrodinger.discretization.operators import potential as potential_of
 from o3d_schrodinger.discretization.pointcloud import cloud_options, point_discretization
 from o3d_schrodinger.signature.descriptors import (distance_histogram, rms_distance,
                                                    spectrum_signature)
@@ -78,7 +77,7 @@ from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
 __all__ = ["describe", "describe_defaults", "describe_each", "describe_points",
            "describe_discretization", "discretize", "Description", "DEFAULTS", "Options",
-           "resolve_options", "resolve_parameters", "laplacian", "schrodinger_operator",
+           "resolve_options", "laplacian", "schrodinger_operator",
            "texture_potential"]
 
 log = logging.getLogger(__name__)
@@ -92,26 +91,6 @@ NEAR_ZERO = 1e-2
 #: ``{option: default}`` of :func:`describe` (:data:`o3d_schrodinger.parameters.DEFAULTS`).
 DEFAULTS = dict(_parameters.DEFAULTS)
 _D = _parameters.DEFAULTS
-
-
-def resolve_parameters(*, potential, t0=None, alpha0=None, beta0=None):
-    """The dimensionless time, potential strength and gradient scale, defaults filled in.
-
-    Parameters
-    ----------
-    potential : str
-        One of :data:`~o3d_schrodinger.discretization.operators.POTENTIALS` (checked here).
-    t0, alpha0, beta0 : float, optional
-        None gives :data:`T0`, :data:`ALPHA0`, :data:`BETA0`.
-
-    Returns
-    -------
-    t0, alpha0, beta0 : float
-    """
-    if potential not in POTENTIALS:
-        raise ValueError(f"potential must be one of {POTENTIALS}, got {potential!r}")
-    return (T0 if t0 is None else float(t0), ALPHA0 if alpha0 is None else float(alpha0),
-            BETA0 if beta0 is None else float(beta0))
 
 
 #: ``params["intensity_rule"]``: how colours become the intensity (:mod:`~o3d_schrodinger.io.mesh`).

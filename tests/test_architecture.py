@@ -238,21 +238,3 @@ def test_the_walk_sees_a_climb(tmp_path, monkeypatch):
     assert climbs >= 1, stays
     assert stays.index(NAME + ".io.mesh") > stays.index(NAME + ".discretization.triangle_mesh")
 
-
-def test_the_old_retrieval_paths_still_import_the_same_names():
-    """retrieval split by concern (storing, running, measuring): the old module paths stay,
-    each giving the very objects of the new one."""
-    import importlib
-
-    moved = {"index": ("storing.index", "running.indexing"), "cache": ("storing.cache",),
-             "executor": ("running.executor",), "collection": ("running.collection",),
-             "metrics": ("measuring.metrics",), "baselines": ("measuring.baselines",),
-             "fairsets": ("measuring.fairsets",), "datasets": ("measuring.datasets",),
-             "evaluation": ("measuring.evaluation",), "realbench": ("measuring.realbench",)}
-    for old, news in moved.items():
-        alias = importlib.import_module(f"{NAME}.retrieval.{old}")
-        for new in news:
-            module = importlib.import_module(f"{NAME}.retrieval.{new}")
-            assert module.__all__, new
-            for name in module.__all__:
-                assert getattr(alias, name) is getattr(module, name), (old, name)

@@ -49,7 +49,7 @@ from pathlib import Path
 from o3d_schrodinger.errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
 
 __all__ = ["available", "ensure_pocl_cache", "prepare_environment", "kernel_dir", "kernel_source", "kernel_files",
-           "get_context", "get_program", "get_kernel", "launch", "list_devices", "select_device",
+           "get_context", "get_program", "launch", "list_devices", "select_device",
            "resolve_backend", "probe", "survey", "DeviceReport", "Runtime", "Unavailable",
            "first_error_line", "BACKENDS", "DEVICE_ENV", "CONFIG_ENV", "BUILD_OPTIONS", "reset"]
 
@@ -695,32 +695,6 @@ def get_program(name: str):
         The kernels do not build (log attached).
     """
     return _runtime().program(name)
-
-
-def get_kernel(program_name: str, kernel_name: str):
-    """A cached kernel object (retrieving a kernel from a program anew costs a rebuild of it).
-
-    Launch it through :func:`launch`, not by calling it: a kernel object is not thread-safe.
-
-    Parameters
-    ----------
-    program_name : str
-        The kernel file's stem (no ``.cl``).
-    kernel_name : str
-        The ``__kernel`` function in it.
-
-    Returns
-    -------
-    pyopencl.Kernel
-
-    Raises
-    ------
-    OpenCLUnavailableError
-        No usable OpenCL device.
-    KernelBuildError
-        The kernels do not build.
-    """
-    return _runtime().kernel_entry(program_name, kernel_name)[0]
 
 
 def launch(program_name: str, kernel_name: str, queue, global_size, local_size, *args):

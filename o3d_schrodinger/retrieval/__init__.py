@@ -6,6 +6,4 @@
 * ``measuring``: ``metrics`` (each kind's distance, rankings, scores), ``baselines``,
   ``datasets`` (embedded), ``fairsets``, ``evaluation`` (Table 1) and ``realbench`` (real scans
   against the baselines).
-
-The modules' old paths (``o3d_schrodinger.retrieval.index`` and the others) re-export them.
 """

@@ -38,7 +38,7 @@ from o3d_schrodinger._version import __version__
 from o3d_schrodinger.errors import CacheWarning
 from o3d_schrodinger.files import os_reason
 from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cache_dir, evict, json_default
-from o3d_schrodinger.retrieval.running.executor import Executor, WorkerPool, open_executor, resolve_workers
+from o3d_schrodinger.retrieval.running.executor import Executor, open_executor, resolve_workers
 from o3d_schrodinger.discretization.opencl import ensure_pocl_cache, prepare_environment
 from o3d_schrodinger.parameters import resolve as resolve_option_values
 from o3d_schrodinger.pipeline import describe, describe_defaults, describe_each
@@ -47,7 +47,7 @@ from o3d_schrodinger.spectral.spectrum import usable_cpus
 __all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
            "params_key", "normalize_params", "signature_task", "signature_set_task",
            "compute_signatures", "compute_signature_sets", "task_params", "largest_first",
-           "default_cache_dir", "worker_pool", "Progress", "rewarn"]
+           "default_cache_dir", "Progress", "rewarn"]
 
 log = logging.getLogger(__name__)
 
@@ -461,29 +461,6 @@ def largest_first(paths, executor: Executor) -> list[int]:
     return order
 
 
-def worker_pool(workers=None) -> WorkerPool:
-    """A :class:`~o3d_schrodinger.retrieval.running.executor.WorkerPool` of ``workers`` processes
-    (default: the usable CPUs), to share between several :func:`compute_signatures` calls
-    (``executor=``).
-
-    Parameters
-    ----------
-    workers : int, optional
-        A positive number of processes.
-
-    Returns
-    -------
-    WorkerPool
-        To be closed by the caller (a context manager).
-
-    Raises
-    ------
-    ValueError
-        ``workers`` not a positive integer nor None.
-    """
-    return WorkerPool(resolve_workers(workers))
-
-
 def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=None,
                        executor=None) -> list[dict]:
     """Signatures of many mesh files: one file per task, cached on disk.
@@ -505,8 +482,8 @@ def compute_signatures(paths, params, *, workers=None, cache_dir=None, progress=
     progress : bool, optional
         Progress bar on stderr; ``None``: only when stderr is a terminal.
     executor : Executor, optional
-        Where to compute (any :class:`~o3d_schrodinger.retrieval.running.executor.Executor`: a pool to reuse, see
-        :func:`worker_pool`, or a Dask one) instead of an executor opened for this call;
+        Where to compute (any :class:`~o3d_schrodinger.retrieval.running.executor.Executor`: a
+        :class:`~o3d_schrodinger.retrieval.running.executor.WorkerPool` to reuse, or a Dask one) instead of an executor opened for this call;
         ``workers`` is then ignored. The first task that fails raises its exception here.
 
     Returns

@@ -509,19 +509,3 @@ def _worker_main() -> None:
         except (pickle.PicklingError, TypeError, AttributeError):
             _send(out, (False, RuntimeError(" ".join(str(value[1]).split()) or type(value[1]).__name__)))
 
-
-def _probe(action: str, value=None):
-    """A task for checking the pool itself: ``"crash"`` kills its worker with SIGSEGV,
-    ``"sleep"`` sleeps ``value`` seconds, ``"pid"`` returns the worker's pid, ``"package"`` the
-    folder of the ``o3d_schrodinger`` it imported, anything else returns ``value``."""
-    if action == "crash":
-        os.kill(os.getpid(), signal.SIGSEGV)
-    if action == "sleep":
-        import time
-
-        time.sleep(float(value))
-    if action == "pid":
-        return os.getpid()
-    if action == "package":
-        return str(Path(__file__).resolve().parents[2])
-    return value

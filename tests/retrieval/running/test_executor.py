@@ -10,7 +10,7 @@ from conftest import IN_CI
 from o3d_schrodinger.errors import WorkerCrashError
 from o3d_schrodinger.retrieval.running.executor import (MODES, DaskExecutor, Executor, SerialExecutor,
                                                 WorkerPool, open_executor, resolve_workers)
-from o3d_schrodinger.retrieval.running.executor import _probe
+from pool_probe import probe as _probe, probe_importable  # noqa: F401  (a fixture)
 
 TASKS = [(("value", 0), {}), (("value",), {"value": 1}), (("nope",), {"value": 2})]
 
@@ -45,7 +45,8 @@ def test_every_executor_is_an_executor():
     assert all(issubclass(c, Executor) for c in (SerialExecutor, WorkerPool, DaskExecutor))
 
 
-def test_workers_run_this_package_whatever_the_working_folder_holds(tmp_path, monkeypatch):
+def test_workers_run_this_package_whatever_the_working_folder_holds(tmp_path, monkeypatch,
+                                                                   probe_importable):
     """A folder named like the package in the working directory (a checkout of another version)
     does not stand in for the package the parent runs: the workers import the parent's."""
     import o3d_schrodinger
@@ -60,7 +61,7 @@ def test_workers_run_this_package_whatever_the_working_folder_holds(tmp_path, mo
     assert got == {0: here, 1: here}
 
 
-def test_process_pool_and_local_dask_give_the_serial_pairs():
+def test_process_pool_and_local_dask_give_the_serial_pairs(probe_importable):
     with open_executor("processes", workers=2) as pool:
         crash = dict(pool.run(_probe, [*TASKS, (("crash",), {})], ["a", "b", "c", "d"]))
         assert {i: crash[i] for i in range(3)} == {0: 0, 1: 1, 2: 2}

@@ -13,7 +13,8 @@ import pytest
 from conftest import ROOT
 from o3d_schrodinger.retrieval.running.collection import compute_signatures, params_key, read_labels
 from o3d_schrodinger.errors import CacheWarning, WorkerCrashError
-from o3d_schrodinger.retrieval.running.executor import WorkerPool, _probe
+from o3d_schrodinger.retrieval.running.executor import WorkerPool
+from pool_probe import probe as _probe, probe_importable  # noqa: F401  (a fixture)
 from o3d_schrodinger.retrieval.storing.index import IndexFileError, SignatureIndex
 from shape_folders import FAST, cli_command, cli_env, write_folder, write_shape
 
@@ -35,7 +36,7 @@ def keys(db):
 
 
 # ---------------------------------------------------------------- 2. a worker crash
-def test_a_worker_crash_costs_only_its_own_task():
+def test_a_worker_crash_costs_only_its_own_task(probe_importable):
     tasks = [(("value", i), {}) for i in range(6)]
     tasks[2] = (("crash",), {})
     with WorkerPool(2) as pool:
