@@ -183,7 +183,7 @@ def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
                                ("both", H)):
                 D = signature_distance_matrix(part, kind=kind, bins=bins)
                 results[f"{pot}/{kind}"] = {**score(D, labels), "wall_s": wall}
-            from o3d_schrodinger.signature.kinds import WEIGHTS
+            from o3d_schrodinger.signature.parts import WEIGHTS
 
             for weights in WEIGHTS:
                 D = signature_distance_matrix(P, kind="parts", weights=weights)

@@ -28,7 +28,7 @@ from o3d_schrodinger.pipeline import (DEFAULTS, Description, describe, describe_
                                       schrodinger_operator)
 from o3d_schrodinger.retrieval.measuring.metrics import (compare, distance_matrix, ranking,
                                                retrieval_metrics, signature_distance_matrix)
-from o3d_schrodinger.signature.descriptors import distance_histogram
+from o3d_schrodinger.signature.histogram import distance_histogram
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
 from o3d_schrodinger.io.mesh import MeshData
 
-__all__ = ["Description"]
+__all__ = ["Description", "is_description", "described"]
 
 
 @dataclass
@@ -75,3 +76,38 @@ class Description:
         from o3d_schrodinger.export import save_npz
 
         save_npz(self, path)
+
+
+def is_description(x) -> bool:
+    """Whether ``x`` is a description: an object with ``signature`` and a ``params`` dict (a
+    :class:`~o3d_schrodinger.pipeline.Description`), or a mapping with those two keys (what
+    :func:`~o3d_schrodinger.retrieval.running.collection.signature_task` returns).
+
+    Parameters
+    ----------
+    x : object
+
+    Returns
+    -------
+    bool
+    """
+    if isinstance(x, dict):
+        return "signature" in x and isinstance(x.get("params"), dict)
+    return hasattr(x, "signature") and isinstance(getattr(x, "params", None), dict)
+
+
+def described(x):
+    """``x`` with ``.signature`` and ``.params`` (a mapping becomes a namespace).
+
+    Parameters
+    ----------
+    x : Description or dict
+
+    Returns
+    -------
+    object
+        ``x`` itself, or a namespace of the mapping's two keys.
+    """
+    if isinstance(x, dict) and is_description(x):
+        return SimpleNamespace(signature=x["signature"], params=x["params"])
+    return x

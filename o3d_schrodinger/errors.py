@@ -10,6 +10,7 @@ __all__ = [
     "InvalidMeshError",
     "InvalidTextureError",
     "InvalidHistogramError",
+    "ParameterMismatchError",
     "MeshFileError",
     "SpectrumError",
     "OpenCLUnavailableError",
@@ -37,6 +38,11 @@ class InvalidTextureError(O3DSchrodingerError, ValueError):
 
 class InvalidHistogramError(O3DSchrodingerError, ValueError):
     """A histogram cannot be compared (empty, NaN, negative or zero mass, ...)."""
+
+
+class ParameterMismatchError(O3DSchrodingerError, ValueError):
+    """Signatures made with other parameters (operator, potential, kind, k, ...) were to be
+    compared; the message lists each difference."""
 
 
 class MeshFileError(O3DSchrodingerError, ValueError):

@@ -147,7 +147,7 @@ def field_values(desc, field, *, source=None, t=None):
     is divided by the RMS diffusion distance over all vertex pairs (the histogram's unit).
     """
     from o3d_schrodinger.spectral.diffusion import diffusion_distances, heat_kernel
-    from o3d_schrodinger.signature.descriptors import rms_distance
+    from o3d_schrodinger.signature.histogram import rms_distance
 
     _check_description(desc, field)
     params = desc.params

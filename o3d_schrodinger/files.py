@@ -9,13 +9,14 @@ whose message names the file and the cause ("no space left on device").
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from pathlib import Path
 
 from o3d_schrodinger.errors import O3DSchrodingerError
 
-__all__ = ["OutputFileError", "os_reason", "write_atomically", "fsync_dir"]
+__all__ = ["OutputFileError", "os_reason", "write_atomically", "fsync_dir", "file_digest"]
 
 
 class OutputFileError(O3DSchrodingerError, OSError):
@@ -116,3 +117,26 @@ def write_atomically(path, *, what: str = "output file", mode: str = "wb"):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def file_digest(path) -> str:
+    """SHA-256 of the file's bytes, as 64 hex digits.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened or read.
+    """
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

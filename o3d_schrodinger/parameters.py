@@ -17,19 +17,25 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 from o3d_schrodinger.discretization.base import BuildOptions
+from o3d_schrodinger.discretization.belkin import BANDWIDTH_RULES
 from o3d_schrodinger.discretization.opencl import BACKENDS
-from o3d_schrodinger.discretization.operators import OPERATORS, POTENTIALS
+from o3d_schrodinger.discretization.operators import OPERATORS
+from o3d_schrodinger.discretization.potentials import POTENTIALS, potential_entry
+from o3d_schrodinger.errors import ParameterMismatchError
 from o3d_schrodinger.spectral.smoothing import TEXTURE_SCALE
 from o3d_schrodinger.io.checks import check_bandwidth, check_histogram_upper
 from o3d_schrodinger.io.mesh import MIN_COMPONENT
-from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, HISTOGRAM_RULES, SIGNATURES
+from o3d_schrodinger.signature.histogram import HISTOGRAM_RULES
+from o3d_schrodinger.signature.kinds import DEFAULT_SIGNATURE, KINDS, SIGNATURES
 from o3d_schrodinger.spectral.spectrum import solver_threads
 
 __all__ = ["Parameter", "PARAMETERS", "DEFAULTS", "T0", "ALPHA0", "BETA0", "SMOOTHING0",
-           "TEXTURE_SCALE", "resolve", "signature_options", "mismatches", "add_arguments",
-           "from_arguments", "parameter", "used", "Options", "resolve_options"]
+           "TEXTURE_SCALE", "resolve", "signature_options", "differences", "mismatches",
+           "options_of", "check_comparable", "add_arguments", "from_arguments", "parameter",
+           "used", "Options", "resolve_options"]
 
 #: Dimensionless time (in ``1 / lambda_u``): the 100-term expansion has converged (the last
 #: mode's weight is about e^-25) while the first modes keep weights above 0.6.
@@ -42,38 +48,43 @@ BETA0 = 1.0
 #: Smoothing of the intensity before its gradient, in squared texture lengths (2: over 2 ell).
 SMOOTHING0 = 2.0
 
-_GRADIENT_POTENTIALS = ("log-gradient", "gradient")
-
 
 def _always(options) -> bool:
     return True
 
 
-def _histogram_used(options) -> bool:
-    return options.get("signature") in ("histogram", "both")
+def _method_reads(options) -> frozenset:
+    """The options the signature kind and the potential of ``options`` read (their tables:
+    :attr:`Kind.reads <o3d_schrodinger.signature.base.Kind.reads>`,
+    :attr:`Potential.options <o3d_schrodinger.discretization.potentials.Potential.options>`);
+    empty for a name that is neither (it is refused by the checks)."""
+    full = {**DEFAULTS, **options}
+    kind = KINDS.get(full["signature"]) if isinstance(full["signature"], str) else None
+    try:
+        pot = potential_entry(full["potential"])
+    except ValueError:
+        pot = None
+    return ((kind.reads(full) if kind is not None else frozenset())
+            | (frozenset(pot.options) if pot is not None else frozenset()))
 
 
-def _potential_used(options) -> bool:
-    return options.get("potential") != "none"
-
-
-def _gradient_used(options) -> bool:
-    return options.get("potential") in _GRADIENT_POTENTIALS
-
-
-def _texture_length_used(options) -> bool:
-    """The texture length sets the gradient's scale and, for the parts signature, the
-    resolvent times of its texture parts."""
-    return _gradient_used(options) or (options.get("signature") == "parts"
-                                       and options.get("potential") != "none")
+def _reader(name):
+    def used(options) -> bool:
+        return name in _method_reads(options)
+    used.__name__ = f"read_by_kind_or_potential({name!r})"
+    return used
 
 
 def _belkin_used(options) -> bool:
     return options.get("operator") == "belkin"
 
 
-def _rms_used(options) -> bool:
-    return _histogram_used(options) and options.get("histogram") == "rms"
+def _signature_help() -> str:
+    """The ``signature`` option's help: the default kind first, then the others (the kinds'
+    descriptions)."""
+    names = [DEFAULT_SIGNATURE] + [n for n in KINDS if n != DEFAULT_SIGNATURE]
+    words = [KINDS[n].description for n in names]
+    return ", ".join(words[:-1]) + ", or " + words[-1]
 
 
 # --------------------------------------------------------------------------- checks
@@ -124,8 +135,9 @@ def _bool(name, value):
 
 def _bandwidth(name, value):
     if isinstance(value, str):
-        if value not in ("robust", "paper"):
-            raise ValueError(f"{name} must be 'robust', 'paper' or a number, got {value!r}")
+        if value not in BANDWIDTH_RULES:
+            raise ValueError(f"{name} must be " + ", ".join(repr(r) for r in BANDWIDTH_RULES)
+                             + f" or a number, got {value!r}")
         return value
     return check_bandwidth(value)
 
@@ -191,33 +203,31 @@ PARAMETERS: tuple[Parameter, ...] = (
               choices=POTENTIALS),
     Parameter("k", 100, "eigenpairs (the mesh needs k + 2 vertices)", _positive_int),
     Parameter("samples", 100, "farthest-point sources of the distance histogram",
-              _positive_int, used=_histogram_used),
+              _positive_int, used=_reader("samples")),
     Parameter("bins", 120, "bins of the distance histogram", _positive_int,
-              used=_histogram_used),
+              used=_reader("bins")),
     Parameter("backend", "auto", "implementation of the operator and gradient: 'auto' is the "
               "first OpenCL device that builds the kernels, else NumPy", _choice(BACKENDS),
               choices=BACKENDS, signature=False),
     Parameter("operator", "cotangent", "surface Laplacian: 'cotangent' (stiffness and lumped "
               "mass) or 'belkin' (the paper's Gaussian one-ring)", _choice(OPERATORS),
               choices=OPERATORS),
-    Parameter("signature", DEFAULT_SIGNATURE, "'spectrum' (the area-normalised reweighted "
-              "eigenvalues, Euclidean), the paper's distance 'histogram' (EMD), 'both', or "
-              "'parts' (geometry and texture kept apart, their distance weighted per task)",
-              _choice(SIGNATURES), choices=SIGNATURES),
+    Parameter("signature", DEFAULT_SIGNATURE, _signature_help(), _choice(SIGNATURES),
+              choices=SIGNATURES),
     Parameter("bandwidth", "robust", "Gaussian bandwidth of operator 'belkin': 'robust', "
               "'paper' (median edge / 5) or a number (a squared length)", _bandwidth,
               unit="length^2", used=_belkin_used),
     Parameter("t0", T0, "diffusion time of the distances", _positive, unit="1/lambda_u = "
-              "area/kappa", used=_histogram_used),
+              "area/kappa", used=_reader("t0")),
     Parameter("alpha0", ALPHA0, "strength of the potential", _non_negative,
-              unit="lambda_u = kappa/area", used=_potential_used),
+              unit="lambda_u = kappa/area", used=_reader("alpha0")),
     Parameter("beta0", BETA0, "scale of the texture gradient", _non_negative,
-              unit="texture lengths", used=_gradient_used),
+              unit="texture lengths", used=_reader("beta0")),
     Parameter("histogram", "rms", "binning rule: 'rms' (distances over the RMS pair distance, "
               "fixed range) or 'max' (over the largest)", _choice(HISTOGRAM_RULES),
-              choices=HISTOGRAM_RULES, used=_histogram_used),
+              choices=HISTOGRAM_RULES, used=_reader("histogram")),
     Parameter("histogram_upper", 3.0, "upper end of the binned range", _upper,
-              unit="RMS diffusion distances", used=_rms_used),
+              unit="RMS diffusion distances", used=_reader("histogram_upper")),
     Parameter("keep_largest", False, "keep only the largest connected component", _bool),
     Parameter("min_component", MIN_COMPONENT, "drop connected components under this fraction "
               "of the area as floating fragments (0 keeps all)", _fraction,
@@ -228,15 +238,17 @@ PARAMETERS: tuple[Parameter, ...] = (
               signature=False, cli=False),
     Parameter("smoothing", SMOOTHING0, "heat-diffusion time that denoises the colours before "
               "their gradient (0 turns it off)", _non_negative, unit="squared texture lengths",
-              used=_gradient_used),
+              used=_reader("smoothing")),
     Parameter("texture_scale", TEXTURE_SCALE, "texture length ell = max(texture_scale "
               "sqrt(area), median edge) (0: the median edge)", _non_negative,
-              unit="sqrt(area)", used=_texture_length_used),
+              unit="sqrt(area)", used=_reader("texture_scale")),
 )
 
 _BY_NAME = {p.name: p for p in PARAMETERS}
-#: ``{name: default}`` of every option (what :func:`~o3d_schrodinger.describe` uses).
-DEFAULTS = {p.name: p.default for p in PARAMETERS}
+#: ``{name: default}`` of every option (what :func:`~o3d_schrodinger.describe` uses), read-only:
+#: the one list of the defaults (``dict(DEFAULTS)`` for a copy to change).
+DEFAULTS = MappingProxyType({p.name: p.default for p in PARAMETERS})
+
 
 
 def parameter(name: str) -> Parameter:
@@ -318,7 +330,8 @@ def used(name: str, options: dict) -> bool:
 
 def signature_options(options: dict) -> dict:
     """The options that decide the signature and are read for these ``options`` (others are
-    left out: ``bins`` of a spectrum, ``alpha0`` of ``potential="none"``, ...).
+    left out: ``bins`` of a spectrum, ``alpha0`` of ``potential="none"``, ...): what two
+    comparable signatures share, and what the cache key of a signature is made of.
 
     Parameters
     ----------
@@ -333,9 +346,33 @@ def signature_options(options: dict) -> dict:
     return {p.name: full[p.name] for p in PARAMETERS if p.signature and p.used(full)}
 
 
+def differences(a: dict, b: dict) -> list[tuple]:
+    """``[(name, value in a, value in b), ...]``: the options in which two option sets make
+    signatures that cannot be compared (:func:`signature_options`; ``"(not used)"`` where one
+    set does not read the option), in the table's order. The one rule of "what differs": the
+    cache key, :func:`mismatches` and the index's refusal all follow it.
+
+    Parameters
+    ----------
+    a, b : dict
+        Options (resolved or not).
+
+    Returns
+    -------
+    list of (str, object, object)
+    """
+    sa, sb = signature_options(a), signature_options(b)
+    out = []
+    for name in sorted(set(sa) | set(sb), key=list(_BY_NAME).index):
+        va, vb = sa.get(name, "(not used)"), sb.get(name, "(not used)")
+        if va != vb:
+            out.append((name, va, vb))
+    return out
+
+
 def mismatches(a: dict, b: dict) -> list[str]:
     """``["potential: 'none' against 'log-gradient'", ...]``: where two option sets make
-    signatures that cannot be compared (empty when they can).
+    signatures that cannot be compared (empty when they can; :func:`differences`).
 
     Parameters
     ----------
@@ -346,13 +383,52 @@ def mismatches(a: dict, b: dict) -> list[str]:
     -------
     list of str
     """
-    sa, sb = signature_options(a), signature_options(b)
-    out = []
-    for name in sorted(set(sa) | set(sb), key=list(_BY_NAME).index):
-        va, vb = sa.get(name, "(not used)"), sb.get(name, "(not used)")
-        if va != vb:
-            out.append(f"{name}: {va!r} against {vb!r}")
-    return out
+    return [f"{name}: {va!r} against {vb!r}" for name, va, vb in differences(a, b)]
+
+
+def options_of(params: dict) -> dict:
+    """The describe options a description was made with, resolved: ``params["options"]``, or
+    for a dict of describe keywords (an index's parameters) its option values, the defaults
+    filled in.
+
+    Parameters
+    ----------
+    params : dict
+        ``Description.params``, or describe keywords.
+
+    Returns
+    -------
+    dict
+        Every option (:func:`resolve`).
+    """
+    opts = params.get("options")
+    if not isinstance(opts, dict):
+        opts = {}
+        for name, value in params.items():
+            try:
+                opts[name] = parameter(name).check(name, value)
+            except (KeyError, TypeError, ValueError):
+                continue  # not an option, or a record's derived value of the same name
+    return resolve({k: v for k, v in opts.items() if k in _BY_NAME})
+
+
+def check_comparable(params_a: dict, params_b: dict, *, what=("first", "second")) -> None:
+    """Raise :class:`~o3d_schrodinger.errors.ParameterMismatchError` listing every option in
+    which two descriptions' ``params`` differ where it shapes the signature (:func:`mismatches`).
+
+    Parameters
+    ----------
+    params_a, params_b : dict
+        ``Description.params`` (or describe option dicts).
+    what : (str, str)
+        How the message names the two.
+    """
+    diff = mismatches(options_of(params_a), options_of(params_b))
+    if diff:
+        raise ParameterMismatchError(
+            f"the {what[0]} and {what[1]} signatures were made with other parameters ("
+            + "; ".join(diff) + "): their distance would mean nothing; describe both with the "
+            "same options, or pass allow_mismatch=True")
 
 
 # --------------------------------------------------------------------------- the command line
@@ -452,8 +528,9 @@ class Options:
     def build_options(self) -> BuildOptions:
         """What a discretisation builder reads of these options."""
         return BuildOptions(operator=self.operator, bandwidth=self.bandwidth, backend=self.backend,
-                            need_colors=self.potential != "none", min_vertices=self.k + 2,
-                            keep_largest=self.keep_largest, min_component=self.min_component)
+                            need_colors=potential_entry(self.potential).needs_colors,
+                            min_vertices=self.k + 2, keep_largest=self.keep_largest,
+                            min_component=self.min_component)
 
 
 def resolve_options(**options) -> Options:

@@ -43,8 +43,6 @@ values serves every data set.
 from __future__ import annotations
 
 import dataclasses
-import inspect
-import logging
 import warnings
 
 import numpy as np
@@ -52,9 +50,9 @@ import scipy.sparse as sp
 
 from o3d_schrodinger import parameters as _parameters
 from o3d_schrodinger.parameters import Options, resolve_options
-from o3d_schrodinger.spectral.diffusion import (diffusion_distances, farthest_point_sampling,
-                                                source_areas)
+from o3d_schrodinger.spectral.diffusion import farthest_point_sampling
 from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
+from o3d_schrodinger.discretization.potentials import TextureState, potential_entry
 from o3d_schrodinger.errors import (DisconnectedOperatorWarning, InvalidMeshError,
                                     InvalidTextureError)
 from o3d_schrodinger.io.cloud import Points
@@ -62,10 +60,8 @@ from o3d_schrodinger.description import Description
 from o3d_schrodinger.io.read import read_input
 from o3d_schrodinger.discretization.operators import potential as potential_of
 from o3d_schrodinger.discretization.pointcloud import cloud_options, point_discretization
-from o3d_schrodinger.signature.descriptors import (distance_histogram, rms_distance,
-                                                   spectrum_signature)
-from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, potential_part,
-                                             shape_part, spectrum_part, texture_parts)
+from o3d_schrodinger.signature.base import SignatureContext
+from o3d_schrodinger.signature.kinds import kind_of, record_keys
 from o3d_schrodinger.spectral.smoothing import (heat_smooth, smoothing_time,
                                                       texture_length)
 from o3d_schrodinger import memory, progress
@@ -75,12 +71,10 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs
 from o3d_schrodinger.timing import StageClock
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
-__all__ = ["describe", "describe_defaults", "describe_each", "describe_points",
-           "describe_discretization", "discretize", "Description", "DEFAULTS", "Options",
-           "resolve_options", "laplacian", "schrodinger_operator",
-           "texture_potential"]
+__all__ = ["describe", "describe_each", "describe_points", "describe_discretization",
+           "discretize", "Description", "DEFAULTS", "Options", "resolve_options", "laplacian",
+           "schrodinger_operator", "texture_potential", "TextureState"]
 
-log = logging.getLogger(__name__)
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale, and the
 #: smoothing, in squared texture lengths. They live in :mod:`~o3d_schrodinger.parameters`, the
 #: one definition of describe's options.
@@ -88,9 +82,10 @@ T0, ALPHA0, BETA0, SMOOTHING0 = _parameters.T0, _parameters.ALPHA0, _parameters.
 #: Eigenvalues (above the smallest) below this many units count as "near zero".
 NEAR_ZERO = 1e-2
 
-#: ``{option: default}`` of :func:`describe` (:data:`o3d_schrodinger.parameters.DEFAULTS`).
-DEFAULTS = dict(_parameters.DEFAULTS)
-_D = _parameters.DEFAULTS
+#: ``{option: default}`` of :func:`describe`: :data:`o3d_schrodinger.parameters.DEFAULTS`
+#: itself (read-only).
+DEFAULTS = _parameters.DEFAULTS
+_D = DEFAULTS
 
 
 #: ``params["intensity_rule"]``: how colours become the intensity (:mod:`~o3d_schrodinger.io.mesh`).
@@ -133,7 +128,7 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.discretization.operators`.
     signature : {"spectrum", "histogram", "both", "parts"}
         ``"spectrum"`` (default): the area-normalised, reweighted eigenvalues of the
-        Schrodinger operator (:func:`~o3d_schrodinger.signature.descriptors.spectrum_signature`), compared
+        Schrodinger operator (:func:`~o3d_schrodinger.signature.spectrum.spectrum_signature`), compared
         by Euclidean distance; ``"histogram"``: the paper's histogram of diffusion distances,
         compared by EMD; ``"both"``: the two concatenated (histogram first). The spectrum
         retrieved at least as well as the histogram on every fair benchmark (README).
@@ -152,7 +147,7 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         ``lambda_u``) and gradient scale (in texture lengths); see the module docstring. None
         means the default.
     histogram : {"rms", "max"}
-        Binning rule, see :mod:`~o3d_schrodinger.signature.descriptors`.
+        Binning rule, see :mod:`~o3d_schrodinger.signature.histogram`.
     histogram_upper : float
         The histogram covers ``[0, histogram_upper]`` in units of its scale.
     keep_largest : bool
@@ -205,18 +200,6 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
     return describe_discretization(disc, options, clock=clock)
 
 
-def describe_defaults() -> dict:
-    """``{keyword: default}`` of :func:`describe`'s options, read off its signature (the one
-    list of its keywords, for code that checks or completes a dict of them).
-
-    Returns
-    -------
-    dict
-    """
-    return {name: p.default for name, p in inspect.signature(describe).parameters.items()
-            if p.kind is inspect.Parameter.KEYWORD_ONLY}
-
-
 def describe_each(mesh, option_sets) -> list[tuple]:
     """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
     checked and discretised once for every set that builds it alike.
@@ -246,7 +229,7 @@ def describe_each(mesh, option_sets) -> list[tuple]:
         ``timings`` of a description hold the shared stages (``mesh``, ``topology``,
         ``operator``) only for the first set that built them.
     """
-    defaults = describe_defaults()
+    defaults = DEFAULTS
     built: dict = {}  # build options -> (discretisation or error, its warnings)
     out = []
     factors = FactorCache()  # orderings shared by the sets (each set's errors are caught below)
@@ -349,10 +332,11 @@ def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discr
 
 
 def texture_potential(disc: Discretization, options: Options, *, lap=None,
-                      factors: FactorCache | None = None) -> dict:
+                      factors: FactorCache | None = None) -> TextureState:
     """The gradient stage and the potential of :func:`describe`: the intensity, smoothed by one
-    implicit heat step over ``smoothing`` squared texture lengths, its gradient norm, and
-    ``V`` with ``alpha = alpha0 kappa / area`` and ``beta = beta0 ell``.
+    implicit heat step over ``smoothing`` squared texture lengths, its gradient norm (for a
+    potential that reads it, :attr:`~o3d_schrodinger.discretization.potentials.Potential.reads`),
+    and ``V`` with ``alpha = alpha0 kappa / area`` and ``beta = beta0 ell``.
 
     Parameters
     ----------
@@ -365,16 +349,14 @@ def texture_potential(disc: Discretization, options: Options, *, lap=None,
 
     Returns
     -------
-    dict
-        ``intensity``, ``gradient``, ``potential`` ((n,) float64), ``texture_length``,
-        ``smoothing_tau``, ``alpha``, ``beta`` (floats).
+    TextureState
     """
     md, n, potential = disc.data, disc.n, options.potential
     kappa = disc.diffusivity
     intensity = md.intensity if md.colors is not None else np.zeros(n)
     ell = texture_length(disc.area, disc.spacing, options.texture_scale)
     tau = smoothing_time(options.smoothing, kappa=kappa, length=ell)
-    if potential in ("log-gradient", "gradient"):
+    if potential_entry(potential).reads_gradient:
         with progress.stage("gradient", f"smoothing the texture ({n} vertices) and its gradient"):
             grad = disc.gradient_norm(heat_smooth(disc.stiffness, intensity, tau, mass=disc.mass,
                                                   factors=factors))
@@ -385,8 +367,8 @@ def texture_potential(disc: Discretization, options: Options, *, lap=None,
     alpha = options.alpha0 * kappa / disc.area
     beta = options.beta0 * ell
     V = potential_of(potential, gradient=grad, intensity=intensity, alpha=alpha, beta=beta)
-    return {"intensity": intensity, "gradient": grad, "potential": V, "texture_length": ell,
-            "smoothing_tau": tau, "alpha": alpha, "beta": beta}
+    return TextureState(intensity=intensity, gradient=grad, potential=V, texture_length=ell,
+                        smoothing_tau=tau, alpha=alpha, beta=beta)
 
 
 def _operator_input(mesh, triangles, colors, extra):
@@ -484,7 +466,7 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
                               min_component=min_component)
     build = dataclasses.replace(options.build_options(), min_vertices=3)
     disc = discretize(_operator_input(mesh, triangles, colors, extra), build)
-    V = texture_potential(disc, options)["potential"]
+    V = texture_potential(disc, options).potential
     mass = np.asarray(disc.mass if disc.mass is not None else np.ones(disc.n), dtype=np.float64)
     S = sp.csr_matrix(disc.stiffness) + sp.diags(mass * V, format="csr")
     return S.tocsr(), sp.diags(mass, format="csr")
@@ -537,37 +519,57 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         with FactorCache() as own:
             return describe_discretization(disc, options, clock=clock, factors=own)
     clock = StageClock() if clock is None else clock
-    timings, lap = clock.timings, clock.lap
-    md, n = disc.data, disc.n
-    potential, k = options.potential, options.k
+    kind = kind_of(options.signature)
+    _check_input(disc, options)
+    unit = disc.diffusivity / disc.area
+    clock.lap("operator")
+    tex = texture_potential(disc, options, lap=clock.lap, factors=factors)
+    # the parts signature solves the operator without potential (its geometry parts) and reads
+    # the texture through the Schrodinger resolvent (signature/parts.py)
+    kind.check(disc)
+    V_eigen = tex.potential if kind.eigen_potential == "texture" else np.zeros(disc.n)
+    vals, vecs = _eigen_stage(disc, V_eigen, options, factors=factors, lap=clock.lap)
+    near_zero = _near_zero_eigenvalues(disc, vals, V_eigen)
+    t = options.t0 / unit
+    src = farthest_point_sampling(disc.points, options.samples)
+    ctx = SignatureContext(disc=disc, options=options, eigenvalues=vals, eigenvectors=vecs,
+                           texture=tex, samples=src, t=t, factors=factors, lap=clock.lap)
+    signature, record = kind.compute(ctx)
+    params = _params_record(disc, options, kind, tex, src, t=t, near_zero=near_zero,
+                            record=record)
+    return Description(signature=signature, eigenvalues=vals,
+                       eigenvectors=vecs if options.keep_eigenvectors else None,
+                       samples=src, potential=tex.potential,
+                       intensity=np.asarray(tex.intensity, dtype=np.float64),
+                       gradient=np.asarray(tex.gradient, dtype=np.float64), params=params,
+                       timings=clock.timings, mesh=disc.data)
+
+
+def _check_input(disc: Discretization, options: Options) -> None:
+    """Refuse, before the heavy stages, an input too small for ``k``, without the colours the
+    potential reads, or larger than the memory of the solve
+    (:func:`~o3d_schrodinger.memory.check`)."""
+    n, k = disc.n, options.k
     if n < k + 2:
         raise InvalidMeshError(f"{disc.source}: {n} vertices, at least {k + 2} are needed (k "
                                "eigenpairs need k + 2 vertices)")
-    if potential != "none" and md.colors is None:
+    if potential_entry(options.potential).needs_colors and disc.data.colors is None:
         raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
                                   "(use potential='none' for geometry only)")
     memory.check(n, k, source=disc.source)
-    kappa = disc.diffusivity
-    unit = kappa / disc.area
-    lap("operator")
-    tex = texture_potential(disc, options, lap=lap, factors=factors)
-    intensity, grad, V = tex["intensity"], tex["gradient"], tex["potential"]
-    ell, tau, alpha, beta = tex["texture_length"], tex["smoothing_tau"], tex["alpha"], tex["beta"]
-    L, mass = disc.stiffness, disc.mass
-    # the parts signature solves the operator without potential (its geometry parts) and reads
-    # the texture through the Schrodinger resolvent (signature/parts.py)
-    parts_kind = options.signature == "parts"
-    if parts_kind and mass is None:
-        raise ValueError(f"{disc.source}: signature 'parts' needs an operator with a mass matrix "
-                         f"(operator='cotangent'), not {disc.operator!r}")
-    V_eigen = np.zeros(n) if parts_kind else V
+
+
+def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
+    """The lowest ``options.k`` eigenpairs of ``K + M diag(V)`` (``K + diag(V)`` without a mass),
+    with the progress of the solve; lapped ``"potential"`` (the operator built) and ``"eigen"``."""
+    L, mass, n, k = disc.stiffness, disc.mass, disc.n, options.k
     if mass is None:
-        S = (sp.csr_matrix(L) + sp.diags(V_eigen, format="csr")).tocsr() if np.any(V_eigen) else sp.csr_matrix(L)
+        S = (sp.csr_matrix(L) + sp.diags(V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
         shift = None
     else:
         mass = np.asarray(mass, dtype=np.float64)
-        S = (sp.csr_matrix(L) + sp.diags(mass * V_eigen, format="csr")).tocsr() if np.any(V_eigen) else sp.csr_matrix(L)
-        shift = float(V_eigen.min()) - SHIFT_UNITS * unit
+        S = (sp.csr_matrix(L) + sp.diags(mass * V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
+        shift = float(V.min()) - SHIFT_UNITS * disc.eigenvalue_unit
     lap("potential")
     task = progress.Task("eigen-solve", k, unit="pairs converged")
 
@@ -581,77 +583,52 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
                                 factors=factors, progress=report)
         task.close()
     lap("eigen")
-    t = options.t0 / unit
-    # lambda_2 / unit is 0.4-3.5 on TOSCA (a tube of length/radius 300 still has ~0.2); an
-    # operator that falls apart shows extra eigenvalues below 0.01 units (TOSCA, paper's rule).
-    # With a potential, a symmetric shape may have a repeated lowest eigenvalue, so there the
-    # graph of the weights (operator_components) is the evidence, not the count.
+    return vals, vecs
+
+
+def _near_zero_eigenvalues(disc: Discretization, vals, V) -> int:
+    """How many eigenvalues lie within :data:`NEAR_ZERO` units of the smallest, with a
+    :class:`~o3d_schrodinger.errors.DisconnectedOperatorWarning` when the operator falls into
+    more pieces than the input has components.
+
+    With a potential, a symmetric shape may have a repeated lowest eigenvalue, so there the
+    graph of the weights (``operator_components``) is the evidence, not the count."""
+    unit = disc.eigenvalue_unit
     near_zero = int(np.sum((vals - vals[0]) / unit < NEAR_ZERO))
     op_components, components = int(disc.operator_components), int(disc.components)
-    pieces = max(op_components, near_zero if not np.any(V_eigen) else 0)
+    pieces = max(op_components, near_zero if not np.any(V) else 0)
     if pieces > components:
         warnings.warn(f"{disc.source}: the operator falls apart "
                       f"({near_zero} near-zero eigenvalues, {op_components} numerical components) "
                       f"but the input has {components} connected component(s): the Gaussian "
                       "weights of long edges vanish with this bandwidth; use bandwidth='robust'",
-                      DisconnectedOperatorWarning, stacklevel=3)
-    weight = disc.vertex_area
-    parts = []
-    info = None
-    src = farthest_point_sampling(disc.points, options.samples)
-    if options.signature in ("histogram", "both"):
-        log.info("stage distances: diffusion distances from %d sources", len(src))
-        D = diffusion_distances(vals, vecs, src, t)
-        lap("distances")
-        scale = rms_distance(vals, vecs, t, weights=weight)
-        cells = source_areas(disc.points, src, weight)
-        hist, info = distance_histogram(D, bins=options.bins, rule=options.histogram, scale=scale,
-                                        upper=options.histogram_upper, weights=weight,
-                                        source_weights=cells)
-        parts.append(hist)
-        lap("histogram")
-    if options.signature in ("spectrum", "both"):
-        parts.append(spectrum_signature(vals, disc.area / kappa))
-    if parts_kind:
-        sizes = parts_length(k)
-        parts.append(spectrum_part(vals / kappa, disc.area))
-        parts.append(shape_part(disc.points, mass, vals / kappa, vecs, disc.area))
-        if potential != "none":
-            with progress.stage("parts", f"the texture parts: {len(TEXTURE_TIMES)} resolvents "
-                                f"of {n} rows"):
-                colour, survival = texture_parts(L, mass, V, md.colors, disc.area, ell,
-                                                 factors=factors)
-            shifts = potential_part(vals, vecs, mass, V, disc.area / kappa)
-        else:  # geometry only: the texture parts are zero
-            colour, survival = np.zeros(sizes["colour"]), np.zeros(sizes["survival"])
-            shifts = np.zeros(sizes["potential"])
-        parts += [colour, survival, shifts]
-        lap("parts")
-    params = {
+                      DisconnectedOperatorWarning, stacklevel=4)
+    return near_zero
+
+
+def _params_record(disc: Discretization, options: Options, kind, tex: TextureState, src, *,
+                   t: float, near_zero: int, record: dict) -> dict:
+    """``Description.params``: the same keys for every discretisation (plus its own
+    ``disc.record``) and every kind (the kinds' entries are None where another kind made the
+    signature)."""
+    md, n, kappa = disc.data, disc.n, disc.diffusivity
+    return {
         "operator": disc.operator, "bandwidth": disc.bandwidth,
         "bandwidth_rule": disc.bandwidth_rule, "diffusivity": kappa, "area": disc.area,
         "median_edge": disc.spacing, "n_vertices": n, "n_triangles": int(disc.n_triangles),
-        "n_input_vertices": md.n_input_vertices, "mesh_components": components,
-        "operator_components": op_components, "repairs": list(md.repairs), "source": md.source,
-        "intensity_rule": INTENSITY_RULE, "backend": disc.backend,
-        "smoothing": float(options.smoothing), "smoothing_tau": tau,
-        "texture_scale": float(options.texture_scale), "texture_length": ell,
+        "n_input_vertices": md.n_input_vertices, "mesh_components": int(disc.components),
+        "operator_components": int(disc.operator_components), "repairs": list(md.repairs),
+        "source": md.source, "intensity_rule": INTENSITY_RULE, "backend": disc.backend,
+        "smoothing": float(options.smoothing), "smoothing_tau": tex.smoothing_tau,
+        "texture_scale": float(options.texture_scale), "texture_length": tex.texture_length,
         **disc.record,
-        "potential": potential, "k": int(k), "samples": int(len(src)), "bins": int(options.bins),
-        "signature": options.signature,
-        "alpha": alpha, "beta": beta, "t": t, "alpha0": options.alpha0, "beta0": options.beta0,
-        "t0": options.t0, "eigenvalue_unit": unit,
-        "histogram": info.as_dict() if info is not None else None,
-        "near_zero_eigenvalues": near_zero, "generalized": mass is not None,
-        "eigen_potential": "none" if parts_kind else potential,
-        "parts": ({**parts_length(k), "texture_times": [float(x) for x in TEXTURE_TIMES]}
-                  if parts_kind else None),
-        "ground_distance": "|i - j| in bins" if info is not None else None,
+        "potential": options.potential, "k": int(options.k), "samples": int(len(src)),
+        "bins": int(options.bins), "signature": options.signature,
+        "alpha": tex.alpha, "beta": tex.beta, "t": t, "alpha0": options.alpha0,
+        "beta0": options.beta0, "t0": options.t0, "eigenvalue_unit": disc.eigenvalue_unit,
+        "near_zero_eigenvalues": near_zero, "generalized": disc.mass is not None,
+        "eigen_potential": kind.eigen_potential_of(options.potential),
+        **dict.fromkeys(record_keys()), **record,
         "threads": options.threads, "factorisation": factor_choice("auto", n),
         "options": dict(options.values),
     }
-    return Description(signature=np.concatenate(parts), eigenvalues=vals,
-                       eigenvectors=vecs if options.keep_eigenvectors else None,
-                       samples=src, potential=V, intensity=np.asarray(intensity, dtype=np.float64),
-                       gradient=np.asarray(grad, dtype=np.float64), params=params, timings=timings,
-                       mesh=md)

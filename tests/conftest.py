@@ -44,6 +44,14 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.data)
 
 
+@pytest.fixture
+def probe_importable(monkeypatch):
+    """The tests folder on the ``PYTHONPATH`` that worker processes inherit, so that they import
+    ``pool_probe.probe`` (a task for checking the executors) by its module name."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(ROOT / "tests"),
+                                                                   os.environ.get("PYTHONPATH")])))
+
+
 @pytest.fixture(scope="session")
 def tosca_dir() -> Path:
     """The textured TOSCA folder: fails in CI when missing, skips elsewhere."""

@@ -1,16 +1,12 @@
 """A task for checking the executors themselves (it lives here, not in the package: nothing but
 the tests runs it). Worker processes import it by name, so the tests that hand it to a pool
-put this folder on their ``PYTHONPATH`` first (the ``probe_importable`` fixture)."""
+put this folder on their ``PYTHONPATH`` first (the ``probe_importable`` fixture of conftest)."""
 
 from __future__ import annotations
 
 import os
 import signal
 from pathlib import Path
-
-import pytest
-
-TESTS = Path(__file__).resolve().parent
 
 
 def probe(action: str, value=None):
@@ -31,10 +27,3 @@ def probe(action: str, value=None):
         return str(Path(o3d_schrodinger.__file__).resolve().parent)
     return value
 
-
-@pytest.fixture
-def probe_importable(monkeypatch):
-    """This folder on the ``PYTHONPATH`` the worker processes inherit, so they import
-    :func:`probe` by its module name."""
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(TESTS),
-                                                                   os.environ.get("PYTHONPATH")])))

@@ -56,7 +56,9 @@ def test_a_writer_stops_when_another_process_resets_the_index(tmp_path):
 
 # ---------------------------------------------------------------- 2. cache entries checked
 def test_a_cache_entry_of_another_shape_is_recomputed_with_a_warning(tmp_path):
-    from o3d_schrodinger.retrieval.running.collection import compute_signatures, file_digest, params_key
+    from o3d_schrodinger.files import file_digest
+    from o3d_schrodinger.retrieval.running.collection import compute_signatures
+    from o3d_schrodinger.retrieval.storing.keys import params_key
 
     folder = tmp_path / "f"
     write_folder(folder, 3)

@@ -26,10 +26,11 @@ def _describe(obj, **kw):
 
 def _distance(a, b, kind):
     """EMD (bins) between the histogram parts, or Euclidean distance between the spectra."""
-    from o3d_schrodinger.signature.descriptors import split_signature
+    from o3d_schrodinger.signature.kinds import kind_of
 
-    ha, sa = split_signature(a.signature, "both", a.params["bins"])
-    hb, sb = split_signature(b.signature, "both", b.params["bins"])
+    parts = kind_of("both").parts(a.params["options"])
+    ha, sa = (a.signature[parts[p]] for p in ("histogram", "spectrum"))
+    hb, sb = (b.signature[parts[p]] for p in ("histogram", "spectrum"))
     return o3s.emd(ha, hb) if kind == "histogram" else float(np.linalg.norm(sa - sb))
 
 

@@ -1,20 +1,112 @@
-"""The potentials ``V >= 0`` made from the texture."""
+"""The potentials ``V >= 0`` made from the texture: one table, one entry per potential.
+
+Each :class:`Potential` says what it reads of the texture (the smoothed intensity's gradient
+norm ``|grad I|``, the intensity ``I``, or nothing), its formula, and the options of
+:func:`~o3d_schrodinger.describe` it uses. The pipeline (which stages run: the smoothing and
+the gradient only for a potential that reads the gradient), the options table (which options
+are read, so which shape a signature and its cache key) and the command line read this table,
+so a new potential is one entry in :data:`TABLE`.
+
+``alpha`` has the units of the operator's eigenvalues in every case; ``beta`` turns the gradient
+(1 / length) into a dimensionless number.
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-__all__ = ["POTENTIALS", "potential"]
+__all__ = ["Potential", "TABLE", "POTENTIALS", "potential_entry", "potential", "TextureState"]
+
+#: The options a potential that reads the gradient uses: its strength, its scale, the smoothing
+#: before the gradient and the texture length both are measured in.
+_GRADIENT_OPTIONS = ("alpha0", "beta0", "smoothing", "texture_scale")
 
 
-POTENTIALS = ("none", "log-gradient", "gradient", "intensity", "log-intensity")
+@dataclass(frozen=True)
+class Potential:
+    """One potential of :data:`TABLE`.
+
+    Attributes
+    ----------
+    name : str
+        The ``potential`` option's value.
+    reads : frozenset of {"gradient", "intensity"}
+        What of the texture the formula reads (empty: no texture, no colours needed).
+    formula : str
+        ``V`` in words, for the docs and ``--help``.
+    options : tuple of str
+        The describe options it uses.
+    values : callable
+        ``values(gradient, intensity, alpha, beta) -> (n,) V`` (the arrays as float64; an array
+        the potential does not read may be None).
+    """
+
+    name: str
+    reads: frozenset
+    formula: str
+    options: tuple
+    values: Callable
+
+    @property
+    def reads_gradient(self) -> bool:
+        """Whether ``V`` reads ``|grad I|`` (then the smoothing and gradient stages run)."""
+        return "gradient" in self.reads
+
+    @property
+    def needs_colors(self) -> bool:
+        """Whether the input must have colours."""
+        return bool(self.reads)
+
+    @property
+    def uses_beta(self) -> bool:
+        """Whether ``V`` has a gradient scale ``beta``."""
+        return "beta0" in self.options
+
+
+def _none(gradient, intensity, alpha, beta):
+    return np.zeros(len(gradient) if gradient is not None else len(intensity))
+
+
+#: Every potential, in the order the ``potential`` option lists them.
+TABLE: dict[str, Potential] = {p.name: p for p in (
+    Potential("none", frozenset(), "0 (plain heat diffusion)", (), _none),
+    Potential("log-gradient", frozenset({"gradient"}), "alpha log(1 + beta |grad I|) (the paper's)",
+              _GRADIENT_OPTIONS, lambda g, i, alpha, beta: alpha * np.log1p(beta * g)),
+    Potential("gradient", frozenset({"gradient"}), "alpha beta |grad I|", _GRADIENT_OPTIONS,
+              lambda g, i, alpha, beta: alpha * (beta * g)),
+    Potential("intensity", frozenset({"intensity"}), "alpha I", ("alpha0",),
+              lambda g, i, alpha, beta: alpha * i),
+    Potential("log-intensity", frozenset({"intensity"}), "alpha log(1 + I)", ("alpha0",),
+              lambda g, i, alpha, beta: alpha * np.log1p(i)),
+)}
+#: The potentials' names.
+POTENTIALS = tuple(TABLE)
+
+
+def potential_entry(name: str) -> Potential:
+    """The :class:`Potential` called ``name``; ``ValueError`` naming the potentials otherwise.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    Potential
+    """
+    try:
+        return TABLE[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"potential must be one of {POTENTIALS}, got {name!r}") from None
 
 
 def potential(name: str, *, gradient=None, intensity=None, alpha: float | None = None,
               beta: float | None = None):
-    """The potential ``V >= 0`` named ``name``.
+    """The potential ``V >= 0`` named ``name`` (:data:`TABLE`).
 
     ``none``: 0; ``log-gradient``: ``alpha log(1 + beta |grad I|)`` (the paper's);
     ``gradient``: ``alpha beta |grad I|``; ``intensity``: ``alpha I``;
@@ -62,12 +154,10 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
     >>> potential("log-gradient", gradient=[0.0, 1.0], alpha=2.0, beta=np.e - 1).tolist()
     [0.0, 2.0]
     """
-    if name not in POTENTIALS:
-        raise ValueError(f"potential must be one of {POTENTIALS}, got {name!r}")
-    if name == "none":
-        n = len(gradient) if gradient is not None else len(intensity)
-        return np.zeros(n)
-    uses_beta = name in ("log-gradient", "gradient")
+    entry = potential_entry(name)
+    if not entry.reads:
+        return entry.values(gradient, intensity, alpha, beta)
+    uses_beta = entry.uses_beta
     if alpha is None or (uses_beta and beta is None):
         raise TypeError(f"potential({name!r}) needs alpha" + (" and beta" if uses_beta else "")
                         + ": describe uses alpha = alpha0 * kappa / area (alpha0 = 100, kappa = 1 "
@@ -77,8 +167,35 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
     beta = 0.0 if beta is None else beta
     if not (alpha >= 0 and math.isfinite(alpha)) or not (beta >= 0 and math.isfinite(beta)):
         raise ValueError(f"alpha and beta must be finite and >= 0, got alpha={alpha!r}, beta={beta!r}")
-    if name in ("log-gradient", "gradient"):
-        g = np.asarray(gradient, dtype=np.float64)
-        return alpha * (np.log1p(beta * g) if name == "log-gradient" else beta * g)
-    i = np.asarray(intensity, dtype=np.float64)
-    return alpha * (i if name == "intensity" else np.log1p(i))
+    g = np.asarray(gradient, dtype=np.float64) if entry.reads_gradient else None
+    i = np.asarray(intensity, dtype=np.float64) if "intensity" in entry.reads else None
+    return entry.values(g, i, alpha, beta)
+
+
+@dataclass(frozen=True)
+class TextureState:
+    """The texture stage of one description: what the potential was made from, and ``V``.
+
+    Attributes
+    ----------
+    intensity : (n,) float64
+        The per-vertex intensity (zeros without colours).
+    gradient : (n,) float64
+        ``|grad I|`` of the smoothed intensity (zeros unless the potential reads it).
+    potential : (n,) float64
+        ``V``.
+    texture_length : float
+        ``ell``, the length the texture is smoothed and measured in.
+    smoothing_tau : float
+        The heat-diffusion time of the smoothing.
+    alpha, beta : float
+        The potential's strength and gradient scale.
+    """
+
+    intensity: np.ndarray
+    gradient: np.ndarray
+    potential: np.ndarray
+    texture_length: float
+    smoothing_tau: float
+    alpha: float
+    beta: float

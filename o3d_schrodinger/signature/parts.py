@@ -53,6 +53,32 @@ the shifts differ between modes by a tenth of a spacing; Belkin's earlier operat
 ``kappa / area`` was about 15 times larger against its own spacing, shifted them by about 12
 spacings, 4 apart. That is the strength the texture lost with the operator; the README,
 "Signatures", has the measurement.)
+
+Distance
+--------
+``sum_p w_p rms_p / s_p`` over the five parts, ``rms_p`` the root mean square difference of
+part ``p``'s values, ``s_p`` its unit (:data:`PART_SCALES`: the median distance between two
+objects of the real-scan development set, rounded) and ``w_p`` the weight of the task
+(:data:`WEIGHTS`). The same number for a pair, a matrix and a query: nothing depends on the
+collection.
+
+Weights of the parts signature, per task
+----------------------------------------
+Each part is first divided by its unit (:data:`PART_SCALES`), so a weight of 1 makes a typical
+difference between two objects count 1. Two choices remain, and they depend on the task:
+
+* whether the **shape** part (the coordinates' moments: how the surface sits in space) counts.
+  It tells a plate from a bowl and a mug from a can, which the intrinsic spectrum cannot, but it
+  changes with the pose of an articulated shape;
+* how much the **texture** parts (colour, survival, potential) count against the geometry.
+
+``"category"`` (the default): kinds of rigid objects (real scans): shape 1, texture 0.1, enough
+to break ties without letting a paint job outweigh a shape; it also finds a decimated copy or a
+sampled cloud of a scan among the others. ``"articulated"``: kinds of shapes in other poses
+(TOSCA, the Sumner-Popovic poses): shape 0, texture 0.1. ``"texture"``: classes that only the
+paint separates (one geometry painted in two ways): shape 0, texture 2. The texture weight of
+``"category"`` was chosen on the real-scan development set (leave-one-out), the others on the
+procedural fair sets (README, "Signatures").
 """
 
 from __future__ import annotations
@@ -60,9 +86,13 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from o3d_schrodinger import progress
+from o3d_schrodinger.signature.base import Kind
+
 __all__ = ["PART_NAMES", "SHAPE_TIMES", "TEXTURE_TIMES", "LEVELS", "parts_length", "part_slices",
            "split_parts", "spectrum_part", "shape_part", "texture_parts", "potential_part",
-           "weighted_quantiles"]
+           "weighted_quantiles", "PART_SCALES", "WEIGHTS", "DEFAULT_WEIGHTS", "part_weights",
+           "part_distances", "PartsKind", "PARTS"]
 
 #: The parts, in the order they are stored.
 PART_NAMES = ("spectrum", "shape", "colour", "survival", "potential")
@@ -329,3 +359,166 @@ def potential_part(eigenvalues, eigenvectors, mass, potential, area: float) -> n
     P = phi.T @ (mv[:, None] * phi)
     mu = np.linalg.eigvalsh(np.diag(lam) + 0.5 * (P + P.T))
     return (mu[1:] - lam[1:]) * float(area)
+
+
+# --------------------------------------------------------------------------- the distance
+#: Unit of each part of a ``parts`` signature in its distance: the median RMS difference
+#: between two of the 17 real scans of the development set (the default texture potential),
+#: rounded to one significant digit.
+PART_SCALES = {"spectrum": 0.09, "shape": 0.9, "colour": 0.2, "survival": 0.02, "potential": 0.8}
+#: Weights of the parts per task (module docstring).
+WEIGHTS = {
+    "category": {"spectrum": 1.0, "shape": 1.0, "colour": 0.1, "survival": 0.1, "potential": 0.1},
+    "articulated": {"spectrum": 1.0, "shape": 0.0, "colour": 0.1, "survival": 0.1,
+                    "potential": 0.1},
+    "texture": {"spectrum": 1.0, "shape": 0.0, "colour": 2.0, "survival": 2.0, "potential": 2.0},
+}
+#: The task whose weights a ``parts`` distance uses unless told otherwise.
+DEFAULT_WEIGHTS = "category"
+
+
+def part_weights(weights=None) -> dict:
+    """``{part: weight / unit}`` of a ``parts`` distance.
+
+    Parameters
+    ----------
+    weights : str, dict or None
+        A task of :data:`WEIGHTS`, ``{part: weight}`` (missing parts weigh 0), or None for
+        :data:`DEFAULT_WEIGHTS`.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ValueError
+        An unknown task or part, or a weight that is negative or not finite.
+    """
+    if weights is None:
+        weights = DEFAULT_WEIGHTS
+    if isinstance(weights, str):
+        if weights not in WEIGHTS:
+            raise ValueError(f"weights must be one of {tuple(WEIGHTS)} or a dict of part "
+                             f"weights, got {weights!r}")
+        weights = WEIGHTS[weights]
+    if not isinstance(weights, dict):
+        raise ValueError(f"weights must be one of {tuple(WEIGHTS)} or a dict of part weights, "
+                         f"got {type(weights).__name__}")
+    unknown = sorted(set(weights) - set(PART_NAMES))
+    if unknown:
+        raise ValueError(f"unknown part(s) {unknown}; the parts are {PART_NAMES}")
+    out = {}
+    for name in PART_NAMES:
+        w = weights.get(name, 0.0)
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(w) and w >= 0):
+            raise ValueError(f"the weight of part {name!r} must be a finite number >= 0, "
+                             f"got {w!r}")
+        out[name] = float(w) / PART_SCALES[name]
+    return out
+
+
+def part_distances(A, B) -> dict:
+    """``{part: (NA, NB) RMS differences}`` between the rows of two stacks of ``parts``
+    signatures.
+
+    Parameters
+    ----------
+    A : (NA, L) array_like of float
+    B : (NB, L) array_like of float
+
+    Returns
+    -------
+    dict of (NA, NB) float64
+    """
+    pa, pb = split_parts(np.atleast_2d(A)), split_parts(np.atleast_2d(B))
+    out = {}
+    for name in PART_NAMES:
+        x, y = pa[name], pb[name]
+        D = np.empty((x.shape[0], y.shape[0]))
+        for i in range(x.shape[0]):    # differences, not the Gram trick: d(a, a) is exactly 0
+            D[i] = np.sqrt(np.mean((y - x[i]) ** 2, axis=1)) if x.shape[1] else 0.0
+        out[name] = D
+    return out
+
+
+# --------------------------------------------------------------------------- the kind
+def parts_of(ctx) -> list:
+    """The five parts of a description (:class:`PartsKind`), in storage order."""
+    disc, opts, tex = ctx.disc, ctx.options, ctx.texture
+    vals, vecs, kappa, mass = ctx.eigenvalues, ctx.eigenvectors, ctx.kappa, disc.mass
+    sizes = parts_length(opts.k)
+    spectrum = spectrum_part(vals / kappa, disc.area)
+    shape = shape_part(disc.points, mass, vals / kappa, vecs, disc.area)
+    if opts.potential != "none":
+        with progress.stage("parts", f"the texture parts: {len(TEXTURE_TIMES)} resolvents "
+                            f"of {disc.n} rows"):
+            colour, survival = texture_parts(disc.stiffness, mass, tex.potential,
+                                             disc.data.colors, disc.area, tex.texture_length,
+                                             factors=ctx.factors)
+        shifts = potential_part(vals, vecs, mass, tex.potential, disc.area / kappa)
+    else:  # geometry only: the texture parts are zero
+        colour, survival = np.zeros(sizes["colour"]), np.zeros(sizes["survival"])
+        shifts = np.zeros(sizes["potential"])
+    ctx.lap("parts")
+    return [spectrum, shape, colour, survival, shifts]
+
+
+class PartsKind(Kind):
+    """Geometry and texture kept apart (module docstring), compared by the weighted RMS
+    distance of the parts. Its eigen-solve is the operator's without potential (``V = 0``);
+    it reads the texture through the Schrodinger resolvent."""
+
+    name = "parts"
+    distance = "weighted RMS distance of the parts"
+    column = "parts"
+    description = "'parts' (geometry and texture kept apart, their distance weighted per task)"
+    eigen_potential = "none"
+    tasks = WEIGHTS
+    default_task = DEFAULT_WEIGHTS
+    record_keys = ("parts",)
+
+    def reads(self, options):
+        # the texture length sets the resolvent times of the texture parts
+        return frozenset({"texture_scale"} if options.get("potential") != "none" else ())
+
+    def length(self, options):
+        return sum(parts_length(options["k"]).values())
+
+    def parts(self, options):
+        return part_slices(self.length(options))
+
+    def check(self, disc):
+        if disc.mass is None:
+            raise ValueError(f"{disc.source}: signature 'parts' needs an operator with a mass "
+                             f"matrix (operator='cotangent'), not {disc.operator!r}")
+
+    def compute(self, ctx):
+        record = {"parts": {**parts_length(ctx.options.k),
+                            "texture_times": [float(x) for x in TEXTURE_TIMES]}}
+        return np.concatenate(parts_of(ctx)), record
+
+    def _distance(self, A, B, weights):
+        self.check_weights(weights)
+        w = part_weights(weights)
+        D = part_distances(A, B)
+        return sum(w[name] * D[name] for name in PART_NAMES)
+
+    def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
+        H = self.stack(signatures)
+        D = self._distance(H, H, weights)
+        np.fill_diagonal(D, 0.0)
+        return 0.5 * (D + D.T)
+
+    def to_many(self, query, signatures, *, bins=None, weights=None):
+        q, H = self.query_and_stack(query, signatures)
+        return self._distance(q[None, :], H, weights)[0]
+
+    def pair(self, a, b, *, bins=None, weights=None):
+        a, b = self.two(a, b)
+        return float(self._distance(a[None, :], b[None, :], weights)[0, 0])
+
+
+#: The ``"parts"`` kind.
+PARTS = PartsKind()

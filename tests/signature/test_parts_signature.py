@@ -10,7 +10,8 @@ import scipy.sparse as sp
 from o3d_schrodinger import compare, describe
 from o3d_schrodinger.retrieval.measuring.metrics import (ParameterMismatchError, signature_distance_matrix,
                                                signature_distances_to)
-from o3d_schrodinger.signature.kinds import (PART_SCALES, WEIGHTS, kind_of, part_distances,
+from o3d_schrodinger.signature.kinds import kind_of
+from o3d_schrodinger.signature.parts import (PART_SCALES, WEIGHTS, part_distances,
                                              part_weights)
 from o3d_schrodinger.signature.parts import (LEVELS, PART_NAMES, TEXTURE_TIMES, parts_length,
                                              potential_part, split_parts, texture_parts,

@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
-from o3d_schrodinger.signature.descriptors import distance_histogram, rms_distance
+from o3d_schrodinger.signature.histogram import distance_histogram, rms_distance
 
 
 # --------------------------------------------------------------------------- distance_histogram

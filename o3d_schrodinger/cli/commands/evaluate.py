@@ -12,6 +12,7 @@ from pathlib import Path
 
 from o3d_schrodinger.cli.options import (add_run_options, add_signature_options, run_kwargs,
                                          signature_kwargs)
+from o3d_schrodinger.signature.kinds import KINDS, kind_of
 
 __all__ = ["add_parser", "add_run_options", "compare_and_report", "run"]
 
@@ -31,7 +32,8 @@ def add_parser(sub):
     add_run_options(p)
     p.add_argument("--compare", action="store_true",
                    help="also run V = 0 (--potential none) and show both side by side")
-    p.add_argument("--weights", choices=["category", "articulated", "texture"], default=None,
+    tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
+    p.add_argument("--weights", choices=tasks, default=None,
                    help="the task whose part weights a 'parts' signature's distance uses: "
                         "kinds of rigid objects, kinds of shapes in other poses, or classes "
                         "only the paint separates (default: category)")
@@ -113,7 +115,6 @@ def run_baselines(args, out=None) -> dict:
 
 def run(args) -> int:
     from o3d_schrodinger.parameters import used
-    from o3d_schrodinger.signature.kinds import kind_of
 
     if args.baselines:
         if args.figure or args.compare:
@@ -121,7 +122,7 @@ def run(args) -> int:
                              "the plain evaluate")
         run_baselines(args)
         return 0
-    if args.weights is not None and args.signature != "parts":
+    if args.weights is not None and args.weights not in kind_of(args.signature).tasks:
         raise ValueError(f"--weights is for --signature parts, not {args.signature!r}")
 
     if args.bins < 2 and used("bins", vars(args)):

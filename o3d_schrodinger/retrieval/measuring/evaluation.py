@@ -29,7 +29,8 @@ from o3d_schrodinger.retrieval.running.collection import (compute_signature_sets
                                                   list_meshes, read_labels)
 from o3d_schrodinger.retrieval.running.executor import open_executor
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics, signature_distance_matrix
-from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE
+from o3d_schrodinger.parameters import DEFAULTS, resolve
+from o3d_schrodinger.signature.kinds import kind_of
 
 __all__ = ["ROWS", "load_collection", "evaluate_potentials", "evaluate_folder",
            "potentials_to_run", "format_table", "results_document", "write_json", "write_figure"]
@@ -146,19 +147,18 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
 
 def _evaluate_one(labels, kw, sigs, shared, method, weights=None):
     start = time.perf_counter()
-    D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]),
-                                  kind=kw.get("signature", DEFAULT_SIGNATURE), bins=kw.get("bins", 120),
-                                  method=method, weights=weights)
+    options = resolve(kw)
+    kind = kind_of(options["signature"])
+    D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]), kind=kind.name,
+                                  bins=options["bins"], method=method, weights=weights)
     wall = shared + time.perf_counter() - start
     res = retrieval_metrics(D, labels)
     res.update(potential=kw["potential"], files=[Path(s["path"]).name for s in sigs],
                labels=list(labels),
                distance_matrix=D, params=kw, cached=sum(s["cached"] for s in sigs),
                wall_time_s=wall, emd=method)
-    if kw.get("signature", DEFAULT_SIGNATURE) == "parts":
-        from o3d_schrodinger.signature.kinds import DEFAULT_WEIGHTS
-
-        res["weights"] = weights if weights is not None else DEFAULT_WEIGHTS
+    if kind.tasks:
+        res["weights"] = weights if weights is not None else kind.default_task
     return res
 
 
@@ -213,7 +213,7 @@ def evaluate_folder(folder, params, *, labels_csv=None, compare=False, **run) ->
         The main potential (the key :func:`results_document` puts at the top level).
     """
     params = dict(params)
-    main = params.pop("potential", "log-gradient")
+    main = params.pop("potential", DEFAULTS["potential"])
     paths, labels = load_collection(folder, labels_csv)
     results = evaluate_potentials(paths, labels, params, potentials_to_run(main, compare), **run)
     return results, main

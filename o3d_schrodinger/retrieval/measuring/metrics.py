@@ -24,7 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from o3d_schrodinger.errors import O3DSchrodingerError
+from o3d_schrodinger.description import described, is_description
+from o3d_schrodinger.errors import ParameterMismatchError
+from o3d_schrodinger.parameters import check_comparable, options_of
+from o3d_schrodinger.signature.kinds import SIGNATURES, kind_of
 
 __all__ = ["compare", "signature_distance_matrix", "signature_distances_to", "distance_matrix",
            "check_distance_matrix", "check_comparable", "is_description", "described",
@@ -39,91 +42,9 @@ METRIC_KEYS = ("n", "queries", "nearest_correct", "second_nearest_correct", "mea
 EMD_METHODS = ("closed-form", "pyemd")
 
 
-class ParameterMismatchError(O3DSchrodingerError, ValueError):
-    """Signatures made with other parameters (operator, potential, kind, k, ...) were to be
-    compared; the message lists each difference."""
-
-
-def is_description(x) -> bool:
-    """Whether ``x`` is a description: an object with ``signature`` and a ``params`` dict (a
-    :class:`~o3d_schrodinger.pipeline.Description`), or a mapping with those two keys (what
-    :func:`~o3d_schrodinger.retrieval.running.collection.signature_task` returns).
-
-    Parameters
-    ----------
-    x : object
-
-    Returns
-    -------
-    bool
-    """
-    if isinstance(x, dict):
-        return "signature" in x and isinstance(x.get("params"), dict)
-    return hasattr(x, "signature") and isinstance(getattr(x, "params", None), dict)
-
-
-def described(x):
-    """``x`` with ``.signature`` and ``.params`` (a mapping becomes a namespace).
-
-    Parameters
-    ----------
-    x : Description or dict
-
-    Returns
-    -------
-    object
-        ``x`` itself, or a namespace of the mapping's two keys.
-    """
-    if isinstance(x, dict) and is_description(x):
-        from types import SimpleNamespace
-
-        return SimpleNamespace(signature=x["signature"], params=x["params"])
-    return x
-
-
-def _options_of(params: dict) -> dict:
-    """The describe options a description was made with: ``params["options"]``, or for a dict
-    of describe keywords (an index's parameters) its option values."""
-    from o3d_schrodinger.parameters import parameter
-
-    opts = params.get("options")
-    if isinstance(opts, dict):
-        return opts
-    out = {}
-    for name, value in params.items():
-        try:
-            out[name] = parameter(name).check(name, value)
-        except (KeyError, TypeError, ValueError):
-            continue  # not an option, or a record's derived value of the same name
-    return out
-
-
-def check_comparable(params_a: dict, params_b: dict, *, what=("first", "second")) -> None:
-    """Raise :class:`ParameterMismatchError` listing every option in which two descriptions'
-    ``params`` differ where it shapes the signature (:func:`o3d_schrodinger.parameters.mismatches`).
-
-    Parameters
-    ----------
-    params_a, params_b : dict
-        ``Description.params`` (or describe option dicts).
-    what : (str, str)
-        How the message names the two.
-    """
-    from o3d_schrodinger.parameters import mismatches
-
-    diff = mismatches(_options_of(params_a), _options_of(params_b))
-    if diff:
-        raise ParameterMismatchError(
-            f"the {what[0]} and {what[1]} signatures were made with other parameters ("
-            + "; ".join(diff) + "): their distance would mean nothing; describe both with the "
-            "same options, or pass allow_mismatch=True")
-
-
 def _collection(signatures, kind, bins, allow_mismatch):
     """``(H, kind, bins)`` of Descriptions (kind and bins read, parameters checked) or of an
     array (``kind`` required)."""
-    from o3d_schrodinger.signature.kinds import kind_of
-
     items = list(signatures) if not isinstance(signatures, np.ndarray) else None
     if items and all(is_description(d) for d in items):
         items = [described(d) for d in items]
@@ -140,9 +61,9 @@ def _collection(signatures, kind, bins, allow_mismatch):
     if items and any(is_description(d) for d in items):
         raise TypeError("signatures must be all Descriptions or one array of signatures")
     if kind is None:
-        raise TypeError("kind= is required for bare signature arrays (one of 'histogram', "
-                        "'spectrum', 'both': the kind decides the distance); or pass the "
-                        "Descriptions, whose kind is read")
+        raise TypeError(f"kind= is required for bare signature arrays (one of {SIGNATURES}: "
+                        "the kind decides the distance); or pass the Descriptions, whose kind "
+                        "is read")
     return np.asarray(signatures, dtype=np.float64), kind_of(kind), bins
 
 
@@ -249,15 +170,14 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
     InvalidHistogramError
         A histogram part the EMD cannot use.
     """
-    from o3d_schrodinger.signature.kinds import kind_of
-
     if not (is_description(a) and is_description(b)):
         raise TypeError("compare() takes two Descriptions (from describe); for arrays use "
                         "o3d_schrodinger.signature.kinds.kind_of(kind).pair(a, b)")
     a, b = described(a), described(b)
     kind, bins = a.params.get("signature"), a.params.get("bins")
-    split = kind == "both" and bins != b.params.get("bins")  # the histogram part's length
-    if kind != b.params.get("signature") or split or \
+    layout = kind in SIGNATURES and (kind_of(kind).parts(options_of(a.params))
+                                     != kind_of(kind).parts(options_of(b.params)))
+    if kind != b.params.get("signature") or layout or \
             np.shape(a.signature) != np.shape(b.signature):
         raise ValueError(f"signatures of other kinds cannot be compared: {kind!r} ({np.size(a.signature)} "
                          f"values) against {b.params.get('signature')!r} ({np.size(b.signature)})")

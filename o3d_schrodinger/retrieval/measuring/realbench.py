@@ -19,9 +19,9 @@ Three protocols are scored (:func:`score_benchmark`):
 
 Methods, each with its own distance:
 
-* the project's signatures, each kind (:data:`KINDS_RUN`) with ``V = 0`` and with the texture
-  potential; the ``parts`` kind with the weights of every task
-  (:data:`~o3d_schrodinger.signature.kinds.WEIGHTS`);
+* the project's signatures, each registered kind (:data:`KINDS_RUN`) with ``V = 0`` and with
+  the texture potential; a kind whose distance takes part weights (``parts``) with the weights
+  of every task (:attr:`~o3d_schrodinger.signature.base.Kind.tasks`);
 * ``ShapeDNA``: the ``V = 0`` spectrum of the same operator (the ``spectrum`` kind with
   ``potential="none"``, Euclidean distance: ShapeDNA of the cotangent operator);
 * ``D2`` (:data:`~o3d_schrodinger.retrieval.measuring.baselines.D2_PAIRS` random point pairs over their
@@ -39,10 +39,11 @@ from pathlib import Path
 
 import numpy as np
 
+from o3d_schrodinger.parameters import resolve
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics
-from o3d_schrodinger.signature.kinds import WEIGHTS
+from o3d_schrodinger.signature.kinds import KINDS, kind_of
 
-__all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
+__all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "DESCRIBED", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
            "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
            "format_benchmark", "benchmark_document"]
 
@@ -50,9 +51,13 @@ __all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", 
 DECIMATE = 0.3
 #: Points of the Poisson-disk cloud.
 CLOUD_POINTS = 8000
-#: Signature kinds scored (one describe of signature ``both`` serves ``histogram``, ``spectrum``
-#: and ``both``; ``parts`` is a describe of its own).
-KINDS_RUN = ("parts", "spectrum", "histogram", "both")
+#: The order of the tables' rows; kinds registered later follow.
+_ROW_ORDER = ("parts", "spectrum", "histogram", "both")
+#: Signature kinds scored: every registered kind.
+KINDS_RUN = tuple(sorted(KINDS, key=lambda n: (_ROW_ORDER + (n,)).index(n)))
+#: The kinds described: those no other kind is made of (one describe of ``both`` serves
+#: ``histogram``, ``spectrum`` and ``both``), in the order of the registry.
+DESCRIBED = tuple(n for n in KINDS if not any(n in k.made_of for k in KINDS.values()))
 POTENTIALS_RUN = ("none", "log-gradient")
 COPIES = ("original", "decimated", "cloud")
 PROTOCOLS = ("category", "decimated", "cloud")
@@ -120,9 +125,10 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
     Returns
     -------
     dict
-        ``{"file", "seconds", "signatures": {copy: {(kind_run, potential): signature}},
-        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}}``, where
-        ``kind_run`` is ``"both"`` (histogram and spectrum) or ``"parts"``.
+        ``{"file", "seconds", "signatures": {copy: {(kind, potential): signature}},
+        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}, "options"}``,
+        ``kind`` one of :data:`DESCRIBED`, ``options`` the resolved describe options (but
+        ``signature`` and ``potential``).
     """
     from o3d_schrodinger.pipeline import Points, describe_each
     from o3d_schrodinger.retrieval.measuring.baselines import baseline_descriptors
@@ -134,8 +140,9 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
         dec, cloud = derived_copies(path, decimate=decimate, points=points, seed=seed)
         inputs = {"original": str(path), "decimated": _arrays(dec), "cloud": Points(cloud)}
         sets = [dict(params, signature=s, potential=p) for p in POTENTIALS_RUN
-                for s in ("both", "parts")]
-        out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {}}
+                for s in DESCRIBED]
+        out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {},
+               "options": resolve(params)}
         for copy, obj in inputs.items():
             sigs = {}
             for opts, (desc, _) in zip(sets, describe_each(obj, sets)):
@@ -143,8 +150,6 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
                     raise desc
                 sigs[(opts["signature"], opts["potential"])] = desc.signature
                 out["sizes"][copy] = int(desc.params["n_vertices"])
-                if opts["signature"] == "both":
-                    out.setdefault("bins", int(desc.params["bins"]))
             out["signatures"][copy] = sigs
         v, t, c = _arrays_of_original(path)
         out["baselines"]["original"] = baseline_descriptors(v, t, c, rng=seed)
@@ -221,31 +226,36 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
     return doc
 
 
+def _getter(name, potential, options):
+    """``getter(result, copy) -> signature`` of kind ``name``: described, or the slice of the
+    described kind made of it."""
+    if name in DESCRIBED:
+        return lambda r, c: r["signatures"][c][(name, potential)]
+    whole = next(n for n in DESCRIBED if name in KINDS[n].made_of)
+    part = KINDS[whole].parts(options)[name]
+    return lambda r, c: r["signatures"][c][(whole, potential)][part]
+
+
 def _methods(results):
     """``{method: (kind or "L1", weights, getter(result, copy) -> vector)}``, in table order."""
-    bins = results[0].get("bins", 120)
+    options = results[0]["options"]
     out = {}
     for pot in POTENTIALS_RUN:
         tag = "V=0" if pot == "none" else "texture"
-        for weights in WEIGHTS:
-            out[f"parts ({weights} weights), {tag}"] = (
-                "parts", weights, lambda r, c, p=pot: r["signatures"][c][("parts", p)])
-        out[f"spectrum, {tag}"] = (
-            "spectrum", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][bins:])
-        out[f"histogram, {tag}"] = (
-            "histogram", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][:bins])
-        out[f"both, {tag}"] = ("both", None, lambda r, c, p=pot: r["signatures"][c][("both", p)])
+        for name in KINDS_RUN:
+            get = _getter(name, pot, options)
+            for weights in KINDS[name].tasks or (None,):
+                label = f"{name} ({weights} weights)" if weights is not None else name
+                out[f"{label}, {tag}"] = (name, weights, get)
     out["ShapeDNA (V=0 spectrum of the same operator)"] = out["spectrum, V=0"]
     out["D2"] = ("L1", None, lambda r, c: r["baselines"][c]["D2"])
     out["RGB"] = ("L1", None, lambda r, c: r["baselines"][c]["RGB"])
     out["D2+RGB"] = ("L1+", None, None)
-    return out, bins
+    return out, options["bins"]
 
 
 def _query_matrix(kind, weights, Q, B, bins):
     """``(NQ, NB)`` distances from each row of ``Q`` to each row of ``B``."""
-    from o3d_schrodinger.signature.kinds import kind_of
-
     if kind == "L1":
         return np.abs(Q[:, None, :] - B[None, :, :]).sum(axis=2)
     k = kind_of(kind)
@@ -253,8 +263,6 @@ def _query_matrix(kind, weights, Q, B, bins):
 
 
 def _self_matrix(kind, weights, S, bins):
-    from o3d_schrodinger.signature.kinds import kind_of
-
     if kind == "L1":
         return np.abs(S[:, None, :] - S[None, :, :]).sum(axis=2)
     return kind_of(kind).matrix(S, bins=bins, weights=weights)

@@ -23,8 +23,6 @@ entries the folder is trimmed to ``O3DS_CACHE_MAX_MB`` (:func:`~o3d_schrodinger.
 from __future__ import annotations
 
 import csv
-import hashlib
-import json
 import logging
 import os
 import sys
@@ -34,18 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger._version import __version__
 from o3d_schrodinger.errors import CacheWarning
-from o3d_schrodinger.files import os_reason
-from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cache_dir, evict, json_default
+from o3d_schrodinger.files import file_digest, os_reason
+from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cache_dir, evict
+from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.retrieval.running.executor import Executor, open_executor, resolve_workers
 from o3d_schrodinger.discretization.opencl import ensure_pocl_cache, prepare_environment
-from o3d_schrodinger.parameters import resolve as resolve_option_values
-from o3d_schrodinger.pipeline import describe, describe_defaults, describe_each
+from o3d_schrodinger.pipeline import describe, describe_each
 from o3d_schrodinger.spectral.spectrum import usable_cpus
 
-__all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names", "file_digest",
-           "params_key", "normalize_params", "signature_task", "signature_set_task",
+__all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names",
+           "signature_task", "signature_set_task",
            "compute_signatures", "compute_signature_sets", "task_params", "largest_first",
            "default_cache_dir", "Progress", "rewarn"]
 
@@ -53,15 +50,6 @@ log = logging.getLogger(__name__)
 
 #: File suffixes Open3D reads as triangle meshes.
 MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
-#: describe() keywords that change no signature and are left out of the cache key.
-#: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
-_NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
-_CACHE_FORMAT = 2  # bump when the layout of a cache entry changes (2: digest and params_key)
-#: Bump when the numbers a signature is computed from change within one version (2: the eigen-
-#: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
-#: entry computed by the earlier code is not read as this code's.
-_NUMERICS = 2
-
 
 def list_meshes(folder) -> list[Path]:
     """Mesh files directly inside ``folder``, sorted by name.
@@ -170,97 +158,6 @@ def labels_from_names(paths) -> list[str]:
         cls = stem.rstrip("0123456789").rstrip("_-") or stem
         out.append(cls)
     return out
-
-
-def file_digest(path) -> str:
-    """SHA-256 of the file's bytes, as 64 hex digits.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    OSError
-        The file cannot be opened or read.
-    """
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def normalize_params(params) -> dict:
-    """``params`` checked (:func:`o3d_schrodinger.parameters.resolve`), with every
-    :func:`~o3d_schrodinger.describe` default filled in (``t0=None`` becomes the current default
-    value) and the keywords that change no signature left out; ``TypeError`` for a name
-    ``describe`` does not take.
-
-    Parameters
-    ----------
-    params : dict or None
-        :func:`~o3d_schrodinger.describe` keyword arguments (None: all defaults).
-
-    Returns
-    -------
-    dict
-        A new dict; ``smoothing`` is 0.0 for a potential that does not use the gradient.
-
-    Raises
-    ------
-    TypeError
-        ``params`` not a dict, or a name ``describe`` does not take.
-    ValueError
-        A value out of range (an unknown ``potential``, ``k=0``, ...).
-    """
-    if params is None:
-        params = {}
-    if not isinstance(params, dict):
-        raise TypeError(f"params must be a dict of describe() keywords, got {type(params).__name__}")
-    defaults = describe_defaults()  # pipeline's own describe, also while a test wraps ours
-    unknown = sorted(set(params) - set(defaults))
-    if unknown:
-        raise TypeError(f"params has names describe() does not take: {unknown}; "
-                        f"expected some of {sorted(defaults)}")
-    full = resolve_option_values({**defaults, **params})
-    if full["potential"] not in ("log-gradient", "gradient"):
-        full["smoothing"] = 0.0  # smoothing acts on the gradient only: same signature, same key
-    return {k: v for k, v in full.items() if k not in _NOT_IN_KEY}
-
-
-def params_key(params: dict) -> str:
-    """Stable hash (16 hex digits of SHA-256) of the signature parameters.
-
-    The hashed text is the JSON (sorted keys) of :func:`normalize_params` plus the package
-    version, so ``{}`` and ``{"k": 100}`` give the same key while the default is 100, and a new
-    default or a new version gives a new key.
-
-    Parameters
-    ----------
-    params : dict or None
-        :func:`~o3d_schrodinger.describe` keyword arguments.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    TypeError
-        As :func:`normalize_params`, or a value that is not JSON-able (see
-        :func:`~o3d_schrodinger.retrieval.storing.cache.json_default`).
-    ValueError
-        As :func:`normalize_params`.
-    """
-    payload = {"params": normalize_params(params), "version": __version__, "format": _CACHE_FORMAT,
-               "numerics": _NUMERICS}
-    text = json.dumps(payload, sort_keys=True, default=json_default)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def signature_task(path: str, params: dict) -> dict:

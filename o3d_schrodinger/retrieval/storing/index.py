@@ -3,7 +3,7 @@
 Layout (stdlib :mod:`sqlite3`, WAL journal)
 -------------------------------------------
 ``meta(key, value)``
-    ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.retrieval.running.collection.params_key` of the
+    ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.retrieval.storing.keys.params_key` of the
     :func:`~o3d_schrodinger.describe` keyword arguments), ``params_json`` (those arguments) and
     ``bins``. One index holds signatures of one parameter set only: opening it with other
     parameters raises :class:`IndexParameterError` unless a new index is asked for.
@@ -46,10 +46,12 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.retrieval.measuring.metrics import (check_comparable, described, is_description,
-                                               signature_distances_to)
-from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, signature_length
+from o3d_schrodinger.description import described, is_description
 from o3d_schrodinger.errors import O3DSchrodingerError
+from o3d_schrodinger.files import file_digest
+from o3d_schrodinger.parameters import check_comparable, differences, resolve
+from o3d_schrodinger.retrieval.storing.keys import params_key
+from o3d_schrodinger.signature.kinds import kind_of
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
            "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
@@ -88,10 +90,11 @@ class IndexResetError(IndexParameterError):
     one was writing to it: this writer stops, and adds nothing to the new index."""
 
 
-def _params_key(params: dict) -> str:
-    from o3d_schrodinger.retrieval.running.collection import params_key
-
-    return params_key(params)
+def signature_length(params: dict) -> int:
+    """The length of every signature of an index with these describe keywords (its kind's
+    :meth:`~o3d_schrodinger.signature.base.Kind.length`)."""
+    options = resolve(params)
+    return kind_of(options["signature"]).length(options)
 
 
 def _canonical(params: dict) -> str:
@@ -104,15 +107,15 @@ def _canonical(params: dict) -> str:
 
 
 def _difference(stored_json: str, params: dict) -> str:
-    """``"k: index 20, asked 21; ..."`` for the keys whose values differ."""
+    """``"k: index 20, asked 21; ..."``: where the signatures of the stored and the asked
+    parameters differ (:func:`~o3d_schrodinger.parameters.differences`, the rule of the key)."""
     try:
         stored = json.loads(stored_json)
-    except ValueError:
-        stored = {}
-    keys = sorted(set(stored) | set(params), key=str)
-    diff = [f"{k}: index {stored.get(k, '(unset)')!r}, asked {params.get(k, '(unset)')!r}"
-            for k in keys if stored.get(k, "(unset)") != params.get(k, "(unset)")]
-    return "; ".join(diff) or "same values but a different parameter key (another version?)"
+        diff = differences(stored, params)
+    except (TypeError, ValueError):
+        diff = []
+    return "; ".join(f"{name}: index {va!r}, asked {vb!r}" for name, va, vb in diff) or \
+        "same values but a different parameter key (another version?)"
 
 
 def _disk_full(exc) -> bool:
@@ -166,7 +169,7 @@ class SignatureIndex:
     params : dict
         The keyword arguments the index was built with (as given).
     params_key : str
-        Their :func:`~o3d_schrodinger.retrieval.running.collection.params_key` at build time.
+        Their :func:`~o3d_schrodinger.retrieval.storing.keys.params_key` at build time.
     bins : int
         Length of every stored signature.
 
@@ -257,14 +260,10 @@ class SignatureIndex:
             return
         con.execute("PRAGMA synchronous=FULL")
         text = _canonical(params)
-        key = _params_key(params)
-        bins = params.get("bins", 120)
-        if not isinstance(bins, int) or isinstance(bins, bool) or bins < 1:
-            raise ValueError(f"params['bins'] must be a positive integer, got {bins!r}")
-        # the "bins" column and meta value hold the signature's length, which is the number of
-        # bins for the paper's histogram, k for the spectrum and bins + k for both
-        bins = signature_length(params.get("signature", DEFAULT_SIGNATURE), bins=bins,
-                                k=params.get("k", 100))
+        key = params_key(params)
+        # the "bins" column and meta value hold the signature's length (the kind's: the number
+        # of bins for the paper's histogram, k for the spectrum, ...)
+        bins = signature_length(params)
         if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
             raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
                                  f"(tables {sorted(tables)})")
@@ -315,8 +314,7 @@ class SignatureIndex:
         except (TypeError, ValueError):
             raise IndexFileError(damaged.format(f"bins is {meta['bins']!r}, not a number")) from None
         try:
-            expected = signature_length(params.get("signature", DEFAULT_SIGNATURE),
-                                        bins=params.get("bins", 120), k=params.get("k", 100))
+            expected = signature_length(params)
         except (TypeError, ValueError) as exc:
             raise IndexFileError(damaged.format(f"params_json holds {exc}")) from None
         if bins != expected:
@@ -338,7 +336,7 @@ class SignatureIndex:
         """:class:`IndexParameterError` when this version of the package would compute the stored
         parameters differently (their key changed: new defaults or a new version), so that a
         new signature must not be compared with the indexed ones."""
-        now = _params_key(self.params)
+        now = params_key(self.params)
         if now != self.params_key:
             raise IndexParameterError(
                 f"{self.path} was built with parameter key {self.params_key} but its parameters "
@@ -410,7 +408,7 @@ class SignatureIndex:
         ----------
         paths : sequence of path
         digest : callable, optional
-            ``path -> str``; default :func:`~o3d_schrodinger.retrieval.running.collection.file_digest`.
+            ``path -> str``; default :func:`~o3d_schrodinger.files.file_digest`.
 
         Returns
         -------
@@ -418,7 +416,7 @@ class SignatureIndex:
             ``todo`` holds new files and files whose bytes changed since they were indexed.
         """
         if digest is None:
-            from o3d_schrodinger.retrieval.running.collection import file_digest as digest
+            digest = file_digest
         known = self.digests()
         todo, skipped = [], []
         for p in map(Path, paths):
@@ -516,7 +514,7 @@ class SignatureIndex:
     @property
     def kind(self) -> str:
         """The signature kind of the indexed shapes (it decides the distance)."""
-        return self.params.get("signature", DEFAULT_SIGNATURE)
+        return resolve(self.params)["signature"]
 
     def query(self, signature, k: int = 10, *, allow_mismatch: bool = False) -> list:
         """The ``k`` indexed shapes nearest to ``signature`` (see :func:`query`).
@@ -561,7 +559,7 @@ class SignatureIndex:
             files, classes, H = [files[i] for i in keep], [classes[i] for i in keep], H[keep]
             if not files:
                 raise IndexFileError(f"{self.path}: no indexed signature is usable")
-        d = signature_distances_to(q, H, kind=self.kind, bins=self.params.get("bins", 120))
+        d = kind_of(self.kind).to_many(q, H, bins=resolve(self.params)["bins"])
         cand = np.arange(d.size)
         if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
             cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()

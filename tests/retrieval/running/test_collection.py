@@ -12,11 +12,13 @@ import pytest
 from conftest import icosphere, striped_colors
 from o3d_schrodinger.retrieval.running import collection
 from o3d_schrodinger.discretization import opencl
+from o3d_schrodinger.files import file_digest
 from o3d_schrodinger.retrieval.running.collection import (compute_signature_sets, compute_signatures,
-                                                  default_cache_dir, file_digest,
+                                                  default_cache_dir,
                                                   labels_from_names, largest_first, list_meshes,
-                                                  params_key, read_labels, signature_set_task,
+                                                  read_labels, signature_set_task,
                                                   signature_task)
+from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.errors import InvalidTextureError, MeshFileError, RepairWarning
 
 PARAMS = {"k": 10, "samples": 10, "bins": 16, "backend": "numpy", "signature": "histogram"}

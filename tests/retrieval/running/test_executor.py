@@ -10,7 +10,7 @@ from conftest import IN_CI
 from o3d_schrodinger.errors import WorkerCrashError
 from o3d_schrodinger.retrieval.running.executor import (MODES, DaskExecutor, Executor, SerialExecutor,
                                                 WorkerPool, open_executor, resolve_workers)
-from pool_probe import probe as _probe, probe_importable  # noqa: F401  (a fixture)
+from pool_probe import probe as _probe
 
 TASKS = [(("value", 0), {}), (("value",), {"value": 1}), (("nope",), {"value": 2})]
 

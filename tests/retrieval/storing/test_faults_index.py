@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from o3d_schrodinger.retrieval.running.collection import compute_signatures, params_key, read_labels
+from o3d_schrodinger.retrieval.running.collection import compute_signatures, read_labels
+from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.errors import CacheWarning, WorkerCrashError
 from o3d_schrodinger.retrieval.running.executor import WorkerPool
-from pool_probe import probe as _probe, probe_importable  # noqa: F401  (a fixture)
+from pool_probe import probe as _probe
 from o3d_schrodinger.retrieval.storing.index import IndexFileError, SignatureIndex
 from shape_folders import FAST, cli_command, cli_env, write_folder, write_shape
 

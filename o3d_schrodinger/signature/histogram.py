@@ -1,4 +1,4 @@
-"""Histogram signatures of diffusion-distance maps.
+"""The ``"histogram"`` signature: the paper's histogram of diffusion distances, compared by EMD.
 
 Binning rule (shared by every shape, so signatures are comparable)
 ------------------------------------------------------------------
@@ -14,23 +14,22 @@ rigid motions, vertex order, uniform scaling and (to first order) mesh resolutio
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
 
-from o3d_schrodinger.spectral.diffusion import spectral_weights
+from o3d_schrodinger.signature.base import Kind, SignatureContext
+from o3d_schrodinger.signature.emd import emd, emd_to_many, pairwise_emd
+from o3d_schrodinger.spectral.diffusion import (diffusion_distances, source_areas,
+                                                spectral_weights)
 
-__all__ = ["HISTOGRAM_RULES", "SIGNATURES", "rms_distance", "distance_histogram", "HistogramInfo",
-           "spectrum_signature", "split_signature", "signature_length", "DEFAULT_SIGNATURE"]
+__all__ = ["HISTOGRAM_RULES", "rms_distance", "distance_histogram", "HistogramInfo",
+           "HistogramKind", "HISTOGRAM"]
+
+log = logging.getLogger(__name__)
 
 HISTOGRAM_RULES = ("rms", "max")
-#: Signature kinds: the paper's distance histogram, the area-normalised reweighted spectrum
-#: (ShapeDNA of the Schrodinger operator), both side by side, and the parts signature
-#: (:mod:`~o3d_schrodinger.signature.parts`: geometry and texture kept apart).
-SIGNATURES = ("histogram", "spectrum", "both", "parts")
-#: The default kind: the spectrum retrieved at least as well as the histogram on every fair
-#: benchmark (README, "Fair benchmarks").
-DEFAULT_SIGNATURE = "spectrum"
 
 
 @dataclass(frozen=True)
@@ -93,92 +92,6 @@ def rms_distance(eigenvalues, eigenvectors, t: float, *, shifted: bool = True,
         mean = a @ phi
         var = a @ (phi * phi) - mean * mean
     return float(np.sqrt(np.sum(w * w * 2.0 * np.maximum(var, 0.0))))
-
-
-def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
-    """ShapeDNA of the operator: ``lambda_j * area / j`` for ``j = 1..k``.
-
-    Area normalisation makes it scale-invariant and reweighting by ``1 / j`` keeps every entry
-    near ``4 pi`` (Weyl's law), so the Euclidean distance between two signatures weighs all the
-    modes alike (Reuter et al.; LaPy's ``normalize_ev`` with ``method="geometry"`` and
-    ``reweight_ev``). With a potential the eigenvalues carry the texture too.
-
-    Parameters
-    ----------
-    eigenvalues : (k,) array_like of float
-        Ascending, the first one ``lambda_1``.
-    area : float
-        The surface area.
-
-    Returns
-    -------
-    (k,) float64
-    """
-    lam = np.asarray(eigenvalues, dtype=np.float64)
-    return lam * float(area) / np.arange(1, lam.size + 1)
-
-
-def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int = 100) -> int:
-    """Length of a signature of ``kind``: ``bins``, ``k``, ``bins + k``, or for ``"parts"``
-    the sum of :func:`~o3d_schrodinger.signature.parts.parts_length`.
-
-    Parameters
-    ----------
-    kind : {"histogram", "spectrum", "both", "parts"}
-    bins : int
-        Histogram bins.
-    k : int
-        Eigenvalues in the spectrum part.
-
-    Returns
-    -------
-    int
-
-    Raises
-    ------
-    ValueError
-        An unknown ``kind``.
-    """
-    if kind not in SIGNATURES:
-        raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")
-    if kind == "parts":
-        from o3d_schrodinger.signature.parts import parts_length
-
-        return sum(parts_length(k).values())
-    return {"histogram": bins, "spectrum": k, "both": bins + k}[kind]
-
-
-def split_signature(signature, kind: str, bins: int):
-    """``(histogram, spectrum)`` parts of a signature of ``kind``; a missing part is ``None``.
-
-    Parameters
-    ----------
-    signature : (..., L) array_like of float
-        One signature or a stack of them (last axis the signature).
-    kind : {"histogram", "spectrum", "both", "parts"}
-    bins : int
-        Length of the histogram part (used by ``"both"`` only).
-
-    Returns
-    -------
-    histogram : (..., bins) float64 or None
-    spectrum : (..., L - bins) float64 or None
-        For ``"parts"`` the whole signature (its parts:
-        :func:`~o3d_schrodinger.signature.parts.split_parts`).
-
-    Raises
-    ------
-    ValueError
-        An unknown ``kind``.
-    """
-    s = np.asarray(signature, dtype=np.float64)
-    if kind == "histogram":
-        return s, None
-    if kind in ("spectrum", "parts"):
-        return None, s
-    if kind == "both":
-        return s[..., :bins], s[..., bins:]
-    raise ValueError(f"signature must be one of {SIGNATURES}, got {kind!r}")
 
 
 def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: float | None = None,
@@ -248,3 +161,62 @@ def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: 
     hist /= hist.sum()
     clipped = float(np.mean(r > top)) if wv is None else float(np.sum(wv * (r > top)) / wv.sum())
     return hist, HistogramInfo(rule=rule, upper=top, scale=float(scale), clipped=clipped)
+
+
+def histogram_of(ctx: SignatureContext) -> tuple[np.ndarray, HistogramInfo]:
+    """The distance histogram of a description (:class:`HistogramKind`), its stages lapped
+    ``"distances"`` and ``"histogram"``."""
+    disc, opts = ctx.disc, ctx.options
+    vals, vecs, weight = ctx.eigenvalues, ctx.eigenvectors, disc.vertex_area
+    log.info("stage distances: diffusion distances from %d sources", len(ctx.samples))
+    D = diffusion_distances(vals, vecs, ctx.samples, ctx.t)
+    ctx.lap("distances")
+    scale = rms_distance(vals, vecs, ctx.t, weights=weight)
+    cells = source_areas(disc.points, ctx.samples, weight)
+    hist, info = distance_histogram(D, bins=opts.bins, rule=opts.histogram, scale=scale,
+                                    upper=opts.histogram_upper, weights=weight,
+                                    source_weights=cells)
+    ctx.lap("histogram")
+    return hist, info
+
+
+class HistogramKind(Kind):
+    """The paper's histogram of diffusion distances from farthest-point sources (module
+    docstring), compared by EMD with ground distance ``|i - j|``, in bins
+    (:mod:`~o3d_schrodinger.signature.emd`; the histograms must sum to 1)."""
+
+    name = "histogram"
+    distance = "EMD (bins)"
+    column = "EMD (bins)"
+    description = "the paper's distance 'histogram' (EMD)"
+    options = ("samples", "bins", "t0", "histogram", "histogram_upper")
+    record_keys = ("histogram", "ground_distance")
+
+    def reads(self, options):
+        rms = options.get("histogram") == "rms"   # the upper end is the fixed range's
+        return frozenset(o for o in self.options if o != "histogram_upper" or rms)
+
+    def length(self, options):
+        return int(options["bins"])
+
+    def compute(self, ctx):
+        hist, info = histogram_of(ctx)
+        return hist, {"histogram": info.as_dict(), "ground_distance": "|i - j| in bins"}
+
+    def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
+        self.check_weights(weights)
+        return pairwise_emd(self.stack(signatures), method=method)
+
+    def to_many(self, query, signatures, *, bins=None, weights=None):
+        self.check_weights(weights)
+        q, H = self.query_and_stack(query, signatures)
+        return emd_to_many(q, H)
+
+    def pair(self, a, b, *, bins=None, weights=None):
+        self.check_weights(weights)
+        a, b = self.two(a, b)
+        return emd(a, b)
+
+
+#: The ``"histogram"`` kind.
+HISTOGRAM = HistogramKind()
