@@ -66,10 +66,10 @@ def _lint_imports(config: Path):
 
 
 def test_the_layers_contract_holds():
-    """pyproject.toml's import-linter contract: each stage imports only the layers below it
-    (imports inside functions included)."""
+    """pyproject.toml's import-linter contracts: each stage imports only the layers below it,
+    retrieval's measuring -> running -> storing too (imports inside functions included)."""
     code, out = _lint_imports(ROOT / "pyproject.toml")
-    assert code == 0 and "2 kept, 0 broken" in out, out
+    assert code == 0 and "3 kept, 0 broken" in out, out
 
 
 def test_the_layers_contract_can_fail(tmp_path):
@@ -87,6 +87,22 @@ def test_the_layers_contract_can_fail(tmp_path):
     assert code != 0 and "BROKEN" in out and "pipeline" in out, out
 
 
+def test_the_retrieval_layers_contract_can_fail(tmp_path):
+    """Retrieval's layers upside down (storing above measuring) must be reported broken."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    contract = next(c for c in config["tool"]["importlinter"]["contracts"]
+                    if c.get("containers") == [NAME + ".retrieval"])
+    layers = "".join(f'  "{layer}",\n' for layer in reversed(contract["layers"]))
+    path = tmp_path / "retrieval.toml"
+    path.write_text('[tool.importlinter]\nroot_package = "o3d_schrodinger"\n\n'
+                    '[[tool.importlinter.contracts]]\nname = "upside down"\ntype = "layers"\n'
+                    f'containers = ["{NAME}.retrieval"]\nlayers = [\n{layers}]\n', encoding="utf-8")
+    code, out = _lint_imports(path)
+    assert code != 0 and "BROKEN" in out and "running" in out, out
+
+
 def test_no_private_names_imported_across_modules():
     crossing = [f"{importer}:{line} imports {name} from {imported}"
                 for importer, imported, name, line in _imports(_modules())
@@ -102,7 +118,8 @@ def test_the_door_contract_can_fail(tmp_path):
     import tomllib
 
     config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    contract = config["tool"]["importlinter"]["contracts"][1]
+    contract = next(c for c in config["tool"]["importlinter"]["contracts"]
+                    if c["type"] == "forbidden")
     sources = "".join(f'  "{m}",\n' for m in contract["source_modules"])
     forbidden = "".join(f'  "{m}",\n' for m in contract["forbidden_modules"] + ["o3d_schrodinger.io.mesh"])
     path = tmp_path / "door.toml"
