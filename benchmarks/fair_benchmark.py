@@ -64,7 +64,7 @@ def load_labels(folder: Path):
 
 def build_sumner_twins(folder: Path, shared: bool = True, seed: int = 0):
     """The Sumner-Popovic twin set (module docstring)."""
-    from o3d_schrodinger.io.meshfile import read_mesh_arrays
+    from o3d_schrodinger.io.formats import read_mesh_arrays
     from o3d_schrodinger.retrieval.measuring.fairsets import SUMNER_TWIN_KINDS, twin_set
 
     shapes = []

@@ -15,21 +15,16 @@ import logging
 import os
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning
+from o3d_schrodinger.io.formats import holds_points, read_point_cloud_file
 from o3d_schrodinger.io.mesh import MeshData, check_colors, merge_duplicate_points
-from o3d_schrodinger.io.meshfile import check_ply_size, native_output_captured
-from o3d_schrodinger.io.plyoff import ply_header
 
-__all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_points",
-           "input_normals", "Points"]
+__all__ = ["is_point_cloud", "as_points", "input_normals", "Points"]
 
 log = logging.getLogger(__name__)
-#: File types that hold points only (a ``.ply`` counts when its header declares no faces).
-POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
 
 
 def is_point_cloud(obj) -> bool:
@@ -38,8 +33,9 @@ def is_point_cloud(obj) -> bool:
     Parameters
     ----------
     obj : str, os.PathLike or object
-        A file name (point-cloud suffixes, or a PLY whose header declares vertices and no faces),
-        a legacy ``open3d.geometry.PointCloud`` or a tensor ``open3d.t.geometry.PointCloud``.
+        A file name (of a point-cloud format, or a PLY whose header declares vertices and no
+        faces: :func:`~o3d_schrodinger.io.formats.holds_points`), a legacy
+        ``open3d.geometry.PointCloud`` or a tensor ``open3d.t.geometry.PointCloud``.
 
     Returns
     -------
@@ -47,16 +43,7 @@ def is_point_cloud(obj) -> bool:
         False for anything else, an unreadable PLY header included.
     """
     if isinstance(obj, (str, os.PathLike)):
-        p = Path(os.fspath(obj))
-        if p.suffix.lower() in POINT_SUFFIXES:
-            return True
-        if p.suffix.lower() == ".ply" and p.is_file() and p.stat().st_size > 0:
-            try:
-                info = ply_header(p)
-            except MeshFileError:
-                return False  # the mesh reader reports the bad file
-            return info.get("vertex", 0) > 0 and not info.get("face", 0)
-        return False
+        return holds_points(obj)
     try:
         import open3d as o3d
     except ImportError:  # pragma: no cover - open3d is a dependency
@@ -64,89 +51,6 @@ def is_point_cloud(obj) -> bool:
     from o3d_schrodinger.io.o3d_tensor import is_tensor_point_cloud
 
     return isinstance(obj, o3d.geometry.PointCloud) or is_tensor_point_cloud(obj)
-
-
-def read_point_cloud_file(path):
-    """Read a point-cloud file (PLY by :func:`~o3d_schrodinger.io.plyoff.read_ply`, others by
-    Open3D); :class:`MeshFileError` naming the file when it is missing, empty, unreadable, holds
-    no points or fewer than its PLY header declares.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-
-    Returns
-    -------
-    open3d.geometry.PointCloud
-        The points, with their colours when the file has them.
-
-    Raises
-    ------
-    MeshFileError
-        As above, and for a header that declares more points than the file can hold.
-    """
-    import open3d as o3d
-
-    p = Path(os.fspath(path))
-    if not p.is_file():
-        raise MeshFileError(f"{p}: no such file")
-    if p.stat().st_size == 0:
-        raise MeshFileError(f"{p}: file is empty")
-    declared = _check_point_file_size(p, p.stat().st_size)
-    if p.suffix.lower() == ".ply":  # our reader: colours scaled by their stored type
-        from o3d_schrodinger.io.plyoff import read_ply
-
-        data = read_ply(p)
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(data["vertices"]))
-        if data["colors"] is not None:
-            cloud.colors = o3d.utility.Vector3dVector(data["colors"])
-        if len(cloud.points) == 0:
-            raise MeshFileError(f"{p}: not a point cloud (0 points)")
-        return cloud
-    with native_output_captured():
-        try:
-            cloud = o3d.io.read_point_cloud(str(p))
-        except Exception as exc:  # Open3D raises RuntimeError for unknown formats
-            raise MeshFileError(f"{p}: cannot be read as a point cloud ({exc})") from exc
-    if len(cloud.points) == 0:
-        raise MeshFileError(f"{p}: not a point cloud, or unreadable (Open3D read 0 points)")
-    if declared is not None and len(cloud.points) != declared:
-        raise MeshFileError(f"{p}: truncated or corrupt (header declares {declared} points, "
-                            f"file holds {len(cloud.points)})")
-    return cloud
-
-
-def _check_point_file_size(path: Path, size: int):
-    """Refuse headers that declare more points than the file can hold (a hostile count would make
-    Open3D allocate gigabytes); returns the declared count of a PLY, else None."""
-    suffix = path.suffix.lower()
-    if suffix == ".ply":
-        info = ply_header(path)
-        check_ply_size(path, size, info)
-        return info.get("vertex")
-    with open(path, "rb") as fh:
-        head = fh.read(4096).decode("ascii", "replace")
-    lines = head.splitlines()
-    declared, need = None, 0
-    if suffix == ".pts" and lines and lines[0].strip().isdigit():
-        declared = int(lines[0].strip())
-        need = 6 * declared                       # "0 0 0\n" per point at least
-    elif suffix == ".pcd":
-        fields = {ln.split()[0].upper(): ln.split()[1:] for ln in lines if ln.split()}
-        try:
-            declared = int(fields.get("POINTS", ["0"])[0])
-            data = fields.get("DATA", ["ascii"])[0].lower()
-            if data == "ascii":
-                need = 2 * len(fields.get("FIELDS", ["x"])) * declared
-            elif data == "binary":
-                sizes = [int(a) * int(b) for a, b in zip(fields.get("SIZE", []), fields.get("COUNT", []))]
-                need = sum(sizes) * declared
-        except ValueError:
-            raise MeshFileError(f"{path}: corrupt PCD header") from None
-    if need > size:
-        raise MeshFileError(f"{path}: truncated or corrupt ({size} bytes cannot hold the "
-                            f"{declared} points its header declares)")
-    return None
 
 
 def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors: int | None = None,
@@ -236,7 +140,8 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
 
 def input_normals(obj):
     """The normals an input carries, or None: a legacy or tensor Open3D point cloud's, or those
-    of a point-cloud file Open3D reads (PLY files, read by our own reader, give none).
+    of a point-cloud file its format's reader gives (PLY files, read by our own reader, give
+    none).
 
     Parameters
     ----------
@@ -252,14 +157,10 @@ def input_normals(obj):
     from o3d_schrodinger.io.o3d_tensor import is_tensor_point_cloud
 
     if isinstance(obj, (str, os.PathLike)):
-        p = Path(os.fspath(obj))
-        if p.suffix.lower() == ".ply" or not p.is_file():
+        try:
+            obj = read_point_cloud_file(obj)   # a PLY file, read by our own reader, gives none
+        except (MeshFileError, OSError):  # the reader of the points reports bad files
             return None
-        with native_output_captured():
-            try:
-                obj = o3d.io.read_point_cloud(str(p))
-            except Exception:  # noqa: BLE001 - the reader of the points reports bad files
-                return None
     if is_tensor_point_cloud(obj):
         try:
             if "normals" not in obj.point:

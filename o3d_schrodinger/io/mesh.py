@@ -18,15 +18,14 @@ import os
 import sys
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from o3d_schrodinger.io.defects import mesh_defects
 from o3d_schrodinger.io.checks import validate_arrays
 from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, RepairWarning
-from o3d_schrodinger.io.meshfile import (NATIVE_SUFFIXES, native_output_captured, read_mesh_arrays,
-                                         read_mesh_file)
+from o3d_schrodinger.io.formats import read_mesh, read_mesh_file
+from o3d_schrodinger.io.meshfile import native_output_captured
 
 __all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
            "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
@@ -209,10 +208,9 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     source = "<array>"
     if isinstance(obj, (str, os.PathLike)):
         source = str(obj)
-        # PLY and OFF go from our reader to the checks as arrays: no Open3D import (1-2 s of a
-        # process that describes one file) and no round trip through its vectors
-        native = Path(os.fspath(obj)).suffix.lower() in NATIVE_SUFFIXES
-        obj = read_mesh_arrays(obj) if native else read_mesh_file(obj)
+        # a native format (PLY, OFF) goes from our reader to the checks as arrays: no Open3D
+        # import and no round trip through its vectors
+        obj = read_mesh(obj)
     # an Open3D object exists only once open3d is imported: no import for arrays
     o3d = sys.modules.get("open3d")
     tm_type = o3d.geometry.TriangleMesh if o3d is not None else ()

@@ -1,5 +1,6 @@
-"""Mesh files: PLY and OFF read by :mod:`~o3d_schrodinger.io.plyoff`, other formats by Open3D
-after a check of the file against itself.
+"""The readers of mesh files, one per format: PLY and OFF read by
+:mod:`~o3d_schrodinger.io.plyoff`, other formats by Open3D after a check of the file against
+itself. Which reader reads which suffix is :mod:`~o3d_schrodinger.io.formats`'s table.
 
 Open3D crashes on PLY/OFF polygon faces with out-of-range indices, divides float colours by
 255, reads a binary PLY cut in half without complaint and prints its warnings on the C-level
@@ -27,17 +28,15 @@ import numpy as np
 from o3d_schrodinger.errors import MeshFileError, RepairWarning
 from o3d_schrodinger.io.plyoff import PLY_TYPES, read_off, read_ply
 
-__all__ = ["read_mesh_file", "read_mesh_arrays", "NATIVE_SUFFIXES", "native_output_captured",
-           "mesh_from_arrays", "check_ply_size"]
+__all__ = ["read_ply_mesh", "read_off_mesh", "read_obj", "read_stl", "read_gltf",
+           "read_with_open3d", "existing_file", "native_output_captured", "mesh_from_arrays",
+           "check_ply_size"]
 
 log = logging.getLogger(__name__)
 
 
-#: Suffixes our own reader parses (no Open3D involved): :func:`read_mesh_arrays`.
-NATIVE_SUFFIXES = (".ply", ".off")
-
-
-def _existing_file(path) -> Path:
+def existing_file(path) -> Path:
+    """``path`` as a ``Path``; :class:`MeshFileError` when it is missing or empty."""
     p = Path(os.fspath(path))
     if not p.is_file():
         raise MeshFileError(f"{p}: no such file")
@@ -46,36 +45,7 @@ def _existing_file(path) -> Path:
     return p
 
 
-def read_mesh_arrays(path) -> tuple:
-    """Read a PLY or OFF mesh file into arrays with our own reader (Open3D is not imported).
-
-    The same checks and notes as :func:`read_mesh_file`, which wraps these arrays in an
-    ``open3d.geometry.TriangleMesh``.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        A file whose suffix is in :data:`NATIVE_SUFFIXES`.
-
-    Returns
-    -------
-    vertices : (n, 3) float64
-    triangles : (m, 3) int
-    colors : (n, 3) float64 in [0, 1], or None
-
-    Raises
-    ------
-    MeshFileError
-        Naming the file: missing, empty, truncated, an index outside the vertices, no
-        triangles.
-    ValueError
-        Another suffix.
-    """
-    p = _existing_file(path)
-    suffix = p.suffix.lower()
-    if suffix not in NATIVE_SUFFIXES:
-        raise ValueError(f"{p}: read_mesh_arrays reads {', '.join(NATIVE_SUFFIXES)} files")
-    data = read_ply(p) if suffix == ".ply" else read_off(p)
+def _native_arrays(p: Path, data: dict) -> tuple:
     if data["triangles"].shape[0] == 0:
         raise MeshFileError(f"{p}: not a triangle mesh ({data['vertices'].shape[0]} vertices "
                             "and no faces)")
@@ -83,52 +53,58 @@ def read_mesh_arrays(path) -> tuple:
     return data["vertices"], data["triangles"], data["colors"]
 
 
-def read_mesh_file(path) -> "object":
-    """Read a mesh file into an ``open3d.geometry.TriangleMesh``, checking it first.
+def read_ply_mesh(path) -> tuple:
+    """A PLY mesh read into arrays by our own reader (:func:`~o3d_schrodinger.io.plyoff.read_ply`;
+    Open3D is not imported): ``(vertices, triangles, colors or None)``, polygons triangulated as
+    fans with one :class:`~o3d_schrodinger.errors.RepairWarning`; :class:`MeshFileError`
+    naming the file when it is missing, empty, truncated, indexes outside its vertices or has no
+    triangles."""
+    p = existing_file(path)
+    return _native_arrays(p, read_ply(p))
 
-    Parameters
-    ----------
-    path : str or os.PathLike
-        A PLY, OFF, OBJ, STL, glTF/GLB or other Open3D-readable mesh file.
 
-    Returns
-    -------
-    open3d.geometry.TriangleMesh
+def read_off_mesh(path) -> tuple:
+    """An OFF mesh read into arrays by our own reader (as :func:`read_ply_mesh`)."""
+    p = existing_file(path)
+    return _native_arrays(p, read_off(p))
 
-    Raises
-    ------
-    MeshFileError
-        Naming the file: missing, empty, unreadable, truncated, an index outside the vertices,
-        no triangles, colours on only some OBJ vertices, or a reader crash (glTF/GLB).
 
-    Notes
-    -----
-    PLY/OFF polygons (quads and larger) are triangulated as fans with one
-    :class:`~o3d_schrodinger.errors.RepairWarning`; so are OBJ polygons when the OBJ has no
-    texture (with a texture, a polygon OBJ is refused with the hint to triangulate it).
-    """
-    p = _existing_file(path)
-    size = p.stat().st_size
-    suffix = p.suffix.lower()
-    if suffix in NATIVE_SUFFIXES:
-        return mesh_from_arrays(*read_mesh_arrays(p))
-    if suffix == ".obj":
-        obj = _check_obj(p)
-        if obj["polygons"] and not obj["mtllib"]:
-            _note_polygons(p, obj["polygons"])
-            return mesh_from_arrays(obj["vertices"], obj["triangles"], obj["colors"])
-    elif suffix == ".stl":
-        _check_stl(p, size)
-    elif suffix in (".glb", ".gltf"):
-        return _read_isolated(p)
+def read_obj(path):
+    """An OBJ mesh, its face, texture-coordinate and normal indices checked first: the arrays of
+    a polygon OBJ without material (polygons as fans), else Open3D's ``TriangleMesh`` (its
+    texture images checked whole; a textured polygon OBJ is refused with the hint to
+    triangulate it)."""
+    p = existing_file(path)
+    obj = _check_obj(p)
+    if obj["polygons"] and not obj["mtllib"]:
+        _note_polygons(p, obj["polygons"])
+        return mesh_from_arrays(obj["vertices"], obj["triangles"], obj["colors"])
     mesh = _open3d_read(p)
-    if suffix == ".obj" and obj["mtllib"] and not len(mesh.vertex_colors):
+    if obj["mtllib"] and not len(mesh.vertex_colors):
         _check_textures(p, obj["mtllib"], mesh)
-    if suffix == ".obj" and obj["polygons"]:
+    if obj["polygons"]:
         raise MeshFileError(f"{p}: {obj['polygons']} faces have 4 or more vertices, which the "
                             "textured-OBJ reader skips; triangulate the OBJ (e.g. in Blender or "
                             "with trimesh) and read it again")
     return mesh
+
+
+def read_stl(path):
+    """An STL mesh by Open3D, its size checked against its triangle count first."""
+    p = existing_file(path)
+    _check_stl(p, p.stat().st_size)
+    return _open3d_read(p)
+
+
+def read_gltf(path):
+    """A glTF/GLB mesh read by Open3D in a child process (its reader has no checks: a crash
+    there is an error for the file, not for this process)."""
+    return _read_isolated(existing_file(path))
+
+
+def read_with_open3d(path):
+    """Any other mesh file Open3D reads."""
+    return _open3d_read(existing_file(path))
 
 
 def _note_polygons(p, polygons):

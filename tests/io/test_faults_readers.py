@@ -16,7 +16,7 @@ from o3d_schrodinger.signature.emd import emd
 from o3d_schrodinger.errors import (InvalidHistogramError, InvalidMeshError, InvalidTextureError,
                                     MeshFileError, RepairWarning)
 from o3d_schrodinger.io.mesh import MeshData, as_mesh, check_mesh
-from o3d_schrodinger.io.meshfile import read_mesh_file
+from o3d_schrodinger.io.formats import read_mesh_file
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from shape_folders import cli_command, cli_env  # noqa: E402  (tests dir is on sys.path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from o3d_schrodinger.io.formats import format_names
 from o3d_schrodinger.cli.options import add_signature_options, signature_kwargs
 
 
@@ -12,7 +13,7 @@ def add_parser(sub):
     p = sub.add_parser("describe", help="Schrodinger diffusion signature of one mesh",
                        description="Compute the signature of MESH and write it to OUT.npz "
                                    "(signature, eigenvalues, samples, potential, intensity, params).")
-    p.add_argument("mesh", metavar="MESH", help="mesh file Open3D reads (PLY, OBJ, OFF, ...)")
+    p.add_argument("mesh", metavar="MESH", help=f"mesh or point-cloud file ({format_names()})")
     add_signature_options(p)
     p.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="output file (.npz is appended when missing; a folder gets MESH's name)")
     p.add_argument("--timings", action="store_true", help="print each stage's time")

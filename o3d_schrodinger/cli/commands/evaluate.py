@@ -12,6 +12,7 @@ from pathlib import Path
 
 from o3d_schrodinger.cli.options import (add_run_options, add_signature_options, run_kwargs,
                                          signature_kwargs)
+from o3d_schrodinger.io.formats import input_suffixes
 from o3d_schrodinger.signature.kinds import KINDS, kind_of
 
 __all__ = ["add_parser", "add_run_options", "compare_and_report", "run"]
@@ -24,7 +25,8 @@ def add_parser(sub):
                     "signature's kind: Euclidean for spectra, EMD for histograms) and the "
                     "retrieval scores: nearest / second nearest in class, normalised mean "
                     "distances within and between classes, first and second tier, DCG, mAP.")
-    p.add_argument("dir", metavar="DIR", help="folder of meshes (.ply .obj .off .stl .gltf .glb)")
+    p.add_argument("dir", metavar="DIR", help="folder of meshes and point clouds ("
+                   + " ".join(input_suffixes()) + ")")
     p.add_argument("--labels", metavar="CSV",
                    help="CSV with columns file,class (default: DIR/labels.csv; without it the "
                         "class is the file name without trailing digits)")

@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from o3d_schrodinger.cli.options import add_signature_options, signature_kwargs
+from o3d_schrodinger.io.formats import input_suffixes
 
 
 def _positive_int(text):
@@ -36,7 +37,8 @@ def add_parser(sub):
     p = sub.add_parser("index", help="index the signatures of a folder of meshes in SQLite",
                        description="Compute the signature of every mesh in DIR and store it, with "
                                    "its class and the parameters, in FILE.sqlite.")
-    p.add_argument("dir", metavar="DIR", help="folder of mesh files")
+    p.add_argument("dir", metavar="DIR", help="folder of meshes and point clouds ("
+                   + " ".join(input_suffixes()) + ")")
     p.add_argument("--db", metavar="FILE.sqlite", required=True, help="index file (created if missing)")
     p.add_argument("--labels", metavar="CSV", default=None,
                    help="CSV with columns file,class (default: DIR/labels.csv when present)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from types import SimpleNamespace
 
+from o3d_schrodinger.io.formats import format_names
+
 
 def add_parser(sub):
     p = sub.add_parser("query", help="rank indexed shapes by distance to a mesh's signature",
@@ -13,7 +15,7 @@ def add_parser(sub):
                                    "nearest first, by the distance of the index's signature "
                                    "kind (Euclidean for spectra, closed-form EMD in bins for "
                                    "histograms).")
-    p.add_argument("mesh", metavar="MESH", help="mesh file Open3D reads (PLY, OBJ, OFF, ...)")
+    p.add_argument("mesh", metavar="MESH", help=f"mesh or point-cloud file ({format_names()})")
     p.add_argument("--db", metavar="FILE.sqlite", required=True, help="index built by `index`")
     p.add_argument("-k", type=int, default=10, help="how many shapes (default: %(default)s; "
                                                     "all when K exceeds the index size)")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from o3d_schrodinger.io.formats import format_names
 from o3d_schrodinger.cli.options import add_signature_options, signature_kwargs
 
 FIELDS = ["texture", "potential", "distance", "kernel"]
@@ -27,7 +28,7 @@ def add_parser(sub):
         description="Compute the eigenpairs of MESH as describe does and draw one panel per "
                     "field: the texture, the potential V, the heat kernel h_t(source, .) at each "
                     "--t, the diffusion distance map d_t(source, .) at t0.")
-    p.add_argument("mesh", metavar="MESH", help="mesh file Open3D reads (PLY, OBJ, OFF, ...)")
+    p.add_argument("mesh", metavar="MESH", help=f"mesh or point-cloud file ({format_names()})")
     p.add_argument("--field", choices=FIELDS, action="extend", nargs="+", default=None,
                    help="panels to draw; repeat or list several (default: all four)")
     p.add_argument("--source", type=int, default=None,

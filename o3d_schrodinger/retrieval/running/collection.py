@@ -1,9 +1,10 @@
-"""Folders of meshes: listing, labels, and signatures computed in parallel with an on-disk cache.
+"""Folders of shapes: listing, labels, and signatures computed in parallel with an on-disk cache.
 
 Folder contract
 ---------------
-* Meshes are the files directly in the folder (not in sub-folders) whose suffix is one of
-  :data:`MESH_SUFFIXES` (case-insensitive), sorted by name.
+* The shapes are the files directly in the folder (not in sub-folders) whose suffix is one of
+  an input format's (:func:`~o3d_schrodinger.io.formats.input_suffixes`: meshes and point
+  clouds, case-insensitive), sorted by name.
 * ``labels.csv`` (optional): a header row with at least the columns ``file`` and ``class``
   (other columns are ignored); ``file`` is the mesh's file name inside the folder.
 
@@ -38,21 +39,20 @@ from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cach
 from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.retrieval.running.executor import Executor, open_executor, resolve_workers
 from o3d_schrodinger.discretization.opencl import ensure_pocl_cache, prepare_environment
+from o3d_schrodinger.io.formats import input_suffixes
 from o3d_schrodinger.pipeline import describe, describe_each
 from o3d_schrodinger.spectral.spectrum import usable_cpus
 
-__all__ = ["MESH_SUFFIXES", "list_meshes", "read_labels", "labels_from_names",
+__all__ = ["list_meshes", "read_labels", "labels_from_names",
            "signature_task", "signature_set_task",
            "compute_signatures", "compute_signature_sets", "task_params", "largest_first",
            "default_cache_dir", "Progress", "rewarn"]
 
 log = logging.getLogger(__name__)
 
-#: File suffixes Open3D reads as triangle meshes.
-MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 
 def list_meshes(folder) -> list[Path]:
-    """Mesh files directly inside ``folder``, sorted by name.
+    """The input files directly inside ``folder`` (meshes and point clouds), sorted by name.
 
     Parameters
     ----------
@@ -61,22 +61,24 @@ def list_meshes(folder) -> list[Path]:
     Returns
     -------
     list of pathlib.Path
-        Files whose suffix (any case) is in :data:`MESH_SUFFIXES`; subfolders are not searched.
+        Files whose suffix (any case) is an input format's
+        (:func:`~o3d_schrodinger.io.formats.input_suffixes`); subfolders are not searched.
 
     Raises
     ------
     NotADirectoryError
         ``folder`` is not a directory.
     FileNotFoundError
-        It holds no file with a suffix of :data:`MESH_SUFFIXES`.
+        It holds no file of an input format.
     """
     folder = Path(os.fspath(folder))
     if not folder.is_dir():
         raise NotADirectoryError(f"{folder}: not a directory")
-    paths = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES),
+    suffixes = input_suffixes()
+    paths = sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in suffixes),
                    key=lambda p: p.name)
     if not paths:
-        raise FileNotFoundError(f"{folder}: no mesh files ({', '.join(MESH_SUFFIXES)})")
+        raise FileNotFoundError(f"{folder}: no mesh files or point clouds ({', '.join(suffixes)})")
     return paths
 
 
