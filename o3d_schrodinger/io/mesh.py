@@ -327,85 +327,18 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     tag = f"{source}: " if source != "<array>" else ""
     v, t = validate_arrays(vertices, triangles, source=source)
     n0 = v.shape[0]
-    repairs: list[str] = []
-    c = check_colors(colors, n0, tag, need_colors, repairs)
-    v = _rescale_extreme(v, repairs)
-
-    # exact duplicate vertices (texture seams): merge, average colours
-    v, c, inverse, merged = merge_duplicate_points(v, c)
-    quiet = set()  # repairs recorded in params but not warned about: they are normal
-    if merged:
-        t = inverse[t]
-        if uv_seams:
-            repairs.append(f"merged {merged} vertices duplicated at the UV texture's seams "
-                           "(colours averaged)")
-            quiet.add(repairs[-1])
-        else:
-            repairs.append(f"merged {merged} duplicated vertices (colours averaged)")
-
-    # degenerate triangles: repeated index or (numerically) zero area
-    rep = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])
-    e1 = v[t[:, 1]] - v[t[:, 0]]
-    e2 = v[t[:, 2]] - v[t[:, 0]]
-    e3 = v[t[:, 2]] - v[t[:, 1]]
-    area2 = np.sqrt(np.sum(np.cross(e1, e2) ** 2, axis=1))
-    longest2 = np.max(np.stack([np.sum(e * e, axis=1) for e in (e1, e2, e3)]), axis=0)
-    zero = ~rep & (area2 <= DEGENERATE_RELATIVE_AREA * longest2)
-    if rep.any() or zero.any():
-        t = t[~(rep | zero)]
-        repairs.append(f"dropped {int(rep.sum() + zero.sum())} degenerate triangles "
-                       f"({int(rep.sum())} with a repeated index, {int(zero.sum())} of zero area)")
-    if t.shape[0] == 0:
-        raise InvalidMeshError(f"{tag}no triangle with non-zero area remains")
-
-    # duplicate triangles (same vertex set)
-    keep = _first_of_each_triangle(t, v.shape[0])
-    if keep.size < t.shape[0]:
-        repairs.append(f"dropped {t.shape[0] - keep.size} duplicate triangles")
-        t = t[np.sort(keep)]
-
-    # unreferenced vertices
-    used = np.zeros(v.shape[0], dtype=bool)
-    used[t.reshape(-1)] = True
-    kept = np.flatnonzero(used)
-    if kept.size < v.shape[0]:
-        repairs.append(f"dropped {v.shape[0] - kept.size} unreferenced vertices")
-        new_index = np.full(v.shape[0], -1)
-        new_index[kept] = np.arange(kept.size)
-        t = new_index[t]
-        v = v[kept]
-        c = c[kept] if c is not None else None
-        inverse = np.where(inverse >= 0, new_index[inverse], -1)
-
-    ncomp, labels = connected_components(t, v.shape[0])
-    if ncomp > 1 and (keep_largest or min_component > 0):
-        areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
-        comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
-        keep_comp = components_to_keep(comp_area, keep_largest=keep_largest,
-                                       min_component=min_component)
-        if not keep_comp.all():
-            keepv = np.flatnonzero(keep_comp[labels])
-            new_index = np.full(v.shape[0], -1)
-            new_index[keepv] = np.arange(keepv.size)
-            t = new_index[t[keep_comp[labels[t[:, 0]]]]]
-            v = v[keepv]
-            c = c[keepv] if c is not None else None
-            inverse = np.where(inverse >= 0, new_index[inverse], -1)
-            share = 100.0 * comp_area[~keep_comp].sum() / comp_area.sum()
-            if keep_largest:
-                repairs.append(f"kept the largest of {ncomp} connected components "
-                               f"({keepv.size} of {labels.size} vertices)")
-            else:
-                repairs.append(f"dropped {int((~keep_comp).sum())} floating fragment(s) of "
-                               f"{ncomp} connected components ({share:.2g} % of the area, each "
-                               f"under {100 * min_component:g} %)")
-            ncomp = int(keep_comp.sum())
-    if ncomp > 1:
-        if warn:
-            from o3d_schrodinger.errors import DisconnectedOperatorWarning
-            warnings.warn(f"{tag}mesh has {ncomp} connected components; each adds a zero eigenvalue "
-                          "(use keep_largest=True / --keep-largest to keep the largest)",
-                          DisconnectedOperatorWarning, stacklevel=3)
+    work = _Repairs(v=v, t=t, c=None, inverse=np.arange(0), tag=tag, uv_seams=uv_seams)
+    work.c = check_colors(colors, n0, tag, need_colors, work.repairs)
+    work.v = _rescale_extreme(work.v, work.repairs)
+    for step in REPAIR_STEPS:
+        step(work)
+    ncomp = _drop_components(work, keep_largest=keep_largest, min_component=min_component)
+    v, t, c, inverse, repairs = work.v, work.t, work.c, work.inverse, work.repairs
+    if ncomp > 1 and warn:
+        from o3d_schrodinger.errors import DisconnectedOperatorWarning
+        warnings.warn(f"{tag}mesh has {ncomp} connected components; each adds a zero eigenvalue "
+                      "(use keep_largest=True / --keep-largest to keep the largest)",
+                      DisconnectedOperatorWarning, stacklevel=3)
     if v.shape[0] < min_vertices:
         raise InvalidMeshError(f"{tag}mesh has {v.shape[0]} usable vertices, at least {min_vertices} "
                                "are needed (k eigenpairs need k + 2 vertices)")
@@ -416,7 +349,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     vertex_map[inverse[order]] = order
     if warn:
         for line in repairs:
-            if line not in quiet:
+            if line not in work.quiet:
                 warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
     for line in repairs:
         log.info("%s%s", tag, line)
@@ -427,6 +360,111 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
                     inverse=inverse, defects=defects, checked=True)
+
+
+@dataclass
+class _Repairs:
+    """The copy :func:`check_mesh` repairs, step by step: the arrays, the index here of each
+    input vertex (``inverse``, -1 once dropped), and one line per repair made (``quiet``: those
+    recorded but not warned about)."""
+
+    v: np.ndarray
+    t: np.ndarray
+    c: np.ndarray | None
+    inverse: np.ndarray
+    tag: str = ""
+    uv_seams: bool = False
+    repairs: list = field(default_factory=list)
+    quiet: set = field(default_factory=set)
+
+    def keep_vertices(self, kept) -> np.ndarray:
+        """Keep the vertices ``kept`` (ascending); returns the new index of each old vertex."""
+        new_index = np.full(self.v.shape[0], -1)
+        new_index[kept] = np.arange(kept.size)
+        self.v = self.v[kept]
+        self.c = self.c[kept] if self.c is not None else None
+        self.inverse = np.where(self.inverse >= 0, new_index[self.inverse], -1)
+        return new_index
+
+
+def _merge_duplicate_vertices(w: _Repairs) -> None:
+    """Exact duplicate vertices (texture seams) merged, their colours averaged."""
+    w.v, w.c, w.inverse, merged = merge_duplicate_points(w.v, w.c)
+    if merged:
+        w.t = w.inverse[w.t]
+        if w.uv_seams:
+            w.repairs.append(f"merged {merged} vertices duplicated at the UV texture's seams "
+                             "(colours averaged)")
+            w.quiet.add(w.repairs[-1])
+        else:
+            w.repairs.append(f"merged {merged} duplicated vertices (colours averaged)")
+
+
+def _drop_degenerate_triangles(w: _Repairs) -> None:
+    """Triangles with a repeated index or (numerically) zero area dropped."""
+    v, t = w.v, w.t
+    rep = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])
+    e1 = v[t[:, 1]] - v[t[:, 0]]
+    e2 = v[t[:, 2]] - v[t[:, 0]]
+    e3 = v[t[:, 2]] - v[t[:, 1]]
+    area2 = np.sqrt(np.sum(np.cross(e1, e2) ** 2, axis=1))
+    longest2 = np.max(np.stack([np.sum(e * e, axis=1) for e in (e1, e2, e3)]), axis=0)
+    zero = ~rep & (area2 <= DEGENERATE_RELATIVE_AREA * longest2)
+    if rep.any() or zero.any():
+        w.t = t[~(rep | zero)]
+        w.repairs.append(f"dropped {int(rep.sum() + zero.sum())} degenerate triangles "
+                         f"({int(rep.sum())} with a repeated index, {int(zero.sum())} of zero area)")
+    if w.t.shape[0] == 0:
+        raise InvalidMeshError(f"{w.tag}no triangle with non-zero area remains")
+
+
+def _drop_duplicate_triangles(w: _Repairs) -> None:
+    """Triangles on the same vertex set as an earlier one dropped."""
+    keep = _first_of_each_triangle(w.t, w.v.shape[0])
+    if keep.size < w.t.shape[0]:
+        w.repairs.append(f"dropped {w.t.shape[0] - keep.size} duplicate triangles")
+        w.t = w.t[np.sort(keep)]
+
+
+def _drop_unreferenced_vertices(w: _Repairs) -> None:
+    """Vertices no triangle uses dropped."""
+    used = np.zeros(w.v.shape[0], dtype=bool)
+    used[w.t.reshape(-1)] = True
+    kept = np.flatnonzero(used)
+    if kept.size < w.v.shape[0]:
+        w.repairs.append(f"dropped {w.v.shape[0] - kept.size} unreferenced vertices")
+        w.t = w.keep_vertices(kept)[w.t]
+
+
+#: The repairs of :func:`check_mesh`, in order (then the components, which take options).
+REPAIR_STEPS = (_merge_duplicate_vertices, _drop_degenerate_triangles, _drop_duplicate_triangles,
+                _drop_unreferenced_vertices)
+
+
+def _drop_components(w: _Repairs, *, keep_largest: bool, min_component: float) -> int:
+    """The connected components kept (the largest only, or those of at least ``min_component``
+    of the area); returns how many are left."""
+    v, t = w.v, w.t
+    ncomp, labels = connected_components(t, v.shape[0])
+    if ncomp == 1 or not (keep_largest or min_component > 0):
+        return ncomp
+    areas = 0.5 * np.sqrt(np.sum(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]) ** 2, axis=1))
+    comp_area = np.bincount(labels[t[:, 0]], weights=areas, minlength=ncomp)
+    keep_comp = components_to_keep(comp_area, keep_largest=keep_largest,
+                                   min_component=min_component)
+    if keep_comp.all():
+        return ncomp
+    keepv = np.flatnonzero(keep_comp[labels])
+    w.t = w.keep_vertices(keepv)[t[keep_comp[labels[t[:, 0]]]]]
+    share = 100.0 * comp_area[~keep_comp].sum() / comp_area.sum()
+    if keep_largest:
+        w.repairs.append(f"kept the largest of {ncomp} connected components "
+                         f"({keepv.size} of {labels.size} vertices)")
+    else:
+        w.repairs.append(f"dropped {int((~keep_comp).sum())} floating fragment(s) of "
+                         f"{ncomp} connected components ({share:.2g} % of the area, each "
+                         f"under {100 * min_component:g} %)")
+    return int(keep_comp.sum())
 
 
 def _first_of_each_triangle(t, n):
