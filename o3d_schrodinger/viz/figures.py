@@ -328,57 +328,22 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     -----
     Faces are flat-shaded (two-sided Lambert, :func:`lambert_shade`), sorted far to near
     (painter's order) and drawn in an orthographic 3-D axes with equal aspect, zoomed so the
-    mesh fills its panel (:data:`FIT_MARGIN`). A 50 000
-    triangle mesh takes about 1 s per panel.
+    mesh fills its panel (:data:`FIT_MARGIN`).
     """
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
     v, t = _check_geometry(vertices, triangles)
     n = v.shape[0]
     panels = _parse_fields(fields, n)
     if colors is not None:
-        c = np.asarray(colors, dtype=np.float64)
-        if c.shape != (n, 3):
-            raise ValueError(f"colors must be ({n}, 3), got shape {c.shape}")
-        if not np.all(np.isfinite(c)) or c.min() < 0 or c.max() > 1:
-            raise ValueError(f"colors must be finite and lie in [0, 1], got range "
-                             f"[{np.nanmin(c):g}, {np.nanmax(c):g}]")
-        panels.insert(0, ("texture", c, None))
+        panels.insert(0, ("texture", _checked_colors(colors, n), None))
     if not panels:
         raise ValueError("nothing to draw: give at least one field or colors")
     if focus is not None and not 0 <= int(focus) < n:
         raise ValueError(f"focus must be a vertex index in [0, {n}), got {focus!r}")
-    if ncols is None:
-        rows = -(-len(panels) // 4)
-        ncols = -(-len(panels) // rows)
-    elif int(ncols) < 1:
-        raise ValueError(f"ncols must be a positive integer, got {ncols!r}")
-    ncols = min(int(ncols), len(panels))
-    starts = {int(i) + (colors is not None) for i in row_starts}
-    cells, row, col = [], 0, 0
-    for i in range(len(panels)):
-        if col == ncols or (i in starts and col > 0):
-            row, col = row + 1, 0
-        cells.append((row, col))
-        col += 1
-    nrows = row + 1
+    ncols, cells = _grid(len(panels), ncols, {int(i) + (colors is not None) for i in row_starts})
+    nrows = cells[-1][0] + 1
 
     elev, azim, vertical = _view(view, v, None if focus is None else v[int(focus)])
-    eye = eye_direction(elev, azim, vertical)
-    points = t.shape[0] == 0
-    if points:
-        order = np.argsort(v @ eye)                         # far to near
-        shade = np.ones((n, 1))
-    else:
-        shade = lambert_shade(v, t, eye, up=np.eye(3)[axis_index(vertical)])[:, None]
-        order = np.argsort(v[t].mean(axis=1) @ eye)         # far to near: painter's order
-        t, shade = t[order], shade[order]
-        verts = v[t]
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    extent = np.maximum(hi - lo, 1e-9 * max(float((hi - lo).max()), 1e-300))
-
+    scene = _Scene(v, t, eye_direction(elev, azim, vertical), vertical, elev, azim)
     has_bar = any(cm is not None for _, _, cm in panels)
     has_label = any(cm is not None and cm.get("label") for _, _, cm in panels)
     names = [wrap_text(name, 0.96 * panel_size, 11) for name, _, _ in panels]
@@ -393,27 +358,96 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
     fig = _figure(panel_size * ncols, height)
     dot = float(np.clip(6000.0 / max(n, 1), 0.5, 12.0)) * (panel_size / 3.4) ** 2
     width = 1.0 / ncols
-    zoom = None
     for i, (name, values, opts) in enumerate(panels):
         row, col = cells[i]
         bottom = height - title_h - (row + 1) * cell_h          # inches
         ax = fig.add_axes((col * width, (bottom + bar_h) / height, width, mesh_h / height),
                           projection="3d")
+        norm = scene.draw(ax, values, opts, dot)
+        fig.text((col + 0.5) * width, (bottom + cell_h - 0.08) / height, names[i][0],
+                 ha="center", va="top", fontsize=11, linespacing=1.1)
+        if opts is not None:
+            lift = 0.22 if has_label else 0.0
+            cax = fig.add_axes((col * width + 0.15 * width, (bottom + 0.55 + lift) / height,
+                                0.7 * width, 0.13 / height))
+            _colour_bar(fig, cax, values, opts, norm)
+    if title:
+        fig.text(0.5, 1.0 - 0.1 / height, title_text, ha="center", va="top", fontsize=12,
+                 linespacing=1.15)
+    return _save(fig, path, dpi)
+
+
+def _checked_colors(colors, n):
+    c = np.asarray(colors, dtype=np.float64)
+    if c.shape != (n, 3):
+        raise ValueError(f"colors must be ({n}, 3), got shape {c.shape}")
+    if not np.all(np.isfinite(c)) or c.min() < 0 or c.max() > 1:
+        raise ValueError(f"colors must be finite and lie in [0, 1], got range "
+                         f"[{np.nanmin(c):g}, {np.nanmax(c):g}]")
+    return c
+
+
+def _grid(count, ncols, starts):
+    """``(ncols, [(row, col) per panel])``: at most ``ncols`` a row (default: all in one row up
+    to 4 panels, else balanced rows of at most 4), a new row at each index of ``starts``."""
+    if ncols is None:
+        rows = -(-count // 4)
+        ncols = -(-count // rows)
+    elif int(ncols) < 1:
+        raise ValueError(f"ncols must be a positive integer, got {ncols!r}")
+    ncols = min(int(ncols), count)
+    cells, row, col = [], 0, 0
+    for i in range(count):
+        if col == ncols or (i in starts and col > 0):
+            row, col = row + 1, 0
+        cells.append((row, col))
+        col += 1
+    return ncols, cells
+
+
+class _Scene:
+    """One mesh (or point cloud) seen from one camera: its painter's order and shading, drawn
+    into each panel's axes alike."""
+
+    def __init__(self, v, t, eye, vertical, elev, azim):
+        self.v, self.vertical, self.elev, self.azim = v, vertical, elev, azim
+        self.points = t.shape[0] == 0
+        if self.points:
+            self.order = np.argsort(v @ eye)                       # far to near
+            self.shade = np.ones((v.shape[0], 1))
+        else:
+            shade = lambert_shade(v, t, eye, up=np.eye(3)[axis_index(vertical)])[:, None]
+            self.order = np.argsort(v[t].mean(axis=1) @ eye)     # far to near: painter's order
+            self.t, self.shade = t[self.order], shade[self.order]
+            self.verts = v[self.t]
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        self.lo = lo
+        self.extent = np.maximum(hi - lo, 1e-9 * max(float((hi - lo).max()), 1e-300))
+        self.zoom = None
+
+    def draw(self, ax, values, opts, dot):
+        """Draw the per-vertex ``values`` (RGB rows when ``opts`` is None) into ``ax``; returns
+        the colour scale (None for RGB)."""
+        from matplotlib.colors import Normalize
+        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+        v, lo, extent = self.v, self.lo, self.extent
         ax.computed_zorder = False               # draw order = zorder: marks stay on top
-        per = (values[order] if points else values[t].mean(axis=1))
+        per = (values[self.order] if self.points else values[self.t].mean(axis=1))
+        norm = None
         if opts is None:
             rgb = per
         else:
             norm = Normalize(vmin=opts["vmin"], vmax=opts["vmax"], clip=True)
             rgb = opts["cmap"](norm(per))[:, :3]
-        rgb = np.clip(rgb * shade, 0.0, 1.0)
-        if points:
-            p = v[order]
+        rgb = np.clip(rgb * self.shade, 0.0, 1.0)
+        if self.points:
+            p = v[self.order]
             # a thin grey rim keeps white points visible on the white background
             ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=rgb, s=dot, marker="o", linewidths=0.2,
                        edgecolors=(0.55, 0.55, 0.55), depthshade=False, zorder=1)
         else:
-            ax.add_collection3d(Poly3DCollection(verts, facecolors=rgb, edgecolors=rgb,
+            ax.add_collection3d(Poly3DCollection(self.verts, facecolors=rgb, edgecolors=rgb,
                                                  linewidths=0.15, antialiased=False,
                                                  zsort="average", zorder=1))
         if opts is not None and opts.get("mark") is not None:
@@ -423,28 +457,25 @@ def field_figure(vertices, triangles, fields, path, *, colors=None, title=None, 
         ax.set_xlim(lo[0], lo[0] + extent[0])
         ax.set_ylim(lo[1], lo[1] + extent[1])
         ax.set_zlim(lo[2], lo[2] + extent[2])
-        ax.view_init(elev=elev, azim=azim, vertical_axis=vertical)   # before the aspect: it
-        if zoom is None:                                              # depends on the vertical
-            zoom = _fit_zoom(ax, v, extent)
-        ax.set_box_aspect(tuple(extent), zoom=zoom)
+        ax.view_init(elev=self.elev, azim=self.azim, vertical_axis=self.vertical)  # before the
+        if self.zoom is None:                                   # aspect: it depends on the vertical
+            self.zoom = _fit_zoom(ax, v, extent)
+        ax.set_box_aspect(tuple(extent), zoom=self.zoom)
         ax.set_axis_off()
-        fig.text((col + 0.5) * width, (bottom + cell_h - 0.08) / height, names[i][0],
-                 ha="center", va="top", fontsize=11, linespacing=1.1)
-        if opts is not None:
-            lift = 0.22 if has_label else 0.0
-            cax = fig.add_axes((col * width + 0.15 * width, (bottom + 0.55 + lift) / height,
-                                0.7 * width, 0.13 / height))
-            over, under = values.max() > opts["vmax"], values.min() < opts["vmin"]
-            extend = {(True, True): "both", (True, False): "max", (False, True): "min"}.get(
-                (bool(over), bool(under)), "neither")
-            bar = fig.colorbar(ScalarMappable(norm=norm, cmap=opts["cmap"]), cax=cax,
-                               orientation="horizontal", extend=extend)
-            bar.ax.tick_params(labelsize=8)
-            bar.formatter.set_powerlimits((-3, 4))
-            bar.update_ticks()
-            if opts.get("label"):
-                bar.set_label(opts["label"], fontsize=9)
-    if title:
-        fig.text(0.5, 1.0 - 0.1 / height, title_text, ha="center", va="top", fontsize=12,
-                 linespacing=1.15)
-    return _save(fig, path, dpi)
+        return norm
+
+
+def _colour_bar(fig, cax, values, opts, norm):
+    """The panel's horizontal colour bar, with an arrow where values were clipped."""
+    from matplotlib.cm import ScalarMappable
+
+    over, under = values.max() > opts["vmax"], values.min() < opts["vmin"]
+    extend = {(True, True): "both", (True, False): "max", (False, True): "min"}.get(
+        (bool(over), bool(under)), "neither")
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=opts["cmap"]), cax=cax,
+                       orientation="horizontal", extend=extend)
+    bar.ax.tick_params(labelsize=8)
+    bar.formatter.set_powerlimits((-3, 4))
+    bar.update_ticks()
+    if opts.get("label"):
+        bar.set_label(opts["label"], fontsize=9)
