@@ -19,7 +19,7 @@ from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperator
                                     InvalidHistogramError, InvalidMeshError, InvalidTextureError,
                                     KernelBuildError, MeshFileError, OpenCLUnavailableError,
                                     RepairWarning, SpectrumError)
-from o3d_schrodinger.io.mesh import MeshData, as_mesh, intensity_from_colors
+from o3d_schrodinger.io.mesh import InputRecord, as_mesh, intensity_from_colors
 from o3d_schrodinger.discretization.operators import (bandwidth, potential, vertex_gradient_norm)
 from o3d_schrodinger.discretization.operators import bandwidth as belkin_bandwidth
 from o3d_schrodinger.discretization.operators import laplacian as belkin_laplacian
@@ -33,7 +33,7 @@ from o3d_schrodinger.spectral.spectrum import eigenpairs
 
 
 __all__ = [
-    "__version__", "describe", "describe_each", "Description", "DEFAULTS", "as_mesh", "MeshData",
+    "__version__", "describe", "describe_each", "Description", "DEFAULTS", "as_mesh", "InputRecord",
     "embedded_dataset", "write_dataset", "compute_signatures", "compute_signature_sets",
     "distance_matrix", "ranking",
     "compare", "signature_distance_matrix",
@@ -46,3 +46,12 @@ __all__ = [
     "MeshFileError", "SpectrumError", "OpenCLUnavailableError", "KernelBuildError",
     "RepairWarning", "BackendFallbackWarning", "DisconnectedOperatorWarning",
 ]
+
+
+def __getattr__(name):
+    """``MeshData``, the record's old name, announces its move (it holds point clouds too)."""
+    if name == "MeshData":
+        from o3d_schrodinger.io.record import moved_record
+
+        return moved_record()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -13,7 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from o3d_schrodinger.io.mesh import MeshData
+from o3d_schrodinger.io.mesh import InputRecord
 
 __all__ = ["Description", "is_description", "described"]
 
@@ -36,7 +36,7 @@ class Description:
         JSON-able record of every choice and derived constant.
     timings : dict
         Seconds per stage.
-    mesh : MeshData
+    mesh : InputRecord
         The checked input the indices refer to (no triangles for a point cloud).
     """
 
@@ -49,7 +49,7 @@ class Description:
     gradient: np.ndarray
     params: dict
     timings: dict = field(default_factory=dict)
-    mesh: MeshData | None = None
+    mesh: InputRecord | None = None
 
     def to_open3d(self, field: str = "texture", **options):
         """An Open3D mesh or point cloud coloured by ``field`` ("texture", "potential",

@@ -106,9 +106,9 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
 
     Parameters
     ----------
-    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor API), path, tuple, MeshData, Points, Discretizable or Discretization
+    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor API), path, tuple, InputRecord, Points, Discretizable or Discretization
         A triangle mesh (object, file, ``(vertices, triangles[, colors])`` or
-        :class:`~o3d_schrodinger.io.mesh.MeshData`), a point cloud (object, a file that holds
+        :class:`~o3d_schrodinger.io.record.InputRecord`), a point cloud (object, a file that holds
         points and no faces, or :class:`~o3d_schrodinger.io.cloud.Points` to choose its
         neighbour count), any other input with a ``discretize(options, clock)`` method, or a
         ready :class:`~o3d_schrodinger.discretization.base.Discretization` (used as it is: its
@@ -290,7 +290,7 @@ def discretize(obj, options: BuildOptions | None = None, *, clock=None) -> Discr
 
     The input is read, checked and repaired once, at the door
     (:func:`~o3d_schrodinger.io.read.read_input`: one
-    :class:`~o3d_schrodinger.io.mesh.MeshData` record), and the record goes to the builder of
+    :class:`~o3d_schrodinger.io.record.InputRecord` record), and the record goes to the builder of
     its kind: :func:`~o3d_schrodinger.discretization.triangle_mesh.mesh_discretization` or
     :func:`~o3d_schrodinger.discretization.pointcloud.point_discretization`.
 
@@ -392,7 +392,7 @@ def laplacian(mesh, triangles=None, *extra, backend: str = _D["backend"],
 
     Parameters
     ----------
-    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor), path, MeshData, or (n, 3) vertices
+    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor), path, InputRecord, or (n, 3) vertices
         Any input of :func:`describe`; with ``triangles``, the vertices.
     triangles : (m, 3) array_like of int, optional
         With vertices as ``mesh``.

@@ -52,7 +52,7 @@ MUTANTS = (
     Mutant("opencl-cotangent-sign", "the OpenCL row kernel subtracting a half-cotangent it "
            "should add", "kernels/cotangent.cl", "const double w = (0.0 + half_cot[c.x]) + half_cot[c.y];",
            "const double w = (0.0 + half_cot[c.x]) - half_cot[c.y];", (T + "discretization/test_cotangent_rows.py", T + "discretization/test_assembly.py")),
-    Mutant("luma-weights", "red and green swapped in the BT.601 intensity", P + "io/mesh.py",
+    Mutant("luma-weights", "red and green swapped in the BT.601 intensity", P + "io/record.py",
            "LUMA = np.array([0.299, 0.587, 0.114])", "LUMA = np.array([0.587, 0.299, 0.114])",
            (T + "discretization/test_operators.py", T + "test_pipeline.py")),
     Mutant("emd-ground-distance", "EMD as the L1 distance of the histograms instead of their "

@@ -133,14 +133,14 @@ def test_the_door_contract_can_fail(tmp_path):
 
 # --------------------------------------------------------------------------- the walk of describe
 STAGES = {"io": 1, "discretization": 2, "spectral": 3, "signature": 4, "retrieval": 5}
-_RECORDS = ("MeshData", "Discretization", "Points")
+_RECORDS = ("InputRecord", "Discretization", "Points")
 
 
 def walk_of_describe(given, **options):
     """The modules ``describe(given)`` passes its input through, in order.
 
     A step is a call from one package module into another whose arguments hold the input, a
-    record made from it (:class:`MeshData`, :class:`Discretization`) or an array of such a
+    record made from it (:class:`InputRecord`, :class:`Discretization`) or an array of such a
     record (vertices, stiffness, mass, ...); property reads of a record are not steps.
     Consecutive steps in one module are one stay. Returns ``(stays, climbs)``: the module of
     each stay, and how often a stay goes back to a lower-numbered stage than the last one."""

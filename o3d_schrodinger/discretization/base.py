@@ -15,7 +15,7 @@ Builders
   operator of its local Delaunay triangulations, or a Gaussian ``K``-NN operator).
 
 Both take the checked record the door made (:func:`~o3d_schrodinger.io.read.read_input`,
-:class:`~o3d_schrodinger.io.mesh.MeshData`) and never read, check or repair an input
+:class:`~o3d_schrodinger.io.record.InputRecord`) and never read, check or repair an input
 (:func:`require_record`). The operators themselves are one module each:
 :mod:`~o3d_schrodinger.discretization.cotangent` (cotangent stiffness, lumped mass),
 :mod:`~o3d_schrodinger.discretization.belkin` (the paper's Gaussian one-ring) and the point
@@ -50,7 +50,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, InputRecord
 from o3d_schrodinger.discretization.operators import BANDWIDTH_RULES, MAX_EXPONENT, diffusivity
 
 __all__ = ["Discretization", "GradientNorm", "BuildOptions", "Discretizable", "require_record",
@@ -71,7 +71,7 @@ class Discretization:
 
     Attributes
     ----------
-    data : MeshData
+    data : InputRecord
         The checked input: ``vertices`` (the positions), ``colors``, ``vertex_map`` and
         ``inverse`` back to the caller's input, ``repairs``, ``defects`` (None for a point
         cloud) and ``source``. ``data.triangles`` is empty for a point cloud.
@@ -111,7 +111,7 @@ class Discretization:
         copies them.
     """
 
-    data: MeshData
+    data: InputRecord
     stiffness: sp.csr_matrix
     mass: np.ndarray | None
     vertex_area: np.ndarray
@@ -213,24 +213,24 @@ class BuildOptions:
         return {"operator": self.operator, "bandwidth": self.bandwidth, "backend": self.backend}
 
 
-def require_record(record, kind: str, who: str) -> MeshData:
+def require_record(record, kind: str, who: str) -> InputRecord:
     """``record`` when it is a checked input record of ``kind``; else a ``TypeError`` that says
     where records come from (a builder never reads or repairs an input itself).
 
     Parameters
     ----------
-    record : MeshData
+    record : InputRecord
     kind : {"mesh", "cloud"}
     who : str
         The builder's name, for the message.
 
     Returns
     -------
-    MeshData
+    InputRecord
     """
-    if not isinstance(record, MeshData) or not record.checked or record.kind != kind:
-        what = (f"a {record.kind} record" if isinstance(record, MeshData) and record.checked
-                else "a record built by hand" if isinstance(record, MeshData)
+    if not isinstance(record, InputRecord) or not record.checked or record.kind != kind:
+        what = (f"a {record.kind} record" if isinstance(record, InputRecord) and record.checked
+                else "a record built by hand" if isinstance(record, InputRecord)
                 else type(record).__name__)
         name = "mesh" if kind == "mesh" else "point cloud"
         raise TypeError(f"{who} takes the checked record of a {name} (o3d_schrodinger.io.read_input"

@@ -496,11 +496,11 @@ def point_discretization(record, *, operator: str = "cotangent", bandwidth="robu
     mesh's, so a cloud sampled from a surface gets that surface's spectrum; ``"belkin"`` the
     Gaussian ``K``-NN Laplacian of the module docstring (NumPy only). Components of the
     neighbour graph are dropped or kept as the checks do with a mesh's
-    (:meth:`~o3d_schrodinger.io.mesh.MeshData.subset`, one repair line).
+    (:meth:`~o3d_schrodinger.io.record.InputRecord.subset`, one repair line).
 
     Parameters
     ----------
-    record : MeshData
+    record : InputRecord
         Of kind ``"cloud"``, from :func:`~o3d_schrodinger.io.read.read_input` (or
         :func:`~o3d_schrodinger.io.cloud.as_points`).
     operator : {"cotangent", "belkin"}

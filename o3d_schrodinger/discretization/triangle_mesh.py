@@ -60,7 +60,7 @@ def mesh_discretization(record, *, operator: str = "cotangent", bandwidth="robus
 
     Parameters
     ----------
-    record : MeshData
+    record : InputRecord
         Of kind ``"mesh"``, from :func:`~o3d_schrodinger.io.read.read_input` (or
         :func:`~o3d_schrodinger.io.mesh.as_mesh`).
     operator : {"cotangent", "belkin"}

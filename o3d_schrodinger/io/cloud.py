@@ -2,7 +2,7 @@
 
 :func:`as_points` turns a point cloud (a file of points, a legacy or tensor Open3D
 ``PointCloud``, or ``(points[, colors])`` arrays) into the one input record every stage below
-reads, a :class:`~o3d_schrodinger.io.mesh.MeshData` of kind ``"cloud"`` (no triangles), with
+reads, a :class:`~o3d_schrodinger.io.record.InputRecord` of kind ``"cloud"`` (no triangles), with
 its colours, the input's normals (when it has them), the vertex map and the repairs made.
 :func:`is_point_cloud` tells a cloud from a mesh; :class:`Points` wraps a cloud with the options
 of its discretisation (``describe(Points(cloud, neighbors=8))``). The operator built on the
@@ -20,7 +20,7 @@ import numpy as np
 
 from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning
 from o3d_schrodinger.io.formats import holds_points, read_point_cloud_file
-from o3d_schrodinger.io.mesh import MeshData, check_colors, merge_duplicate_points
+from o3d_schrodinger.io.mesh import InputRecord, check_colors, merge_duplicate_points
 
 __all__ = ["is_point_cloud", "as_points", "input_normals", "Points"]
 
@@ -54,8 +54,8 @@ def is_point_cloud(obj) -> bool:
 
 
 def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors: int | None = None,
-              warn: bool = True) -> MeshData:
-    """A checked point cloud as a :class:`~o3d_schrodinger.io.mesh.MeshData` of kind ``"cloud"``.
+              warn: bool = True) -> InputRecord:
+    """A checked point cloud as a :class:`~o3d_schrodinger.io.record.InputRecord` of kind ``"cloud"``.
 
     Errors (``ValueError`` subclasses): wrong shapes, NaN/inf points, bad colours, fewer points
     than ``neighbors + 1`` or ``min_points``. Repair (one :class:`RepairWarning`): exact duplicate
@@ -77,7 +77,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
 
     Returns
     -------
-    MeshData
+    InputRecord
         ``p`` distinct points: ``vertices`` ``(p, 3)``, ``triangles`` ``(0, 3)``, ``inverse``
         ``(n,)``, ``kind="cloud"``; ``normals`` ``(p, 3)`` when the input carries normals
         (an Open3D cloud's, or a non-PLY file's as Open3D reads it), else None.
@@ -132,7 +132,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
     vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
     normals = given[vertex_map] if given is not None and len(given) == n0 else None
-    return MeshData(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
+    return InputRecord(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
                     vertex_map=vertex_map, n_input_vertices=n0, repairs=tuple(repairs),
                     source=source, components=1, inverse=inverse, kind="cloud", normals=normals,
                     checked=True)

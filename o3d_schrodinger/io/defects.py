@@ -3,7 +3,7 @@
 The one-ring operator and the texture gradient are defined triangle by triangle, so none of
 these defects stops the pipeline; they are counted so that a user can see why a signature looks
 odd. :func:`mesh_defects` returns plain integers (JSON-able), which
-:func:`~o3d_schrodinger.io.mesh.check_mesh` stores in ``MeshData.defects`` and logs, and
+:func:`~o3d_schrodinger.io.mesh.check_mesh` stores in ``InputRecord.defects`` and logs, and
 :func:`~o3d_schrodinger.pipeline.describe` copies into ``params["defects"]``.
 """
 

@@ -3,7 +3,7 @@
 With ``meshfile.py`` (files), ``pointcloud.py`` and ``uvtexture.py`` this is the Open3D edge:
 nothing downstream sees an Open3D object. The caller's mesh is never modified:
 every repair happens on a copy, with one summary :class:`~o3d_schrodinger.errors.RepairWarning`
-per repair and ``MeshData.vertex_map`` pointing each kept vertex back to the input.
+per repair and ``InputRecord.vertex_map`` pointing each kept vertex back to the input.
 
 Intensity rule
 --------------
@@ -22,17 +22,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from o3d_schrodinger.io.defects import mesh_defects
+from o3d_schrodinger.io.record import LUMA, InputRecord, intensity_from_colors, moved_record
 from o3d_schrodinger.io.checks import validate_arrays
 from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, RepairWarning
 from o3d_schrodinger.io.formats import read_mesh, read_mesh_file
 from o3d_schrodinger.io.meshfile import native_output_captured
 
-__all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
+__all__ = ["InputRecord", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
            "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
            "merge_duplicate_points", "components_to_keep"]
 
 log = logging.getLogger(__name__)
-LUMA = np.array([0.299, 0.587, 0.114])
 #: A triangle is degenerate when its area is below this fraction of its longest edge squared.
 DEGENERATE_RELATIVE_AREA = 1e-12
 
@@ -42,136 +42,19 @@ DEGENERATE_RELATIVE_AREA = 1e-12
 MIN_COMPONENT = 0.05
 
 
-@dataclass(frozen=True)
-class MeshData:
-    """The input record: a checked triangle mesh or point cloud as plain arrays.
-
-    Made at the door (:func:`~o3d_schrodinger.io.read.read_input`, :func:`as_mesh`,
-    :func:`~o3d_schrodinger.io.cloud.as_points`) and read by every stage below: no module under
-    ``io`` reads a file, checks an Open3D type or repairs an input.
-
-    Attributes
-    ----------
-    vertices : (n, 3) float64
-    triangles : (m, 3) int32, every index in ``[0, n)``, no degenerate or repeated triangle.
-    colors : (n, 3) float64 in [0, 1], or None
-    vertex_map : (n,) int64
-        Index in the caller's input of each vertex kept here.
-    n_input_vertices : int
-    repairs : tuple of str
-        One line per repair made on the copy.
-    source : str
-        File name or a description of the input.
-    components : int
-        Connected components kept.
-    inverse : (n_input_vertices,) int64, or None
-        Index here of each input vertex (merged duplicates share one), -1 where a repair
-        dropped it; None when ``vertex_map`` alone maps back (nothing merged or dropped).
-    defects : dict of int, or None
-        The accepted topological defects (:func:`~o3d_schrodinger.io.defects.mesh_defects`) of a
-        triangle mesh; None for a point cloud.
-    kind : {"mesh", "cloud"}
-        A triangle mesh, or a point cloud (``triangles`` empty).
-    normals : (n, 3) float64, or None
-        A point cloud's own normals, one per point kept (None when the input has none).
-    checked : bool
-        Made by the checks (False for a record built by hand: :func:`as_mesh` checks it again).
-    """
-
-    vertices: np.ndarray
-    triangles: np.ndarray
-    colors: np.ndarray | None
-    vertex_map: np.ndarray
-    n_input_vertices: int
-    repairs: tuple = ()
-    source: str = "<array>"
-    components: int = 1
-    inverse: np.ndarray | None = None
-    defects: dict | None = None
-    kind: str = "mesh"
-    normals: np.ndarray | None = None
-    checked: bool = field(default=False, repr=False, compare=False)
-
-    @property
-    def n(self) -> int:
-        return int(self.vertices.shape[0])
-
-    @property
-    def intensity(self) -> np.ndarray | None:
-        return None if self.colors is None else intensity_from_colors(self.colors)
-
-    def to_input(self, values, fill=np.nan):
-        """Scatter a per-vertex array back onto the caller's vertices (``fill`` where dropped).
-
-        Merged duplicates all receive the merged vertex's value."""
-        values = np.asarray(values)
-        out = np.full((self.n_input_vertices,) + values.shape[1:], fill, dtype=np.result_type(values, float))
-        inverse = self.inverse
-        if inverse is None:
-            out[self.vertex_map] = values
-        else:
-            ok = inverse >= 0
-            out[ok] = values[inverse[ok]]
-        return out
-
-    def subset(self, keep, repair: str) -> "MeshData":
-        """The points ``keep`` of a point cloud's record, with the repair line added (the
-        discretisation drops the components of its neighbour graph this way).
-
-        Parameters
-        ----------
-        keep : (p,) int
-            Indices of the points kept, ascending.
-        repair : str
-            What was dropped and why (warned as a :class:`RepairWarning` and logged).
-        """
-        if self.kind != "cloud":
-            raise ValueError("subset() is for a point cloud's record (a mesh's components are "
-                             "dropped by the checks)")
-        keep = np.asarray(keep, dtype=np.int64)
-        new_index = np.full(self.n, -1)
-        new_index[keep] = np.arange(keep.size)
-        inverse = np.where(self.inverse >= 0, new_index[self.inverse], -1)
-        warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=4)
-        log.info("%s: %s", self.source, repair)
-        return MeshData(vertices=self.vertices[keep], triangles=self.triangles,
-                        colors=None if self.colors is None else self.colors[keep],
-                        vertex_map=self.vertex_map[keep], n_input_vertices=self.n_input_vertices,
-                        repairs=self.repairs + (repair,), source=self.source, components=1,
-                        inverse=inverse, kind="cloud",
-                        normals=None if self.normals is None else self.normals[keep],
-                        checked=self.checked)
-
-
-def intensity_from_colors(colors) -> np.ndarray:
-    """BT.601 luma of ``(n, 3)`` colours in ``[0, 1]``.
-
-    Parameters
-    ----------
-    colors : (n, 3) array_like of float
-        RGB in ``[0, 1]`` (not checked here).
-
-    Returns
-    -------
-    (n,) float64
-        ``0.299 R + 0.587 G + 0.114 B`` (:data:`LUMA`).
-    """
-    return np.asarray(colors, dtype=np.float64) @ LUMA
-
-
 # --------------------------------------------------------------------------- checks and repairs
 def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_largest: bool = False,
-            min_component: float = 0.0, warn: bool = True) -> MeshData:
+            min_component: float = 0.0, warn: bool = True) -> InputRecord:
     """Turn an Open3D ``TriangleMesh``, a mesh file path, a ``(vertices, triangles[, colors])``
-    tuple or a :class:`MeshData` into a checked :class:`MeshData`.
+    tuple or a :class:`InputRecord` into a checked :class:`InputRecord`.
 
     See :func:`check_mesh` for the checks and repairs.
 
     Parameters
     ----------
-    obj : TriangleMesh (legacy or tensor), str, os.PathLike, tuple or MeshData
+    obj : TriangleMesh (legacy or tensor), str, os.PathLike, tuple or InputRecord
         The input: an ``open3d.geometry.TriangleMesh``, an ``open3d.t.geometry.TriangleMesh``,
-        a mesh file path, arrays or a :class:`MeshData`. A tuple is ``(vertices, triangles)`` or
+        a mesh file path, arrays or a :class:`InputRecord`. A tuple is ``(vertices, triangles)`` or
         ``(vertices, triangles, colors)`` with ``(n, 3)`` float vertices, ``(m, 3)`` int
         triangles and ``(n, 3)`` colours in ``[0, 1]``. A legacy mesh without vertex colours but
         with a UV texture gets its colours from the texture image.
@@ -188,7 +71,7 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
 
     Returns
     -------
-    MeshData
+    InputRecord
 
     Raises
     ------
@@ -199,7 +82,7 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     InvalidMeshError, InvalidTextureError
         Arrays or colours that fail the checks of :func:`check_mesh`.
     """
-    if isinstance(obj, MeshData):
+    if isinstance(obj, InputRecord):
         if obj.kind == "cloud":
             raise TypeError(f"{obj.source}: a point cloud's record, not a mesh (read_input takes "
                             "either)")
@@ -265,8 +148,8 @@ def _rescale_extreme(v, repairs):
     return (v - centre) / size
 
 
-def _recheck(md: MeshData, **checks) -> MeshData:
-    """A :class:`MeshData` built by hand goes through :func:`check_mesh` like any input; the
+def _recheck(md: InputRecord, **checks) -> InputRecord:
+    """A :class:`InputRecord` built by hand goes through :func:`check_mesh` like any input; the
     result maps back to ``md``'s own input (``vertex_map`` and ``to_input`` composed)."""
     again = check_mesh(md.vertices, md.triangles, md.colors, source=md.source, **checks)
     old_inverse = md.inverse
@@ -276,7 +159,7 @@ def _recheck(md: MeshData, **checks) -> MeshData:
     new_inverse = again.inverse
     inverse = np.where(old_inverse >= 0, new_inverse[np.clip(old_inverse, 0, None)], -1)
     vertex_map = np.asarray(md.vertex_map, dtype=np.int64)[again.vertex_map]
-    return MeshData(vertices=again.vertices, triangles=again.triangles, colors=again.colors,
+    return InputRecord(vertices=again.vertices, triangles=again.triangles, colors=again.colors,
                     vertex_map=vertex_map, n_input_vertices=md.n_input_vertices,
                     repairs=tuple(md.repairs) + again.repairs, source=md.source,
                     components=again.components, inverse=inverse, defects=again.defects,
@@ -285,7 +168,7 @@ def _recheck(md: MeshData, **checks) -> MeshData:
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
                keep_largest=False, min_component=0.0, source="<array>", warn=True,
-               uv_seams=False) -> MeshData:
+               uv_seams=False) -> InputRecord:
     """Check arrays and repair a copy.
 
     Parameters
@@ -309,7 +192,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
 
     Returns
     -------
-    MeshData
+    InputRecord
 
     Notes
     -----
@@ -322,7 +205,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     than ``min_component`` times the total area (floating fragments of a scan) are dropped with
     one repair warning. Non-manifold edges and
     vertices, holes and inconsistently oriented triangles are accepted: counted by
-    :func:`~o3d_schrodinger.io.defects.mesh_defects` into ``MeshData.defects`` and logged.
+    :func:`~o3d_schrodinger.io.defects.mesh_defects` into ``InputRecord.defects`` and logged.
     """
     tag = f"{source}: " if source != "<array>" else ""
     v, t = validate_arrays(vertices, triangles, source=source)
@@ -357,7 +240,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     if any(defects.values()):
         log.info("%saccepted with defects: %s", tag,
                  ", ".join(f"{count} {name.replace('_', ' ')}" for name, count in defects.items() if count))
-    return MeshData(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
+    return InputRecord(vertices=v, triangles=t.astype(np.int32), colors=c, vertex_map=vertex_map,
                     n_input_vertices=n0, repairs=tuple(repairs), source=source, components=ncomp,
                     inverse=inverse, defects=defects, checked=True)
 
@@ -670,3 +553,10 @@ def connected_components(triangles, n):
     cols = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
     g = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
     return cc(g, directed=False)
+
+
+def __getattr__(name):
+    """``MeshData``, the record's old name, announces its move (it holds point clouds too)."""
+    if name == "MeshData":
+        return moved_record()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -5,13 +5,13 @@
 :mod:`~o3d_schrodinger.io.meshfile`, point files through :mod:`~o3d_schrodinger.io.cloud`),
 takes Open3D's legacy and tensor geometries and plain arrays, samples UV textures into vertex
 colours, checks everything, makes and reports the repairs, and returns one
-:class:`~o3d_schrodinger.io.mesh.MeshData` record. The stages below read only that record.
+:class:`~o3d_schrodinger.io.record.InputRecord` record. The stages below read only that record.
 """
 
 from __future__ import annotations
 
 from o3d_schrodinger.io.cloud import as_points, is_point_cloud
-from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData, as_mesh, check_colors
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, InputRecord, as_mesh, check_colors
 
 __all__ = ["read_input"]
 
@@ -19,12 +19,12 @@ __all__ = ["read_input"]
 def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
                keep_largest: bool = False, min_component: float = MIN_COMPONENT,
                neighbors: int | None = None, kind: str | None = None,
-               warn: bool = True) -> MeshData:
+               warn: bool = True) -> InputRecord:
     """The checked, repaired record of a mesh or point cloud.
 
     Parameters
     ----------
-    obj : path, open3d geometry (legacy or tensor ``TriangleMesh`` / ``PointCloud``), tuple or MeshData
+    obj : path, open3d geometry (legacy or tensor ``TriangleMesh`` / ``PointCloud``), tuple or InputRecord
         A mesh file or a point file (a PLY without faces is a cloud), ``(vertices, triangles[,
         colors])`` or ``(points[, colors])`` arrays, or a record (a mesh's is checked again
         with these options; a cloud's is returned as it is).
@@ -47,7 +47,7 @@ def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
 
     Returns
     -------
-    MeshData
+    InputRecord
         ``kind`` ``"mesh"`` or ``"cloud"``.
 
     Raises
@@ -57,10 +57,10 @@ def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
     """
     if kind not in (None, "mesh", "cloud"):
         raise ValueError(f"kind must be 'mesh', 'cloud' or None, got {kind!r}")
-    if isinstance(obj, MeshData) and obj.kind == "cloud":
+    if isinstance(obj, InputRecord) and obj.kind == "cloud":
         check_colors(obj.colors, obj.n, f"{obj.source}: ", need_colors)  # the same error
         return obj
-    if kind == "cloud" or (kind is None and not isinstance(obj, MeshData) and is_point_cloud(obj)):
+    if kind == "cloud" or (kind is None and not isinstance(obj, InputRecord) and is_point_cloud(obj)):
         return as_points(obj, need_colors=need_colors, min_points=min_vertices,
                          neighbors=neighbors, warn=warn)
     return as_mesh(obj, need_colors=need_colors, min_vertices=min_vertices,

@@ -124,14 +124,14 @@ def test_gaussian_bandwidth_rule():
 def test_builders_take_only_the_door_s_records(striped):
     """Reading, checking and repairing happen once, in io: a builder given a raw input, a
     record built by hand or a record of the other kind says where records come from."""
-    from o3d_schrodinger.io.mesh import MeshData
+    from o3d_schrodinger.io.mesh import InputRecord
 
     v, t, c = striped
     with pytest.raises(TypeError, match="read_input"):
         mesh_discretization((v, t, c), backend="numpy")
     with pytest.raises(TypeError, match="read_input"):
         point_discretization((v, c), backend="numpy")
-    by_hand = MeshData(vertices=v, triangles=t, colors=c, vertex_map=np.arange(len(v)),
+    by_hand = InputRecord(vertices=v, triangles=t, colors=c, vertex_map=np.arange(len(v)),
                        n_input_vertices=len(v))
     with pytest.raises(TypeError, match="built by hand"):
         mesh_discretization(by_hand, backend="numpy")

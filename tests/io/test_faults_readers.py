@@ -15,7 +15,7 @@ from o3d_schrodinger import compare, describe
 from o3d_schrodinger.signature.emd import emd
 from o3d_schrodinger.errors import (InvalidHistogramError, InvalidMeshError, InvalidTextureError,
                                     MeshFileError, RepairWarning)
-from o3d_schrodinger.io.mesh import MeshData, as_mesh, check_mesh
+from o3d_schrodinger.io.mesh import InputRecord, as_mesh, check_mesh
 from o3d_schrodinger.io.formats import read_mesh_file
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -133,10 +133,10 @@ def test_colour_hints_clipping_and_counts():
         as_mesh(tm, need_colors=True)
 
 
-# ---------------------------------------------------------------- 7. MeshData is checked
+# ---------------------------------------------------------------- 7. InputRecord is checked
 def test_meshdata_input_is_validated_like_any_other():
     v, f = icosphere(2)
-    bare = MeshData(vertices=v, triangles=f.astype(np.int32), colors=None,
+    bare = InputRecord(vertices=v, triangles=f.astype(np.int32), colors=None,
                     vertex_map=np.arange(len(v)), n_input_vertices=len(v))
     with pytest.raises(InvalidTextureError, match="no vertex colours"):
         describe(bare, **FAST)
@@ -144,7 +144,7 @@ def test_meshdata_input_is_validated_like_any_other():
         as_mesh(bare, min_vertices=200)
     vv = np.vstack([v, v + 5.0])                       # two components, map composed back
     ff = np.vstack([f, f + len(v)]).astype(np.int32)
-    two = MeshData(vertices=vv, triangles=ff, colors=np.full((len(vv), 3), 0.5),
+    two = InputRecord(vertices=vv, triangles=ff, colors=np.full((len(vv), 3), 0.5),
                    vertex_map=np.arange(len(vv)) + 3, n_input_vertices=len(vv) + 3)
     with pytest.warns(RepairWarning, match="kept the largest of 2"):
         md = as_mesh(two, keep_largest=True)

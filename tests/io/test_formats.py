@@ -125,3 +125,17 @@ def test_a_folder_of_clouds_and_a_mesh_is_evaluated_and_indexed_whole(tmp_path, 
     assert code == 0, err
     ranked = json.loads(out)["results"]
     assert ranked[0]["file"].endswith("b.xyz") and ranked[0]["distance"] == pytest.approx(0, abs=1e-9)
+
+
+def test_the_records_old_name_announces_its_move():
+    """``MeshData`` (version 0.1) is now ``InputRecord``: the old name still gives the class,
+    with a FutureWarning that says so (as scikit-image announces its moves)."""
+    import o3d_schrodinger
+    import o3d_schrodinger.io.mesh as mesh
+    from o3d_schrodinger.io.record import InputRecord
+
+    for module in (o3d_schrodinger, mesh):
+        with pytest.warns(FutureWarning, match="MeshData is now InputRecord"):
+            assert module.MeshData is InputRecord
+    with pytest.raises(AttributeError):
+        mesh.NoSuchName
