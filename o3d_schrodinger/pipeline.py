@@ -140,7 +140,7 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         the operator without potential.
     bandwidth : {"robust", "paper"} or float
         Gaussian bandwidth of ``operator="belkin"``, see
-        :func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`; ignored by the cotangent
+        :func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth`; ignored by the cotangent
         operator.
     t0, alpha0, beta0 : float
         Dimensionless time (of the distances, in ``1 / lambda_u``), potential strength (in

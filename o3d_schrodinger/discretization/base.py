@@ -27,21 +27,11 @@ A third representation (voxels, an implicit surface) is one new module: a builde
 ``discretize(options, clock)`` method (:class:`Discretizable`). ``describe(that_input, ...)``
 (or ``describe(that_discretization, ...)``) then runs every later stage unchanged and records
 the same ``params``.
-
-Bandwidth rule of the Gaussian operators
-----------------------------------------
-:func:`gaussian_bandwidth` is the one parser of the ``bandwidth`` option for meshes and point
-clouds: ``"robust"`` is ``s = max(h^2, l^2 / (4 MAX_EXPONENT))`` with ``h`` the
-discretisation's spacing (a mesh's median edge, a point cloud's median spacing) and ``l`` the
-longest edge whose weight ``exp(-l^2 / (4 s))`` must stay above ``exp(-MAX_EXPONENT)`` (a
-mesh's longest edge; a point cloud floors no edge, so there ``s = h^2``); ``"paper"`` is
-``s = h / 5`` (Iglesias & Kimmel's rule, not scale-aware); a number is used as given.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Mapping, Protocol, runtime_checkable
@@ -51,10 +41,9 @@ import scipy.sparse as sp
 
 from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.io.mesh import MIN_COMPONENT, InputRecord
-from o3d_schrodinger.discretization.operators import BANDWIDTH_RULES, MAX_EXPONENT, diffusivity
+from o3d_schrodinger.discretization.operators import diffusivity
 
 __all__ = ["Discretization", "GradientNorm", "BuildOptions", "Discretizable", "require_record",
-           "gaussian_bandwidth",
            "bandwidth_rule_name"]
 
 
@@ -179,7 +168,8 @@ class BuildOptions:
     operator : str
         ``"cotangent"`` or ``"belkin"`` for the built-in builders.
     bandwidth : {"robust", "paper"} or float
-        Of a Gaussian operator (:func:`gaussian_bandwidth`).
+        Of a Gaussian operator
+        (:func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth`).
     backend : {"auto", "opencl", "numpy"}
     need_colors : bool
         Raise when the input has no colours (every potential but ``"none"`` needs them).
@@ -244,46 +234,6 @@ class Discretizable(Protocol):
 
     def discretize(self, options: BuildOptions, clock=None) -> Discretization:
         """The discretisation, with ``clock.lap`` called after the input stages (optional)."""
-
-
-def gaussian_bandwidth(rule, spacing: float, longest: float = 0.0) -> float:
-    """The bandwidth ``s`` of a Gaussian operator (a squared length), by the module's rule.
-
-    Parameters
-    ----------
-    rule : {"robust", "paper"} or float
-    spacing : float
-        ``h``: the median edge of a mesh, the median spacing of a point cloud.
-    longest : float
-        ``l``: the longest edge whose Gaussian weight ``"robust"`` keeps above
-        ``exp(-MAX_EXPONENT)`` (0: none).
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ValueError
-        An unknown rule, or a number that is not positive and finite.
-
-    Examples
-    --------
-    >>> gaussian_bandwidth("robust", 0.5), gaussian_bandwidth("paper", 0.5)
-    (0.25, 0.1)
-    >>> gaussian_bandwidth("robust", 0.5, longest=4.0)
-    1.0
-    """
-    if isinstance(rule, numbers.Real) and not isinstance(rule, bool):
-        s = float(rule)
-        if not (s > 0 and math.isfinite(s)):
-            raise ValueError(f"bandwidth must be a positive finite number, got {rule!r}")
-        return s
-    if rule == "robust":
-        return max(spacing * spacing, longest ** 2 / (4.0 * MAX_EXPONENT))
-    if rule == "paper":
-        return spacing / 5.0
-    raise ValueError(f"bandwidth rule must be one of {BANDWIDTH_RULES} or a number, got {rule!r}")
 
 
 def bandwidth_rule_name(rule) -> str:

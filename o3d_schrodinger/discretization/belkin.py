@@ -5,6 +5,15 @@ by :func:`~o3d_schrodinger.discretization.measures.diffusivity`.
 A standard eigenproblem (no mass), kept to reproduce Iglesias & Kimmel; it is not a consistent
 discretisation on irregular meshes (its spectrum follows the triangle sizes).
 
+Bandwidth rule of the Gaussian operators
+----------------------------------------
+:func:`gaussian_bandwidth` is the one rule of the ``bandwidth`` option for meshes and point
+clouds: ``"robust"`` is ``s = max(h^2, l^2 / (4 MAX_EXPONENT))`` with ``h`` the
+discretisation's spacing (a mesh's median edge, a point cloud's median spacing) and ``l`` the
+longest edge whose weight ``exp(-l^2 / (4 s))`` must stay above ``exp(-MAX_EXPONENT)`` (a
+mesh's longest edge; a point cloud floors no edge, so there ``s = h^2``); ``"paper"`` is
+``s = h / 5`` (Iglesias & Kimmel's rule, not scale-aware); a number is used as given.
+
 References
 ----------
 R. Iglesias, R. Kimmel, "Schrodinger Diffusion for Shape Analysis with Texture", ECCV 2012
@@ -14,6 +23,7 @@ workshops. M. Belkin, J. Sun, Y. Wang, "Discrete Laplace operator on meshed surf
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 import scipy.sparse as sp
@@ -25,8 +35,8 @@ from o3d_schrodinger.discretization.opencl import get_context, launch, resolve_b
 from o3d_schrodinger.discretization.measures import edge_lengths, triangle_areas
 from o3d_schrodinger.discretization.topology import Topology
 
-__all__ = ["BANDWIDTH_RULES", "MAX_EXPONENT", "bandwidth", "portable_exp", "laplacian",
-           "schrodinger_operator"]
+__all__ = ["BANDWIDTH_RULES", "MAX_EXPONENT", "gaussian_bandwidth", "bandwidth", "portable_exp",
+           "laplacian", "schrodinger_operator"]
 
 
 BANDWIDTH_RULES = ("robust", "paper")
@@ -66,18 +76,50 @@ def bandwidth(vertices: np.ndarray, triangles: np.ndarray, rule="robust", *,
     ValueError
         An unknown rule, or a number that is not positive and finite.
     """
-    if isinstance(rule, (int, float)) and not isinstance(rule, bool):
+    if rule in BANDWIDTH_RULES:
+        if lengths is None:
+            lengths = edge_lengths(vertices, triangles)
+        return gaussian_bandwidth(rule, float(np.median(lengths)), float(lengths.max()))
+    return gaussian_bandwidth(rule, 0.0)        # a number, used as given (or the error)
+
+
+def gaussian_bandwidth(rule, spacing: float, longest: float = 0.0) -> float:
+    """The bandwidth ``s`` of a Gaussian operator (a squared length), by the module's rule.
+
+    Parameters
+    ----------
+    rule : {"robust", "paper"} or float
+    spacing : float
+        ``h``: the median edge of a mesh, the median spacing of a point cloud.
+    longest : float
+        ``l``: the longest edge whose Gaussian weight ``"robust"`` keeps above
+        ``exp(-MAX_EXPONENT)`` (0: none).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        An unknown rule, or a number that is not positive and finite.
+
+    Examples
+    --------
+    >>> gaussian_bandwidth("robust", 0.5), gaussian_bandwidth("paper", 0.5)
+    (0.25, 0.1)
+    >>> gaussian_bandwidth("robust", 0.5, longest=4.0)
+    1.0
+    """
+    if isinstance(rule, numbers.Real) and not isinstance(rule, bool):
         s = float(rule)
         if not (s > 0 and math.isfinite(s)):
             raise ValueError(f"bandwidth must be a positive finite number, got {rule!r}")
         return s
-    if lengths is None:
-        lengths = edge_lengths(vertices, triangles)
-    h = float(np.median(lengths))
-    if rule == "paper":
-        return h / 5.0
     if rule == "robust":
-        return max(h * h, float(lengths.max()) ** 2 / (4.0 * MAX_EXPONENT))
+        return max(spacing * spacing, longest ** 2 / (4.0 * MAX_EXPONENT))
+    if rule == "paper":
+        return spacing / 5.0
     raise ValueError(f"bandwidth rule must be one of {BANDWIDTH_RULES} or a number, got {rule!r}")
 
 

@@ -17,7 +17,7 @@ graph (``i ~ j`` when either is among the other's ``K`` nearest) the weights are
 
 symmetric and positive semi-definite, the analogue of the mesh operator's
 ``sum_tau A(tau) / 3 exp(-|v_i - v_j|^2 / (4 s))``. The bandwidth is the rule of
-:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth` with ``h`` the median spacing (the
+:func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth` with ``h`` the median spacing (the
 median edge on a mesh) and no edge floor: ``"robust"`` is ``s = h^2``, ``"paper"`` is ``h / 5``.
 The eigenvalue unit is ``kappa / area`` (``kappa`` measured by
 :func:`~o3d_schrodinger.discretization.operators.diffusivity`, ``area = sum a_i``), ``beta = beta0 * h``: the
@@ -46,7 +46,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_name,
-                                                 gaussian_bandwidth, require_record)
+                                                 require_record)
+from o3d_schrodinger.discretization.belkin import gaussian_bandwidth
 from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidMeshError
 from o3d_schrodinger.io.mesh import MIN_COMPONENT, components_to_keep
 from o3d_schrodinger.io.meshfile import native_output_captured
@@ -505,7 +506,7 @@ def point_discretization(record, *, operator: str = "cotangent", bandwidth="robu
         :func:`~o3d_schrodinger.io.cloud.as_points`).
     operator : {"cotangent", "belkin"}
     bandwidth : {"robust", "paper"} or float
-        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`
+        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth`
         with the median spacing).
     backend : {"auto", "opencl", "numpy"}
         Of the cotangent operator and its gradient (Belkin's is NumPy only).

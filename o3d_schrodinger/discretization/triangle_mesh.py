@@ -17,7 +17,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_name,
-                                                 gaussian_bandwidth, require_record)
+                                                 require_record)
+from o3d_schrodinger.discretization.belkin import gaussian_bandwidth
 from o3d_schrodinger.io.mesh import MIN_COMPONENT
 from o3d_schrodinger.discretization.opencl import resolve_backend
 from o3d_schrodinger.discretization.operators import (OPERATORS, cotangent_laplacian,
@@ -65,7 +66,7 @@ def mesh_discretization(record, *, operator: str = "cotangent", bandwidth="robus
         :func:`~o3d_schrodinger.io.mesh.as_mesh`).
     operator : {"cotangent", "belkin"}
     bandwidth : {"robust", "paper"} or float
-        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`).
+        Of ``operator="belkin"`` (:func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth`).
     backend : {"auto", "opencl", "numpy"}
     min_component : float
         The fraction the door dropped components under, recorded in ``record``.
@@ -117,7 +118,7 @@ def triangle_operator(vertices, triangles, *, operator="cotangent", bandwidth="r
     triangles : (m, 3) int
     operator : {"cotangent", "belkin"}
     bandwidth : {"robust", "paper"} or float
-        Of ``"belkin"``, by :func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth` with the
+        Of ``"belkin"``, by :func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth` with the
         median and the longest edge.
     backend : {"auto", "opencl", "numpy"}
     topology : Topology, optional

@@ -9,8 +9,8 @@ import pytest
 
 from conftest import icosphere, striped_colors
 from o3d_schrodinger import describe
-from o3d_schrodinger.discretization.base import (BuildOptions, Discretizable, Discretization,
-                                                 gaussian_bandwidth)
+from o3d_schrodinger.discretization.base import BuildOptions, Discretizable, Discretization
+from o3d_schrodinger.discretization.belkin import gaussian_bandwidth
 from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError
 from o3d_schrodinger.pipeline import describe_points, discretize
 from o3d_schrodinger.discretization.pointcloud import point_discretization
