@@ -33,7 +33,7 @@ from o3d_schrodinger.signature.kinds import DEFAULT_SIGNATURE, KINDS, SIGNATURES
 from o3d_schrodinger.spectral.spectrum import solver_threads
 
 __all__ = ["Parameter", "PARAMETERS", "DEFAULTS", "T0", "ALPHA0", "BETA0", "SMOOTHING0",
-           "TEXTURE_SCALE", "resolve", "signature_options", "differences", "mismatches",
+           "TEXTURE_SCALE", "resolve", "signature_options", "key_options", "differences", "mismatches",
            "options_of", "check_comparable", "add_arguments", "from_arguments", "parameter",
            "used", "Options", "resolve_options"]
 
@@ -346,22 +346,45 @@ def signature_options(options: dict) -> dict:
     return {p.name: full[p.name] for p in PARAMETERS if p.signature and p.used(full)}
 
 
-def differences(a: dict, b: dict) -> list[tuple]:
+def key_options(options: dict) -> dict:
+    """Every option that can shape a signature (:attr:`Parameter.signature`), resolved, whether
+    these ``options`` read it or not: what the cache key of a signature and the identity of an
+    index are made of (so an index keeps the parameters it was built with, all of them).
+
+    Parameters
+    ----------
+    options : dict
+        Options (resolved or not).
+
+    Returns
+    -------
+    dict
+    """
+    full = resolve({k: v for k, v in options.items() if k in _BY_NAME})
+    return {p.name: full[p.name] for p in PARAMETERS if p.signature}
+
+
+def differences(a: dict, b: dict, *, unread: bool = False) -> list[tuple]:
     """``[(name, value in a, value in b), ...]``: the options in which two option sets make
     signatures that cannot be compared (:func:`signature_options`; ``"(not used)"`` where one
-    set does not read the option), in the table's order. The one rule of "what differs": the
-    cache key, :func:`mismatches` and the index's refusal all follow it.
+    set does not read the option), in the table's order; with ``unread``, every option that can
+    shape a signature (:func:`key_options`: what differs between two cache keys or indexes).
+    The one rule of "what differs": :func:`mismatches`, the cache key and the index's refusal
+    all follow it.
 
     Parameters
     ----------
     a, b : dict
         Options (resolved or not).
+    unread : bool
+        Also the options neither set reads.
 
     Returns
     -------
     list of (str, object, object)
     """
-    sa, sb = signature_options(a), signature_options(b)
+    which = key_options if unread else signature_options
+    sa, sb = which(a), which(b)
     out = []
     for name in sorted(set(sa) | set(sb), key=list(_BY_NAME).index):
         va, vb = sa.get(name, "(not used)"), sb.get(name, "(not used)")

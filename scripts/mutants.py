@@ -133,8 +133,8 @@ MUTANTS = (
            (T + "spectral/test_spectrum.py",)),
     Mutant("texture-scale-not-in-key", "texture_scale left out of the cache key: a second run "
            "with another texture_scale reads the first run's signature", P + "retrieval/storing/keys.py",
-           "    return signature_options(params)",
-           '    return {k: v for k, v in signature_options(params).items() if k != "texture_scale"}',
+           "    return key_options(params)",
+           '    return {k: v for k, v in key_options(params).items() if k != "texture_scale"}',
            (T + "test_tables.py::test_every_option_that_changes_a_signature_changes_its_cache_key",)),
     Mutant("parts-survival-before-colour", "the parts signature storing its survival part before "
            "its colour part", P + "signature/parts.py",

@@ -14,8 +14,7 @@ import o3d_schrodinger as o3s
 from conftest import icosphere, striped_colors
 from o3d_schrodinger.discretization.belkin import BANDWIDTH_RULES
 from o3d_schrodinger.discretization.potentials import POTENTIALS, TABLE, potential
-from o3d_schrodinger.parameters import (DEFAULTS, PARAMETERS, mismatches, resolve,
-                                        signature_options, used)
+from o3d_schrodinger.parameters import DEFAULTS, PARAMETERS, mismatches, resolve, used
 from o3d_schrodinger.pipeline import describe, describe_each
 from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.signature.kinds import KINDS, record_keys
@@ -79,9 +78,8 @@ def test_every_kind_through_describe_and_its_distance(surface, name):
     assert all(d.params[key] is not None for key in kind.record_keys)
     parts = kind.parts(options)
     if parts is not None:                          # the named slices tile the signature
-        ends = [(sl.start, sl.stop) for sl in parts.values()]
-        assert ends[0][0] == 0 and ends[-1][1] == d.signature.size
-        assert all(a[1] == b[0] for a, b in zip(ends, ends[1:]))
+        ranges = [range(d.signature.size)[sl] for sl in parts.values()]
+        assert [i for r in ranges for i in r] == list(range(d.signature.size))
     other = _quiet(describe, surface[:2] + (surface[2][::-1],), signature=name, **SMALL)
     H = np.stack([d.signature, other.signature])
     D = kind.matrix(H, bins=options["bins"])
@@ -161,8 +159,8 @@ def test_every_option_that_changes_a_signature_changes_its_cache_key(surface):
                 changed.add(p.name)
                 assert params_key(opts) != params_key(base), (p.name, context)
                 assert mismatches(base, opts), (p.name, context)
-            if params_key(opts) != params_key(base):
-                assert p.name in signature_options(opts) or p.name in signature_options(base)
+            if params_key(opts) != params_key(base):       # the key holds what can shape one
+                assert p.signature, (p.name, context)
     # not vacuous: each option that shapes a signature did so somewhere (a one-component
     # sphere keeps its components whatever min_component and keep_largest say)
     assert changed == {p.name for p in PARAMETERS if p.signature} - {"min_component",

@@ -36,7 +36,7 @@ class BothKind(Kind):
 
     def parts(self, options):
         bins = HISTOGRAM.length(options)
-        return {"histogram": slice(0, bins), "spectrum": slice(bins, self.length(options))}
+        return {"histogram": slice(0, bins), "spectrum": slice(bins, None)}
 
     def compute(self, ctx):
         hist, record = HISTOGRAM.compute(ctx)

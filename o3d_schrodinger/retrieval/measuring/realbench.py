@@ -126,9 +126,9 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
     -------
     dict
         ``{"file", "seconds", "signatures": {copy: {(kind, potential): signature}},
-        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}, "options"}``,
-        ``kind`` one of :data:`DESCRIBED`, ``options`` the resolved describe options (but
-        ``signature`` and ``potential``).
+        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}, "bins",
+        "options"}``, ``kind`` one of :data:`DESCRIBED`, ``options`` the resolved describe
+        options (but ``signature`` and ``potential``).
     """
     from o3d_schrodinger.pipeline import Points, describe_each
     from o3d_schrodinger.retrieval.measuring.baselines import baseline_descriptors
@@ -141,8 +141,9 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
         inputs = {"original": str(path), "decimated": _arrays(dec), "cloud": Points(cloud)}
         sets = [dict(params, signature=s, potential=p) for p in POTENTIALS_RUN
                 for s in DESCRIBED]
+        options = resolve(params)
         out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {},
-               "options": resolve(params)}
+               "bins": options["bins"], "options": options}
         for copy, obj in inputs.items():
             sigs = {}
             for opts, (desc, _) in zip(sets, describe_each(obj, sets)):
@@ -238,7 +239,7 @@ def _getter(name, potential, options):
 
 def _methods(results):
     """``{method: (kind or "L1", weights, getter(result, copy) -> vector)}``, in table order."""
-    options = results[0]["options"]
+    options = results[0].get("options") or resolve({"bins": results[0]["bins"]})
     out = {}
     for pot in POTENTIALS_RUN:
         tag = "V=0" if pot == "none" else "texture"

@@ -111,7 +111,7 @@ def _difference(stored_json: str, params: dict) -> str:
     parameters differ (:func:`~o3d_schrodinger.parameters.differences`, the rule of the key)."""
     try:
         stored = json.loads(stored_json)
-        diff = differences(stored, params)
+        diff = differences(stored, params, unread=True)
     except (TypeError, ValueError):
         diff = []
     return "; ".join(f"{name}: index {va!r}, asked {vb!r}" for name, va, vb in diff) or \

@@ -1,11 +1,11 @@
 """The key of a signature's parameters: what the cache's entries and an index are filed under.
 
-:func:`params_key` hashes the options that decide the signature for these options
-(:func:`o3d_schrodinger.parameters.signature_options`: the options table's one rule, the same
-that decides whether two signatures may be compared), the package version and the versions of
-the entry layout and of the numerics. Options that change no signature (``threads``,
-``backend``, ``keep_eigenvectors``) and options a set does not read (``bins`` of a spectrum,
-``smoothing`` of a potential without gradient) are left out, so they share an entry.
+:func:`params_key` hashes every option that can shape a signature
+(:func:`o3d_schrodinger.parameters.key_options`: the options table's
+:attr:`~o3d_schrodinger.parameters.Parameter.signature`, the same table that decides whether two
+signatures may be compared), the package version and the versions of the entry layout and of
+the numerics. The options that change no signature (``threads``, ``backend``,
+``keep_eigenvectors``) are left out, so they share an entry.
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ import hashlib
 import json
 
 from o3d_schrodinger._version import __version__
-from o3d_schrodinger.parameters import DEFAULTS, signature_options
+from o3d_schrodinger.parameters import DEFAULTS, key_options
 from o3d_schrodinger.retrieval.storing.cache import json_default
 
 __all__ = ["normalize_params", "params_key"]
 
 #: Bump when the layout of a cache entry or the rule of the key changes (2: digest and
-#: params_key in the entry; 3: the key holds the options the signature reads).
+#: params_key in the entry; 3: the options table's rule, smoothing kept for every potential).
 _CACHE_FORMAT = 3
 #: Bump when the numbers a signature is computed from change within one version (2: the eigen-
 #: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
@@ -29,8 +29,8 @@ _NUMERICS = 2
 
 
 def normalize_params(params) -> dict:
-    """The options of ``params`` that decide its signature
-    (:func:`o3d_schrodinger.parameters.signature_options`), checked, with every
+    """The options of ``params`` that can shape its signature
+    (:func:`o3d_schrodinger.parameters.key_options`), checked, with every
     :func:`~o3d_schrodinger.describe` default filled in (``t0=None`` becomes the current default
     value); ``TypeError`` for a name ``describe`` does not take.
 
@@ -59,7 +59,7 @@ def normalize_params(params) -> dict:
     if unknown:
         raise TypeError(f"params has names describe() does not take: {unknown}; "
                         f"expected some of {sorted(DEFAULTS)}")
-    return signature_options(params)
+    return key_options(params)
 
 
 def params_key(params: dict) -> str:
