@@ -71,3 +71,21 @@ def test_public_function_is_documented(name):
     if _returns_something(node) and not (_section(doc, "Returns") or _section(doc, "Yields")):
         missing.append("Returns or Yields")
     assert not missing, f"{name}: the docstring has no {' and no '.join(missing)} section"
+
+
+def test_each_package_docstring_names_its_modules():
+    """A package's docstring lists its modules as ``name``: a module added, moved or renamed
+    without it fails here (the docs cannot drift)."""
+    import ast
+    import re
+
+    root = Path(o3d_schrodinger.__file__).parent
+    for init in sorted(root.rglob("__init__.py")):
+        folder = init.parent
+        modules = {p.stem for p in folder.glob("*.py") if p.stem != "__init__"}
+        modules |= {p.name for p in folder.iterdir() if (p / "__init__.py").is_file()}
+        if folder == root or not modules:
+            continue
+        doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
+        named = set(re.findall(r"``([a-z_0-9]+)/?``", doc))
+        assert modules <= named, (str(folder), sorted(modules - named))

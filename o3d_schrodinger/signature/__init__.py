@@ -1,5 +1,6 @@
-"""Stage 4, signatures: histograms and spectra of one shape, and the distances between them.
+"""Stage 4, signatures: one shape's signature of each kind, and the distance that compares it.
 
-``descriptors`` (distance histograms, the spectrum signature, their kinds), ``emd`` (earth
-mover's distance between histograms).
+``base`` (what a kind is: :class:`~o3d_schrodinger.signature.base.Kind`), one module per kind
+(``histogram``, ``spectrum``, ``both``, ``parts``), ``kinds`` (the registry of kinds) and ``emd``
+(the earth mover's distance between histograms).
 """

@@ -1,1 +1,2 @@
-"""One module per CLI command: ``add_parser(subparsers)`` and ``run(args) -> int``."""
+"""One module per CLI command (``describe``, ``evaluate``, ``demo``, ``render``, ``index``,
+``query``, ``cache``, ``info``): ``add_parser(subparsers)`` and ``run(args) -> int``."""
