@@ -24,9 +24,9 @@ changes no signature beyond discretisation error:
   about ``e^-25``) while the first modes keep weights above 0.6;
 * ``alpha = ALPHA0 * lambda_u`` with ``ALPHA0 = 1 / T0 = 100``: over the time ``t`` a walk that
   stays where ``log(1 + beta |grad I|) = 1`` is attenuated by ``exp(-V t) = e^-1``. The texture
-  then reshapes the diffusion without drowning the geometry: with ``ALPHA0 = 1000`` (``e^-10``,
-  the earlier default) a fresh paint instance of the same pattern kind moved a signature more
-  than a change of class did (fair benchmarks in the README);
+  then reshapes the diffusion without drowning the geometry (a stronger potential lets a fresh
+  paint instance of one pattern kind move a signature more than a change of class does: the
+  fair benchmarks, docs/benchmarks.md);
 * ``beta = BETA0 * ell`` with ``BETA0 = 1`` and ``ell`` the texture length
   (:func:`~o3d_schrodinger.spectral.smoothing.texture_length`, ``max(0.05 sqrt(area), median edge)``):
   ``beta |grad I|`` is the intensity change over ``ell``, whatever the resolution;
@@ -472,8 +472,8 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
     return S.tocsr(), sp.diags(mass, format="csr")
 
 
-#: Block-column solves an eigen-solve takes per wanted pair, for its ETA: 2.96-3.7 measured
-#: (296 from the interior shift, 368 from below, at k = 100 on TOSCA and subdivided scans).
+#: Block-column solves an eigen-solve takes per wanted pair, for its ETA (the largest count
+#: measured, docs/benchmarks.md, "Progress").
 SOLVES_PER_PAIR = 3.7
 #: Shift of the shift-invert solve below ``min(V)``, in eigenvalue units (``lambda_2`` of a
 #: closed surface is 0.2-30 units): far enough to keep the factorisation regular, near enough

@@ -30,11 +30,8 @@ from o3d_schrodinger.spectral.factorization import CVXOPT_MIN, QDLDL_MAX, cvxopt
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
 
 # The smoothing step's factorisation: from CVXOPT_MIN vertices CHOLMOD's supernodal LL^T on
-# OpenBLAS (cvxopt; 0.6 s at 131k vertices, against 2.7 s for QDLDL and 1.7 s for cholespy's
-# CHOLMOD, simplicial on a reference BLAS, which took 16 s at 524k: benchmarks/bench_scaling.py);
-# below it QDLDL (AMD order, simplicial), as the eigen-solve's: on one thread it took 0.38 s
-# against cholespy's 0.62 s at 52k vertices. Tried: smoothed-aggregation AMG-preconditioned CG
-# (pyamg), 38-49 iterations to 1e-10 on subdivided scans, 1.3 s at 131k and 18 s at 524k.
+# OpenBLAS (cvxopt), below it QDLDL (AMD order, simplicial), as the eigen-solve's; why, measured
+# against cholespy's CHOLMOD and AMG-preconditioned CG: docs/benchmarks.md, "Speed".
 #: Default texture length, as a fraction of ``sqrt(area)`` (see :func:`texture_length`).
 TEXTURE_SCALE = 0.05
 

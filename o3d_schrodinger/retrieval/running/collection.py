@@ -319,8 +319,8 @@ def rewarn(result: dict, stacklevel: int = 2) -> None:
 def task_params(params: dict, executor: Executor) -> dict:
     """``params`` for one task run by ``executor``: with ``threads`` set to the task's share of
     the CPUs (``cpus // workers``, 1 on a Dask scheduler's machines) unless given, so that
-    parallel tasks do not each take every core (two processes with two solver threads each on
-    two cores took 5-10 % longer than with one; ``threads`` changes no signature).
+    parallel tasks do not each take every core (docs/benchmarks.md, "Speed"; ``threads``
+    changes no signature).
 
     Parameters
     ----------
