@@ -255,3 +255,42 @@ def test_the_walk_sees_a_climb(tmp_path, monkeypatch):
     assert climbs >= 1, stays
     assert stays.index(NAME + ".io.mesh") > stays.index(NAME + ".discretization.triangle_mesh")
 
+
+
+# --------------------------------------------------------------------------- named steps
+#: The longest function body allowed, in lines (not blank, not the docstring).
+MAX_BODY_LINES = 80
+#: Bodies allowed to be longer, and why.
+LONG_BODIES = {
+    "o3d_schrodinger.spectral.krylov._krylov_schur": "the Krylov-Schur kernel, one loop",
+    "o3d_schrodinger.spectral.spectrum.eigenpairs": "the eigen-solver's, shortened with its "
+                                                    "memory work",
+}
+
+
+def _body_lines(node, lines) -> int:
+    body = node.body
+    first = body[0]
+    skip = set()
+    if isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant) \
+            and isinstance(first.value.value, str):
+        skip = set(range(first.lineno, first.end_lineno + 1))
+    return sum(1 for n in range(node.lineno, node.end_lineno + 1)
+               if n not in skip and lines[n - 1].strip())
+
+
+def test_no_function_body_is_longer_than_its_named_steps():
+    """No function over MAX_BODY_LINES lines (its signature and body, not blank lines or the
+    docstring), but the kernels named in LONG_BODIES: a long block becomes named steps."""
+    long = {}
+    for name, path in _modules().items():
+        text = path.read_text(encoding="utf-8")
+        lines = text.splitlines()
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                count = _body_lines(node, lines)
+                if count > MAX_BODY_LINES and f"{name}.{node.name}" not in LONG_BODIES:
+                    long[f"{name}.{node.name}"] = count
+    assert long == {}
+    assert _body_lines(ast.parse("def f():\n    '''doc'''\n\n    return 1\n").body[0],
+                       ["def f():", "    '''doc'''", "", "    return 1"]) == 2
