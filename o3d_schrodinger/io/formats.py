@@ -102,13 +102,32 @@ def format_names() -> str:
 
 
 def holds_points(path) -> bool:
-    """Whether the file ``path`` holds a point cloud (its format's rule)."""
+    """Whether the file ``path`` holds a point cloud (its format's rule).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    bool
+    """
     return format_of(path).holds_points(path)
 
 
 def read_mesh(path):
     """A mesh file read by its format's reader: arrays for a native reader, else an
-    ``open3d.geometry.TriangleMesh``; :class:`MeshFileError` naming the file."""
+    ``open3d.geometry.TriangleMesh``; :class:`MeshFileError` naming the file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    tuple or open3d.geometry.TriangleMesh
+        ``(vertices, triangles, colors)`` of a native reader, else Open3D's mesh.
+    """
     fmt = format_of(path)
     if fmt.read_mesh is None:
         raise MeshFileError(f"{os.fspath(path)}: a {fmt.name} file holds points, not a mesh")

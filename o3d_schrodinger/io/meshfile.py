@@ -36,7 +36,16 @@ log = logging.getLogger(__name__)
 
 
 def existing_file(path) -> Path:
-    """``path`` as a ``Path``; :class:`MeshFileError` when it is missing or empty."""
+    """``path`` as a ``Path``; :class:`MeshFileError` when it is missing or empty.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    pathlib.Path
+    """
     p = Path(os.fspath(path))
     if not p.is_file():
         raise MeshFileError(f"{p}: no such file")
@@ -58,13 +67,31 @@ def read_ply_mesh(path) -> tuple:
     Open3D is not imported): ``(vertices, triangles, colors or None)``, polygons triangulated as
     fans with one :class:`~o3d_schrodinger.errors.RepairWarning`; :class:`MeshFileError`
     naming the file when it is missing, empty, truncated, indexes outside its vertices or has no
-    triangles."""
+    triangles.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    vertices, triangles, colors : arrays (colors may be None)
+    """
     p = existing_file(path)
     return _native_arrays(p, read_ply(p))
 
 
 def read_off_mesh(path) -> tuple:
-    """An OFF mesh read into arrays by our own reader (as :func:`read_ply_mesh`)."""
+    """An OFF mesh read into arrays by our own reader (as :func:`read_ply_mesh`).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    vertices, triangles, colors : arrays (colors may be None)
+    """
     p = existing_file(path)
     return _native_arrays(p, read_off(p))
 
@@ -73,7 +100,16 @@ def read_obj(path):
     """An OBJ mesh, its face, texture-coordinate and normal indices checked first: the arrays of
     a polygon OBJ without material (polygons as fans), else Open3D's ``TriangleMesh`` (its
     texture images checked whole; a textured polygon OBJ is refused with the hint to
-    triangulate it)."""
+    triangulate it).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    tuple or open3d.geometry.TriangleMesh
+    """
     p = existing_file(path)
     obj = _check_obj(p)
     if obj["polygons"] and not obj["mtllib"]:
@@ -90,7 +126,16 @@ def read_obj(path):
 
 
 def read_stl(path):
-    """An STL mesh by Open3D, its size checked against its triangle count first."""
+    """An STL mesh by Open3D, its size checked against its triangle count first.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.TriangleMesh
+    """
     p = existing_file(path)
     _check_stl(p, p.stat().st_size)
     return _open3d_read(p)
@@ -98,12 +143,30 @@ def read_stl(path):
 
 def read_gltf(path):
     """A glTF/GLB mesh read by Open3D in a child process (its reader has no checks: a crash
-    there is an error for the file, not for this process)."""
+    there is an error for the file, not for this process).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.TriangleMesh
+    """
     return _read_isolated(existing_file(path))
 
 
 def read_with_open3d(path):
-    """Any other mesh file Open3D reads."""
+    """Any other mesh file Open3D reads.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.TriangleMesh
+    """
     return _open3d_read(existing_file(path))
 
 

@@ -21,7 +21,16 @@ __all__ = ["read_ply_points", "read_pcd", "read_xyz", "read_pts", "read_points_w
 
 def ply_holds_points(path) -> bool:
     """Whether a PLY file's header declares vertices and no faces (an unreadable header: False,
-    the mesh reader reports the bad file)."""
+    the mesh reader reports the bad file).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    bool
+    """
     p = Path(path)
     if not (p.is_file() and p.stat().st_size > 0):
         return False
@@ -33,7 +42,16 @@ def ply_holds_points(path) -> bool:
 
 
 def read_ply_points(path):
-    """The points (and colours) of a PLY file."""
+    """The points (and colours) of a PLY file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.PointCloud
+    """
     import open3d as o3d
 
     p = existing_file(path)
@@ -72,7 +90,16 @@ def _refuse_short(p: Path, need: int, declared) -> None:
 
 
 def read_pcd(path):
-    """A PCD file by Open3D, its ``POINTS`` count checked against its size first."""
+    """A PCD file by Open3D, its ``POINTS`` count checked against its size first.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.PointCloud
+    """
     p = existing_file(path)
     lines = _head_lines(p)
     fields = {ln.split()[0].upper(): ln.split()[1:] for ln in lines if ln.split()}
@@ -93,7 +120,16 @@ def read_pcd(path):
 
 def read_pts(path):
     """A PTS file by Open3D, the count on its first line (when there is one) checked against
-    its size first."""
+    its size first.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.PointCloud
+    """
     p = existing_file(path)
     lines = _head_lines(p)
     if lines and lines[0].strip().isdigit():
@@ -103,10 +139,28 @@ def read_pts(path):
 
 
 def read_xyz(path):
-    """An XYZ-family file (``.xyz``, ``.xyzn``, ``.xyzrgb``) by Open3D."""
+    """An XYZ-family file (``.xyz``, ``.xyzn``, ``.xyzrgb``) by Open3D.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.PointCloud
+    """
     return _open3d_points(existing_file(path))
 
 
 def read_points_with_open3d(path):
-    """The points of any other file Open3D reads as a point cloud."""
+    """The points of any other file Open3D reads as a point cloud.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    open3d.geometry.PointCloud
+    """
     return _open3d_points(existing_file(path))

@@ -163,7 +163,7 @@ def distance_histogram(distances, *, bins: int = 120, rule: str = "rms", scale: 
     return hist, HistogramInfo(rule=rule, upper=top, scale=float(scale), clipped=clipped)
 
 
-def histogram_of(ctx: SignatureContext) -> tuple[np.ndarray, HistogramInfo]:
+def _histogram_of(ctx: SignatureContext) -> tuple[np.ndarray, HistogramInfo]:
     """The distance histogram of a description (:class:`HistogramKind`), its stages lapped
     ``"distances"`` and ``"histogram"``."""
     disc, opts = ctx.disc, ctx.options
@@ -200,7 +200,7 @@ class HistogramKind(Kind):
         return int(options["bins"])
 
     def compute(self, ctx):
-        hist, info = histogram_of(ctx)
+        hist, info = _histogram_of(ctx)
         return hist, {"histogram": info.as_dict(), "ground_distance": "|i - j| in bins"}
 
     def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):

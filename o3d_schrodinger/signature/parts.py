@@ -444,7 +444,7 @@ def part_distances(A, B) -> dict:
 
 
 # --------------------------------------------------------------------------- the kind
-def parts_of(ctx) -> list:
+def _parts_of(ctx) -> list:
     """The five parts of a description (:class:`PartsKind`), in storage order."""
     disc, opts, tex = ctx.disc, ctx.options, ctx.texture
     vals, vecs, kappa, mass = ctx.eigenvalues, ctx.eigenvectors, ctx.kappa, disc.mass
@@ -497,7 +497,7 @@ class PartsKind(Kind):
     def compute(self, ctx):
         record = {"parts": {**parts_length(ctx.options.k),
                             "texture_times": [float(x) for x in TEXTURE_TIMES]}}
-        return np.concatenate(parts_of(ctx)), record
+        return np.concatenate(_parts_of(ctx)), record
 
     def _distance(self, A, B, weights):
         self.check_weights(weights)

@@ -92,7 +92,17 @@ class IndexResetError(IndexParameterError):
 
 def signature_length(params: dict) -> int:
     """The length of every signature of an index with these describe keywords (its kind's
-    :meth:`~o3d_schrodinger.signature.base.Kind.length`)."""
+    :meth:`~o3d_schrodinger.signature.base.Kind.length`).
+
+    Parameters
+    ----------
+    params : dict
+        describe keywords.
+
+    Returns
+    -------
+    int
+    """
     options = resolve(params)
     return kind_of(options["signature"]).length(options)
 
