@@ -14,6 +14,7 @@ import warnings
 
 import pytest
 
+from o3d_schrodinger import progress
 from o3d_schrodinger.cli.main import main
 
 from conftest import require_module
@@ -151,6 +152,9 @@ def test_local_cluster_ranking_equals_serial(distributed, folder, serial_ranking
 def test_process_pool_without_dask(folder, serial_ranking, tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "distributed", None)  # `import distributed` fails
     monkeypatch.setattr(warnings, "showwarning", warnings.showwarning)
+    # the failure is the only line on stderr: no progress lines, however slow the machine is
+    monkeypatch.setattr(progress, "MIN_SECONDS", float("inf"))
+    monkeypatch.setattr(progress, "INTERVAL", float("inf"))
     (folder_bad := tmp_path / "m").mkdir()
     for p in folder.iterdir():
         (folder_bad / p.name).write_bytes(p.read_bytes())
