@@ -33,15 +33,16 @@ import json
 import math
 import os
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from o3d_schrodinger.export import FILE_FORMAT
-from o3d_schrodinger.io.mesh import MeshData
+from o3d_schrodinger.io.mesh import InputRecord
 
-__all__ = ["Description", "load", "FILE_FORMAT"]
+__all__ = ["Description", "load", "FILE_FORMAT", "is_description", "described"]
 
 #: Arrays of a description, in the order they are saved.
 _ARRAYS = ("signature", "eigenvalues", "eigenvectors", "samples", "potential", "intensity",
@@ -97,7 +98,7 @@ class Description:
         JSON-able record of every choice and derived constant.
     timings : dict
         Seconds per stage (not part of equality).
-    mesh : MeshData or None
+    mesh : InputRecord or None
         The checked input the indices refer to (no triangles for a point cloud).
 
     Notes
@@ -115,7 +116,7 @@ class Description:
     gradient: np.ndarray
     params: dict
     timings: dict = field(default_factory=dict)
-    mesh: MeshData | None = None
+    mesh: InputRecord | None = None
 
     # -- a value -----------------------------------------------------------------------------
     def __eq__(self, other: object) -> bool:
@@ -344,11 +345,11 @@ class Description:
         return load(path)
 
 
-def _mesh_from(z: Any, meta: dict | None) -> MeshData | None:
+def _mesh_from(z: Any, meta: dict | None) -> InputRecord | None:
     if meta is None:
         return None
     values: dict[str, Any] = {}
-    for f in dataclasses.fields(MeshData):
+    for f in dataclasses.fields(InputRecord):
         key = f"mesh_{f.name}"
         if key in z.files:
             values[f.name] = np.array(z[key])
@@ -357,7 +358,7 @@ def _mesh_from(z: Any, meta: dict | None) -> MeshData | None:
             if isinstance(f.default, tuple) and isinstance(value, list):
                 value = tuple(value)
             values[f.name] = value
-    return MeshData(**values)
+    return InputRecord(**values)
 
 
 def load(path: str | os.PathLike) -> Description:
@@ -413,3 +414,38 @@ def load(path: str | os.PathLike) -> Description:
         meta = json.loads(str(z["mesh_json"])) if "mesh_json" in z.files else None
         mesh = _mesh_from(z, meta)
     return Description(**arrays, params=params, timings=timings, mesh=mesh)
+
+
+def is_description(x) -> bool:
+    """Whether ``x`` is a description: an object with ``signature`` and a ``params`` dict (a
+    :class:`~o3d_schrodinger.pipeline.Description`), or a mapping with those two keys (what
+    :func:`~o3d_schrodinger.retrieval.running.collection.signature_task` returns).
+
+    Parameters
+    ----------
+    x : object
+
+    Returns
+    -------
+    bool
+    """
+    if isinstance(x, dict):
+        return "signature" in x and isinstance(x.get("params"), dict)
+    return hasattr(x, "signature") and isinstance(getattr(x, "params", None), dict)
+
+
+def described(x):
+    """``x`` with ``.signature`` and ``.params`` (a mapping becomes a namespace).
+
+    Parameters
+    ----------
+    x : Description or dict
+
+    Returns
+    -------
+    object
+        ``x`` itself, or a namespace of the mapping's two keys.
+    """
+    if isinstance(x, dict) and is_description(x):
+        return SimpleNamespace(signature=x["signature"], params=x["params"])
+    return x

@@ -221,7 +221,7 @@ def field_values(desc: Any, field: str, *, source: int | np.integer | None = Non
     distance over all vertex pairs (the histogram's unit).
     """
     from o3d_schrodinger.spectral.diffusion import diffusion_distances, heat_kernel
-    from o3d_schrodinger.signature.descriptors import rms_distance
+    from o3d_schrodinger.signature.histogram import rms_distance
 
     _check_description(desc, field)
     params = desc.params

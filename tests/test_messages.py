@@ -15,7 +15,7 @@ from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.retrieval.measuring import metrics
 from o3d_schrodinger.retrieval.measuring.metrics import ParameterMismatchError
 from o3d_schrodinger.retrieval.storing.index import SignatureIndex
-from o3d_schrodinger.signature.kinds import WEIGHTS
+from o3d_schrodinger.signature.parts import WEIGHTS
 
 FAST = dict(k=20, samples=10, backend="numpy")
 

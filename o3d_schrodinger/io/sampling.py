@@ -49,7 +49,7 @@ def _textured(mesh: Any) -> SimpleNamespace:
     from o3d_schrodinger.io.uvtexture import texture_image
 
     if isinstance(mesh, (str, os.PathLike)):
-        from o3d_schrodinger.io.meshfile import read_mesh_file
+        from o3d_schrodinger.io.formats import read_mesh_file
 
         mesh = read_mesh_file(mesh)
     o3d = sys.modules.get("open3d")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 
-from o3d_schrodinger.signature.kinds import WEIGHTS
+from o3d_schrodinger.io.formats import format_names
+from o3d_schrodinger.signature.kinds import KINDS
 
 
 def add_parser(sub):
@@ -16,13 +17,14 @@ def add_parser(sub):
                                    "kind (Euclidean for spectra, closed-form EMD in bins for "
                                    "histograms). Files are named as they were given to `index`.")
     p.add_argument("mesh", metavar="MESH",
-                   help="mesh file Open3D reads (PLY, OBJ, OFF, ...), or an indexed shape as a "
-                        "result names it")
+                   help=f"mesh or point-cloud file ({format_names()}), or an indexed shape as "
+                        "a result names it")
     p.add_argument("--db", metavar="FILE.sqlite", required=True, help="index built by `index`")
     p.add_argument("-k", "--k", dest="k", type=int, default=10,
                    help="how many shapes (default: %(default)s; all when K exceeds the index "
                         "size)")
-    p.add_argument("--weights", choices=sorted(WEIGHTS), default=None,
+    tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
+    p.add_argument("--weights", choices=tasks, default=None,
                    help="'parts' indexes only: the task whose part weights the distance uses "
                         "(default: category)")
     p.add_argument("--json", action="store_true",
@@ -38,7 +40,7 @@ def run(args) -> int:
         raise ValueError(f"-k must be a positive integer, got {args.k}")
     with SignatureIndex(args.db) as idx:
         kind = idx.kind
-        if args.weights is not None and kind != "parts":
+        if args.weights is not None and not kind_of(kind).tasks:
             raise ValueError(f"--weights is for 'parts' indexes; {args.db} holds {kind!r} "
                              "signatures")
         ranked = idx.query(args.mesh, args.k, weights=args.weights)

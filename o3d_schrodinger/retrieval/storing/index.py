@@ -3,13 +3,13 @@
 Layout (stdlib :mod:`sqlite3`, WAL journal)
 -------------------------------------------
 ``meta(key, value)``
-    ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.retrieval.running.collection.params_key` of the
+    ``schema_version``, ``params_key`` (:func:`~o3d_schrodinger.retrieval.storing.keys.params_key` of the
     :func:`~o3d_schrodinger.describe` keyword arguments), ``params_json`` (those arguments),
     ``bins`` and ``package_version`` (the o3d-schrodinger that built it). One index holds
     signatures of one parameter set, computed by one version, only: opening it with other
     parameters raises :class:`IndexParameterError` unless a new index is asked for, and a
-    signature computed now is compared with the stored ones only when this version computes
-    them alike (:meth:`SignatureIndex.check_current`).
+    query is refused when this version computes them otherwise
+    (:meth:`SignatureIndex.check_current`).
 ``shapes(file, digest, class, bins, signature, params_json, timings_json, added, path)``
     One row per shape, keyed by the file's path *relative to the folder of the index file*
     (``shapes/cat0.ply``; POSIX separators), so same-named files of two folders are two
@@ -53,11 +53,13 @@ from typing import Any
 
 import numpy as np
 
-from o3d_schrodinger.retrieval.measuring.metrics import (check_comparable, described, is_description,
-                                               signature_distances_to)
-from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, signature_length
 from o3d_schrodinger._version import __version__
+from o3d_schrodinger.description import described, is_description
 from o3d_schrodinger.errors import O3DSchrodingerError, user_stacklevel
+from o3d_schrodinger.files import file_digest
+from o3d_schrodinger.parameters import check_comparable, differences, resolve
+from o3d_schrodinger.retrieval.storing.keys import params_key
+from o3d_schrodinger.signature.kinds import kind_of
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
            "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
@@ -100,10 +102,21 @@ class IndexResetError(IndexParameterError):
     one was writing to it: this writer stops, and adds nothing to the new index."""
 
 
-def _params_key(params: dict) -> str:
-    from o3d_schrodinger.retrieval.running.collection import params_key
+def signature_length(params: dict) -> int:
+    """The length of every signature of an index with these describe keywords (its kind's
+    :meth:`~o3d_schrodinger.signature.base.Kind.length`).
 
-    return params_key(params)
+    Parameters
+    ----------
+    params : dict
+        describe keywords.
+
+    Returns
+    -------
+    int
+    """
+    options = resolve(params)
+    return kind_of(options["signature"]).length(options)
 
 
 def _canonical(params: dict) -> str:
@@ -116,15 +129,15 @@ def _canonical(params: dict) -> str:
 
 
 def _difference(stored_json: str, params: dict) -> str:
-    """``"k: index 20, asked 21; ..."`` for the keys whose values differ."""
+    """``"k: index 20, asked 21; ..."``: where the signatures of the stored and the asked
+    parameters differ (:func:`~o3d_schrodinger.parameters.differences`, the rule of the key)."""
     try:
         stored = json.loads(stored_json)
-    except ValueError:
-        stored = {}
-    keys = sorted(set(stored) | set(params), key=str)
-    diff = [f"{k}: index {stored.get(k, '(unset)')!r}, asked {params.get(k, '(unset)')!r}"
-            for k in keys if stored.get(k, "(unset)") != params.get(k, "(unset)")]
-    return "; ".join(diff) or "same values but a different parameter key (another version?)"
+        diff = differences(stored, params, unread=True)
+    except (TypeError, ValueError):
+        diff = []
+    return "; ".join(f"{name}: index {va!r}, asked {vb!r}" for name, va, vb in diff) or \
+        "same values but a different parameter key (another version?)"
 
 
 def _disk_full(exc) -> bool:
@@ -178,7 +191,7 @@ class SignatureIndex:
     params : dict
         The keyword arguments the index was built with (as given).
     params_key : str
-        Their :func:`~o3d_schrodinger.retrieval.running.collection.params_key` at build time.
+        Their :func:`~o3d_schrodinger.retrieval.storing.keys.params_key` at build time.
     bins : int
         Length of every stored signature.
 
@@ -269,14 +282,10 @@ class SignatureIndex:
             return
         con.execute("PRAGMA synchronous=FULL")
         text = _canonical(params)
-        key = _params_key(params)
-        bins = params.get("bins", 120)
-        if not isinstance(bins, int) or isinstance(bins, bool) or bins < 1:
-            raise ValueError(f"params['bins'] must be a positive integer, got {bins!r}")
-        # the "bins" column and meta value hold the signature's length, which is the number of
-        # bins for the paper's histogram, k for the spectrum and bins + k for both
-        bins = signature_length(params.get("signature", DEFAULT_SIGNATURE), bins=bins,
-                                k=params.get("k", 100))
+        key = params_key(params)
+        # the "bins" column and meta value hold the signature's length (the kind's: the number
+        # of bins for the paper's histogram, k for the spectrum, ...)
+        bins = signature_length(params)
         if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
             raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
                                  f"(tables {sorted(tables)})")
@@ -344,8 +353,7 @@ class SignatureIndex:
         except (TypeError, ValueError):
             raise IndexFileError(damaged.format(f"bins is {meta['bins']!r}, not a number")) from None
         try:
-            expected = signature_length(params.get("signature", DEFAULT_SIGNATURE),
-                                        bins=params.get("bins", 120), k=params.get("k", 100))
+            expected = signature_length(params)
         except (TypeError, ValueError) as exc:
             raise IndexFileError(damaged.format(f"params_json holds {exc}")) from None
         if bins != expected:
@@ -370,7 +378,7 @@ class SignatureIndex:
         """:class:`IndexParameterError` when this version of the package would compute the stored
         parameters differently (their key changed: new defaults or a new version), so that a
         new signature must not be compared with the indexed ones."""
-        now = _params_key(self.params)
+        now = params_key(self.params)
         if now != self.params_key:
             built = self.package_version or "an earlier version"
             raise IndexParameterError(
@@ -445,7 +453,7 @@ class SignatureIndex:
         ----------
         paths : sequence of path
         digest : callable, optional
-            ``path -> str``; default :func:`~o3d_schrodinger.retrieval.running.collection.file_digest`.
+            ``path -> str``; default :func:`~o3d_schrodinger.files.file_digest`.
 
         Returns
         -------
@@ -453,7 +461,7 @@ class SignatureIndex:
             ``todo`` holds new files and files whose bytes changed since they were indexed.
         """
         if digest is None:
-            from o3d_schrodinger.retrieval.running.collection import file_digest as digest
+            digest = file_digest
         known = self.digests()
         todo, skipped = [], []
         for p in map(Path, paths):
@@ -486,8 +494,7 @@ class SignatureIndex:
         result : dict
             :func:`~o3d_schrodinger.retrieval.running.collection.signature_task` output: ``file`` (stored under
             :meth:`key` of ``result["path"]`` when given, else as given), ``digest``,
-            ``signature`` ((bins,) float), ``params``, ``timings``; ``path`` (optional) is the
-            file as the user gave it, what query results call it.
+            ``signature`` ((bins,) float), ``params``, ``timings``.
         label : str, optional
             The shape's class.
 
@@ -594,7 +601,7 @@ class SignatureIndex:
     @property
     def kind(self) -> str:
         """The signature kind of the indexed shapes (it decides the distance)."""
-        return self.params.get("signature", DEFAULT_SIGNATURE)
+        return resolve(self.params)["signature"]
 
     @_guarded
     def _stored(self, key: str) -> np.ndarray | None:
@@ -620,15 +627,13 @@ class SignatureIndex:
         if isinstance(query, (str, os.PathLike)):
             path = Path(os.fspath(query))
             if path.is_file():
-                from o3d_schrodinger.retrieval.running.collection import (file_digest, rewarn,
-                                                                          signature_task)
+                from o3d_schrodinger.pipeline import describe
 
                 key = self.key(path)
                 if self.digests().get(key) == file_digest(path):  # indexed, unchanged
                     return self._stored(key)
-                result = signature_task(str(path), self.params)
-                rewarn(result)
-                return np.asarray(result["signature"], dtype=np.float64)
+                return np.asarray(describe(str(path), **self.params).signature,
+                                  dtype=np.float64)
             stored = self._stored(os.fspath(query))
             if stored is None:
                 keys = sorted(self.digests())[:3]
@@ -662,7 +667,7 @@ class SignatureIndex:
         weights : str or dict, optional
             ``"parts"`` indexes only: the task whose part weights the distance uses
             (``"category"``, ``"articulated"``, ``"texture"`` or ``{part: weight}``,
-            :func:`~o3d_schrodinger.signature.kinds.part_weights`).
+            :func:`~o3d_schrodinger.signature.parts.part_weights`).
         allow_mismatch : bool
             Rank a bare array, a Description of other parameters or a signature computed by
             another package version, all the same.
@@ -705,13 +710,14 @@ class SignatureIndex:
             warnings.warn(f"{self.path}: {len(bad)} indexed signature(s) hold NaN or infinite "
                           f"values and are left out of the ranking: {', '.join(bad[:5])}"
                           + (" ..." if len(bad) > 5 else "") + "; re-index them (index "
-                          "--new, or delete the file's entry)", RuntimeWarning, stacklevel=user_stacklevel())
+                          "--new, or delete the file's entry)", RuntimeWarning,
+                          stacklevel=user_stacklevel())
             keep = np.flatnonzero(good)
             files, classes, H = [files[i] for i in keep], [classes[i] for i in keep], H[keep]
             if not files:
                 raise IndexFileError(f"{self.path}: no indexed signature is usable")
-        d = signature_distances_to(q, H, kind=self.kind, bins=self.params.get("bins", 120),
-                                   weights=weights)
+        d = kind_of(self.kind).to_many(q, H, bins=resolve(self.params)["bins"],
+                                       weights=kind_of(self.kind).check_weights(weights))
         cand = np.arange(d.size)
         if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
             cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()
