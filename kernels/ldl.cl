@@ -43,3 +43,33 @@ __kernel void ldl_solve(const int n,
         Y[c * perm[j] + w] = acc;
     }
 }
+
+// The same solve from L by columns only (one copy of the factor on the device, half the memory
+// of ldl_solve's two): the forward pass scatters column by column, as QDLDL's own forward solve
+// does (each y_i gets its subtractions in ascending k, the order of ldl_solve's gathered sums), so
+// the columns again equal QDLDL's solves of them bit for bit.
+__kernel void ldl_solve_cols(const int n,
+                             const int c,                 // chunks of 8 right-hand sides
+                             __global const int *Lp,      // (n + 1,) L by columns (CSC)
+                             __global const int *Li,
+                             __global const double *Lx,
+                             __global const double *dinv, // (n,) 1 / d
+                             __global const int *perm,    // (n,) row i of P A P^T: row perm[i] of A
+                             __global const double8 *B,   // (n, c) right-hand sides
+                             __global double8 *X,         // (n, c) work space
+                             __global double8 *Y)         // (n, c) solution
+{
+    const int w = get_global_id(0);
+    if (w >= c) return;
+    for (int i = 0; i < n; ++i) X[c * i + w] = B[c * perm[i] + w];
+    for (int j = 0; j < n; ++j) {
+        const double8 y = X[c * j + w];
+        for (int k = Lp[j]; k < Lp[j + 1]; ++k) X[c * Li[k] + w] -= Lx[k] * y;
+    }
+    for (int j = n - 1; j >= 0; --j) {
+        double8 acc = X[c * j + w] * dinv[j];
+        for (int k = Lp[j]; k < Lp[j + 1]; ++k) acc -= Lx[k] * X[c * Li[k] + w];
+        X[c * j + w] = acc;
+        Y[c * perm[j] + w] = acc;
+    }
+}

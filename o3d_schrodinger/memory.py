@@ -1,12 +1,19 @@
 """How much memory a describe will need, estimated before the heavy stages, and the refusal.
 
 :func:`estimate` adds up the large arrays of the stages after the operator, from ``n``
-(vertices), ``k`` (eigenpairs) and the solver's sizes: the block Krylov basis
-(``n (basis + block)`` doubles), the sparse factorisation (``nnz(L)``, estimated for a
-fill-reducing order of a surface mesh as ``FILL_PER_LOG2 n log2 n``, stored with its index and
-its row- and column-ordered copies for the block solve), the eigenvectors and their products at
-the end (``ENDGAME_COPIES n k`` doubles) and the mesh, operators and per-vertex fields
-(``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
+(vertices), ``k`` (eigenpairs), whether the eigenvectors are wanted, and the solver's sizes:
+
+* with the eigenvectors (``keep_eigenvectors``, or a signature that reads them), the block
+  Krylov basis (``n (basis + block)`` doubles) and, at the end, the eigenvectors and their
+  products (``ENDGAME_COPIES n k`` doubles; for ``parts`` the eigenvectors beside a second
+  factorisation, its texture resolvents);
+* the eigenvalues only (the default ``spectrum`` signature without ``keep_eigenvectors``, the
+  CLI's ``describe``): the solver's float64 window (``krylov.WINDOW + block`` columns) and the
+  locked vectors in float32 (``4 k`` bytes a row);
+* the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
+  ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
+  below ``factorization.ONE_COPY_MIN`` rows, by columns only from there);
+* the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
 machine has available (``MemAvailable`` of ``/proc/meminfo``, psutil where that is missing, or
 the ``O3DS_MEMORY`` environment variable in GiB) and raises
 :class:`~o3d_schrodinger.errors.InsufficientMemoryError` with the figures and a hint, instead
@@ -34,6 +41,8 @@ FILL_PER_LOG2 = 3.6
 #: Bytes a factor entry costs at the solve: value and index, in the factorisation and in the
 #: row- and column-ordered copies of the block solve.
 FACTOR_ENTRY_BYTES = 36
+#: The same from ``factorization.ONE_COPY_MIN`` rows, where the block solve keeps one copy.
+FACTOR_ENTRY_BYTES_ONE = 24
 #: Copies of the ``(n, k)`` eigenvectors alive at once at the end of the solve (the Ritz
 #: vectors, their row-ordered copy, ``S X`` and the residual of the checks).
 ENDGAME_COPIES = 4
@@ -48,7 +57,8 @@ def _basis_columns(k: int, block: int = 8) -> int:
     return -(-m // block) * block + block
 
 
-def estimate(n: int, k: int, *, block: int = 8) -> dict:
+def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
+             signature: str | None = None) -> dict:
     """Bytes a describe of ``n`` vertices with ``k`` eigenpairs needs at its peak, by part.
 
     Parameters
@@ -56,6 +66,11 @@ def estimate(n: int, k: int, *, block: int = 8) -> dict:
     n, k : int
     block : int
         The Krylov block.
+    vectors : bool
+        The eigenvectors are computed (False: the eigenvalues only).
+    signature : str, optional
+        The signature kind; ``"parts"`` adds its texture resolvents (a factorisation beside the
+        eigenvectors).
 
     Returns
     -------
@@ -70,15 +85,24 @@ def estimate(n: int, k: int, *, block: int = 8) -> dict:
     >>> round(e["basis"] / 2**30, 1), e["total"] > e["basis"]
     (3.7, True)
     """
+    from o3d_schrodinger.spectral.factorization import ONE_COPY_MIN
+    from o3d_schrodinger.spectral.krylov import WINDOW
+
     n, k = int(n), int(k)
-    basis = 8 * n * _basis_columns(k, block)
+    if vectors:
+        basis = 8 * n * _basis_columns(k, block)
+    else:
+        basis = n * (8 * (-(-WINDOW // block) * block + block) + 4 * k)
     nnz = FILL_PER_LOG2 * n * math.log2(max(n, 2))
-    factor = int(FACTOR_ENTRY_BYTES * nnz)
-    vectors = 8 * n * k * ENDGAME_COPIES
+    per_entry = FACTOR_ENTRY_BYTES if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE
+    factor = int(per_entry * nnz)
+    end = 8 * n * k * ENDGAME_COPIES if vectors else 0
+    if vectors and signature == "parts":  # the resolvents' factorisation beside the vectors
+        end = max(end, 8 * n * k + factor)
     mesh = PER_VERTEX * n
-    total = BASE + mesh + max(basis + factor, vectors)
-    return {"basis": basis, "factor": factor, "eigenvectors": vectors, "mesh": mesh,
-            "total": int(total)}
+    total = BASE + mesh + max(basis + factor, end)
+    return {"basis": basis, "factor": factor, "eigenvectors": end, "mesh": mesh,
+            "total": int(total), "vectors": bool(vectors)}
 
 
 def available() -> int | None:
@@ -122,7 +146,8 @@ def _gib(b: float) -> str:
     return f"{b / 2 ** 30:.1f} GiB"
 
 
-def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
+def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: bool = True,
+          signature: str | None = None) -> dict:
     """Raise :class:`~o3d_schrodinger.errors.InsufficientMemoryError` when a describe of ``n``
     vertices with ``k`` eigenpairs would not fit the available memory; return the estimate.
 
@@ -132,6 +157,8 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
     source : str
         Named in the message.
     block : int
+    vectors, signature
+        As :func:`estimate`.
 
     Returns
     -------
@@ -143,25 +170,38 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
     InsufficientMemoryError
         The estimate exceeds ``HEADROOM`` of the available memory.
     """
-    est = estimate(n, k, block=block)
+    est = estimate(n, k, block=block, vectors=vectors, signature=signature)
     have = available()
     est["available"] = have
     if have is not None and est["total"] > HEADROOM * have:
         # the largest n that fits, for the hint (the estimate grows about linearly in n)
         fits = int(n * HEADROOM * have / est["total"])
-        smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k
-                          and estimate(n, kk, block=block)["total"] <= HEADROOM * have), None)
-        hint = [f"decimate the mesh to about {max(fits, 1000):,} vertices "
-                "(e.g. Open3D's simplify_quadric_decimation)"]
-        if smaller_k is not None:
-            hint.insert(0, f"use --k {smaller_k} (k={smaller_k} needs "
-                           f"{_gib(estimate(n, smaller_k, block=block)['total'])})")
-        raise InsufficientMemoryError(
-            f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
-            f"(Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, mesh and "
-            f"operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
-            + " or ".join(hint))
+        raise InsufficientMemoryError(_refusal(n, k, est, have, source, block, signature))
     return est
+
+
+def _refusal(n, k, est, have, source, block, signature):
+    """The message of :func:`check`: the figures and what would fit."""
+    vectors = est["vectors"]
+    fits = int(n * HEADROOM * have / est["total"])  # the estimate grows about linearly in n
+
+    def need(kk, vec=vectors):
+        return estimate(n, kk, block=block, vectors=vec, signature=signature)["total"]
+    smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k and need(kk) <= HEADROOM * have),
+                     None)
+    hint = [f"decimate the mesh to about {max(fits, 1000):,} vertices "
+            "(e.g. Open3D's simplify_quadric_decimation)"]
+    if smaller_k is not None:
+        hint.insert(0, f"use --k {smaller_k} (k={smaller_k} needs {_gib(need(smaller_k))})")
+    if vectors and signature in (None, "spectrum") and need(k, False) <= HEADROOM * have:
+        hint.insert(0, f"describe with keep_eigenvectors=False (the eigenvalues only need "
+                       f"{_gib(need(k, False))}; the CLI keeps none)")
+    what = "with the eigenvectors" if vectors else "eigenvalues only"
+    return (f"{source}: {n:,} vertices with k={k} ({what}) need about {_gib(est['total'])} of "
+            f"memory (Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, "
+            + (f"eigenvectors {_gib(est['eigenvectors'])}, " if vectors else "")
+            + f"mesh and operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
+            + " or ".join(hint))
 
 
 def peak_rss() -> int:

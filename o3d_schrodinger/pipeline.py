@@ -190,7 +190,10 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         (our worker pools give each task its share, and a child process of ``multiprocessing``
         takes 1); None leaves BLAS as it is. Recorded in ``params["threads"]``.
     keep_eigenvectors : bool
-        Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
+        Keep ``Description.eigenvectors`` (``(n, k)``). False saves memory: with the default
+        ``spectrum`` signature the eigen-solve then computes the eigenvalues only, in a Krylov
+        window of a few dozen vectors (what the CLI's ``describe`` does; about 1 kB a vertex
+        less at 2M vertices, see ``docs/benchmarks.md``).
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
         intensity before its gradient, see :mod:`~o3d_schrodinger.spectral.smoothing`; 0 turns it off.
@@ -520,6 +523,14 @@ SOLVES_PER_PAIR = 3.7
 SHIFT_UNITS = 0.1
 
 
+def needs_eigenvectors(signature: str) -> bool:
+    """Whether the signature kind ``signature`` reads the eigenvectors (the diffusion distances
+    of ``histogram`` and ``both``, the shape and potential parts of ``parts``); ``spectrum``
+    needs the eigenvalues only, and describe then keeps no eigenvectors unless
+    ``keep_eigenvectors`` asks for them (the eigen-solve's memory: see :mod:`~o3d_schrodinger.memory`)."""
+    return signature != "spectrum"
+
+
 def describe_discretization(disc: Discretization, options: Options, *, clock=None,
                             factors: FactorCache | None = None) -> Description:
     """The stages every discretisation shares, and the one ``params`` record.
@@ -567,7 +578,8 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     if potential != "none" and md.colors is None:
         raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
                                   "(use potential='none' for geometry only)")
-    memory.check(n, k, source=disc.source)
+    vectors = options.keep_eigenvectors or needs_eigenvectors(options.signature)
+    memory.check(n, k, source=disc.source, vectors=vectors, signature=options.signature)
     kappa = disc.diffusivity
     unit = kappa / disc.area
     lap("operator")
@@ -599,7 +611,7 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
                         f"({factor_choice('auto', n)} factorisation)"):
         vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads,
-                                factors=factors, progress=report)
+                                factors=factors, progress=report, vectors=vectors)
         task.close()
     lap("eigen")
     t = options.t0 / unit

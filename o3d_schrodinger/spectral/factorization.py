@@ -153,6 +153,12 @@ class _CholespySolve:
         return X
 
 
+#: From this many rows the block solve keeps the factor on the device by columns only
+#: (``ldl_solve_cols``: its forward pass scatters), not by rows and by columns (``ldl_solve``,
+#: both passes gather): half the factor's memory.
+ONE_COPY_MIN = 1_000_000
+
+
 class _LdlTables:
     """The block solve shared by the ``LDL^T`` factors of :class:`_QdldlSolve` and
     :class:`_CvxoptSolve`: ``self._tables = (L, d, perm)`` with ``P A P^T = L D L^T`` (``L``
@@ -177,24 +183,33 @@ class _LdlTables:
             opencl.get_program("ldl")  # a kernel that fails to build is an error, not a fallback
             L, d, perm = self._tables
             self._tables = None
-            ro = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+            log.debug("block solve: factor of %d rows with %d entries read back", self.n, L.nnz)
+            # the device reads the host's arrays in place (USE_HOST_PTR: PoCL's CPU device
+            # makes no copy of its own); they live as long as the buffers
+            ro = cl.mem_flags.READ_ONLY | cl.mem_flags.USE_HOST_PTR
+            self._host = []
 
-            def upload(m):  # one copy of the factor on the host at a time beside L
-                return [cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(a, dtype=dt))
-                        for a, dt in zip((m.indptr, m.indices, m.data),
-                                         (np.int32, np.int32, np.float64))]
+            def upload(m):
+                arrays = [np.ascontiguousarray(a, dtype=dt)
+                          for a, dt in zip((m.indptr, m.indices, m.data),
+                                           (np.int32, np.int32, np.float64))]
+                self._host += arrays
+                return [cl.Buffer(ctx, ro, hostbuf=a) for a in arrays]
             cols = sp.csc_matrix(L)
             del L
             cols.sort_indices()
-            rows = sp.csr_matrix(cols)
-            rows.sort_indices()
-            tables = upload(rows)
-            del rows
+            tables = []
+            if self.n < ONE_COPY_MIN:
+                rows = sp.csr_matrix(cols)
+                rows.sort_indices()
+                tables = upload(rows)
+                del rows
             tables += upload(cols)
             del cols
-            tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(1.0 / d)))
-            tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(perm, dtype=np.int32)))
+            self._host += [np.ascontiguousarray(1.0 / d), np.ascontiguousarray(perm, dtype=np.int32)]
+            tables += [cl.Buffer(ctx, ro, hostbuf=a) for a in self._host[-2:]]
             self._device = (ctx, queue, tables)
+            log.debug("block solve: factor on the device")
         return self._device or None
 
     def _block_solve(self, B):
@@ -212,12 +227,17 @@ class _LdlTables:
         rhs[:, :m] = B
         if self._blocks.get("chunks") != c:  # device buffers for this block width, kept
             rw = cl.mem_flags.READ_WRITE
-            self._blocks = {"chunks": c, "bufs": [cl.Buffer(ctx, rw, size=rhs.nbytes)
-                                                  for _ in range(3)]}
+            bufs = [cl.Buffer(ctx, rw, size=rhs.nbytes) for _ in range(3 if len(tables) > 5 else 2)]
+            self._blocks = {"chunks": c, "bufs": bufs + [None] * (3 - len(bufs))}
         b_buf, work, out = self._blocks["bufs"]
         cl.enqueue_copy(queue, b_buf, rhs)
-        launch("ldl", "ldl_solve", queue, (c,), (1,), np.int32(self.n), np.int32(c), *tables,
-               b_buf, work, out)
+        if len(tables) == 5:  # L by columns only: the solution overwrites the right-hand sides
+            launch("ldl", "ldl_solve_cols", queue, (c,), (1,), np.int32(self.n), np.int32(c),
+                   *tables, b_buf, work, b_buf)
+            out = b_buf
+        else:
+            launch("ldl", "ldl_solve", queue, (c,), (1,), np.int32(self.n), np.int32(c),
+                   *tables, b_buf, work, out)
         cl.enqueue_copy(queue, rhs, out)
         return rhs[:, :m]
 
@@ -292,7 +312,7 @@ class _QdldlSolve(_LdlTables):
         QDLDL factorisation of the same pattern overwrites it), or drop it. Calling the solver
         afterwards is an error."""
         factor, self._factor = self._factor, None
-        self._device, self._blocks, self._tables = False, {}, None
+        self._device, self._blocks, self._tables, self._host = False, {}, None, []
         if factor is not None and self._cache is not None:
             self._cache.put("qdldl", self._pattern, factor)
 
@@ -423,6 +443,7 @@ class _CvxoptSolve(_LdlTables):
         # a simplicial copy of the supernodal factor (F keeps only its symbolic part after it:
         # the block solves are the device's from here on)
         L = cholmod.getfactor(self._F)
+        log.debug("block solve: getfactor done")
         ccs = L.CCS  # cvxopt's own copies, read in place below, then dropped
         del L
         indptr, indices, values = (np.asarray(a).ravel() for a in ccs)
@@ -453,7 +474,7 @@ class _CvxoptSolve(_LdlTables):
         """Done with this solver: hand its symbolic factorisation to the cache it was made with
         (or drop it). Calling the solver afterwards is an error."""
         F, self._F = self._F, None
-        self._device, self._blocks, self._tables = False, {}, None
+        self._device, self._blocks, self._tables, self._host = False, {}, None, []
         if F is not None and self._cache is not None:
             self._cache.put("cvxopt", self._pattern, F)
 

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg as la
 from scipy.linalg.blas import dgemm
 
-__all__ = ["block_krylov_schur", "KrylovInfo", "REORTH", "STALL", "ROW_PARTS"]
+__all__ = ["block_krylov_schur", "block_krylov_schur_values", "WINDOW", "KrylovInfo", "REORTH", "STALL", "ROW_PARTS"]
 
 log = logging.getLogger(__name__)
 #: Second Gram-Schmidt pass when a column keeps less than this fraction of its norm. One pass
@@ -360,3 +360,195 @@ def _krylov_schur(solve, n, k, block, basis, tol, seed, rng, maxrestart, reorth,
         locked += newly
         applied, ncol = p, p + b
         info.converged = locked
+
+
+#: :func:`block_krylov_schur_values`: columns of the float64 working basis (the next block
+#: besides). The locked Ritz vectors live apart in float32.
+WINDOW = 64
+
+
+class _Locked:
+    """The locked Ritz vectors of :func:`block_krylov_schur_values`, stored in float32 (4 bytes
+    a vertex and pair): the solver only projects them out of each new block (the deflation), in
+    float64, by row chunks of ``_ROW_CHUNK`` converted on the fly. Their rounding leaves a
+    component of order ``eps32 / sqrt(n)`` of a new block along a true eigenvector, which the
+    next projection removes again."""
+
+    def __init__(self, n: int, k: int, rows: _Rows):
+        self.Z = np.empty((n, k), dtype=np.float32)
+        self.count = 0
+        self._chunks = [slice(r0, min(r0 + _ROW_CHUNK, n)) for r0 in range(0, n, _ROW_CHUNK)]
+        self._rows = rows
+
+    def add(self, X):
+        self.Z[:, self.count:self.count + X.shape[1]] = X
+        self.count += X.shape[1]
+
+    def _parts(self):
+        """The chunks grouped into the row slices of :class:`_Rows` (one list per thread)."""
+        return [[c for c in self._chunks if s.start <= c.start < s.stop] for s in self._rows.slices]
+
+    def project_out(self, W):
+        """``W -= Z Z^T W`` (float64 arithmetic); returns ``|Z^T W|^2`` per column."""
+        L = self.count
+        if L == 0:
+            return np.zeros(W.shape[1])
+
+        def dot(chunks):
+            C = np.zeros((W.shape[1], L))
+            for r in chunks:
+                C += W[r].T @ self.Z[r, :L].astype(np.float64)
+            return C
+        C = None
+        for part in self._rows.map(dot, self._parts()):
+            C = part if C is None else C + part
+
+        def sub(chunks):
+            for r in chunks:
+                W[r] -= self.Z[r, :L].astype(np.float64) @ C.T
+        self._rows.map(sub, self._parts())
+        return np.einsum("ij,ij->i", C, C)
+
+
+def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
+                              window: int = WINDOW, tol: float = 1e-10, seed: int = 0, rng=None,
+                              maxrestart: int = 200, reorth: float = REORTH, threads: int = 1,
+                              progress=None):
+    """The ``k`` eigenvalues of largest ``|theta|`` of the symmetric ``T`` (``solve(X) = T X``)
+    with a working basis of ``window`` columns: the memory of a few dozen vectors, not ``2.4 k``.
+
+    The Krylov-Schur iteration of :func:`block_krylov_schur` on a window of the spectrum: each
+    restart locks the leading converged Ritz pairs, hands their vectors to ``lock`` and keeps
+    them only in float32, to project them out of every new block (deflation); the window moves
+    on to the next pairs. With a shift below the spectrum (or inside it), the pairs lock from the
+    one nearest the shift outwards.
+
+    Parameters
+    ----------
+    solve : callable
+        ``(n, block)`` float64 array -> ``(n, block)`` array, the operator ``T``.
+    n, k : int
+    lock : callable
+        ``lock(X, theta)`` with the ``(n, j)`` float64 Ritz vectors (orthonormal, Fortran order)
+        of the pairs just locked and their values, before they are rounded to float32 (the
+        caller's Rayleigh quotients and residual checks); it may raise to stop the solve.
+    block, tol, seed, rng, reorth, threads, progress
+        As :func:`block_krylov_schur`.
+    window : int
+        Columns of the float64 basis before a restart, rounded up to whole blocks (at least
+        ``4 block``).
+    maxrestart : int
+        Restarts before giving up (also after ``STALL`` restarts without a newly locked pair).
+
+    Returns
+    -------
+    theta : (k,) float64
+        In the order the pairs locked.
+    info : KrylovInfo
+
+    Raises
+    ------
+    RuntimeError
+        No convergence, or the basis does not fit.
+    """
+    rows = _Rows(n, threads)
+    try:
+        return _values_kernel(solve, n, k, lock, int(block), int(window), tol,
+                              np.random.default_rng(seed if rng is None else rng), maxrestart,
+                              reorth, rows, progress)
+    finally:
+        rows.close()
+
+
+def _values_kernel(solve, n, k, lock, b, window, tol, rng, maxrestart, reorth, rows, progress):
+    m_max = max(-(-window // b) * b, 4 * b)
+    M = m_max + b
+    if M + k > n:
+        raise RuntimeError(f"Krylov window of {M} columns and {k} locked do not fit n = {n}")
+    Q = np.zeros((n, M), order="F")
+    H = np.zeros((M, M))
+    Q[:, :b] = la.qr(rng.standard_normal((n, b)), mode="economic")[0]
+    locked = _Locked(n, k, rows)
+    thetas, info = [], KrylovInfo()
+    applied, ncol, best_at = 0, b, 0
+    while True:
+        while ncol + b <= M:
+            _values_step(solve, Q, H, applied, ncol, b, locked, rows, rng, reorth, info)
+            applied += b
+            ncol += b
+            if progress is not None:
+                progress(locked.count, k, info.solves)
+        want = k - locked.count
+        theta, Y, BY, conv = _ritz_pairs(H, 0, applied, b, tol)
+        newly = 0
+        while newly < min(want, applied - b) and conv[newly]:
+            newly += 1
+        if newly:
+            X = np.empty((n, newly), order="F")
+            for r0 in range(0, n, _ROW_CHUNK):
+                r = slice(r0, min(r0 + _ROW_CHUNK, n))
+                X[r] = Q[r, :applied] @ Y[:, :newly]
+            lock(X, theta[:newly])
+            locked.add(X)
+            del X
+            thetas.extend(theta[:newly])
+            best_at = info.restarts
+        info.converged = locked.count
+        if locked.count >= k:
+            if progress is not None:
+                progress(k, k, info.solves)
+            return np.asarray(thetas[:k]), info
+        if info.restarts >= maxrestart or info.restarts - best_at >= STALL:
+            raise RuntimeError(f"no convergence after {info.restarts} restarts "
+                               f"({locked.count} of {k} pairs converged)")
+        info.restarts += 1
+        applied, ncol = _values_restart(Q, H, theta, Y, BY, newly, applied, b, k - locked.count,
+                                        rows)
+
+
+def _values_step(solve, Q, H, a, ncol, b, locked, rows, rng, reorth, info):
+    """One block step of :func:`block_krylov_schur_values`: ``T`` applied to the block at
+    column ``a``, the result orthogonalised against the locked vectors and the window (twice
+    when a column lost more than ``1 - reorth`` of its norm) and written at column ``ncol``."""
+    W = np.array(solve(Q[:, a:a + b]), dtype=np.float64, order="F")
+    info.solves += b
+    info.steps += 1
+    if not np.all(np.isfinite(W)):
+        raise RuntimeError("the shift-invert solve returned non-finite values")
+    Qc = Q[:, :ncol]
+    gone = locked.project_out(W)
+    C = rows.project(Qc, W)
+    W = rows.subtract(W, Qc, C)
+    gram = W.T @ W
+    kept = np.diag(gram)
+    if np.any(kept < reorth ** 2 * (kept + gone + np.einsum("ij,ij->j", C, C))):
+        info.second_passes += 1
+        locked.project_out(W)
+        C2 = rows.project(Qc, W)
+        W = rows.subtract(W, Qc, C2)
+        C += C2
+        gram = None
+    _, R = _orthonormalise(W, Qc, rng, gram, out=Q[:, ncol:ncol + b])
+    H[:ncol, a:a + b] = C
+    H[ncol:ncol + b, a:a + b] = R
+
+
+def _values_restart(Q, H, theta, Y, BY, newly, m, b, want, rows):
+    """Thick restart of the window after ``newly`` pairs locked: the next ``p`` Ritz vectors
+    stay (``p`` about half the window beyond the wanted ones), the residual block follows them.
+    Returns ``(applied, ncol)``."""
+    import os
+    frac = float(os.environ.get("KS_NEV", "0.5"))
+    nev = min(want, int(m * frac) // b * b)
+    p = max(min(nev + ((m - nev) // 2) // b * b, m - b), b)
+    keep = Y[:, newly:newly + p]
+    p = keep.shape[1]
+
+    def rotate(r):
+        Q[r, :p] = Q[r, :m] @ keep
+    rows.map(rotate, [slice(r0, r0 + _ROW_CHUNK) for r0 in range(0, Q.shape[0], _ROW_CHUNK)])
+    Q[:, p:p + b] = Q[:, m:m + b]
+    H[:] = 0.0
+    H[np.arange(p), np.arange(p)] = theta[newly:newly + p]
+    H[p:p + b, :p] = BY[:, newly:newly + p]
+    return p, p + b

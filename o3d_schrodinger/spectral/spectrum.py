@@ -27,7 +27,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.spectral.krylov import REORTH, ROW_PARTS, block_krylov_schur
+from o3d_schrodinger.spectral.krylov import (REORTH, ROW_PARTS, WINDOW, block_krylov_schur,
+                                            block_krylov_schur_values)
 from o3d_schrodinger.spectral.factorization import FACTORS, NotDefiniteError, count_below, factor_choice, interior_shift_invert, shift_invert
 
 __all__ = ["eigenpairs", "rayleigh_quotients", "blas_threads", "solver_threads", "usable_cpus",
@@ -310,7 +311,7 @@ def largest_cluster(vals: np.ndarray, shift: float, rel: float = CLUSTER_RTOL) -
 
 
 def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=None, cache=None,
-                 progress=None, lower=None):
+                 progress=None, lower=None, window=None):
     """``(vals, vecs, S vecs or None)`` by block Krylov-Schur; a count of the eigenvalues below
     the largest found (:func:`~o3d_schrodinger.spectral.factorization.count_below`) proves none was
     missed, else the block grows.
@@ -338,11 +339,11 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=N
         try:
             out = _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve,
                                   "qdldl", centre=centre, below=solve.negative,
-                                  progress=progress)
+                                  progress=progress, window=window)
         finally:
             solve.release()
         if out is not None:
-            return rayleigh_quotients(S, out[1])
+            return (out[0], None, None) if window else rayleigh_quotients(S, out[1])
     A = (S - shift * sp.eye(n, format="csc")).tocsc()
     try:
         solve, name = shift_invert(A, factor=factor, cache=cache, definite=True)
@@ -355,26 +356,31 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=N
     del A
     try:
         return (*_block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve,
-                                 name, progress=progress), None)
+                                 name, progress=progress, window=window), None)
     finally:
         if name in ("qdldl", "cvxopt"):  # the next factorisation of this pattern (another
             solve.release()              # potential of the same mesh) reuses the ordering
 
 
 def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name,
-                    centre=None, below=None, progress=None):
+                    centre=None, below=None, progress=None, window=None):
     """The remedies of :func:`_solve_block` around one factorisation ``solve`` of
     ``S - centre I`` (``centre`` defaults to ``shift``). With ``below`` (the eigenvalues under an
-    interior ``centre``), None when the pairs found miss one of them."""
+    interior ``centre``), None when the pairs found miss one of them. With a ``window``, the
+    eigenvalues only (:func:`_values_only`): ``(vals, None)``."""
     n = S.shape[0]
     reorth = REORTH
     centre = shift if centre is None else centre
     while True:
         try:
-            theta, vecs, info = block_krylov_schur(solve, n, k, block=block, rng=rng,
-                                                   tol=tol if tol > 0 else BLOCK_TOL,
-                                                   reorth=reorth, threads=threads,
-                                                   progress=progress)
+            if window:
+                theta, vecs, info = _values_only(S, solve, k, block, window, rng, tol, reorth,
+                                                 threads, progress)
+            else:
+                theta, vecs, info = block_krylov_schur(solve, n, k, block=block, rng=rng,
+                                                       tol=tol if tol > 0 else BLOCK_TOL,
+                                                       reorth=reorth, threads=threads,
+                                                       progress=progress)
         except RuntimeError as exc:
             if reorth <= 1.0:  # first remedy: Gram-Schmidt twice (a residual floor)
                 log.info("block solver: %s; retrying with full re-orthogonalisation", exc)
@@ -385,9 +391,9 @@ def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve
             log.info("block solver did not converge with block %d: trying %d", block, block * 2)
             block *= 2
             continue
-        vals = centre + 1.0 / theta
-        log.debug("block Krylov-Schur (%s, block %d, shift %.6g): %s", name, block, centre,
-                  info.as_dict())
+        vals, vecs = (vecs, None) if window else (centre + 1.0 / theta, vecs)
+        log.debug("block Krylov-Schur (%s, block %d, shift %.6g%s): %s", name, block, centre,
+                  f", window {window}" if window else "", info.as_dict())
         if below is not None:
             found = int(np.count_nonzero(theta < 0))
             if (found < below and largest_cluster(vals, shift) >= block
@@ -427,7 +433,35 @@ def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve
         block *= 2
 
 
-def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray):
+def _values_only(S, solve, k, block, window, rng, tol, reorth, threads, progress):
+    """``(theta, vals, info)`` of :func:`~o3d_schrodinger.spectral.krylov.block_krylov_schur_values`
+    on ``solve``: ``vals`` the Rayleigh quotients of the Ritz vectors as they lock, each pair
+    checked against the eigen-equation of ``S`` then (:data:`RESIDUAL_RTOL`, as
+    :func:`check_converged` checks returned pairs); the vectors are not kept."""
+    S = sp.csr_matrix(S)
+    norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
+    quotients, worst = [], [0.0]
+
+    def lock(X, theta):
+        vals, _, SX = rayleigh_quotients(S, X, sort=False)
+        SX -= X * vals
+        worst[0] = max(worst[0], float(np.sqrt(np.einsum("ij,ij->j", SX, SX).max())))
+        quotients.extend(vals)
+
+    theta, info = block_krylov_schur_values(solve, S.shape[0], k, lock, block=block,
+                                            window=window, tol=tol if tol > 0 else BLOCK_TOL,
+                                            rng=rng, reorth=reorth, threads=threads,
+                                            progress=progress)
+    residual = worst[0] / max(norm, np.finfo(float).tiny)
+    if not residual <= RESIDUAL_RTOL:
+        raise SpectrumError(f"eigenvalues fail the eigen-equation: max ||S x - lambda x|| of the "
+                            f"locked Ritz vectors is {residual:.2e} of ||S|| (accepted "
+                            f"{RESIDUAL_RTOL:.0e})")
+    log.debug("eigen-solver (values only) residual %.3g", residual)
+    return theta, np.asarray(quotients), info
+
+
+def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray, *, sort: bool = True):
     """``x^T S x / x^T x`` of every column of ``vecs``, ascending, with the columns and ``S X``
     in that order.
 
@@ -449,7 +483,7 @@ def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray):
     SX = np.asarray(sp.csr_matrix(S) @ X)
     vals = np.einsum("ij,ij->j", X, SX) / np.einsum("ij,ij->j", X, X)
     order = np.argsort(vals, kind="stable")
-    if np.array_equal(order, np.arange(order.size)):
+    if not sort or np.array_equal(order, np.arange(order.size)):
         return vals, X, SX
     return vals[order], np.ascontiguousarray(X[:, order]), np.ascontiguousarray(SX[:, order])
 
@@ -514,7 +548,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: str = "auto", block: int = 8,
                factor: str = "auto", verify: bool | str = "auto", interior: bool = True,
-               factors=None, progress=None):
+               factors=None, progress=None, vectors: bool = True, window: int | None = None):
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
     Parameters
@@ -582,11 +616,22 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         found are proved to be the lowest ``k`` by the count of eigenvalues below that shift,
         else the solve is repeated from ``shift``. False: from ``shift`` only.
 
+    vectors : bool
+        Return the eigenvectors. False: the eigenvalues only, and the block solver keeps no
+        basis of ``2.4 k`` columns but a window of ``window`` (default ``krylov.WINDOW``) in
+        float64 and the converged vectors in float32 (about ``8 window + 4 k`` bytes a row
+        instead of ``8 (2.4 k + block)``; see
+        :func:`~o3d_schrodinger.spectral.krylov.block_krylov_schur_values`); each pair is
+        checked against the eigen-equation as it converges, and its eigenvalue is the Rayleigh
+        quotient of its vector then.
+    window : int, optional
+        The block solver's float64 window with ``vectors=False``.
+
     Returns
     -------
     eigenvalues : (k,) float64, ascending, ``>= 0`` (round-off below zero is clipped)
     eigenvectors : (n, k) float64, ``M``-orthonormal columns (``phi^T M phi = I``), the
-        largest-magnitude entry of each positive
+        largest-magnitude entry of each positive; None with ``vectors=False``
 
     Raises
     ------
@@ -596,29 +641,12 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         residual and orthonormality, checked after every iterative solve).
     """
     n = S.shape[0]
-    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
-        raise ValueError(f"k must be a positive integer, got {k!r}")
-    if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
-        raise ValueError(f"block must be a positive integer, got {block!r}")
-    if factor not in FACTORS:
-        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
-    if k + 2 > n:
-        raise SpectrumError(f"k = {k} eigenpairs need at least k + 2 = {k + 2} vertices, the "
-                            f"operator has {n}")
+    _check_arguments(n, k, block, factor)
     which = _resolve_method(method, n, k, int(block))
+    if window is None:
+        window = None if vectors else WINDOW
     check_operator(S)
-    S = sp.csc_matrix(S)
-    scale = None
-    if mass is not None:
-        mass = np.asarray(mass, dtype=np.float64).reshape(-1)
-        if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
-            bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
-            raise SpectrumError(f"mass must be {n} positive finite values, got shape "
-                                f"{mass.shape} with {bad} bad value(s)")
-        scale = 1.0 / np.sqrt(mass)
-        D = sp.diags(scale, format="csc")
-        S = sp.csc_matrix(D @ S @ D)
-        S = (S + S.T) * 0.5  # exact symmetry after the scaling's round-off
+    S, scale, mass = _standard_problem(S, mass)
     diag = S.diagonal()
     lower = _lower_shift(S, scale is not None)
     if shift is None:
@@ -649,7 +677,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                 area = float(mass.sum()) if interior and mass is not None else None
                 vals, vecs, products = _solve_block(S, k, shift, tol, gen, int(block), factor,
                                                     verify, own, area, cache=factors,
-                                                    progress=progress, lower=lower)
+                                                    progress=progress, lower=lower,
+                                                    window=None if vectors else window)
             else:
                 vals, vecs = _solve_scipy(S, k, shift, tol, gen, maxiter)
     except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError, np.linalg.LinAlgError) as exc:
@@ -657,20 +686,63 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                             f"shift={shift:.3g}: {exc}") from exc
     order = np.argsort(vals, kind="stable")
     if not np.array_equal(order, np.arange(order.size)):  # the block solver returns them sorted
-        vals, vecs = vals[order], vecs[:, order]
+        vals = vals[order]
+        vecs = None if vecs is None else vecs[:, order]
         products = None if products is None else products[:, order]
-    if not (np.all(np.isfinite(vals)) and np.all(np.isfinite(vecs))):
+    if not (np.all(np.isfinite(vals)) and (vecs is None or np.all(np.isfinite(vecs)))):
         raise SpectrumError("eigen-solver returned non-finite eigenpairs")
-    if which != "dense":  # LAPACK is backward stable; the iterative solvers are checked
-        checks = check_converged(S, vals, vecs, rng=gen, products=products)
+    if which != "dense" and vecs is not None:  # LAPACK is backward stable; the iterative
+        checks = check_converged(S, vals, vecs, rng=gen, products=products)  # solvers are checked
         log.debug("eigen-solver (%s) checks: %s", which, checks)
+    vals = _checked_values(vals, diag, psd_rtol)
+    if not vectors:
+        return vals, None
+    return vals, _normalised_vectors(vecs, scale)
+
+
+def _check_arguments(n, k, block, factor):
+    if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
+        raise ValueError(f"k must be a positive integer, got {k!r}")
+    if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
+        raise ValueError(f"block must be a positive integer, got {block!r}")
+    if factor not in FACTORS:
+        raise ValueError(f"factor must be one of {FACTORS}, got {factor!r}")
+    if k + 2 > n:
+        raise SpectrumError(f"k = {k} eigenpairs need at least k + 2 = {k + 2} vertices, the "
+                            f"operator has {n}")
+
+
+def _standard_problem(S, mass):
+    """``(M^-1/2 S M^-1/2, M^-1/2, mass)`` (CSC, exactly symmetric), or ``(S, None, None)``
+    without a mass."""
+    n = S.shape[0]
+    S = sp.csc_matrix(S)
+    if mass is None:
+        return S, None, None
+    mass = np.asarray(mass, dtype=np.float64).reshape(-1)
+    if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
+        bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
+        raise SpectrumError(f"mass must be {n} positive finite values, got shape "
+                            f"{mass.shape} with {bad} bad value(s)")
+    scale = 1.0 / np.sqrt(mass)
+    D = sp.diags(scale, format="csc")
+    S = sp.csc_matrix(D @ S @ D)
+    return (S + S.T) * 0.5, scale, mass  # exact symmetry after the scaling's round-off
+
+
+def _checked_values(vals, diag, psd_rtol):
+    """``vals`` with round-off below zero clipped; a clearly negative one raises."""
     # round-off in the eigenvalues is relative to the operator's norm, not to the eigenvalues
     # computed (which may all be tiny when the operator falls apart)
     tol = max(psd_rtol * abs(float(vals[-1])), 1e-12 * float(np.abs(diag).max()))
     if vals[0] < -tol:
         raise SpectrumError(f"operator is not positive semi-definite: smallest eigenvalue "
                             f"{vals[0]:.3g} (largest computed {vals[-1]:.3g})")
-    vals = np.maximum(vals, 0.0)
+    return np.maximum(vals, 0.0)
+
+
+def _normalised_vectors(vecs, scale):
+    """``M^-1/2 vecs`` (in place) with each column's largest-magnitude entry positive, C-ordered."""
     if scale is not None:
         np.multiply(vecs, scale[:, None], out=vecs)  # every solver returns an array of its own
     # fix each eigenvector's sign: largest-magnitude entry positive (deterministic output); the
@@ -679,4 +751,4 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     signs = np.sign(vecs[idx, np.arange(vecs.shape[1])])
     signs[signs == 0] = 1.0
     out = np.empty(vecs.shape, dtype=np.float64, order="C")
-    return vals, np.multiply(vecs, signs, out=out)
+    return np.multiply(vecs, signs, out=out)

@@ -271,12 +271,17 @@ def test_every_factorisation_gives_the_same_eigenpairs(bumpy):
     assert cluster_angles(dvals[:k], ref_vecs, dvecs[:, :k]) < 1e-8
 
 
+@pytest.mark.parametrize("one_copy", [False, True])
 @pytest.mark.parametrize("width", [1, 3, 8, 13])
-def test_opencl_block_solve_is_qdldl_column_by_column(bumpy, opencl_required, width):
+def test_opencl_block_solve_is_qdldl_column_by_column(bumpy, opencl_required, width, one_copy,
+                                                      monkeypatch):
     """kernels/ldl.cl against QDLDL's own solver, one column at a time: equal to the bit (the
-    same sums in the same order), for blocks narrower than, equal to and wider than 8."""
+    same sums in the same order), for blocks narrower than, equal to and wider than 8; with the
+    factor by rows and columns (``ldl_solve``) and by columns only (``ldl_solve_cols``, the
+    large meshes')."""
     import qdldl
 
+    monkeypatch.setattr(factorization, "ONE_COPY_MIN", 0 if one_copy else 10 ** 9)
     S, _, _ = bumpy
     A = sp.csc_matrix(S + 0.1 * sp.eye(S.shape[0]))
     A.sort_indices()
@@ -292,6 +297,7 @@ def test_opencl_block_solve_is_qdldl_column_by_column(bumpy, opencl_required, wi
     assert np.abs(A @ X - B).max() < 1e-10 * np.abs(B).max()
     if width > 1:  # a single column is QDLDL's own solve
         assert solve._device, "the block went to the OpenCL kernel"
+        assert len(solve._device[2]) == (5 if one_copy else 8)  # the tables on the device
 
 
 def test_qdldl_blocks_without_opencl_give_the_same_numbers(bumpy, opencl_required, monkeypatch):

@@ -32,7 +32,8 @@ def run(args) -> int:
     from o3d_schrodinger.pipeline import describe
 
     output = output_path(args.output, args.mesh)
-    desc = describe(args.mesh, **signature_kwargs(args))
+    # the file holds no eigenvectors: the eigen-solve keeps none unless the signature reads them
+    desc = describe(args.mesh, **signature_kwargs(args), keep_eigenvectors=False)
     desc.save(output)
     args.output = str(output)
     p = desc.params
