@@ -7,15 +7,18 @@ temporary directory).
 
 For each mesh, each in a child process of its own (so its peak resident memory is its own):
 
-* **ours**: ``describe(path)`` with the default options, timed in-process from the call to its
-  return (the file read, checks, operator, smoothing and gradient, potential, eigen-solve and
-  signature; not the interpreter's start or the imports), its stage times and the child's peak
-  RSS (``ru_maxrss``);
+* **ours**: ``describe(path, keep_eigenvectors=False)``, the default options as the CLI's
+  ``describe`` runs them (the ``spectrum`` signature, no eigenvectors kept, so the eigen-solve
+  computes the eigenvalues only; ``--with-eigenvectors``: Python's default, which keeps them),
+  timed in-process from the call to its return (the file read, checks, operator, smoothing and
+  gradient, potential, eigen-solve and signature; not the interpreter's start or the imports),
+  its stage times, the child's peak RSS (``ru_maxrss``) and ``memory.estimate`` beside it;
 * **baseline**: the cotangent stiffness and lumped mass (this package's assembly) and
   ``scipy.sparse.linalg.eigsh(K, k=100, M, sigma=-1e-8)`` with one BLAS thread, timed from the
   mesh file's read to ``eigsh``'s return, and its peak RSS;
-* **agreement**: in the baseline's child, this package's ``eigenpairs`` on the same ``K, M``:
-  the largest relative difference of the 100 eigenvalues against ``eigsh``'s.
+* **agreement**: in the baseline's child, this package's ``eigenpairs`` on the same ``K, M``
+  (eigenvalues only, as describe runs it; with ``--with-eigenvectors`` the full solve): the
+  largest relative difference of the 100 eigenvalues against ``eigsh``'s.
 
 ``--cli`` also runs the whole process ``python -m o3d_schrodinger describe MESH -o OUT.npz``
 under ``/usr/bin/time -v`` (its wall time and maximum resident set size: the interpreter's
@@ -52,10 +55,16 @@ import json, resource, sys, time
 sys.path.insert(0, {root!r})
 from o3d_schrodinger.pipeline import describe
 start = time.perf_counter()
-desc = describe({path!r}, k={k})
+desc = describe({path!r}, k={k}{keep})
 seconds = time.perf_counter() - start
-print(json.dumps({{"seconds": seconds, "timings": desc.timings, "n": desc.params["n_vertices"],
-                  "factor": desc.params.get("factorisation"),
+n = desc.params["n_vertices"]
+try:
+    from o3d_schrodinger import memory
+    est = memory.estimate(n, {k}, vectors={vectors})["total"] / 2 ** 30
+except TypeError:  # an older checkout
+    est = None
+print(json.dumps({{"seconds": seconds, "timings": desc.timings, "n": n,
+                  "factor": desc.params.get("factorisation"), "estimate_gib": est,
                   "eigenvalues": [float(x) for x in desc.eigenvalues],
                   "peak_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20}}))
 """
@@ -80,7 +89,7 @@ vals = np.sort(vals)
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 start = time.perf_counter()
 from o3d_schrodinger.spectral.spectrum import solver_threads
-ours = eigenpairs(K, {k}, mass=mass, threads=solver_threads("auto"))[0]
+ours = eigenpairs(K, {k}, mass=mass, threads=solver_threads("auto"), vectors={vectors})[0]
 ours_seconds = time.perf_counter() - start
 top = float(np.abs(vals).max())
 rel = np.abs(ours - vals) / np.maximum(np.abs(vals), 1e-12 * top)
@@ -149,29 +158,35 @@ def main(argv=None):
     ap.add_argument("--old", type=Path, help="another checkout whose describe runs beside ours")
     ap.add_argument("--cli", action="store_true",
                     help="also time the whole describe command with /usr/bin/time -v")
+    ap.add_argument("--with-eigenvectors", action="store_true",
+                    help="describe as Python's default does (keep_eigenvectors=True)")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args(argv)
     args.work.mkdir(parents=True, exist_ok=True)
+    vectors = bool(args.with_eigenvectors)
+    keep = "" if vectors else ", keep_eigenvectors=False"
     rows = []
     for size in args.sizes:
         path = mesh_path(size, args.work, args.data)
         row = {"size": size, "mesh": path.name}
-        row["ours"] = child(OURS.format(root=str(ROOT), path=str(path), k=args.k))
+        row["ours"] = child(OURS.format(root=str(ROOT), path=str(path), k=args.k, keep=keep,
+                                        vectors=vectors))
         if args.old is not None:
             env = dict(os.environ, PYTHONPATH=str(args.old.resolve()))
-            row["old"] = child(OURS.format(root=str(args.old.resolve()), path=str(path), k=args.k),
-                               env=env)
+            row["old"] = child(OURS.format(root=str(args.old.resolve()), path=str(path), k=args.k,
+                                           keep=keep, vectors=vectors), env=env)
         if args.cli:
             row["cli"] = whole_process(path, args.work, ROOT)
         n = (row["ours"] or {}).get("n", 0)
         if n and n <= args.baseline_max:
-            row["baseline"] = child(BASELINE.format(root=str(ROOT), path=str(path), k=args.k))
+            row["baseline"] = child(BASELINE.format(root=str(ROOT), path=str(path), k=args.k,
+                                                    vectors=vectors))
         rows.append(row)
         print(json.dumps(row_summary(row)), flush=True)
     print()
-    print("| vertices | describe, s | stages (eigen / gradient), s | peak RSS, GiB | old describe, s "
-          "| cotan + eigsh, s | eigsh peak, GiB | baseline / ours | max rel. eigenvalue diff "
-          "| whole process, s (peak GiB) |")
+    print("| vertices | describe, s | stages (eigen / gradient), s | peak RSS, GiB (bytes a vertex; "
+          "estimate GiB) | old describe, s | cotan + eigsh, s | eigsh peak, GiB | baseline / ours "
+          "| max rel. eigenvalue diff | whole process, s (peak GiB) |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for row in rows:
         s = row_summary(row)
@@ -199,7 +214,9 @@ def row_summary(row):
     if b:
         agree = f"{b['max_rel_diff']:.1e}"
     return {"n": o.get("n", "-"), "ours_s": f(o.get("seconds")),
-            "stages": f"{f(t.get('eigen'))} / {f(t.get('gradient'))}", "peak": f(o.get("peak_gib"), 2),
+            "stages": f"{f(t.get('eigen'))} / {f(t.get('gradient'))}",
+            "peak": (f"{f(o.get('peak_gib'), 2)} ({o['peak_gib'] * 2 ** 30 / o['n']:.0f} B; "
+                     f"{f(o.get('estimate_gib'), 2)})") if o.get("peak_gib") else "-",
             "old_s": f(old.get("seconds")), "base_s": f(b.get("seconds")),
             "base_peak": f(b.get("peak_gib"), 2), "ratio": "-" if ratio is None else f"{ratio:.1f}x",
             "agree": agree, "old_vs_new_eigenvalues": agree_old, "factor": o.get("factor"),

@@ -8,7 +8,8 @@
   products (``ENDGAME_COPIES n k`` doubles; for ``parts`` the eigenvectors beside a second
   factorisation, its texture resolvents);
 * the eigenvalues only (the default ``spectrum`` signature without ``keep_eigenvectors``, the
-  CLI's ``describe``): the solver's float64 window (``krylov.WINDOW + block`` columns) and the
+  CLI's ``describe``): the solver's float64 window (``krylov.default_window(n) + block``
+  columns) and the
   locked vectors in float32 (``4 k`` bytes a row);
 * the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
   ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
@@ -86,13 +87,13 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     (3.7, True)
     """
     from o3d_schrodinger.spectral.factorization import ONE_COPY_MIN
-    from o3d_schrodinger.spectral.krylov import WINDOW
+    from o3d_schrodinger.spectral.krylov import default_window
 
     n, k = int(n), int(k)
     if vectors:
         basis = 8 * n * _basis_columns(k, block)
     else:
-        basis = n * (8 * (-(-WINDOW // block) * block + block) + 4 * k)
+        basis = n * (8 * (-(-default_window(n) // block) * block + block) + 4 * k)
     nnz = FILL_PER_LOG2 * n * math.log2(max(n, 2))
     per_entry = FACTOR_ENTRY_BYTES if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE
     factor = int(per_entry * nnz)
@@ -196,9 +197,9 @@ def _refusal(n, k, est, have, source, block, signature):
     if vectors and signature in (None, "spectrum") and need(k, False) <= HEADROOM * have:
         hint.insert(0, f"describe with keep_eigenvectors=False (the eigenvalues only need "
                        f"{_gib(need(k, False))}; the CLI keeps none)")
-    what = "with the eigenvectors" if vectors else "eigenvalues only"
-    return (f"{source}: {n:,} vertices with k={k} ({what}) need about {_gib(est['total'])} of "
-            f"memory (Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, "
+    what = "with the eigenvectors" if vectors else "the eigenvalues only"
+    return (f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
+            f"({what}: Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, "
             + (f"eigenvectors {_gib(est['eigenvectors'])}, " if vectors else "")
             + f"mesh and operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
             + " or ".join(hint))

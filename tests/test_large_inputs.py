@@ -184,26 +184,96 @@ def subdivided_scan(times):
     return mesh.subdivide_loop(number_of_iterations=times)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("factor", ["qdldl", "cvxopt"])
-def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(factor):
-    """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
-    vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
-    auto takes above 250k), against scipy's eigsh to 1e-8 relative."""
+@pytest.fixture(scope="module")
+def scan_131k():
+    """A real scan subdivided twice (131k vertices): ``K``, ``M`` and scipy's eigsh's 100 lowest
+    eigenvalues of ``K phi = lambda M phi``."""
     from o3d_schrodinger.discretization.operators import cotangent_laplacian
-    from o3d_schrodinger.spectral.spectrum import eigenpairs
 
-    if factor == "cvxopt":
-        require_module("cvxopt", "cvxopt is not installed")
     mesh = subdivided_scan(2)
     K, mass = cotangent_laplacian(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
                                   backend="numpy")
     assert K.shape[0] == 131072
     ref = np.sort(sla.eigsh(K.tocsc(), k=100, M=sp.diags(mass, format="csc"), sigma=-1e-8,
                             which="LM")[0])
-    vals, _ = eigenpairs(K, 100, mass=mass, factor=factor, threads=2)
+    return K, mass, ref
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vectors", [True, False])
+@pytest.mark.parametrize("factor", ["qdldl", "cvxopt"])
+def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vectors):
+    """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
+    vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
+    auto takes above 250k), with the eigenvectors and without them (the Krylov window and the
+    float32 locked vectors describe's default spectrum runs on), against scipy's eigsh to 1e-8
+    relative."""
+    from o3d_schrodinger.spectral.spectrum import eigenpairs
+
+    if factor == "cvxopt":
+        require_module("cvxopt", "cvxopt is not installed")
+    K, mass, ref = scan_131k
+    vals, vecs = eigenpairs(K, 100, mass=mass, factor=factor, threads=2, vectors=vectors)
+    assert (vecs is None) == (not vectors)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)
     assert abs(vals[0]) < 1e-8 * ref[-1]
+
+
+def test_the_spectrum_without_eigenvectors_is_the_spectrum_with_them(ply):
+    """describe keeps no eigenvectors where neither the signature nor keep_eigenvectors needs
+    them, and gets the same eigenvalues and signature; a kind that reads them still gets them."""
+    v, f = icosphere(4)  # 2562 vertices: the block solver
+    shape = (v, f, striped_colors(v))
+    full = describe(shape, k=30)
+    values = describe(shape, k=30, keep_eigenvectors=False)
+    assert full.eigenvectors is not None and values.eigenvectors is None
+    np.testing.assert_allclose(values.eigenvalues, full.eigenvalues, rtol=1e-10,
+                               atol=1e-12 * full.eigenvalues[-1])
+    np.testing.assert_allclose(values.signature, full.signature, rtol=1e-9, atol=1e-12)
+    hist = describe(shape, k=30, signature="histogram", keep_eigenvectors=False, samples=20)
+    assert hist.eigenvectors is None and np.isfinite(hist.signature).all()
+
+
+def test_the_cli_describe_computes_no_eigenvectors(ply, tmp_path, monkeypatch):
+    """The CLI writes no eigenvectors, so its describe asks the eigen-solve for none."""
+    import o3d_schrodinger.pipeline as pipeline
+    from o3d_schrodinger.cli.main import main
+
+    asked = []
+    real = pipeline.eigenpairs
+
+    def spy(*args, **kwargs):
+        asked.append(kwargs.get("vectors", True))
+        return real(*args, **kwargs)
+    monkeypatch.setattr(pipeline, "eigenpairs", spy)
+    assert main(["describe", str(ply), "-o", str(tmp_path / "o.npz"), "--k", "20"]) == 0
+    assert asked == [False]
+    assert main(["describe", str(ply), "-o", str(tmp_path / "h.npz"), "--k", "20",
+                 "--signature", "histogram"]) == 0
+    assert asked == [False, True]
+
+
+def test_every_kind_at_2m_vertices_fits_or_is_refused_with_its_estimate(monkeypatch):
+    """With the memory between the two estimates of 2.1M vertices, the eigenvalues-only
+    describe (the default spectrum, the CLI) is accepted and every kind that reads the
+    eigenvectors is refused up front, naming its larger estimate; the default spectrum with
+    keep_eigenvectors=True is told that the eigenvalues alone would fit."""
+    n, k = 2_097_152, 100
+    values = memory.estimate(n, k, vectors=False)["total"]
+    vectors = {kind: memory.estimate(n, k, vectors=True, signature=kind)["total"]
+               for kind in ("histogram", "both", "parts", "spectrum")}
+    assert vectors["parts"] >= vectors["histogram"] > values
+    gib = 1.05 * values / memory.HEADROOM / 2 ** 30
+    assert min(vectors.values()) > memory.HEADROOM * gib * 2 ** 30
+    monkeypatch.setenv(memory.MEMORY_ENV, f"{gib:.3f}")
+    memory.check(n, k, vectors=False, signature="spectrum")
+    for kind in ("histogram", "both", "parts"):
+        with pytest.raises(InsufficientMemoryError, match="with the eigenvectors") as info:
+            memory.check(n, k, vectors=True, signature=kind, source="scan.ply")
+        assert f"need about {vectors[kind] / 2 ** 30:.1f} GiB" in str(info.value)
+        assert "keep_eigenvectors" not in str(info.value)
+    with pytest.raises(InsufficientMemoryError, match="keep_eigenvectors=False"):
+        memory.check(n, k, vectors=True, signature="spectrum")
 
 
 def test_a_stage_prints_its_time_only_when_long_and_never_when_it_fails(monkeypatch, capsys):

@@ -363,6 +363,10 @@ def _fill_reducing_order(low: sp.csc_matrix, Ac, ordering: str):
     return cvxopt.matrix(np.asarray(perm, dtype=np.int64).tolist(), tc="i")
 
 
+#: Factor entries per chunk when :class:`_CvxoptSolve` reads its factor back.
+LDL_CHUNK = 1 << 22
+
+
 class _CvxoptSolve(_LdlTables):
     """``solve(B)`` with CHOLMOD's supernodal ``LL^T`` of a positive definite matrix, from
     cvxopt's self-contained wheels (CHOLMOD on OpenBLAS: BLAS-3 on the supernodes).
@@ -443,24 +447,34 @@ class _CvxoptSolve(_LdlTables):
         # a simplicial copy of the supernodal factor (F keeps only its symbolic part after it:
         # the block solves are the device's from here on)
         L = cholmod.getfactor(self._F)
-        log.debug("block solve: getfactor done")
         ccs = L.CCS  # cvxopt's own copies, read in place below, then dropped
         del L
         indptr, indices, values = (np.asarray(a).ravel() for a in ccs)
         indptr = indptr.astype(np.int64)
         first = indptr[:-1]  # each column's diagonal comes first (sorted rows)
         diag = values[first].copy()
-        keep = values != 0.0
-        keep[first] = False
-        cols = np.repeat(np.arange(self.n, dtype=np.int32), np.diff(indptr))[keep]
-        scaled = values[keep] / diag[cols]
-        rows = indices[keep].astype(np.int32)
-        del values, indices, keep, ccs
-        counts = np.bincount(cols, minlength=self.n)
-        del cols
-        ptr = np.zeros(self.n + 1, dtype=np.int32)
+        # column chunks of about LDL_CHUNK entries: the kept entries counted, then copied,
+        # so that beside cvxopt's copy only the result and one chunk's temporaries are alive
+        cuts = np.searchsorted(indptr, np.arange(0, indptr[-1], LDL_CHUNK)).tolist() + [self.n]
+        spans = [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        counts = np.zeros(self.n, dtype=np.int64)
+        for a, b in spans:
+            nz = values[indptr[a]:indptr[b]] != 0.0
+            counts[a:b] = np.add.reduceat(nz, indptr[a:b] - indptr[a]) if nz.size else 0
+            counts[a:b] -= nz[indptr[a:b] - indptr[a]]  # the diagonal is not in L_u
+        ptr = np.zeros(self.n + 1, dtype=np.int64)
         np.cumsum(counts, out=ptr[1:])
-        strict = sp.csc_matrix((scaled, rows, ptr), shape=(self.n, self.n))
+        rows = np.empty(ptr[-1], dtype=np.int32)
+        scaled = np.empty(ptr[-1])
+        for a, b in spans:
+            lo, hi = indptr[a], indptr[b]
+            keep = values[lo:hi] != 0.0
+            keep[first[a:b] - lo] = False
+            cols = np.repeat(np.arange(a, b), np.diff(indptr[a:b + 1]))[keep]
+            rows[ptr[a]:ptr[b]] = indices[lo:hi][keep]
+            scaled[ptr[a]:ptr[b]] = values[lo:hi][keep] / diag[cols]
+        del values, indices, ccs
+        strict = sp.csc_matrix((scaled, rows, ptr.astype(np.int32)), shape=(self.n, self.n))
         strict.has_sorted_indices = True
         return strict, diag * diag, self._perm
 

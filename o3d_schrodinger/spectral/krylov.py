@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg as la
 from scipy.linalg.blas import dgemm
 
-__all__ = ["block_krylov_schur", "block_krylov_schur_values", "WINDOW", "KrylovInfo", "REORTH", "STALL", "ROW_PARTS"]
+__all__ = ["block_krylov_schur", "block_krylov_schur_values", "WINDOW", "WINDOW_LARGE", "default_window", "KrylovInfo", "REORTH", "STALL", "ROW_PARTS"]
 
 log = logging.getLogger(__name__)
 #: Second Gram-Schmidt pass when a column keeps less than this fraction of its norm. One pass
@@ -363,8 +363,19 @@ def _krylov_schur(solve, n, k, block, basis, tol, seed, rng, maxrestart, reorth,
 
 
 #: :func:`block_krylov_schur_values`: columns of the float64 working basis (the next block
-#: besides). The locked Ritz vectors live apart in float32.
-WINDOW = 64
+#: besides; the locked Ritz vectors live apart in float32) below ``WINDOW_LARGE_MIN`` rows. On a
+#: 131k-vertex scan (k = 100) a window of 96 needed 360 block-column solves, 128 and 240 352,
+#: 64 528, against 296-368 for :func:`block_krylov_schur`'s 248 columns.
+WINDOW = 96
+#: The window from ``WINDOW_LARGE_MIN`` rows, where the memory is what limits: 64 columns
+#: (504-528 solves on 52k and 131k vertices; 48 took 776).
+WINDOW_LARGE = 64
+WINDOW_LARGE_MIN = 1_000_000
+
+
+def default_window(n: int) -> int:
+    """The window :func:`block_krylov_schur_values` runs with for an operator of ``n`` rows."""
+    return WINDOW_LARGE if n >= WINDOW_LARGE_MIN else WINDOW
 
 
 class _Locked:
@@ -411,7 +422,8 @@ class _Locked:
 
 
 def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
-                              window: int = WINDOW, tol: float = 1e-10, seed: int = 0, rng=None,
+                              window: int | None = None, tol: float = 1e-10, seed: int = 0,
+                              rng=None,
                               maxrestart: int = 200, reorth: float = REORTH, threads: int = 1,
                               progress=None):
     """The ``k`` eigenvalues of largest ``|theta|`` of the symmetric ``T`` (``solve(X) = T X``)
@@ -434,9 +446,9 @@ def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
         caller's Rayleigh quotients and residual checks); it may raise to stop the solve.
     block, tol, seed, rng, reorth, threads, progress
         As :func:`block_krylov_schur`.
-    window : int
+    window : int, optional
         Columns of the float64 basis before a restart, rounded up to whole blocks (at least
-        ``4 block``).
+        ``4 block``; default :func:`default_window`).
     maxrestart : int
         Restarts before giving up (also after ``STALL`` restarts without a newly locked pair).
 
@@ -453,7 +465,8 @@ def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
     """
     rows = _Rows(n, threads)
     try:
-        return _values_kernel(solve, n, k, lock, int(block), int(window), tol,
+        window = default_window(n) if window is None else int(window)
+        return _values_kernel(solve, n, k, lock, int(block), window, tol,
                               np.random.default_rng(seed if rng is None else rng), maxrestart,
                               reorth, rows, progress)
     finally:
@@ -537,9 +550,7 @@ def _values_restart(Q, H, theta, Y, BY, newly, m, b, want, rows):
     """Thick restart of the window after ``newly`` pairs locked: the next ``p`` Ritz vectors
     stay (``p`` about half the window beyond the wanted ones), the residual block follows them.
     Returns ``(applied, ncol)``."""
-    import os
-    frac = float(os.environ.get("KS_NEV", "0.5"))
-    nev = min(want, int(m * frac) // b * b)
+    nev = min(want, m // 2 // b * b)  # (keeping 3/4 or all of it took more solves)
     p = max(min(nev + ((m - nev) // 2) // b * b, m - b), b)
     keep = Y[:, newly:newly + p]
     p = keep.shape[1]

@@ -27,8 +27,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.spectral.krylov import (REORTH, ROW_PARTS, WINDOW, block_krylov_schur,
-                                            block_krylov_schur_values)
+from o3d_schrodinger.spectral.krylov import (REORTH, ROW_PARTS, block_krylov_schur,
+                                            block_krylov_schur_values, default_window)
 from o3d_schrodinger.spectral.factorization import FACTORS, NotDefiniteError, count_below, factor_choice, interior_shift_invert, shift_invert
 
 __all__ = ["eigenpairs", "rayleigh_quotients", "blas_threads", "solver_threads", "usable_cpus",
@@ -618,7 +618,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
 
     vectors : bool
         Return the eigenvectors. False: the eigenvalues only, and the block solver keeps no
-        basis of ``2.4 k`` columns but a window of ``window`` (default ``krylov.WINDOW``) in
+        basis of ``2.4 k`` columns but a window of ``window`` (default
+        :func:`~o3d_schrodinger.spectral.krylov.default_window`) in
         float64 and the converged vectors in float32 (about ``8 window + 4 k`` bytes a row
         instead of ``8 (2.4 k + block)``; see
         :func:`~o3d_schrodinger.spectral.krylov.block_krylov_schur_values`); each pair is
@@ -644,7 +645,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     _check_arguments(n, k, block, factor)
     which = _resolve_method(method, n, k, int(block))
     if window is None:
-        window = None if vectors else WINDOW
+        window = None if vectors else default_window(n)
     check_operator(S)
     S, scale, mass = _standard_problem(S, mass)
     diag = S.diagonal()

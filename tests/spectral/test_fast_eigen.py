@@ -546,3 +546,18 @@ def test_randomness_comes_through_rng(bumpy):
         v1 = eigenpairs(S, 8, method=method, rng=3)[1]
         v2 = eigenpairs(S, 8, method=method, rng=3)[1]
         assert np.array_equal(v1, v2), method
+
+
+def test_cvxopt_reads_its_factor_back_in_chunks_to_the_same_bits(bumpy, opencl_required,
+                                                                  monkeypatch):
+    """The factor read back from CHOLMOD column chunk by chunk (to bound the memory beside
+    cvxopt's copy) is the factor read in one piece: the same solves, bit for bit."""
+    require_module("cvxopt", "cvxopt is not installed")
+    S, _, _ = bumpy
+    A = (S + 0.1 * sp.eye(S.shape[0])).tocsc()
+    B = np.random.default_rng(0).standard_normal((S.shape[0], 8))
+    whole = shift_invert(A, factor="cvxopt")[0](B)
+    monkeypatch.setattr(factorization, "LDL_CHUNK", 50)
+    solve = shift_invert(A, factor="cvxopt")[0]
+    assert np.array_equal(solve(B), whole) and solve._device
+    assert np.abs(A @ whole - B).max() < 1e-10 * np.abs(B).max()
