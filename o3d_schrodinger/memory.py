@@ -8,7 +8,7 @@
   products (``ENDGAME_COPIES n k`` doubles; for ``parts`` the eigenvectors beside a second
   factorisation, its texture resolvents);
 * the eigenvalues only (the default ``spectrum`` signature without ``keep_eigenvectors``, the
-  CLI's ``describe``): the solver's float64 window (``krylov.default_window(n) + block``
+  CLI's ``describe``): the solver's float64 window (``krylov.default_window(n, k) + block``
   columns) and the
   locked vectors in float32 (``4 k`` bytes a row);
 * the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
@@ -93,7 +93,7 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     if vectors:
         basis = 8 * n * _basis_columns(k, block)
     else:
-        basis = n * (8 * (-(-default_window(n) // block) * block + block) + 4 * k)
+        basis = n * (8 * (-(-default_window(n, k, block) // block) * block + block) + 4 * k)
     nnz = FILL_PER_LOG2 * n * math.log2(max(n, 2))
     per_entry = FACTOR_ENTRY_BYTES if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE
     factor = int(per_entry * nnz)

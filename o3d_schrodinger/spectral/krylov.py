@@ -363,18 +363,27 @@ def _krylov_schur(solve, n, k, block, basis, tol, seed, rng, maxrestart, reorth,
 
 
 #: :func:`block_krylov_schur_values`: columns of the float64 working basis (the next block
-#: besides; the locked Ritz vectors live apart in float32) below ``WINDOW_LARGE_MIN`` rows. On a
-#: 131k-vertex scan (k = 100) a window of 96 needed 360 block-column solves, 128 and 240 352,
-#: 64 528, against 296-368 for :func:`block_krylov_schur`'s 248 columns.
+#: besides; the locked Ritz vectors live apart in float32) from ``WINDOW_MIN`` rows up to
+#: ``WINDOW_LARGE_MIN``. Block-column solves for k = 100: on TOSCA's michael0 (52k vertices)
+#: windows of 64, 96 and 240 columns took 488, 352 and 328, as many as
+#: :func:`block_krylov_schur`'s 248 columns; on a 131k-vertex scan 64, 96, 128 and 240 columns
+#: took 528, 360, 352 and 352 (before the solve stopped inside a cycle).
 WINDOW = 96
-#: The window from ``WINDOW_LARGE_MIN`` rows, where the memory is what limits: 64 columns
-#: (504-528 solves on 52k and 131k vertices; 48 took 776).
+#: The window from ``WINDOW_LARGE_MIN`` rows, where the memory is what limits (48 columns took
+#: 776 solves on michael0).
 WINDOW_LARGE = 64
 WINDOW_LARGE_MIN = 1_000_000
+#: Below this many rows the window is :func:`block_krylov_schur`'s whole basis (the fewest
+#: solves; the memory is small there).
+WINDOW_MIN = 250_000
 
 
-def default_window(n: int) -> int:
-    """The window :func:`block_krylov_schur_values` runs with for an operator of ``n`` rows."""
+def default_window(n: int, k: int, block: int = 8) -> int:
+    """The window :func:`block_krylov_schur_values` runs with for ``k`` pairs of an operator of
+    ``n`` rows: :func:`block_krylov_schur`'s basis below ``WINDOW_MIN`` rows, ``WINDOW`` up to
+    ``WINDOW_LARGE_MIN``, ``WINDOW_LARGE`` from there."""
+    if n < WINDOW_MIN:  # (at most what fits beside the k locked vectors)
+        return max(min(max(int(np.ceil(2.4 * k)), k + 8 * block), n - k - block), 4 * block)
     return WINDOW_LARGE if n >= WINDOW_LARGE_MIN else WINDOW
 
 
@@ -465,7 +474,7 @@ def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
     """
     rows = _Rows(n, threads)
     try:
-        window = default_window(n) if window is None else int(window)
+        window = default_window(n, k, block) if window is None else int(window)
         return _values_kernel(solve, n, k, lock, int(block), window, tol,
                               np.random.default_rng(seed if rng is None else rng), maxrestart,
                               reorth, rows, progress)
@@ -485,14 +494,19 @@ def _values_kernel(solve, n, k, lock, b, window, tol, rng, maxrestart, reorth, r
     thetas, info = [], KrylovInfo()
     applied, ncol, best_at = 0, b, 0
     while True:
+        want, ritz = k - locked.count, None
         while ncol + b <= M:
             _values_step(solve, Q, H, applied, ncol, b, locked, rows, rng, reorth, info)
             applied += b
             ncol += b
             if progress is not None:
                 progress(locked.count, k, info.solves)
-        want = k - locked.count
-        theta, Y, BY, conv = _ritz_pairs(H, 0, applied, b, tol)
+            if applied - b >= want and ncol + b <= M:  # the last pairs may be done before the
+                ritz = _ritz_pairs(H, 0, applied, b, tol)  # window is full (an eigh of <= M^2)
+                if ritz[3][:want].all():
+                    break
+                ritz = None
+        theta, Y, BY, conv = ritz if ritz is not None else _ritz_pairs(H, 0, applied, b, tol)
         newly = 0
         while newly < min(want, applied - b) and conv[newly]:
             newly += 1

@@ -645,7 +645,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     _check_arguments(n, k, block, factor)
     which = _resolve_method(method, n, k, int(block))
     if window is None:
-        window = None if vectors else default_window(n)
+        window = None if vectors else default_window(n, k, int(block))
     check_operator(S)
     S, scale, mass = _standard_problem(S, mass)
     diag = S.diagonal()

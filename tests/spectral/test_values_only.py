@@ -121,6 +121,6 @@ def test_the_memory_is_the_window_and_float32_vectors():
     n, k = 2_000_000, 100
     with_vectors = memory.estimate(n, k)
     values = memory.estimate(n, k, vectors=False)
-    assert values["basis"] == n * (8 * (krylov.default_window(n) + 8) + 4 * k)
+    assert values["basis"] == n * (8 * (krylov.default_window(n, k) + 8) + 4 * k)
     assert values["basis"] < 0.5 * with_vectors["basis"] and values["eigenvectors"] == 0
     assert values["total"] < with_vectors["total"]
