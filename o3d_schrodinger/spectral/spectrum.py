@@ -438,7 +438,7 @@ def _values_only(S, solve, k, block, window, rng, tol, reorth, threads, progress
     on ``solve``: ``vals`` the Rayleigh quotients of the Ritz vectors as they lock, each pair
     checked against the eigen-equation of ``S`` then (:data:`RESIDUAL_RTOL`, as
     :func:`check_converged` checks returned pairs); the vectors are not kept."""
-    S = sp.csr_matrix(S)
+    S = S.T if sp.isspmatrix_csc(S) else sp.csr_matrix(S)  # S is symmetric: rows, no copy
     norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
     quotients, worst = [], [0.0]
 
@@ -480,7 +480,7 @@ def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray, *, sort: bool = True):
     products : (n, k) float64, ``S vecs`` (for :func:`check_converged`)
     """
     X = np.ascontiguousarray(vecs, dtype=np.float64)  # scipy's product is 1.8x faster on rows
-    SX = np.asarray(sp.csr_matrix(S) @ X)
+    SX = np.asarray((S if sp.isspmatrix_csr(S) else sp.csr_matrix(S)) @ X)
     vals = np.einsum("ij,ij->j", X, SX) / np.einsum("ij,ij->j", X, X)
     order = np.argsort(vals, kind="stable")
     if not sort or np.array_equal(order, np.arange(order.size)):
