@@ -13,7 +13,8 @@
   locked vectors in float32 (``4 k`` bytes a row);
 * the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
   ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
-  below ``factorization.ONE_COPY_MIN`` rows, by columns only from there);
+  below ``factorization.ONE_COPY_MIN`` rows, by columns only from there), and its read-back
+  from CHOLMOD (``READBACK_ENTRY_BYTES`` an entry), whichever is larger with the basis;
 * the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
 machine has available (``MemAvailable`` of ``/proc/meminfo``, psutil where that is missing, or
 the ``O3DS_MEMORY`` environment variable in GiB) and raises
@@ -21,7 +22,7 @@ the ``O3DS_MEMORY`` environment variable in GiB) and raises
 of letting the machine swap.
 
 The constants were measured on subdivided scans and TOSCA meshes (``benchmarks/bench_scaling.py``
-prints the estimate beside the measured peak).
+prints the estimate beside the measured peak; ``docs/benchmarks.md``, "Large scans").
 """
 
 from __future__ import annotations
@@ -39,18 +40,27 @@ MEMORY_ENV = "O3DS_MEMORY"
 HEADROOM = 0.9
 #: ``nnz(L) ~ FILL_PER_LOG2 n log2(n)`` (AMD on surface meshes: 6.6-8.1M at 131k rows).
 FILL_PER_LOG2 = 3.6
-#: Bytes a factor entry costs at the solve: value and index, in the factorisation and in the
-#: row- and column-ordered copies of the block solve.
-FACTOR_ENTRY_BYTES = 36
+#: The same for METIS's nested dissection, the order from ``factorization.ND_MIN`` rows (a
+#: subdivided scan: 22.9M entries at 524k rows, 108.9M at 2.1M, 2.3 and 2.5 n log2 n).
+FILL_PER_LOG2_ND = 2.6
+#: Bytes a factor entry costs at the solve: value and index, in the block solve's row- and
+#: column-ordered copies.
+FACTOR_ENTRY_BYTES = 24
 #: The same from ``factorization.ONE_COPY_MIN`` rows, where the block solve keeps one copy.
-FACTOR_ENTRY_BYTES_ONE = 24
+FACTOR_ENTRY_BYTES_ONE = 12
+#: Bytes a factor entry costs while it is read back from CHOLMOD (the supernodal factor and
+#: cvxopt's copy of it, before the solve's tables replace them).
+READBACK_ENTRY_BYTES = 28
+#: The block solve's right-hand sides, work and solution, and the new block (bytes a row).
+SOLVE_BUFFERS = 256
 #: Copies of the ``(n, k)`` eigenvectors alive at once at the end of the solve (the Ritz
 #: vectors, their row-ordered copy, ``S X`` and the residual of the checks).
 ENDGAME_COPIES = 4
-#: Mesh, operators, intensity, gradient and the other per-vertex arrays (bytes a vertex).
-PER_VERTEX = 700
-#: The interpreter and its libraries (bytes).
-BASE = 250 * 2 ** 20
+#: Mesh, operators, intensity, gradient and the other per-vertex arrays (bytes a vertex): at the
+#: eigen-solve's start (its factor aside) 1.05 GiB at 524k vertices and 2.70 GiB at 2.1M.
+PER_VERTEX = 1350
+#: The interpreter, its libraries and the OpenCL runtime (bytes; 0.39 GiB measured).
+BASE = 400 * 2 ** 20
 
 
 def _basis_columns(k: int, block: int = 8) -> int:
@@ -77,8 +87,8 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     -------
     dict
         ``basis``, ``factor``, ``eigenvectors``, ``mesh`` and ``total`` (bytes); ``total`` is
-        the base, the mesh and the larger of the solve (basis and factor) and its end
-        (eigenvectors).
+        the base, the mesh and the largest of the solve (basis and factor), the factor's
+        read-back and the end (eigenvectors); ``vectors`` as given.
 
     Examples
     --------
@@ -86,7 +96,7 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     >>> round(e["basis"] / 2**30, 1), e["total"] > e["basis"]
     (3.7, True)
     """
-    from o3d_schrodinger.spectral.factorization import ONE_COPY_MIN
+    from o3d_schrodinger.spectral.factorization import ND_MIN, ONE_COPY_MIN
     from o3d_schrodinger.spectral.krylov import default_window
 
     n, k = int(n), int(k)
@@ -94,14 +104,16 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
         basis = 8 * n * _basis_columns(k, block)
     else:
         basis = n * (8 * (-(-default_window(n, k, block) // block) * block + block) + 4 * k)
-    nnz = FILL_PER_LOG2 * n * math.log2(max(n, 2))
+    fill = FILL_PER_LOG2_ND if n >= ND_MIN else FILL_PER_LOG2
+    nnz = fill * n * math.log2(max(n, 2))
     per_entry = FACTOR_ENTRY_BYTES if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE
-    factor = int(per_entry * nnz)
+    factor = int(per_entry * nnz + SOLVE_BUFFERS * n)
+    readback = int(READBACK_ENTRY_BYTES * nnz)
     end = 8 * n * k * ENDGAME_COPIES if vectors else 0
     if vectors and signature == "parts":  # the resolvents' factorisation beside the vectors
         end = max(end, 8 * n * k + factor)
     mesh = PER_VERTEX * n
-    total = BASE + mesh + max(basis + factor, end)
+    total = BASE + mesh + max(basis + factor, readback, end)
     return {"basis": basis, "factor": factor, "eigenvectors": end, "mesh": mesh,
             "total": int(total), "vectors": bool(vectors)}
 
