@@ -46,6 +46,9 @@ FILL_PER_LOG2_ND = 2.6
 #: Bytes a factor entry costs at the solve: value and index, in the block solve's row- and
 #: column-ordered copies.
 FACTOR_ENTRY_BYTES = 24
+#: The same up to ``factorization.QDLDL_MAX`` rows, where QDLDL keeps its own factor and the
+#: copy it hands out beside the solve's two (131k vertices: 1.31 GiB peak measured).
+FACTOR_ENTRY_BYTES_QDLDL = 48
 #: The same from ``factorization.ONE_COPY_MIN`` rows, where the block solve keeps one copy.
 FACTOR_ENTRY_BYTES_ONE = 12
 #: Bytes a factor entry costs while it is read back from CHOLMOD (the supernodal factor and
@@ -96,7 +99,7 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     >>> round(e["basis"] / 2**30, 1), e["total"] > e["basis"]
     (3.7, True)
     """
-    from o3d_schrodinger.spectral.factorization import ND_MIN, ONE_COPY_MIN
+    from o3d_schrodinger.spectral.factorization import ND_MIN, ONE_COPY_MIN, QDLDL_MAX
     from o3d_schrodinger.spectral.krylov import default_window
 
     n, k = int(n), int(k)
@@ -106,7 +109,8 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
         basis = n * (8 * (-(-default_window(n, k, block) // block) * block + block) + 4 * k)
     fill = FILL_PER_LOG2_ND if n >= ND_MIN else FILL_PER_LOG2
     nnz = fill * n * math.log2(max(n, 2))
-    per_entry = FACTOR_ENTRY_BYTES if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE
+    per_entry = (FACTOR_ENTRY_BYTES_QDLDL if n <= QDLDL_MAX else FACTOR_ENTRY_BYTES
+                 if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE)
     factor = int(per_entry * nnz + SOLVE_BUFFERS * n)
     readback = int(READBACK_ENTRY_BYTES * nnz)
     end = 8 * n * k * ENDGAME_COPIES if vectors else 0

@@ -38,8 +38,9 @@ def test_the_estimate_grows_linearly_and_counts_the_basis():
     248 columns for k = 100; the rest is linear in n up to the factor's log."""
     e = memory.estimate(1_000_000, 100)
     assert e["basis"] == 8 * 1_000_000 * 248
-    small, large = memory.estimate(100_000, 100)["total"], memory.estimate(1_000_000, 100)["total"]
-    assert 9 < (large - memory.BASE) / (small - memory.BASE) < 13
+    # (between 250k and 1M rows one order, one factorisation and two copies of its factor)
+    small, large = memory.estimate(300_000, 100)["total"], memory.estimate(900_000, 100)["total"]
+    assert 2.9 < (large - memory.BASE) / (small - memory.BASE) < 3.6
     assert memory.estimate(1_000_000, 20)["total"] < memory.estimate(1_000_000, 100)["total"]
 
 
