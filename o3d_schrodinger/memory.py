@@ -8,7 +8,8 @@
   products (``ENDGAME_COPIES n k`` doubles; for ``parts`` the eigenvectors beside a second
   factorisation, its texture resolvents);
 * the eigenvalues only (the default ``spectrum`` signature without ``keep_eigenvectors``, the
-  CLI's ``describe``): the solver's float64 window (``krylov.default_window(n, k) + block``
+  CLI's ``describe``) from ``spectrum.VALUES_MIN`` rows (below it the full solve runs and
+  its vectors are dropped): the solver's float64 window (``krylov.default_window(n, k) + block``
   columns) and the
   locked vectors in float32 (``4 k`` bytes a row);
 * the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
@@ -101,9 +102,10 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     """
     from o3d_schrodinger.spectral.factorization import ND_MIN, ONE_COPY_MIN, QDLDL_MAX
     from o3d_schrodinger.spectral.krylov import default_window
+    from o3d_schrodinger.spectral.spectrum import VALUES_MIN
 
     n, k = int(n), int(k)
-    if vectors:
+    if vectors or n < VALUES_MIN:  # (below VALUES_MIN the full solve runs either way)
         basis = 8 * n * _basis_columns(k, block)
     else:
         basis = n * (8 * (-(-default_window(n, k, block) // block) * block + block) + 4 * k)
@@ -113,7 +115,7 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
                  if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE)
     factor = int(per_entry * nnz + SOLVE_BUFFERS * n)
     readback = int(READBACK_ENTRY_BYTES * nnz)
-    end = 8 * n * k * ENDGAME_COPIES if vectors else 0
+    end = 8 * n * k * ENDGAME_COPIES if vectors or n < VALUES_MIN else 0
     if vectors and signature == "parts":  # the resolvents' factorisation beside the vectors
         end = max(end, 8 * n * k + factor)
     mesh = PER_VERTEX * n

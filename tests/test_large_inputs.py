@@ -209,12 +209,15 @@ def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vec
     auto takes above 250k), with the eigenvectors and without them (the Krylov window and the
     float32 locked vectors describe's default spectrum runs on), against scipy's eigsh to 1e-8
     relative."""
+    from o3d_schrodinger.spectral import krylov
     from o3d_schrodinger.spectral.spectrum import eigenpairs
 
     if factor == "cvxopt":
         require_module("cvxopt", "cvxopt is not installed")
     K, mass, ref = scan_131k
-    vals, vecs = eigenpairs(K, 100, mass=mass, factor=factor, threads=2, vectors=vectors)
+    # without vectors, the window describe runs from 1M rows (spectrum.VALUES_MIN)
+    vals, vecs = eigenpairs(K, 100, mass=mass, factor=factor, threads=2, vectors=vectors,
+                            window=None if vectors else krylov.WINDOW_LARGE)
     assert (vecs is None) == (not vectors)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)
     assert abs(vals[0]) < 1e-8 * ref[-1]

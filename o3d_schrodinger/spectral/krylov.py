@@ -387,6 +387,11 @@ def default_window(n: int, k: int, block: int = 8) -> int:
     return WINDOW_LARGE if n >= WINDOW_LARGE_MIN else WINDOW
 
 
+#: Rows per chunk of the locked vectors converted to float64 (524k rows, 100 locked against a
+#: block of 8, one thread: 0.53 s a projection with 8192 rows, 0.78 s with 1024, 1.07 s with 256).
+_LOCKED_CHUNK = 8192
+
+
 class _Locked:
     """The locked Ritz vectors of :func:`block_krylov_schur_values`, stored in float32 (4 bytes
     a vertex and pair): the solver only projects them out of each new block (the deflation), in
@@ -395,9 +400,9 @@ class _Locked:
     next projection removes again."""
 
     def __init__(self, n: int, k: int, rows: _Rows):
-        self.Z = np.empty((n, k), dtype=np.float32)
+        self.Z = np.empty((n, k), dtype=np.float32, order="F")
         self.count = 0
-        self._chunks = [slice(r0, min(r0 + _ROW_CHUNK, n)) for r0 in range(0, n, _ROW_CHUNK)]
+        self._chunks = [slice(r0, min(r0 + _LOCKED_CHUNK, n)) for r0 in range(0, n, _LOCKED_CHUNK)]
         self._rows = rows
 
     def add(self, X):
@@ -450,7 +455,7 @@ def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
         ``(n, block)`` float64 array -> ``(n, block)`` array, the operator ``T``.
     n, k : int
     lock : callable
-        ``lock(X, theta)`` with the ``(n, j)`` float64 Ritz vectors (orthonormal, Fortran order)
+        ``lock(X, theta)`` with the ``(n, j)`` float64 Ritz vectors (orthonormal, C order)
         of the pairs just locked and their values, before they are rounded to float32 (the
         caller's Rayleigh quotients and residual checks); it may raise to stop the solve.
     block, tol, seed, rng, reorth, threads, progress
@@ -511,10 +516,13 @@ def _values_kernel(solve, n, k, lock, b, window, tol, rng, maxrestart, reorth, r
         while newly < min(want, applied - b) and conv[newly]:
             newly += 1
         if newly:
-            X = np.empty((n, newly), order="F")
-            for r0 in range(0, n, _ROW_CHUNK):
-                r = slice(r0, min(r0 + _ROW_CHUNK, n))
-                X[r] = Q[r, :applied] @ Y[:, :newly]
+            X = np.empty((n, newly))  # C-ordered: the caller's sparse products read rows
+            Yn = Y[:, :newly]
+
+            def ritz_rows(r):
+                X[r] = Q[r, :applied] @ Yn
+            rows.map(ritz_rows, [slice(r0, min(r0 + _ROW_CHUNK, n))
+                                 for r0 in range(0, n, _ROW_CHUNK)])
             lock(X, theta[:newly])
             locked.add(X)
             del X

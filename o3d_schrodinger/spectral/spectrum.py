@@ -51,6 +51,11 @@ RESIDUAL_RTOL = 1e-7
 #: vectors) accepted after convergence.
 ORTHO_TOL = 1e-8
 PROBES = 4
+#: ``vectors=False`` runs the values-only solver (a window and float32 locked vectors) from this
+#: many rows, where the memory is what limits; below it the full solve (its vectors dropped) was
+#: faster: at 524k rows 54-61 s against 66-72 s (window 96 or 248) in interleaved eigen-solves on
+#: a loaded machine, for 0.3 GiB more at its peak.
+VALUES_MIN = 1_000_000
 #: Rows per slice of the residual in :func:`check_converged`.
 CHECK_ROWS = 65536
 #: Eigenvalues closer than this fraction of ``top - shift`` form a cluster (``verify="auto"``).
@@ -442,8 +447,9 @@ def _values_only(S, solve, k, block, window, rng, tol, reorth, threads, progress
     norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
     quotients, worst = [], [0.0]
 
-    def lock(X, theta):
-        vals, _, SX = rayleigh_quotients(S, X, sort=False)
+    def lock(X, theta):  # X: orthonormal columns, C-ordered
+        SX = np.asarray(S @ X)
+        vals = np.einsum("ij,ij->j", X, SX)
         SX -= X * vals
         worst[0] = max(worst[0], float(np.sqrt(np.einsum("ij,ij->j", SX, SX).max())))
         quotients.extend(vals)
@@ -617,16 +623,16 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         else the solve is repeated from ``shift``. False: from ``shift`` only.
 
     vectors : bool
-        Return the eigenvectors. False: the eigenvalues only, and the block solver keeps no
-        basis of ``2.4 k`` columns but a window of ``window`` (default
-        :func:`~o3d_schrodinger.spectral.krylov.default_window`) in
+        Return the eigenvectors. False: the eigenvalues only; from ``VALUES_MIN`` rows (or with
+        a ``window``) the block solver keeps no basis of ``2.4 k`` columns but a window of
+        ``window`` (default :func:`~o3d_schrodinger.spectral.krylov.default_window`) in
         float64 and the converged vectors in float32 (about ``8 window + 4 k`` bytes a row
         instead of ``8 (2.4 k + block)``; see
         :func:`~o3d_schrodinger.spectral.krylov.block_krylov_schur_values`); each pair is
         checked against the eigen-equation as it converges, and its eigenvalue is the Rayleigh
         quotient of its vector then.
     window : int, optional
-        The block solver's float64 window with ``vectors=False``.
+        The block solver's float64 window with ``vectors=False`` (at any size).
 
     Returns
     -------
@@ -644,8 +650,8 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     n = S.shape[0]
     _check_arguments(n, k, block, factor)
     which = _resolve_method(method, n, k, int(block))
-    if window is None:
-        window = None if vectors else default_window(n, k, int(block))
+    if window is None and not vectors and n >= VALUES_MIN:
+        window = default_window(n, k, int(block))
     check_operator(S)
     S, scale, mass = _standard_problem(S, mass)
     diag = S.diagonal()
@@ -696,7 +702,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         checks = check_converged(S, vals, vecs, rng=gen, products=products)  # solvers are checked
         log.debug("eigen-solver (%s) checks: %s", which, checks)
     vals = _checked_values(vals, diag, psd_rtol)
-    if not vectors:
+    if not vectors:  # (below VALUES_MIN rows the full solve ran and was checked: its vectors go)
         return vals, None
     return vals, _normalised_vectors(vecs, scale)
 
