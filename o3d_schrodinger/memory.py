@@ -33,7 +33,7 @@ import os
 
 from o3d_schrodinger.errors import InsufficientMemoryError
 
-__all__ = ["estimate", "available", "check", "peak_rss", "MEMORY_ENV", "HEADROOM"]
+__all__ = ["estimate", "available", "check", "MEMORY_ENV", "HEADROOM"]
 
 #: Environment variable: the memory (GiB) describe may use, instead of what the machine has.
 MEMORY_ENV = "O3DS_MEMORY"
@@ -193,8 +193,6 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: boo
     have = available()
     est["available"] = have
     if have is not None and est["total"] > HEADROOM * have:
-        # the largest n that fits, for the hint (the estimate grows about linearly in n)
-        fits = int(n * HEADROOM * have / est["total"])
         raise InsufficientMemoryError(_refusal(n, k, est, have, source, block, signature))
     return est
 
@@ -221,19 +219,3 @@ def _refusal(n, k, est, have, source, block, signature):
             + (f"eigenvectors {_gib(est['eigenvectors'])}, " if vectors else "")
             + f"mesh and operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
             + " or ".join(hint))
-
-
-def peak_rss() -> int:
-    """Peak resident memory of this process so far.
-
-    Returns
-    -------
-    int
-        Bytes; 0 where unknown.
-    """
-    try:
-        import resource
-    except ImportError:  # pragma: no cover - not on POSIX
-        return 0
-    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
-

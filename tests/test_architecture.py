@@ -66,10 +66,10 @@ def _lint_imports(config: Path):
 
 
 def test_the_layers_contract_holds():
-    """pyproject.toml's import-linter contract: each stage imports only the layers below it
-    (imports inside functions included)."""
+    """pyproject.toml's import-linter contracts: each stage imports only the layers below it,
+    retrieval's measuring -> running -> storing too (imports inside functions included)."""
     code, out = _lint_imports(ROOT / "pyproject.toml")
-    assert code == 0 and "2 kept, 0 broken" in out, out
+    assert code == 0 and "3 kept, 0 broken" in out, out
 
 
 def test_the_layers_contract_can_fail(tmp_path):
@@ -87,6 +87,22 @@ def test_the_layers_contract_can_fail(tmp_path):
     assert code != 0 and "BROKEN" in out and "pipeline" in out, out
 
 
+def test_the_retrieval_layers_contract_can_fail(tmp_path):
+    """Retrieval's layers upside down (storing above measuring) must be reported broken."""
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    contract = next(c for c in config["tool"]["importlinter"]["contracts"]
+                    if c.get("containers") == [NAME + ".retrieval"])
+    layers = "".join(f'  "{layer}",\n' for layer in reversed(contract["layers"]))
+    path = tmp_path / "retrieval.toml"
+    path.write_text('[tool.importlinter]\nroot_package = "o3d_schrodinger"\n\n'
+                    '[[tool.importlinter.contracts]]\nname = "upside down"\ntype = "layers"\n'
+                    f'containers = ["{NAME}.retrieval"]\nlayers = [\n{layers}]\n', encoding="utf-8")
+    code, out = _lint_imports(path)
+    assert code != 0 and "BROKEN" in out and "running" in out, out
+
+
 def test_no_private_names_imported_across_modules():
     crossing = [f"{importer}:{line} imports {name} from {imported}"
                 for importer, imported, name, line in _imports(_modules())
@@ -102,7 +118,8 @@ def test_the_door_contract_can_fail(tmp_path):
     import tomllib
 
     config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
-    contract = config["tool"]["importlinter"]["contracts"][1]
+    contract = next(c for c in config["tool"]["importlinter"]["contracts"]
+                    if c["type"] == "forbidden")
     sources = "".join(f'  "{m}",\n' for m in contract["source_modules"])
     forbidden = "".join(f'  "{m}",\n' for m in contract["forbidden_modules"] + ["o3d_schrodinger.io.mesh"])
     path = tmp_path / "door.toml"
@@ -116,14 +133,14 @@ def test_the_door_contract_can_fail(tmp_path):
 
 # --------------------------------------------------------------------------- the walk of describe
 STAGES = {"io": 1, "discretization": 2, "spectral": 3, "signature": 4, "retrieval": 5}
-_RECORDS = ("MeshData", "Discretization", "Points")
+_RECORDS = ("InputRecord", "Discretization", "Points")
 
 
 def walk_of_describe(given, **options):
     """The modules ``describe(given)`` passes its input through, in order.
 
     A step is a call from one package module into another whose arguments hold the input, a
-    record made from it (:class:`MeshData`, :class:`Discretization`) or an array of such a
+    record made from it (:class:`InputRecord`, :class:`Discretization`) or an array of such a
     record (vertices, stiffness, mass, ...); property reads of a record are not steps.
     Consecutive steps in one module are one stay. Returns ``(stays, climbs)``: the module of
     each stay, and how often a stay goes back to a lower-numbered stage than the last one."""
@@ -239,20 +256,41 @@ def test_the_walk_sees_a_climb(tmp_path, monkeypatch):
     assert stays.index(NAME + ".io.mesh") > stays.index(NAME + ".discretization.triangle_mesh")
 
 
-def test_the_old_retrieval_paths_still_import_the_same_names():
-    """retrieval split by concern (storing, running, measuring): the old module paths stay,
-    each giving the very objects of the new one."""
-    import importlib
 
-    moved = {"index": ("storing.index", "running.indexing"), "cache": ("storing.cache",),
-             "executor": ("running.executor",), "collection": ("running.collection",),
-             "metrics": ("measuring.metrics",), "baselines": ("measuring.baselines",),
-             "fairsets": ("measuring.fairsets",), "datasets": ("measuring.datasets",),
-             "evaluation": ("measuring.evaluation",), "realbench": ("measuring.realbench",)}
-    for old, news in moved.items():
-        alias = importlib.import_module(f"{NAME}.retrieval.{old}")
-        for new in news:
-            module = importlib.import_module(f"{NAME}.retrieval.{new}")
-            assert module.__all__, new
-            for name in module.__all__:
-                assert getattr(alias, name) is getattr(module, name), (old, name)
+# --------------------------------------------------------------------------- named steps
+#: The longest function body allowed, in lines (not blank, not the docstring).
+MAX_BODY_LINES = 80
+#: Bodies allowed to be longer, and why.
+LONG_BODIES = {
+    "o3d_schrodinger.spectral.krylov._krylov_schur": "the Krylov-Schur kernel, one loop",
+    "o3d_schrodinger.spectral.spectrum.eigenpairs": "the eigen-solver's, shortened with its "
+                                                    "memory work",
+}
+
+
+def _body_lines(node, lines) -> int:
+    body = node.body
+    first = body[0]
+    skip = set()
+    if isinstance(first, ast.Expr) and isinstance(getattr(first, "value", None), ast.Constant) \
+            and isinstance(first.value.value, str):
+        skip = set(range(first.lineno, first.end_lineno + 1))
+    return sum(1 for n in range(node.lineno, node.end_lineno + 1)
+               if n not in skip and lines[n - 1].strip())
+
+
+def test_no_function_body_is_longer_than_its_named_steps():
+    """No function over MAX_BODY_LINES lines (its signature and body, not blank lines or the
+    docstring), but the kernels named in LONG_BODIES: a long block becomes named steps."""
+    long = {}
+    for name, path in _modules().items():
+        text = path.read_text(encoding="utf-8")
+        lines = text.splitlines()
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                count = _body_lines(node, lines)
+                if count > MAX_BODY_LINES and f"{name}.{node.name}" not in LONG_BODIES:
+                    long[f"{name}.{node.name}"] = count
+    assert long == {}
+    assert _body_lines(ast.parse("def f():\n    '''doc'''\n\n    return 1\n").body[0],
+                       ["def f():", "    '''doc'''", "", "    return 1"]) == 2

@@ -224,7 +224,7 @@ def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vec
 
 
 def test_the_spectrum_without_eigenvectors_is_the_spectrum_with_them(ply):
-    """describe keeps no eigenvectors where neither the signature nor keep_eigenvectors needs
+    """describe computes no eigenvectors where neither the signature nor keep_eigenvectors needs
     them, and gets the same eigenvalues and signature; a kind that reads them still gets them."""
     v, f = icosphere(4)  # 2562 vertices: the block solver
     shape = (v, f, striped_colors(v))

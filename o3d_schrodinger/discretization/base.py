@@ -15,7 +15,7 @@ Builders
   operator of its local Delaunay triangulations, or a Gaussian ``K``-NN operator).
 
 Both take the checked record the door made (:func:`~o3d_schrodinger.io.read.read_input`,
-:class:`~o3d_schrodinger.io.mesh.MeshData`) and never read, check or repair an input
+:class:`~o3d_schrodinger.io.record.InputRecord`) and never read, check or repair an input
 (:func:`require_record`). The operators themselves are one module each:
 :mod:`~o3d_schrodinger.discretization.cotangent` (cotangent stiffness, lumped mass),
 :mod:`~o3d_schrodinger.discretization.belkin` (the paper's Gaussian one-ring) and the point
@@ -27,21 +27,11 @@ A third representation (voxels, an implicit surface) is one new module: a builde
 ``discretize(options, clock)`` method (:class:`Discretizable`). ``describe(that_input, ...)``
 (or ``describe(that_discretization, ...)``) then runs every later stage unchanged and records
 the same ``params``.
-
-Bandwidth rule of the Gaussian operators
-----------------------------------------
-:func:`gaussian_bandwidth` is the one parser of the ``bandwidth`` option for meshes and point
-clouds: ``"robust"`` is ``s = max(h^2, l^2 / (4 MAX_EXPONENT))`` with ``h`` the
-discretisation's spacing (a mesh's median edge, a point cloud's median spacing) and ``l`` the
-longest edge whose weight ``exp(-l^2 / (4 s))`` must stay above ``exp(-MAX_EXPONENT)`` (a
-mesh's longest edge; a point cloud floors no edge, so there ``s = h^2``); ``"paper"`` is
-``s = h / 5`` (Iglesias & Kimmel's rule, not scale-aware); a number is used as given.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Mapping, Protocol, runtime_checkable
@@ -50,11 +40,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from o3d_schrodinger.errors import SpectrumError
-from o3d_schrodinger.io.mesh import MIN_COMPONENT, MeshData
-from o3d_schrodinger.discretization.operators import BANDWIDTH_RULES, MAX_EXPONENT, diffusivity
+from o3d_schrodinger.io.mesh import MIN_COMPONENT, InputRecord
+from o3d_schrodinger.discretization.operators import diffusivity
 
 __all__ = ["Discretization", "GradientNorm", "BuildOptions", "Discretizable", "require_record",
-           "gaussian_bandwidth",
            "bandwidth_rule_name"]
 
 
@@ -71,7 +60,7 @@ class Discretization:
 
     Attributes
     ----------
-    data : MeshData
+    data : InputRecord
         The checked input: ``vertices`` (the positions), ``colors``, ``vertex_map`` and
         ``inverse`` back to the caller's input, ``repairs``, ``defects`` (None for a point
         cloud) and ``source``. ``data.triangles`` is empty for a point cloud.
@@ -111,7 +100,7 @@ class Discretization:
         copies them.
     """
 
-    data: MeshData
+    data: InputRecord
     stiffness: sp.csr_matrix
     mass: np.ndarray | None
     vertex_area: np.ndarray
@@ -179,7 +168,8 @@ class BuildOptions:
     operator : str
         ``"cotangent"`` or ``"belkin"`` for the built-in builders.
     bandwidth : {"robust", "paper"} or float
-        Of a Gaussian operator (:func:`gaussian_bandwidth`).
+        Of a Gaussian operator
+        (:func:`~o3d_schrodinger.discretization.belkin.gaussian_bandwidth`).
     backend : {"auto", "opencl", "numpy"}
     need_colors : bool
         Raise when the input has no colours (every potential but ``"none"`` needs them).
@@ -213,24 +203,24 @@ class BuildOptions:
         return {"operator": self.operator, "bandwidth": self.bandwidth, "backend": self.backend}
 
 
-def require_record(record, kind: str, who: str) -> MeshData:
+def require_record(record, kind: str, who: str) -> InputRecord:
     """``record`` when it is a checked input record of ``kind``; else a ``TypeError`` that says
     where records come from (a builder never reads or repairs an input itself).
 
     Parameters
     ----------
-    record : MeshData
+    record : InputRecord
     kind : {"mesh", "cloud"}
     who : str
         The builder's name, for the message.
 
     Returns
     -------
-    MeshData
+    InputRecord
     """
-    if not isinstance(record, MeshData) or not record.checked or record.kind != kind:
-        what = (f"a {record.kind} record" if isinstance(record, MeshData) and record.checked
-                else "a record built by hand" if isinstance(record, MeshData)
+    if not isinstance(record, InputRecord) or not record.checked or record.kind != kind:
+        what = (f"a {record.kind} record" if isinstance(record, InputRecord) and record.checked
+                else "a record built by hand" if isinstance(record, InputRecord)
                 else type(record).__name__)
         name = "mesh" if kind == "mesh" else "point cloud"
         raise TypeError(f"{who} takes the checked record of a {name} (o3d_schrodinger.io.read_input"
@@ -244,46 +234,6 @@ class Discretizable(Protocol):
 
     def discretize(self, options: BuildOptions, clock=None) -> Discretization:
         """The discretisation, with ``clock.lap`` called after the input stages (optional)."""
-
-
-def gaussian_bandwidth(rule, spacing: float, longest: float = 0.0) -> float:
-    """The bandwidth ``s`` of a Gaussian operator (a squared length), by the module's rule.
-
-    Parameters
-    ----------
-    rule : {"robust", "paper"} or float
-    spacing : float
-        ``h``: the median edge of a mesh, the median spacing of a point cloud.
-    longest : float
-        ``l``: the longest edge whose Gaussian weight ``"robust"`` keeps above
-        ``exp(-MAX_EXPONENT)`` (0: none).
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ValueError
-        An unknown rule, or a number that is not positive and finite.
-
-    Examples
-    --------
-    >>> gaussian_bandwidth("robust", 0.5), gaussian_bandwidth("paper", 0.5)
-    (0.25, 0.1)
-    >>> gaussian_bandwidth("robust", 0.5, longest=4.0)
-    1.0
-    """
-    if isinstance(rule, numbers.Real) and not isinstance(rule, bool):
-        s = float(rule)
-        if not (s > 0 and math.isfinite(s)):
-            raise ValueError(f"bandwidth must be a positive finite number, got {rule!r}")
-        return s
-    if rule == "robust":
-        return max(spacing * spacing, longest ** 2 / (4.0 * MAX_EXPONENT))
-    if rule == "paper":
-        return spacing / 5.0
-    raise ValueError(f"bandwidth rule must be one of {BANDWIDTH_RULES} or a number, got {rule!r}")
 
 
 def bandwidth_rule_name(rule) -> str:
