@@ -8,9 +8,8 @@
   products (``ENDGAME_COPIES n k`` doubles; for ``parts`` the eigenvectors beside a second
   factorisation, its texture resolvents);
 * the eigenvalues only (the default ``spectrum`` signature without ``keep_eigenvectors``, the
-  CLI's ``describe``) from ``spectrum.VALUES_MIN`` rows (below it the full solve runs and
-  its vectors are dropped): the solver's float64 window (``krylov.default_window(n, k) + block``
-  columns) and the
+  CLI's ``describe``) from ``VALUES_MIN`` rows (below it the full solve runs and its vectors
+  are dropped): the solver's float64 window (``WINDOW_LARGE + block`` columns) and the
   locked vectors in float32 (``4 k`` bytes a row);
 * the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
   ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
@@ -65,6 +64,17 @@ ENDGAME_COPIES = 4
 PER_VERTEX = 1350
 #: The interpreter, its libraries and the OpenCL runtime (bytes; 0.39 GiB measured).
 BASE = 400 * 2 ** 20
+# The solver's sizes this model follows (this module sits below the stages and imports none of
+# them; tests/test_large_inputs.py checks that these equal spectral's):
+#: ``spectrum.VALUES_MIN``: from here the eigenvalues-only solver runs without eigenvectors.
+VALUES_MIN = 1_000_000
+#: ``krylov.WINDOW_LARGE``: its float64 window there (columns).
+WINDOW_LARGE = 64
+#: ``factorization.ONE_COPY_MIN``: from here the block solve keeps one copy of the factor.
+ONE_COPY_MIN = 1_000_000
+#: ``factorization.QDLDL_MAX`` and ``factorization.ND_MIN``: up to here QDLDL with AMD, from
+#: here CHOLMOD with METIS.
+QDLDL_MAX = ND_MIN = 250_000
 
 
 def _basis_columns(k: int, block: int = 8) -> int:
@@ -100,15 +110,11 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     >>> round(e["basis"] / 2**30, 1), e["total"] > e["basis"]
     (3.7, True)
     """
-    from o3d_schrodinger.spectral.factorization import ND_MIN, ONE_COPY_MIN, QDLDL_MAX
-    from o3d_schrodinger.spectral.krylov import default_window
-    from o3d_schrodinger.spectral.spectrum import VALUES_MIN
-
     n, k = int(n), int(k)
     if vectors or n < VALUES_MIN:  # (below VALUES_MIN the full solve runs either way)
         basis = 8 * n * _basis_columns(k, block)
     else:
-        basis = n * (8 * (-(-default_window(n, k, block) // block) * block + block) + 4 * k)
+        basis = n * (8 * (-(-WINDOW_LARGE // block) * block + block) + 4 * k)
     fill = FILL_PER_LOG2_ND if n >= ND_MIN else FILL_PER_LOG2
     nnz = fill * n * math.log2(max(n, 2))
     per_entry = (FACTOR_ENTRY_BYTES_QDLDL if n <= QDLDL_MAX else FACTOR_ENTRY_BYTES

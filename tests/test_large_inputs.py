@@ -44,6 +44,16 @@ def test_the_estimate_grows_linearly_and_counts_the_basis():
     assert memory.estimate(1_000_000, 20)["total"] < memory.estimate(1_000_000, 100)["total"]
 
 
+def test_the_memory_model_follows_the_solver_sizes():
+    """memory.py sits below the stages: the solver sizes it models are its own copies."""
+    from o3d_schrodinger.spectral import factorization, krylov, spectrum
+
+    assert memory.VALUES_MIN == spectrum.VALUES_MIN == krylov.WINDOW_LARGE_MIN
+    assert memory.WINDOW_LARGE == krylov.default_window(memory.VALUES_MIN, 100)
+    assert memory.ONE_COPY_MIN == factorization.ONE_COPY_MIN
+    assert memory.QDLDL_MAX == factorization.QDLDL_MAX and memory.ND_MIN == factorization.ND_MIN
+
+
 def test_a_mesh_too_large_for_the_memory_is_refused_before_the_solve(ply, monkeypatch):
     monkeypatch.setenv(memory.MEMORY_ENV, "0.01")  # a machine with 10 MiB to spare
     calls = []

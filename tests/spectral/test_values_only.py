@@ -122,5 +122,7 @@ def test_the_memory_is_the_window_and_float32_vectors():
     with_vectors = memory.estimate(n, k)
     values = memory.estimate(n, k, vectors=False)
     assert values["basis"] == n * (8 * (krylov.default_window(n, k) + 8) + 4 * k)
+    assert (memory.estimate(500_000, k, vectors=False)["total"]
+            == memory.estimate(500_000, k)["total"])  # below VALUES_MIN: the full solve
     assert values["basis"] < 0.5 * with_vectors["basis"] and values["eigenvectors"] == 0
     assert values["total"] < with_vectors["total"]
