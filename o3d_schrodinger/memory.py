@@ -47,8 +47,9 @@ FILL_PER_LOG2_ND = 2.6
 #: column-ordered copies.
 FACTOR_ENTRY_BYTES = 24
 #: The same up to ``factorization.QDLDL_MAX`` rows, where QDLDL keeps its own factor and the
-#: copy it hands out beside the solve's two (131k vertices: 1.31 GiB peak measured).
-FACTOR_ENTRY_BYTES_QDLDL = 48
+#: copy it hands out beside the solve's two, and the interior shift's refactorisations (131k
+#: vertices: 1.23-1.31 GiB peak measured).
+FACTOR_ENTRY_BYTES_QDLDL = 56
 #: The same from ``factorization.ONE_COPY_MIN`` rows, where the block solve keeps one copy.
 FACTOR_ENTRY_BYTES_ONE = 12
 #: Bytes a factor entry costs while it is read back from CHOLMOD (the supernodal factor and
