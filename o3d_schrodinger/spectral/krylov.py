@@ -380,8 +380,22 @@ WINDOW_MIN = 250_000
 
 def default_window(n: int, k: int, block: int = 8) -> int:
     """The window :func:`block_krylov_schur_values` runs with for ``k`` pairs of an operator of
-    ``n`` rows: :func:`block_krylov_schur`'s basis below ``WINDOW_MIN`` rows, ``WINDOW`` up to
-    ``WINDOW_LARGE_MIN``, ``WINDOW_LARGE`` from there."""
+    ``n`` rows.
+
+    Parameters
+    ----------
+    n, k : int
+        Rows of the operator and pairs wanted.
+    block : int
+        The Krylov block.
+
+    Returns
+    -------
+    int
+        :func:`block_krylov_schur`'s basis below ``WINDOW_MIN`` rows (at most what fits beside
+        the ``k`` locked vectors), ``WINDOW`` up to ``WINDOW_LARGE_MIN``, ``WINDOW_LARGE`` from
+        there.
+    """
     if n < WINDOW_MIN:  # (at most what fits beside the k locked vectors)
         return max(min(max(int(np.ceil(2.4 * k)), k + 8 * block), n - k - block), 4 * block)
     return WINDOW_LARGE if n >= WINDOW_LARGE_MIN else WINDOW
