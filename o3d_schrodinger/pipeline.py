@@ -164,7 +164,11 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         (our worker pools give each task its share, and a child process of ``multiprocessing``
         takes 1); None leaves BLAS as it is. Recorded in ``params["threads"]``.
     keep_eigenvectors : bool
-        Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
+        Keep ``Description.eigenvectors`` (``(n, k)``). False saves memory: with the default
+        ``spectrum`` signature the eigen-solve then computes the eigenvalues only, from 1M
+        vertices in a Krylov window of 64 vectors and float32 copies of the converged ones
+        (what the CLI's ``describe`` does; 6.4 against 9.6 GiB at 2.1M vertices, see
+        ``docs/benchmarks.md``).
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
         intensity before its gradient, see :mod:`~o3d_schrodinger.spectral.smoothing`; 0 turns it off.
@@ -481,6 +485,14 @@ SOLVES_PER_PAIR = 3.7
 SHIFT_UNITS = 0.1
 
 
+def _wants_eigenvectors(options: Options) -> bool:
+    """Whether the eigen-solve computes eigenvectors: the signature kind reads them
+    (:attr:`~o3d_schrodinger.signature.base.Kind.needs_eigenvectors`) or ``keep_eigenvectors``
+    asks for them; else the eigenvalues only (the eigen-solve's memory: see
+    :mod:`~o3d_schrodinger.memory`)."""
+    return bool(options.keep_eigenvectors or kind_of(options.signature).needs_eigenvectors)
+
+
 def describe_discretization(disc: Discretization, options: Options, *, clock=None,
                             factors: FactorCache | None = None) -> Description:
     """The stages every discretisation shares, and the one ``params`` record.
@@ -556,7 +568,8 @@ def _check_input(disc: Discretization, options: Options) -> None:
     if potential_entry(options.potential).needs_colors and disc.data.colors is None:
         raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
                                   "(use potential='none' for geometry only)")
-    memory.check(n, k, source=disc.source)
+    memory.check(n, k, source=disc.source, vectors=_wants_eigenvectors(options),
+                 signature=options.signature)
 
 
 def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
@@ -580,7 +593,8 @@ def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
     with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
                         f"({factor_choice('auto', n)} factorisation)"):
         vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads,
-                                factors=factors, progress=report)
+                                factors=factors, progress=report,
+                                vectors=_wants_eigenvectors(options))
         task.close()
     lap("eigen")
     return vals, vecs
