@@ -20,6 +20,7 @@ import numpy as np
 from pathlib import Path
 import pytest
 
+from o3d_schrodinger import progress
 from o3d_schrodinger.errors import InvalidHistogramError
 from o3d_schrodinger.retrieval.storing.index import (IndexFileError, IndexParameterError, SignatureIndex,
                                              query)
@@ -282,7 +283,10 @@ def test_query_ranks_by_exact_emd(tmp_path):
     assert files == ["a", "b", "c", "d"] and H.shape == (4, 6) and H[2, 2] == 1.0
 
 
-def test_bad_mesh_is_reported_and_skipped(tmp_path, cli):
+def test_bad_mesh_is_reported_and_skipped(tmp_path, cli, monkeypatch):
+    # the failure is the only line on stderr: no progress lines, however slow the machine is
+    monkeypatch.setattr(progress, "MIN_SECONDS", float("inf"))
+    monkeypatch.setattr(progress, "INTERVAL", float("inf"))
     folder, db = tmp_path / "m", tmp_path / "i.sqlite"
     write_folder(folder, 2)
     whole = write_shape(tmp_path / "whole.ply", 5).read_bytes()
