@@ -36,8 +36,9 @@ def run(args) -> int:
     from o3d_schrodinger.pipeline import describe
 
     output = output_path(args.output, args.mesh)
-    desc = describe(args.mesh, **signature_kwargs(args))
-    # the description without its eigenvectors (n k values, the bulk), loadable by o3s.load
+    # without --eigenvectors the eigen-solve keeps none unless the signature reads them, and the
+    # file holds none: a description o3s.load reads back (its eigenvectors None)
+    desc = describe(args.mesh, **signature_kwargs(args), keep_eigenvectors=args.eigenvectors)
     desc.save(output, eigenvectors=args.eigenvectors)
     args.output = str(output)
     p = desc.params

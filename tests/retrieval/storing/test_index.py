@@ -21,6 +21,7 @@ import numpy as np
 from pathlib import Path
 import pytest
 
+from o3d_schrodinger import progress
 from o3d_schrodinger.errors import InvalidHistogramError
 from o3d_schrodinger.retrieval.storing.index import (IndexFileError, IndexParameterError, SignatureIndex,
                                              query)
@@ -39,12 +40,6 @@ def summary(text):
     added, replaced, skipped, relabelled, failed, total = m.groups()
     return dict(added=int(added), replaced=int(replaced), skipped=int(skipped),
                 relabelled=int(relabelled or 0), failed=int(failed), total=int(total))
-
-
-def without_progress(err):
-    """stderr without the progress lines a run of more than a few seconds prints."""
-    return "".join(line for line in err.splitlines(keepends=True)
-                   if not line.startswith("signatures: "))
 
 
 def rows(db):
@@ -296,7 +291,10 @@ def test_query_ranks_by_exact_emd(tmp_path):
     assert files == ["a", "b", "c", "d"] and H.shape == (4, 6) and H[2, 2] == 1.0
 
 
-def test_bad_mesh_is_reported_and_skipped(tmp_path, cli):
+def test_bad_mesh_is_reported_and_skipped(tmp_path, cli, monkeypatch):
+    # the failure is the only line on stderr: no progress lines, however slow the machine is
+    monkeypatch.setattr(progress, "MIN_SECONDS", float("inf"))
+    monkeypatch.setattr(progress, "INTERVAL", float("inf"))
     folder, db = tmp_path / "m", tmp_path / "i.sqlite"
     write_folder(folder, 2)
     whole = write_shape(tmp_path / "whole.ply", 5).read_bytes()
@@ -304,7 +302,6 @@ def test_bad_mesh_is_reported_and_skipped(tmp_path, cli):
     for _ in range(2):  # the rerun skips the good ones and fails on the bad one again
         code, out, err = cli("index", folder, "--db", db, *FAST)
         assert code == 1
-        err = without_progress(err)      # a slow machine adds progress lines
         assert err.count("\n") == 1 and err.startswith("failed: broken.ply: ")
         assert summary(out)["failed"] == 1 and summary(out)["total"] == 2
     assert sorted(rows(db)) == ["shape00.ply", "shape01.ply"]
