@@ -15,9 +15,11 @@
   ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
   below ``factorization.ONE_COPY_MIN`` rows, by columns only from there), and its read-back
   from CHOLMOD (``READBACK_ENTRY_BYTES`` an entry), whichever is larger with the basis;
-* the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
-machine has available (``MemAvailable`` of ``/proc/meminfo``, psutil where that is missing, or
-the ``O3DS_MEMORY`` environment variable in GiB) and raises
+* the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex).
+
+:func:`check` compares the estimate with the memory the machine has available
+(``MemAvailable`` of ``/proc/meminfo``, psutil where that is missing, or the ``O3DS_MEMORY``
+environment variable in GiB) and raises
 :class:`~o3d_schrodinger.errors.InsufficientMemoryError` with the figures and a hint, instead
 of letting the machine swap.
 
