@@ -15,7 +15,12 @@ from pathlib import Path
 
 from o3d_schrodinger.errors import O3DSchrodingerError
 
-__all__ = ["OutputFileError", "os_reason", "write_atomically", "fsync_dir"]
+__all__ = ["OutputFileError", "os_reason", "write_atomically", "fsync_dir", "free_bytes",
+           "disk_full", "LOW_SPACE_BYTES"]
+
+#: A folder whose file system has less free space than this counts as full (a failure there is
+#: reported as "no space left on device", whatever the library that failed said).
+LOW_SPACE_BYTES = 1 << 20
 
 
 class OutputFileError(O3DSchrodingerError, OSError):
@@ -43,6 +48,47 @@ def os_reason(exc: OSError) -> str:
     """
     text = (exc.strerror or str(exc) or type(exc).__name__).strip()
     return text[:1].lower() + text[1:]
+
+
+def free_bytes(folder) -> int | None:
+    """Bytes this process may still write on the file system holding ``folder`` (or its nearest
+    existing parent).
+
+    Parameters
+    ----------
+    folder : path-like
+
+    Returns
+    -------
+    int or None
+        ``f_bavail * f_frsize`` of :func:`os.statvfs`; None where it cannot be asked.
+    """
+    p = Path(os.fspath(folder)).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        st = os.statvfs(p)
+    except (OSError, AttributeError):  # AttributeError: no statvfs (Windows)
+        return None
+    return int(st.f_bavail) * int(st.f_frsize)
+
+
+def disk_full(folder) -> bool:
+    """Whether the file system holding ``folder`` has less than :data:`LOW_SPACE_BYTES` free: a
+    library that failed to write there (Open3D's PLY writer, PoCL, SQLite) gets the cause
+    named ("no space left on device") instead of its own vaguer words.
+
+    Parameters
+    ----------
+    folder : path-like
+
+    Returns
+    -------
+    bool
+        False where the free space is unknown.
+    """
+    free = free_bytes(folder)
+    return free is not None and free < LOW_SPACE_BYTES
 
 
 def fsync_dir(folder) -> None:

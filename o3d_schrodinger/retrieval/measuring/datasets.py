@@ -375,6 +375,10 @@ def embedded_dataset(*, seed: int = 0, poses: int = 4) -> list[Shape]:
 def write_dataset(folder, *, seed: int = 0, poses: int = 4) -> Path:
     """Write :func:`embedded_dataset` as one binary PLY per shape plus ``labels.csv``.
 
+    Every file is written to a temporary name beside its own, read back whole, flushed to disk
+    and renamed into place, so a failure (a full disk, say) leaves no partial or empty file
+    under a final name; an older file of the same name stays as it was.
+
     Parameters
     ----------
     folder : str or path-like
@@ -385,20 +389,70 @@ def write_dataset(folder, *, seed: int = 0, poses: int = 4) -> Path:
     Path
         ``folder``. ``labels.csv`` has the columns ``file,class``. Colours are stored as 8-bit
         values by Open3D's PLY writer.
+
+    Raises
+    ------
+    OutputFileError
+        A file could not be written: the message names it and the cause ("no space left on
+        device"); the files written before it are complete.
     """
-    import open3d as o3d
+    from o3d_schrodinger.files import write_atomically
 
     folder = Path(os.fspath(folder))
     folder.mkdir(parents=True, exist_ok=True)
     rows = []
     for shape in embedded_dataset(seed=seed, poses=poses):
         path = folder / f"{shape.name}.ply"
-        if not o3d.io.write_triangle_mesh(str(path), shape.to_open3d(), write_ascii=False,
-                                          write_vertex_normals=False):
-            raise OSError(f"{path}: Open3D could not write the mesh")
+        _write_ply_atomically(path, shape.to_open3d())
         rows.append((path.name, shape.label))
-    with open(folder / "labels.csv", "w", newline="", encoding="utf-8") as fh:
+    with write_atomically(folder / "labels.csv", what="labels file", mode="w") as fh:
         w = csv.writer(fh)
         w.writerow(["file", "class"])
         w.writerows(rows)
     return folder
+
+
+def _write_ply_atomically(path: Path, mesh) -> None:
+    """Open3D's PLY writer to a temporary name, checked by reading the file back (the writer
+    reports success although RPly failed to write, as on a full disk, and prints one line per
+    failed value), then flushed and renamed to ``path``."""
+    import contextlib
+    import tempfile
+
+    import open3d as o3d
+
+    from o3d_schrodinger.errors import MeshFileError
+    from o3d_schrodinger.files import OutputFileError, disk_full, fsync_dir, os_reason
+    from o3d_schrodinger.io.meshfile import native_output_captured
+    from o3d_schrodinger.io.plyoff import read_ply
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".ply")
+    os.close(fd)  # Open3D opens it by name (and picks the format by the suffix)
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)  # mkstemp makes 0600; a plain open() would not
+    said = ""
+    try:
+        with native_output_captured() as native:
+            ok = o3d.io.write_triangle_mesh(tmp, mesh, write_ascii=False,
+                                            write_vertex_normals=False)
+        said = next((ln.strip() for ln in native.text.splitlines() if ln.strip()), "")
+        back = read_ply(tmp) if ok else None
+        if back is None or len(back["vertices"]) != len(mesh.vertices) \
+                or len(back["triangles"]) != len(mesh.triangles):
+            raise MeshFileError(f"{tmp}: not the mesh that was written")
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        fsync_dir(path.parent)
+    except (OSError, MeshFileError) as exc:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if disk_full(path.parent):
+            why = "no space left on device"
+        elif isinstance(exc, OSError):
+            why = os_reason(exc)
+        else:
+            why = "Open3D's PLY writer failed" + (f": {said}" if said else "")
+        raise OutputFileError(f"{path}: cannot write the data set's mesh ({why}); nothing was "
+                              "left under that name") from exc
