@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning
-from o3d_schrodinger.io.mesh import MeshData, check_colors, merge_duplicate_points
+from o3d_schrodinger.io.mesh import (MIN_COMPONENT, MeshData, _rescale_extreme, check_colors,
+                                     components_to_keep, merge_duplicate_points)
 from o3d_schrodinger.io.meshfile import check_ply_size, native_output_captured
 from o3d_schrodinger.io.plyoff import ply_header
 
@@ -30,6 +31,14 @@ __all__ = ["POINT_SUFFIXES", "is_point_cloud", "read_point_cloud_file", "as_poin
 log = logging.getLogger(__name__)
 #: File types that hold points only (a ``.ply`` counts when its header declares no faces).
 POINT_SUFFIXES = (".pcd", ".xyz", ".xyzn", ".xyzrgb", ".pts")
+#: Stray points: two points are in one group when a chain of near neighbours (each among the
+#: other's :data:`STRAY_NEIGHBORS` nearest) joins them with no step longer than
+#: :data:`STRAY_GAP` times the median distance of a point to its :data:`STRAY_NEIGHBORS`-th
+#: neighbour (about 1.7 sample spacings). A group under ``min_component`` of the points is a
+#: floating fragment (a scanner's stray point), dropped with one repair warning as a mesh's is,
+#: before any neighbourhood, normal or operator is built across the gap.
+STRAY_NEIGHBORS = 8
+STRAY_GAP = 20.0
 
 
 def is_point_cloud(obj) -> bool:
@@ -150,13 +159,17 @@ def _check_point_file_size(path: Path, size: int):
 
 
 def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors: int | None = None,
+              keep_largest: bool = False, min_component: float = MIN_COMPONENT,
               warn: bool = True) -> MeshData:
     """A checked point cloud as a :class:`~o3d_schrodinger.io.mesh.MeshData` of kind ``"cloud"``.
 
     Errors (``ValueError`` subclasses): wrong shapes, NaN/inf points, bad colours, fewer points
-    than ``neighbors + 1`` or ``min_points``. Repair (one :class:`RepairWarning`): exact duplicate
-    points merged, colours averaged
-    (:func:`~o3d_schrodinger.io.mesh.merge_duplicate_points`).
+    than ``neighbors + 1`` or ``min_points``. Repairs (one :class:`RepairWarning` each): exact
+    duplicate points merged, colours averaged
+    (:func:`~o3d_schrodinger.io.mesh.merge_duplicate_points`); stray points (groups far from the
+    rest, :data:`STRAY_GAP`) under ``min_component`` of the points dropped as floating fragments
+    (all but the largest group with ``keep_largest``); a cloud whose extent lies outside
+    :data:`~o3d_schrodinger.io.mesh.SCALE_LIMITS` rescaled to unit size, as a mesh is.
 
     Parameters
     ----------
@@ -168,6 +181,12 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     neighbors : int, optional
         ``K`` of the discretisation that will be built: at least ``K + 1`` distinct points are
         needed.
+    keep_largest : bool
+        Keep only the largest group of points (groups: :data:`STRAY_GAP`).
+    min_component : float
+        Drop groups of points under this fraction of the points (stray points far from the
+        rest); 0 keeps them, and then a group too small to have ``K`` neighbours of its own is
+        an error (its neighbourhoods would reach across the gap).
     warn : bool
         Issue the repair warnings (they are logged either way).
 
@@ -206,6 +225,12 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
                                f"and dtype {p.dtype}")
     p = p.astype(np.float64, copy=True)
     n0 = p.shape[0]
+    need = max(int(min_points), int(neighbors) + 1 if neighbors is not None else 0)
+    why = f"{neighbors} neighbours each, k + 2 for k eigenpairs" if neighbors is not None \
+        else "k + 2 for k eigenpairs"
+    if n0 == 0:  # before the colours: an empty cloud has no colours either
+        raise InvalidMeshError(f"{tag}point cloud has 0 distinct points (it is empty), at least "
+                               f"{need} are needed ({why})")
     bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
     if bad.size:
         raise InvalidMeshError(f"{tag}{bad.size} points have NaN or infinite coordinates; first "
@@ -215,10 +240,16 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     p, c, inverse, merged = merge_duplicate_points(p, c)
     if merged:
         repairs.append(f"merged {merged} duplicated points (colours averaged)")
-    need = max(int(min_points), int(neighbors) + 1 if neighbors is not None else 0)
+    keep, line = _stray_points(p, keep_largest=keep_largest, min_component=min_component,
+                               neighbors=need - 1, tag=tag)
+    if keep is not None:
+        new_index = np.full(p.shape[0], -1, dtype=np.int64)
+        new_index[keep] = np.arange(keep.size)
+        p, c = p[keep], (None if c is None else c[keep])
+        inverse = np.where(inverse >= 0, new_index[inverse], -1)
+        repairs.append(line)
+    p = _rescale_extreme(p, repairs, what="point cloud")
     if p.shape[0] < need:
-        why = f"{neighbors} neighbours each, k + 2 for k eigenpairs" if neighbors is not None \
-            else "k + 2 for k eigenpairs"
         raise InvalidMeshError(f"{tag}point cloud has {p.shape[0]} distinct points, at least {need} "
                                f"are needed ({why})")
     for line in repairs:
@@ -226,12 +257,79 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
         if warn:
             warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
     vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
-    vertex_map[inverse[::-1]] = np.arange(n0)[::-1]
+    kept = np.flatnonzero(inverse >= 0)[::-1]
+    vertex_map[inverse[kept]] = kept                 # the first input point of each kept one
     normals = given[vertex_map] if given is not None and len(given) == n0 else None
     return MeshData(vertices=p, triangles=np.zeros((0, 3), dtype=np.int32), colors=c,
                     vertex_map=vertex_map, n_input_vertices=n0, repairs=tuple(repairs),
                     source=source, components=1, inverse=inverse, kind="cloud", normals=normals,
                     checked=True)
+
+
+def _stray_points(p, *, keep_largest: bool, min_component: float, neighbors: int, tag: str):
+    """``(indices kept, repair line)`` when groups of stray points are dropped (see
+    :data:`STRAY_GAP`), else ``(None, None)``; an error when a group too small for ``neighbors``
+    neighbours of its own is kept (``min_component=0``)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = p.shape[0]
+    if n < 3:
+        return None, None
+    # centred and scaled by the median spread, so that the squared distances of the bulk neither
+    # over- nor underflow whatever the coordinates (a stray point at 1e245 is at inf: cut off)
+    centre = np.median(p, axis=0)
+    spread = float(np.max(np.median(np.abs(p - centre), axis=0)))
+    q = (p - centre) / spread if spread > 0 and np.isfinite(spread) else p - centre
+    k = min(STRAY_NEIGHBORS, n - 1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        dist, idx = cKDTree(q).query(q, k=k + 1)
+    dist, idx = dist[:, 1:], idx[:, 1:]
+    reach = STRAY_GAP * float(np.median(dist[:, -1]))
+    near = np.isfinite(dist) & (dist <= reach) & (idx < n)
+    rows = np.repeat(np.arange(n), k)[near.reshape(-1)]
+    graph = coo_matrix((np.ones(rows.size), (rows, idx[near])), shape=(n, n))
+    count, labels = connected_components(graph, directed=False)
+    if count == 1:
+        return None, None
+    sizes = np.bincount(labels, minlength=count).astype(np.float64)
+    keep_group = components_to_keep(sizes, keep_largest=keep_largest, min_component=min_component)
+    if not keep_group.all():
+        # a group the near-neighbour chains missed but that lies within reach of the groups
+        # kept (a dense patch beside the surface) is no stray: only groups beyond reach go
+        bulk = cKDTree(q[keep_group[labels]])
+        for g in np.flatnonzero(~keep_group):
+            mine = q[labels == g]
+            with np.errstate(over="ignore", invalid="ignore"):
+                if np.min(bulk.query(mine, k=1, distance_upper_bound=reach)[0]) <= reach:
+                    keep_group[g] = True
+    if keep_group.all():
+        small = np.flatnonzero(sizes < neighbors + 1)
+        if small.size:
+            m = int(sizes[small].sum())
+            raise InvalidMeshError(
+                f"{tag}{m} point(s) lie in {small.size} group(s) of fewer than {neighbors + 1} "
+                f"points far from the rest (gaps over {STRAY_GAP:g} neighbour spacings): their "
+                f"{neighbors} neighbours would reach across the gap; min_component > 0 (default "
+                f"{MIN_COMPONENT:g}) drops them as floating fragments, or remove them")
+        return None, None
+    keep = np.flatnonzero(keep_group[labels])
+    dropped = ~keep_group[labels]
+    # how far the nearest dropped point lies from the kept ones (in the input's units)
+    tree = cKDTree(q[keep])          # the largest coordinate difference: it cannot overflow
+    gap = float(np.min(tree.query(q[dropped], k=1, p=np.inf)[0]))
+    gap *= spread if spread > 0 and np.isfinite(spread) else 1.0
+    groups, m = int((~keep_group).sum()), int(dropped.sum())
+    if keep_largest:
+        line = (f"kept the largest of {count} groups of points separated by gaps over "
+                f"{STRAY_GAP:g} neighbour spacings ({keep.size} of {n} points)")
+    else:
+        what = (f"{m} stray point" if m == 1 else f"{m} stray points") + \
+            ("" if groups == 1 else f" in {groups} groups")
+        line = (f"dropped {what} far from the rest (floating fragments: each group under "
+                f"{100 * min_component:g} % of the points, the nearest about {gap:.2g} away)")
+    return keep, line
 
 
 def input_normals(obj):

@@ -255,13 +255,13 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
 SCALE_LIMITS = (1e-50, 1e50)
 
 
-def _rescale_extreme(v, repairs):
+def _rescale_extreme(v, repairs, what="mesh"):
     hi, lo = v.max(axis=0), v.min(axis=0)
     size = float(np.max(hi / 2 - lo / 2) * 2)
     if size == 0 or SCALE_LIMITS[0] <= size <= SCALE_LIMITS[1]:
         return v
     centre = hi / 2 + lo / 2
-    repairs.append(f"rescaled the mesh by 1/{size:.3g} about its centre (its extent {size:.3g} "
+    repairs.append(f"rescaled the {what} by 1/{size:.3g} about its centre (its extent {size:.3g} "
                    f"lies outside [{SCALE_LIMITS[0]:g}, {SCALE_LIMITS[1]:g}]; the signature is "
                    "scale-invariant, eigenvalues and bandwidth refer to the rescaled mesh)")
     return (v - centre) / size

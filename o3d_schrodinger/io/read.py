@@ -34,7 +34,9 @@ def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
         Fewest vertices (points) after the repairs.
     keep_largest, min_component
         A mesh's connected components kept (:func:`~o3d_schrodinger.io.mesh.as_mesh`); a point
-        cloud's components are those of its neighbour graph, which its discretisation drops.
+        cloud's groups of stray points far from the rest are dropped here
+        (:func:`~o3d_schrodinger.io.cloud.as_points`), the components of its neighbour graph by
+        its discretisation.
     neighbors : int, optional
         A point cloud's ``K``: at least ``K + 1`` distinct points are needed.
     kind : {"mesh", "cloud"}, optional
@@ -62,6 +64,7 @@ def read_input(obj, *, need_colors: bool = False, min_vertices: int = 3,
         return obj
     if kind == "cloud" or (kind is None and not isinstance(obj, MeshData) and is_point_cloud(obj)):
         return as_points(obj, need_colors=need_colors, min_points=min_vertices,
-                         neighbors=neighbors, warn=warn)
+                         neighbors=neighbors, keep_largest=keep_largest,
+                         min_component=min_component, warn=warn)
     return as_mesh(obj, need_colors=need_colors, min_vertices=min_vertices,
                    keep_largest=keep_largest, min_component=min_component, warn=warn)
