@@ -14,8 +14,9 @@ What is read
   same Voronoi-region means as for legacy meshes (:mod:`~o3d_schrodinger.io.uvtexture`).
 * ``PointCloud``: ``point.positions`` ``(n, 3)`` and, when present, ``point.colors``.
 
-Colours stored as integers (``UInt8``, ``UInt16``) are divided by their type's maximum; float
-colours are taken as they are (and must lie in ``[0, 1]``). Tensors on another device are
+Colours stored as ``UInt8`` or ``UInt16`` are divided by their type's maximum; other integer
+types (``Int32``, ``Int64``: NumPy's default integer) have no colour scale and are an error that
+says how to store them; float colours are taken as they are (and must lie in ``[0, 1]``). Tensors on another device are
 copied to the CPU. The caller's geometry is never modified: every array is a copy.
 """
 
@@ -25,7 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from o3d_schrodinger.errors import InvalidMeshError
+from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError
 
 __all__ = ["class_path", "is_tensor_mesh", "is_tensor_point_cloud", "tensor_mesh_arrays",
            "tensor_point_arrays"]
@@ -106,11 +107,27 @@ def _numpy(tensor_map, key):
     return np.array(tensor_map[key].numpy(), copy=True)
 
 
+#: Integer colour types with a scale: 8-bit and 16-bit, divided by their maximum.
+SCALED_COLOR_TYPES = (np.uint8, np.uint16)
+
+
 def _colors(raw, what):
     if raw is None:
         return None
     if np.issubdtype(raw.dtype, np.integer):
-        return raw.astype(np.float64) / float(np.iinfo(raw.dtype).max)
+        if raw.dtype in SCALED_COLOR_TYPES:
+            return raw.astype(np.float64) / float(np.iinfo(raw.dtype).max)
+        # Int32 / Int64 (NumPy's default integer) have no colour scale: dividing by 2**63 - 1
+        # would make 0-255 values black (V ~ 1e-17), so say how to store them
+        lo, hi = (int(raw.min()), int(raw.max())) if raw.size else (0, 0)
+        attr = what.split(": ")[-1]
+        owner = "mesh" if attr.startswith("vertex") else "cloud"
+        looks = (" (they look 8-bit: store them as UInt8, e.g. "
+                 f"{owner}.{attr} = o3d.core.Tensor(c.astype(np.uint8)))"
+                 if 0 <= lo and hi <= 255 else "")
+        raise InvalidTextureError(f"{what} of dtype {raw.dtype}: integer colours are read as "
+                                  "UInt8 (divided by 255) or UInt16 (by 65535) only; these lie "
+                                  f"in [{lo}, {hi}]{looks}, or give float colours in [0, 1]")
     if not np.issubdtype(raw.dtype, np.floating):
         raise InvalidMeshError(f"{what} must be float in [0, 1] or an integer type, got dtype "
                                f"{raw.dtype}")
@@ -156,7 +173,7 @@ def tensor_mesh_arrays(mesh):
     triangles = _numpy(mesh.triangle, "indices")
     if triangles is None:
         triangles = np.zeros((0, 3), dtype=np.int64)
-    colors = _colors(_numpy(mesh.vertex, "colors"), "vertex.colors")
+    colors = _colors(_numpy(mesh.vertex, "colors"), "<t.geometry.TriangleMesh>: vertex.colors")
     uvs = _numpy(mesh.triangle, "texture_uvs")
     if colors is None and uvs is not None:
         image = _albedo(mesh)
@@ -188,5 +205,5 @@ def tensor_point_arrays(cloud):
     points = _numpy(cloud.point, "positions")
     if points is None:
         points = np.zeros((0, 3))
-    colors = _colors(_numpy(cloud.point, "colors"), "point.colors")
+    colors = _colors(_numpy(cloud.point, "colors"), "<t.geometry.PointCloud>: point.colors")
     return points.astype(np.float64, copy=False), colors
