@@ -8,6 +8,15 @@ indices are checked before it reads the file; STL sizes are checked against thei
 count; glTF/GLB (whose reader has no such check) is read in a child process, so a crash there
 is an error for that file and not for this process. Every failure is a
 :class:`~o3d_schrodinger.errors.MeshFileError` naming the file.
+
+Texture images (OBJ + MTL) are found as Open3D's OBJ reader (tinyobjloader) finds them: the
+file name is the rest of the ``map_Kd`` line after its options, spaces included. Before Open3D
+reads the OBJ, every image must exist, be a PNG/JPEG/BMP/GIF/TIFF file and hold at most
+:data:`MAX_TEXTURE_PIXELS` pixels by its header (a larger one is refused up front: Open3D's
+reader alone needs about three times the image's 8-bit size); after it, every image is checked
+whole without a copy of its pixels (a PNG's compressed stream inflated and counted, a JPEG
+decoded at 1/8 scale), and an image Pillow decodes but Open3D does not (a CMYK JPEG) is named
+with the fix.
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import threading
 import warnings
 from pathlib import Path
 
@@ -28,13 +38,18 @@ from o3d_schrodinger.errors import MeshFileError, RepairWarning
 from o3d_schrodinger.io.plyoff import PLY_TYPES, read_off, read_ply
 
 __all__ = ["read_mesh_file", "read_mesh_arrays", "NATIVE_SUFFIXES", "native_output_captured",
-           "mesh_from_arrays", "check_ply_size"]
+           "mesh_from_arrays", "check_ply_size", "MAX_TEXTURE_PIXELS"]
 
 log = logging.getLogger(__name__)
 
 
 #: Suffixes our own reader parses (no Open3D involved): :func:`read_mesh_arrays`.
 NATIVE_SUFFIXES = (".ply", ".off")
+#: The largest texture image read, in pixels (16384 x 16384, the largest texture most GPUs
+#: take): Open3D's OBJ reader needs about 9 bytes a pixel at its peak (2.4 GB for this size),
+#: the checks here add no copy of the pixels. A larger image is refused by its header's size,
+#: before anything is decoded.
+MAX_TEXTURE_PIXELS = 16384 * 16384
 
 
 def _existing_file(path) -> Path:
@@ -121,9 +136,13 @@ def read_mesh_file(path) -> "object":
         _check_stl(p, size)
     elif suffix in (".glb", ".gltf"):
         return _read_isolated(p)
+    images = []
+    if suffix == ".obj" and obj["mtllib"] and obj["colors"] is None:
+        images = _texture_files(p, obj["mtllib"])      # before Open3D reads them
+        _check_texture_coordinates(p, obj, images)
     mesh = _open3d_read(p)
-    if suffix == ".obj" and obj["mtllib"] and not len(mesh.vertex_colors):
-        _check_textures(p, obj["mtllib"], mesh)
+    if images and not len(mesh.vertex_colors):
+        _check_textures(p, images, mesh)
     if suffix == ".obj" and obj["polygons"]:
         raise MeshFileError(f"{p}: {obj['polygons']} faces have 4 or more vertices, which the "
                             "textured-OBJ reader skips; triangulate the OBJ (e.g. in Blender or "
@@ -189,9 +208,12 @@ def _obj_index(tok: bytes, count: int, what: str, p: Path, line: int) -> int:
         raise MeshFileError(f"{p}, line {line}: {what} index {tok[:20]!r} is not an integer") from None
     j = i - 1 if i > 0 else count + i
     if i == 0 or not 0 <= j < count:
-        raise MeshFileError(f"{p}, line {line}: {what} index {i} outside the {count} {what}s "
-                            "defined so far")
+        raise MeshFileError(f"{p}, line {line}: {what} index {i} outside the {count} "
+                            f"{_PLURAL[what]} defined so far")
     return j
+
+
+_PLURAL = {"vertex": "vertices", "texture coordinate": "texture coordinates", "normal": "normals"}
 
 
 def _check_obj(p: Path) -> dict:
@@ -204,6 +226,7 @@ def _check_obj(p: Path) -> dict:
     verts, cols, faces = [], [], []
     coloured = polygons = 0
     mtllib = []
+    uv_faces = [0, 0, None]  # faces with texture coordinates, faces without, first line without
     with open(p, "rb") as fh:
         for number, raw in enumerate(fh, 1):
             parts = raw.split(b"#", 1)[0].split()
@@ -230,16 +253,23 @@ def _check_obj(p: Path) -> dict:
                 if len(parts) < 4:
                     raise MeshFileError(f"{p}, line {number}: face with fewer than 3 vertices")
                 face = []
+                corners_uv = 0
                 for tok in parts[1:]:
                     fields = tok.split(b"/")
                     if len(fields) > 3:
                         raise MeshFileError(f"{p}, line {number}: corrupt face corner {tok[:20]!r}")
                     face.append(_obj_index(fields[0], counts[b"v"], "vertex", p, number))
+                    corners_uv += len(fields) > 1 and bool(fields[1])
                     for f, what, kind in zip(fields[1:], ("texture coordinate", "normal"), (b"vt", b"vn")):
                         if f:
                             _obj_index(f, counts[kind], what, p, number)
                 polygons += len(face) > 3
                 faces.append(face)
+                if corners_uv == len(face):
+                    uv_faces[0] += 1
+                else:
+                    uv_faces[1] += 1
+                    uv_faces[2] = uv_faces[2] or number
             elif key == b"mtllib":
                 mtllib = mtllib or []
                 mtllib.append(raw.split(b"#", 1)[0].strip()[6:].strip().decode("utf-8", "replace"))
@@ -250,37 +280,74 @@ def _check_obj(p: Path) -> dict:
 
     triangles, _ = (triangulate(p, faces, len(verts)) if polygons else (None, 0))
     return {"polygons": polygons, "mtllib": mtllib, "vertices": np.asarray(verts, dtype=np.float64),
-            "triangles": triangles, "colors": np.asarray(cols) if coloured else None}
+            "triangles": triangles, "colors": np.asarray(cols) if coloured else None,
+            "uv_faces": uv_faces}
 
 
 _IMAGE_MAGIC = (b"\x89PNG\r\n\x1a\n", b"\xff\xd8\xff", b"BM", b"GIF8", b"II*\x00", b"MM\x00*")
+#: Options of a texture map statement and how many values each takes (tinyobjloader's list,
+#: the reader behind Open3D's OBJ reader); the file name is the rest of the line.
+_MAP_OPTIONS = {"-blendu": 1, "-blendv": 1, "-clamp": 1, "-boost": 1, "-bm": 1, "-texres": 1,
+                "-imfchan": 1, "-type": 1, "-colorspace": 1, "-mm": 2, "-o": 3, "-s": 3, "-t": 3}
+#: Images up to this many pixels that are neither PNG nor JPEG are decoded whole by Pillow to
+#: check them (PNG and JPEG are checked without a copy of their pixels at any size).
+_FULL_DECODE_PIXELS = 1 << 26
 
 
-def _verify_image(img: Path) -> str | None:
-    """Why the image file is unusable (truncated, bad checksum, undecodable), or None.
+def _map_file(rest: str) -> str:
+    """The image file a ``map_Kd`` statement names: what follows its options, as tinyobjloader
+    reads it (the rest of the line, so ``map_Kd my tex.png`` names ``my tex.png``)."""
+    def split(text):
+        head, *tail = re.split(r"[ \t]+", text, maxsplit=1)
+        return head, (tail[0] if tail else "")
 
-    Open3D's reader returns a partly decoded image for a PNG cut short mid-stream (the rest
-    black, V = 0 there) without a word; Pillow's ``verify`` reads every chunk to its end and
-    checks the checksums, then a full ``load`` decodes the pixels."""
-    try:
-        from PIL import Image
-    except ImportError:  # pragma: no cover - Pillow comes with matplotlib
-        return None
-    try:
-        with Image.open(img) as im:
-            im.verify()
-        with Image.open(img) as im:
-            im.load()
-    except Exception as exc:  # noqa: BLE001 - any decoder error is the file's fault
-        return " ".join(str(exc).split())[:160] or type(exc).__name__
-    return None
+    text = rest.strip()
+    while True:
+        head, tail = split(text)
+        values = _MAP_OPTIONS.get(head.lower())
+        if values is None:
+            return text
+        text = tail
+        for _ in range(values):
+            value, after = split(text)
+            try:
+                float(value)
+            except ValueError:
+                if values == 3 or head.lower() == "-mm":  # numbers only, up to their count
+                    break
+            text = after
 
 
-def _check_textures(p: Path, mtllibs, mesh) -> None:
-    """Every texture image the OBJ's material libraries name must be whole and decodable, and
-    Open3D must have loaded one: name the image and the MTL (missing, unreadable, truncated or
-    corrupt) instead of "no vertex colours" or a silently black texture."""
-    loaded = any(np.asarray(img).ndim >= 2 and np.asarray(img).size for img in getattr(mesh, "textures", []))
+@contextlib.contextmanager
+def _pillow_unlimited():
+    """Pillow without its own pixel limit (a warning above 89 million pixels, an error above
+    twice that, neither naming the file): the limit here is :data:`MAX_TEXTURE_PIXELS`."""
+    from PIL import Image
+
+    with _PILLOW_LOCK:
+        old = Image.MAX_IMAGE_PIXELS
+        Image.MAX_IMAGE_PIXELS = None
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+                yield Image
+        finally:
+            Image.MAX_IMAGE_PIXELS = old
+
+
+_PILLOW_LOCK = threading.Lock()
+
+
+def _square(n: int) -> str:
+    r = int(round(n ** 0.5))
+    return f" ({r} x {r})" if r * r == n else ""
+
+
+def _texture_files(p: Path, mtllibs) -> list:
+    """``[(image, mtl)]`` of every texture map the OBJ's material libraries name, each
+    checked before Open3D reads it: the MTL and the image exist and can be read, the image is a
+    PNG/JPEG/BMP/GIF/TIFF file, and its header declares at most :data:`MAX_TEXTURE_PIXELS`."""
+    out = []
     for name in mtllibs:
         mtl = p.parent / name
         if not mtl.is_file():
@@ -291,28 +358,158 @@ def _check_textures(p: Path, mtllibs, mesh) -> None:
         except OSError as exc:
             raise MeshFileError(f"{p}: material library {mtl} is unreadable ({exc})") from exc
         for line in lines:
-            parts = line.split("#", 1)[0].split()
+            text = line.split("#", 1)[0]
+            parts = text.split()
             if not parts or parts[0].lower() not in ("map_kd", "map_ka"):
                 continue
-            img = mtl.parent / parts[-1]
+            img = mtl.parent / _map_file(text.strip()[len(parts[0]):])
+            named = f"texture image {img} (named by {mtl})"
             if not img.is_file():
-                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is missing")
+                raise MeshFileError(f"{p}: {named} is missing")
             try:
                 with open(img, "rb") as fh:
                     head = fh.read(8)
             except OSError as exc:
-                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is unreadable "
-                                    f"({exc.strerror})") from exc
+                raise MeshFileError(f"{p}: {named} is unreadable ({exc.strerror})") from exc
             if not head.startswith(_IMAGE_MAGIC):
-                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is not a "
-                                    "PNG/JPEG/BMP image or is corrupt")
-            broken = _verify_image(img)
-            if broken is not None:
-                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) is truncated or "
-                                    f"corrupt ({broken})")
-            if not loaded:
-                raise MeshFileError(f"{p}: texture image {img} (named by {mtl}) could not be "
-                                    "decoded (corrupt or truncated)")
+                raise MeshFileError(f"{p}: {named} is not a PNG/JPEG/BMP image or is corrupt")
+            try:
+                with _pillow_unlimited() as Image, Image.open(img) as im:
+                    width, height = im.size
+            except Exception as exc:  # noqa: BLE001 - an unreadable header is the file's fault
+                why = " ".join(str(exc).split())[:160] or type(exc).__name__
+                raise MeshFileError(f"{p}: {named} is truncated or corrupt ({why})") from None
+            if width * height > MAX_TEXTURE_PIXELS:
+                raise MeshFileError(
+                    f"{p}: {named} has {width} x {height} = {width * height:,} pixels, more than "
+                    f"the {MAX_TEXTURE_PIXELS:,}{_square(MAX_TEXTURE_PIXELS)} read here; "
+                    "downscale it (each vertex takes the image's mean over its own region, so "
+                    "a smaller image of the same texture gives the same colours)")
+            out.append((img, mtl))
+    return out
+
+
+def _check_texture_coordinates(p: Path, obj: dict, images) -> None:
+    """A textured OBJ needs texture coordinates on every face or on none: Open3D's reader gives
+    a face without them coordinates read from outside the list (the image's corner, or
+    garbage), or drops every face's coordinates when their count no longer matches (then the
+    mesh seems to have no colours), without a word."""
+    with_uv, without, first = obj["uv_faces"]
+    if images and with_uv and without:
+        raise MeshFileError(f"{p}: {without} of {with_uv + without} faces have no texture "
+                            f"coordinates (the first on line {first}), the others have: Open3D's "
+                            "reader cannot map such a texture; give every face its vt indices "
+                            "(f v/vt ...), or split the untextured faces into another file")
+
+
+def _png_stream_problem(img: Path) -> str | None:
+    """Why a PNG's pixel data is unusable, or None: its compressed stream is inflated in pieces
+    and counted against the size its header declares (no copy of the pixels is made)."""
+    import struct
+    import zlib
+
+    channels = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+    with open(img, "rb") as fh:
+        fh.read(8)
+        head = fh.read(25)
+        if len(head) < 25 or head[4:8] != b"IHDR":
+            return "no IHDR chunk"
+        width, height, depth, colour, _, _, interlace = struct.unpack(">IIBBBBB", head[8:21])
+        if colour not in channels:
+            return f"colour type {colour}"
+        bits = depth * channels[colour]
+
+        def size(w, h):
+            return h * (1 + (w * bits + 7) // 8) if w and h else 0
+
+        if interlace:  # Adam7: seven reduced images
+            passes = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4),
+                      (1, 0, 2, 2), (0, 1, 1, 2))
+            want = sum(size(-(-(width - x) // dx), -(-(height - y) // dy))
+                       for x, y, dx, dy in passes)
+        else:
+            want = size(width, height)
+        inflate, got = zlib.decompressobj(), 0
+        try:
+            while not inflate.eof:
+                tag = fh.read(8)
+                if len(tag) < 8:
+                    break
+                length, kind = struct.unpack(">I4s", tag)
+                left = length
+                while left:
+                    piece = fh.read(min(left, 1 << 20))
+                    if not piece:
+                        break
+                    left -= len(piece)
+                    if kind == b"IDAT":
+                        data = inflate.decompress(piece, 1 << 22)
+                        got += len(data)
+                        while inflate.unconsumed_tail:
+                            got += len(inflate.decompress(inflate.unconsumed_tail, 1 << 22))
+                fh.read(4)  # CRC (Pillow's verify checked it)
+                if kind == b"IEND":
+                    break
+        except zlib.error as exc:
+            return f"corrupt pixel data ({exc})"
+    if got < want:
+        return f"pixel data cut short ({got:,} of {want:,} bytes)"
+    return None
+
+
+def _verify_image(img: Path):
+    """``(why the image is unusable or None, (format, mode))``: truncated, bad checksum,
+    undecodable.
+
+    Open3D's reader returns a partly decoded image for a PNG cut short mid-stream (the rest
+    black, V = 0 there) without a word; Pillow's ``verify`` reads every chunk to its end and
+    checks the checksums, then the pixel data are decoded without a copy of the image: a PNG's
+    stream inflated and counted (:func:`_png_stream_problem`), a JPEG at 1/8 scale."""
+    try:
+        from PIL import Image  # noqa: F401 - Pillow comes with matplotlib
+    except ImportError:  # pragma: no cover
+        return None, (None, None)
+    info = (None, None)
+    try:
+        with _pillow_unlimited() as Image:
+            with Image.open(img) as im:
+                info = (im.format, im.mode)
+                width, height = im.size
+                im.verify()
+            if info[0] == "PNG":
+                return _png_stream_problem(img), info
+            if info[0] not in ("JPEG", "MPO") and width * height > _FULL_DECODE_PIXELS:
+                return None, info  # a large BMP/GIF/TIFF: Open3D's reader is the judge
+            with Image.open(img) as im:
+                if info[0] in ("JPEG", "MPO"):
+                    im.draft(None, (max(1, width // 8), max(1, height // 8)))
+                im.load()
+    except Exception as exc:  # noqa: BLE001 - any decoder error is the file's fault
+        return " ".join(str(exc).split())[:160] or type(exc).__name__, info
+    return None, info
+
+
+def _check_textures(p: Path, images, mesh) -> None:
+    """Every texture image the OBJ's material libraries name must be whole and decodable, and
+    Open3D must have loaded one: name the image and the MTL (truncated or corrupt, or a valid
+    image Open3D's reader does not decode) instead of "no vertex colours" or a silently black
+    texture."""
+    # is_empty(): no copy of the pixels (np.asarray of an Open3D image copies them)
+    loaded = any(not img.is_empty() if hasattr(img, "is_empty") else np.asarray(img).size
+                 for img in getattr(mesh, "textures", []))
+    for img, mtl in images:
+        named = f"texture image {img} (named by {mtl})"
+        broken, (fmt, mode) = _verify_image(img)
+        if broken is not None:
+            raise MeshFileError(f"{p}: {named} is truncated or corrupt ({broken})")
+        if not loaded:
+            if fmt in ("PNG", "JPEG") and mode in ("RGB", "RGBA", "L", "LA", "P", "I;16"):
+                raise MeshFileError(f"{p}: {named} could not be decoded (corrupt or truncated)")
+            kind = f"a {mode} {fmt}" if fmt else "an image"
+            raise MeshFileError(f"{p}: {named} is {kind} image, which Open3D's image reader "
+                                "does not decode (it reads 8- and 16-bit grey, RGB and RGBA PNG "
+                                "and JPEG); save it as an RGB PNG or JPEG, e.g. "
+                                "PIL.Image.open(path).convert('RGB').save('texture.png')")
 
 
 # --------------------------------------------------------------------------- STL, glTF
