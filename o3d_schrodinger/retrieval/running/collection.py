@@ -56,7 +56,8 @@ MESH_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".gltf", ".glb")
 #: describe() keywords that change no signature and are left out of the cache key.
 #: (``backend``: the OpenCL and NumPy paths agree to 1e-12, so one entry serves both.)
 _NOT_IN_KEY = frozenset({"threads", "keep_eigenvectors", "backend"})
-_CACHE_FORMAT = 2  # bump when the layout of a cache entry changes (2: digest and params_key)
+_CACHE_FORMAT = 3  # bump when the layout of a cache entry changes (2: digest and params_key,
+#                    3: the content digest)
 #: Bump when the numbers a signature is computed from change within one version (2: the eigen-
 #: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
 #: entry computed by the earlier code is not read as this code's.

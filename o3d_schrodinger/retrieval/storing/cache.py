@@ -8,8 +8,11 @@ Layout of the cache folder (default ``$XDG_CACHE_HOME/o3d_schrodinger``, else
     :func:`~o3d_schrodinger.retrieval.running.collection.compute_signatures` (keys ``signature``, ``params``,
     ``timings``, ``warnings``, and ``digest`` and ``params_key``: what the entry was computed
     from, checked on every load, so an entry moved or copied under another name is never used
-    for another file or parameter set). Written to a temporary ``.tmp-*.npz``, flushed
-    (``fsync``) and moved into place, so no reader ever sees a partial entry.
+    for another file or parameter set; ``content``: the SHA-256 of those two and the signature
+    and parameters themselves, so a signature replaced inside an entry, its other fields intact,
+    is not used either, nor one that is not finite or not of its parameters' length). Written
+    to a temporary ``.tmp-*.npz``, flushed (``fsync``) and moved into place, so no reader ever
+    sees a partial entry.
 ``pocl/slot<N>/`` (with ``pocl/slot<N>.lock``)
     PoCL's compiled kernels, one slot per running process, held with an exclusive ``flock`` for
     the life of that process (:func:`~o3d_schrodinger.discretization.opencl.ensure_pocl_cache`).
@@ -41,6 +44,7 @@ import numpy as np
 
 from o3d_schrodinger.errors import CacheWarning
 from o3d_schrodinger.files import fsync_dir, os_reason
+from o3d_schrodinger.signature.descriptors import signature_length
 
 __all__ = ["ENV_MAX_MB", "DEFAULT_MAX_MB", "default_cache_dir", "max_cache_bytes", "CacheEntry",
            "SignatureCache", "json_default", "cache_entries", "cache_info", "evict", "clear_cache"]
@@ -125,6 +129,40 @@ def json_default(obj):
     raise TypeError(f"parameter value {obj!r} of type {type(obj).__name__} is not JSON-able")
 
 
+def _content_digest(digest: str, pkey: str, signature, params_json: str) -> str:
+    """SHA-256 of what an entry holds: the file digest and parameter key it was computed from,
+    the signature's bytes (as little-endian float64) and the parameters' JSON."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for part in (digest, pkey, params_json):
+        h.update(part.encode("utf-8") + b"\0")
+    sig = np.ascontiguousarray(signature, dtype="<f8")
+    h.update(str(sig.shape).encode("ascii") + b"\0" + sig.tobytes())
+    return h.hexdigest()
+
+
+def _unusable_signature(signature, params) -> str | None:
+    """Why a stored signature cannot be this entry's (not 1-D floats, not finite, not the
+    length its kind, ``k`` and ``bins`` give), or None."""
+    sig = np.asarray(signature)
+    if sig.ndim != 1 or not np.issubdtype(sig.dtype, np.floating):
+        return f"its signature is an array of shape {sig.shape} and dtype {sig.dtype}"
+    bad = int(np.count_nonzero(~np.isfinite(sig)))
+    if bad:
+        return f"{bad} of its {sig.size} signature values are NaN or infinite"
+    if not all(key in params for key in ("signature", "k", "bins")):
+        return None  # an entry written by other code: its content digest is the check
+    try:
+        want = signature_length(params["signature"], bins=int(params["bins"]), k=int(params["k"]))
+    except (TypeError, ValueError):
+        return "its parameters do not say the signature's length"
+    if sig.size != want:
+        return (f"its signature has {sig.size} values, a {params.get('signature')!r} signature "
+                f"of k={params.get('k')} has {want}")
+    return None
+
+
 def _category(name: str):
     """The warning class named ``module.Class`` (``UserWarning`` when it cannot be found)."""
     import importlib
@@ -157,6 +195,9 @@ class SignatureCache:
         -------
         str or None
         """
+        if self.root.is_symlink() and not self.root.exists():
+            return (f"it is a symbolic link to {os.readlink(self.root)}, which does not exist: "
+                    "create that folder or remove the link")
         if self.root.exists() and not self.root.is_dir():
             return "it is a file, not a folder"
         try:
@@ -175,10 +216,12 @@ class SignatureCache:
     def load(self, pkey: str, digest: str):
         """The stored result, or ``None`` on a miss.
 
-        An entry that cannot be read (cut short, not a zip, missing keys), or that was computed
+        An entry that cannot be read (cut short, not a zip, missing keys), that was computed
         from another file or parameter set (its stored ``digest`` / ``params_key`` differ from
-        its name's: replaced or copied by hand), is a miss with one
-        :class:`~o3d_schrodinger.errors.CacheWarning`, and is computed again. A hit refreshes the
+        its name's: replaced or copied by hand), whose content does not match its ``content``
+        digest (a signature replaced inside it), or whose signature is not finite or not of its
+        parameters' length, is a miss with one :class:`~o3d_schrodinger.errors.CacheWarning`
+        naming the entry, and is computed again. A hit refreshes the
         entry's time, so that :func:`evict` removes the least recently used entries first.
 
         Returns
@@ -192,10 +235,12 @@ class SignatureCache:
             return None
         try:
             with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-                hit = {"signature": z["signature"].copy(), "params": json.loads(str(z["params"])),
+                params_json = str(z["params"])
+                hit = {"signature": z["signature"].copy(), "params": json.loads(params_json),
                        "timings": json.loads(str(z["timings"])),
                        "warnings": [(_category(c), m) for c, m in json.loads(str(z["warnings"]))]}
                 made_from = (str(z["digest"]), str(z["params_key"]))
+                content = str(z["content"])
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, TypeError) as exc:
             warnings.warn(f"unreadable signature cache entry {path} ({type(exc).__name__}: "
                           f"{' '.join(str(exc).split())[:120]}): computing it again", CacheWarning,
@@ -206,6 +251,13 @@ class SignatureCache:
             warnings.warn(f"signature cache entry {path} was computed from {what} (file "
                           f"{made_from[0][:12]}..., parameters {made_from[1]}): not used, "
                           "computing it again", CacheWarning, stacklevel=3)
+            return None
+        why = _unusable_signature(hit["signature"], hit["params"])
+        if why is None and content != _content_digest(digest, pkey, hit["signature"], params_json):
+            why = "its content does not match its digest (the signature was changed)"
+        if why is not None:
+            warnings.warn(f"signature cache entry {path} is damaged ({why}): not used, computing "
+                          "it again", CacheWarning, stacklevel=3)
             return None
         try:
             os.utime(path)
@@ -219,10 +271,13 @@ class SignatureCache:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
         try:
+            params_json = json.dumps(result["params"], default=json_default)
+            signature = np.asarray(result["signature"], dtype=np.float64)
             with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, signature=result["signature"], digest=np.array(str(digest)),
-                         params_key=np.array(str(pkey)),
-                         params=np.array(json.dumps(result["params"], default=json_default)),
+                np.savez(fh, signature=signature, digest=np.array(str(digest)),
+                         params_key=np.array(str(pkey)), params=np.array(params_json),
+                         content=np.array(_content_digest(str(digest), str(pkey), signature,
+                                                          params_json)),
                          timings=np.array(json.dumps(result["timings"])),
                          warnings=np.array(json.dumps([[f"{c.__module__}.{c.__qualname__}", m]
                                                        for c, m in result.get("warnings", ())])))
