@@ -130,7 +130,23 @@ def part_distances(A, B) -> dict:
     return out
 
 
+def _finite(S, name="signatures"):
+    """``S`` when every value is finite; else ValueError naming the first bad row (as the EMD
+    does for a histogram), never a NaN distance."""
+    S = np.asarray(S, dtype=np.float64)
+    bad = ~np.isfinite(S)
+    if bad.any():
+        rows = np.atleast_2d(bad)
+        i = int(np.flatnonzero(rows.any(axis=1))[0])
+        where = f"{name}[{i}]" if S.ndim == 2 else name
+        raise ValueError(f"{where} has {int(rows[i].sum())} NaN or infinite values: a distance "
+                         "to it would be NaN")
+    return S
+
+
 def _parts_distance(A, B, weights):
+    _finite(A)
+    _finite(B)
     w = part_weights(weights)
     D = part_distances(A, B)
     return sum(w[name] * D[name] for name in PART_NAMES)
@@ -193,7 +209,7 @@ class Kind:
         hist, spec = self._parts(H, bins)
         if self.name == "histogram":
             return pairwise_emd(hist, method=method)
-        Ds = _euclidean_matrix(spec)
+        Ds = _euclidean_matrix(_finite(spec))
         if self.name == "spectrum":
             return Ds
         return _median_normalised(pairwise_emd(hist, method=method)) + _median_normalised(Ds)
@@ -210,7 +226,7 @@ class Kind:
         hh, hs = self._parts(H, bins)
         if self.name == "histogram":
             return emd_to_many(qh, hh)
-        ds = np.linalg.norm(hs - qs[None, :], axis=1)
+        ds = np.linalg.norm(_finite(hs) - _finite(qs, "query")[None, :], axis=1)
         if self.name == "spectrum":
             return ds
         return _median_scaled(emd_to_many(qh, hh)) + _median_scaled(ds)
@@ -229,7 +245,8 @@ class Kind:
         if ha is not None:
             d += emd(ha, hb)
         if sa is not None:
-            d += float(np.linalg.norm(sa - sb))
+            d += float(np.linalg.norm(_finite(sa, "the first signature")
+                                      - _finite(sb, "the second signature")))
         return d
 
 

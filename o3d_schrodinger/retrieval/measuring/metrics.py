@@ -143,7 +143,10 @@ def _collection(signatures, kind, bins, allow_mismatch):
         raise TypeError("kind= is required for bare signature arrays (one of 'histogram', "
                         "'spectrum', 'both': the kind decides the distance); or pass the "
                         "Descriptions, whose kind is read")
-    return np.asarray(signatures, dtype=np.float64), kind_of(kind), bins
+    H = np.asarray(signatures, dtype=np.float64)
+    if H.ndim == 1 and H.size == 0:   # no signatures at all (``[]``), not one empty signature
+        H = H.reshape(0, 0)
+    return H, kind_of(kind), bins
 
 
 def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int | None = None,
@@ -175,7 +178,8 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     Returns
     -------
     (N, N) float64
-        Symmetric, zero diagonal; the same matrix ``evaluate`` scores.
+        Symmetric, zero diagonal; the same matrix ``evaluate`` scores (``(0, 0)`` for no
+        signatures).
 
     Raises
     ------
@@ -189,6 +193,8 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     if method not in EMD_METHODS:
         raise ValueError(f"method must be one of {EMD_METHODS}, got {method!r}")
     H, k, bins = _collection(signatures, kind, bins, allow_mismatch)
+    if H.shape[0] == 0:
+        return np.zeros((0, 0))
     return k.matrix(H, bins=bins, method=method, weights=weights)
 
 
@@ -257,12 +263,18 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
     a, b = described(a), described(b)
     kind, bins = a.params.get("signature"), a.params.get("bins")
     split = kind == "both" and bins != b.params.get("bins")  # the histogram part's length
-    if kind != b.params.get("signature") or split or \
-            np.shape(a.signature) != np.shape(b.signature):
+    if kind != b.params.get("signature"):
         raise ValueError(f"signatures of other kinds cannot be compared: {kind!r} ({np.size(a.signature)} "
                          f"values) against {b.params.get('signature')!r} ({np.size(b.signature)})")
+    # of one kind: the options that differ (k, bins, ...) say why they cannot be compared
     if not allow_mismatch:
         check_comparable(a.params, b.params)
+    if split or np.shape(a.signature) != np.shape(b.signature):
+        raise ValueError(f"two {kind!r} signatures of {np.size(a.signature)} and "
+                         f"{np.size(b.signature)} values cannot be compared, even with "
+                         f"allow_mismatch (k {a.params.get('k')} and {b.params.get('k')}, bins "
+                         f"{bins} and {b.params.get('bins')}): describe both with the same k"
+                         + (" and bins" if kind == "both" else ""))
     return kind_of(kind).pair(a.signature, b.signature, bins=bins, weights=weights)
 
 
