@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -53,20 +54,25 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
     Raises
     ------
     TypeError
-        ``alpha`` (or, for the gradient potentials, ``beta``) not given.
+        ``alpha`` (or, for the gradient potentials, ``beta``) not given or not a number; no
+        ``gradient`` or ``intensity`` to size the zeros of ``none``.
     ValueError
-        An unknown ``name``, or ``alpha`` / ``beta`` negative or not finite.
+        An unknown ``name``; ``alpha`` / ``beta`` negative or not finite; a ``gradient`` or
+        ``intensity`` with negative, NaN or infinite values (``V >= 0`` is promised).
 
     Examples
     --------
     >>> potential("log-gradient", gradient=[0.0, 1.0], alpha=2.0, beta=np.e - 1).tolist()
     [0.0, 2.0]
     """
-    if name not in POTENTIALS:
+    if not isinstance(name, str) or name not in POTENTIALS:
         raise ValueError(f"potential must be one of {POTENTIALS}, got {name!r}")
     if name == "none":
-        n = len(gradient) if gradient is not None else len(intensity)
-        return np.zeros(n)
+        given = gradient if gradient is not None else intensity
+        if given is None:
+            raise TypeError("potential('none') is zero on every vertex: give gradient= or "
+                            "intensity= (one value per vertex) to size it")
+        return np.zeros(len(_field(given, "gradient" if gradient is not None else "intensity")))
     uses_beta = name in ("log-gradient", "gradient")
     if alpha is None or (uses_beta and beta is None):
         raise TypeError(f"potential({name!r}) needs alpha" + (" and beta" if uses_beta else "")
@@ -75,10 +81,34 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
                         "(beta0 = 1; smoothing.texture_length(area, median edge))" if uses_beta
                         else "") + "; Description.params holds both")
     beta = 0.0 if beta is None else beta
+    for what, value in (("alpha", alpha), ("beta", beta)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise TypeError(f"{what} must be a number, got {type(value).__name__} {value!r}")
     if not (alpha >= 0 and math.isfinite(alpha)) or not (beta >= 0 and math.isfinite(beta)):
         raise ValueError(f"alpha and beta must be finite and >= 0, got alpha={alpha!r}, beta={beta!r}")
     if name in ("log-gradient", "gradient"):
-        g = np.asarray(gradient, dtype=np.float64)
+        if gradient is None:
+            raise TypeError(f"potential({name!r}) needs gradient= (|grad I| per vertex)")
+        g = _field(gradient, "gradient")
         return alpha * (np.log1p(beta * g) if name == "log-gradient" else beta * g)
-    i = np.asarray(intensity, dtype=np.float64)
+    if intensity is None:
+        raise TypeError(f"potential({name!r}) needs intensity= (I per vertex)")
+    i = _field(intensity, "intensity")
     return alpha * (i if name == "intensity" else np.log1p(i))
+
+
+def _field(values, name):
+    """A per-vertex field as float64, finite and >= 0 (what keeps ``V >= 0``), or an error
+    counting and locating the bad values."""
+    a = np.asarray(values)
+    if a.dtype == bool or not (np.issubdtype(a.dtype, np.number) and a.ndim == 1):
+        raise TypeError(f"{name} must be a 1-D array of numbers (one per vertex), got shape "
+                        f"{a.shape} and dtype {a.dtype}")
+    a = a.astype(np.float64)
+    bad = ~(a >= 0) | ~np.isfinite(a)            # NaN fails a >= 0
+    if bad.any():
+        first = np.flatnonzero(bad)[:5].tolist()
+        raise ValueError(f"{name} must be finite and >= 0 (V >= 0 is promised): "
+                         f"{int(np.sum(a < 0))} negative, {int(np.sum(np.isnan(a)))} NaN, "
+                         f"{int(np.sum(np.isinf(a)))} infinite values; first at {first}")
+    return a
