@@ -43,6 +43,17 @@ BETA0 = 1.0
 SMOOTHING0 = 2.0
 
 _GRADIENT_POTENTIALS = ("log-gradient", "gradient")
+#: Largest ``alpha0`` and ``beta0``: 10^4 times their defaults. There the potential outweighs
+#: the first 100 eigenvalues of the Laplacian (about 1250 units) a thousandfold and the
+#: geometry's share of the spectrum is gone; by 1e12 the eigen-solve's rounding outweighs it
+#: (a scaled copy of a sphere at spectrum distance 7e-4, at 1e15 0.7), 1e300 overflows.
+STRENGTH_MAX = 1e6
+#: Largest ``texture_scale`` (in sqrt(area)): a texture length ten times the size of the shape,
+#: over which the smoothing has erased every texture (from 1e8 on V is 0; at 1e300 the
+#: smoothing's factorisation is singular).
+TEXTURE_SCALE_MAX = 10.0
+#: Fewest eigenpairs of each signature kind (a ``parts`` signature drops the constant mode).
+MIN_K = {"parts": 2}
 
 
 def _always(options) -> bool:
@@ -107,6 +118,15 @@ def _positive(name, value):
 
 def _non_negative(name, value):
     return _number(name, value)
+
+
+def _at_most(limit, why):
+    def check(name, value):
+        v = _number(name, value)
+        if v > limit:
+            raise ValueError(f"{name} must be at most {limit:g} ({why}), got {value!r}")
+        return v
+    return check
 
 
 def _fraction(name, value):
@@ -209,9 +229,13 @@ PARAMETERS: tuple[Parameter, ...] = (
               unit="length^2", used=_belkin_used),
     Parameter("t0", T0, "diffusion time of the distances", _positive, unit="1/lambda_u = "
               "area/kappa", used=_histogram_used),
-    Parameter("alpha0", ALPHA0, "strength of the potential", _non_negative,
+    Parameter("alpha0", ALPHA0, "strength of the potential",
+              _at_most(STRENGTH_MAX, "beyond it the texture term drowns the geometry and "
+                       "the eigen-solve's rounding grows with it"),
               unit="lambda_u = kappa/area", used=_potential_used),
-    Parameter("beta0", BETA0, "scale of the texture gradient", _non_negative,
+    Parameter("beta0", BETA0, "scale of the texture gradient",
+              _at_most(STRENGTH_MAX, "beyond it the texture term drowns the geometry and "
+                       "the eigen-solve's rounding grows with it"),
               unit="texture lengths", used=_gradient_used),
     Parameter("histogram", "rms", "binning rule: 'rms' (distances over the RMS pair distance, "
               "fixed range) or 'max' (over the largest)", _choice(HISTOGRAM_RULES),
@@ -230,7 +254,9 @@ PARAMETERS: tuple[Parameter, ...] = (
               "their gradient (0 turns it off)", _non_negative, unit="squared texture lengths",
               used=_gradient_used),
     Parameter("texture_scale", TEXTURE_SCALE, "texture length ell = max(texture_scale "
-              "sqrt(area), median edge) (0: the median edge)", _non_negative,
+              "sqrt(area), median edge) (0: the median edge)",
+              _at_most(TEXTURE_SCALE_MAX, "ten times the shape's size: by then the texture "
+                       "is smoothed away"),
               unit="sqrt(area)", used=_texture_length_used),
 )
 
@@ -292,6 +318,10 @@ def resolve(options: dict | None = None, **kwargs) -> dict:
         if value is None and p.default is not None and p.name != "threads":
             value = p.default
         out[p.name] = p.check(p.name, value)
+    fewest = MIN_K.get(out["signature"], 1)
+    if out["k"] < fewest:  # checked here, not after every shape was described
+        raise ValueError(f"k must be at least {fewest} for signature {out['signature']!r} (its "
+                         f"spectrum part leaves out the constant mode), got {out['k']}")
     return out
 
 

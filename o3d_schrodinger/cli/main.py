@@ -95,6 +95,12 @@ def _check_usage(parser, args) -> None:
             resolve(given)
         except (TypeError, ValueError) as exc:
             parser.error(_as_flags(str(exc)))
+        from o3d_schrodinger.memory import available
+
+        try:  # the memory setting of every describe, checked once (not blamed on each file)
+            available()
+        except ValueError as exc:
+            parser.error(str(exc))
     for attr, option in _OUTPUT_OPTIONS:
         value = getattr(args, attr, None)
         if isinstance(value, str) and value:

@@ -46,8 +46,9 @@ def add_parser(sub):
                         "(default 0.3)")
     p.add_argument("--cloud-points", type=int, default=None, metavar="N",
                    help="with --baselines: points of the Poisson-disk cloud (default 8000)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="with --baselines: seed of the cloud and baseline samples (default 0)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="with --baselines: seed of the cloud and baseline samples, in [0, "
+                        "2**31 - 1] (default 0)")
     p.add_argument("--json", metavar="OUT.json", help="write scores, files, labels and distance matrices")
     p.add_argument("--figure", metavar="OUT.png", help="write the distance-matrix figure")
     p.set_defaults(run=run)
@@ -81,16 +82,21 @@ def run_baselines(args, out=None) -> dict:
     on the folder, its tables printed, its JSON written with ``--json``."""
     from o3d_schrodinger.retrieval.running.collection import Progress
     from o3d_schrodinger.retrieval.measuring.evaluation import load_collection, write_json
-    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, benchmark_document,
-                                                     format_benchmark, run_benchmark)
+    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, SEED_MAX,
+                                                               benchmark_document,
+                                                               format_benchmark, run_benchmark)
 
     out = sys.stdout if out is None else out
     decimate = DECIMATE if args.decimate is None else args.decimate
     points = CLOUD_POINTS if args.cloud_points is None else args.cloud_points
+    seed = 0 if args.seed is None else args.seed
     if not 0 < decimate <= 1:
         raise ValueError(f"--decimate must lie in (0, 1], got {decimate}")
     if points < 100:
         raise ValueError(f"--cloud-points must be at least 100, got {points}")
+    if not 0 <= seed <= SEED_MAX:
+        raise ValueError(f"--seed must lie in [0, {SEED_MAX}] (Open3D's sampler takes a 32-bit "
+                         f"signed seed), got {seed}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     paths, labels = load_collection(args.dir, args.labels)
@@ -98,7 +104,7 @@ def run_baselines(args, out=None) -> dict:
     bar = Progress(len(paths), label="files")
     try:
         doc = run_benchmark(paths, labels, params, workers=args.workers, decimate=decimate,
-                            points=points, seed=args.seed, progress=lambda *_: bar.step())
+                            points=points, seed=seed, progress=lambda *_: bar.step())
     finally:
         bar.close()
     print(f"{args.dir}: {len(paths)} meshes, {len(set(labels))} classes; copies: decimated to "
@@ -121,6 +127,13 @@ def run(args) -> int:
                              "the plain evaluate")
         run_baselines(args)
         return 0
+    alone = [flag for flag, value in (("--decimate", args.decimate),
+                                      ("--cloud-points", args.cloud_points),
+                                      ("--seed", args.seed)) if value is not None]
+    if alone:
+        raise ValueError(f"{' and '.join(alone)} only shape{'s' if len(alone) == 1 else ''} the "
+                         "copies of --baselines (the real-scan benchmark): add --baselines, or "
+                         f"leave {'it' if len(alone) == 1 else 'them'} out")
     if args.weights is not None and args.signature != "parts":
         raise ValueError(f"--weights is for --signature parts, not {args.signature!r}")
 

@@ -42,12 +42,14 @@ import numpy as np
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics
 from o3d_schrodinger.signature.kinds import WEIGHTS
 
-__all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
+__all__ = ["DECIMATE", "CLOUD_POINTS", "SEED_MAX", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
            "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
            "format_benchmark", "benchmark_document"]
 
 #: Fraction of the triangles the decimated copy keeps.
 DECIMATE = 0.3
+#: Largest seed (Open3D's sampler takes a signed 32-bit seed, NumPy's a non-negative one).
+SEED_MAX = 2 ** 31 - 1
 #: Points of the Poisson-disk cloud.
 CLOUD_POINTS = 8000
 #: Signature kinds scored (one describe of signature ``both`` serves ``histogram``, ``spectrum``
@@ -192,9 +194,16 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
         :func:`score_benchmark`'s document, with ``"files"``, ``"labels"``, ``"setup"`` and
         ``"wall_time_s"``.
     """
+    from o3d_schrodinger import memory
     from o3d_schrodinger.retrieval.running.collection import task_params
     from o3d_schrodinger.retrieval.running.executor import open_executor
 
+    # checked before the first file's work (Open3D's sampler would refuse the seed after it)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= SEED_MAX:
+        raise ValueError(f"seed must be an integer in [0, {SEED_MAX}], got {seed!r}")
+    if not 0 < decimate <= 1:
+        raise ValueError(f"decimate must lie in (0, 1], got {decimate!r}")
+    memory.available()
     paths = [str(p) for p in paths]
     start = time.perf_counter()
     results = [None] * len(paths)

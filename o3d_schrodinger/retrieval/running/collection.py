@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from o3d_schrodinger import memory
 from o3d_schrodinger._version import __version__
 from o3d_schrodinger.errors import CacheWarning
 from o3d_schrodinger.files import os_reason
@@ -552,6 +553,7 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
     if not sets:
         raise ValueError("param_sets is empty: give at least one dict of describe() keywords")
     keys = [params_key(params) for params in sets]  # also validates the names
+    memory.available()  # a bad O3DS_MEMORY is one error now, not one per file
     nworkers = resolve_workers(workers)
     if executor is not None and not isinstance(executor, Executor):
         raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")

@@ -110,11 +110,13 @@ def index_folder(folder, db, params, *, labels=None, executor=None, workers=None
     -------
     IndexSummary
     """
+    from o3d_schrodinger import memory
     from o3d_schrodinger.discretization.opencl import prepare_environment
 
     folder = Path(os.fspath(folder))
     if not folder.is_dir():
         raise ValueError(f"must be a folder of mesh files, got {os.fspath(folder)!r}")
+    memory.available()  # a bad O3DS_MEMORY is one error now, not one per file
     prepare_environment()
     table = _folder_labels(folder, labels)
     paths = [Path(p).absolute() for p in list_meshes(folder)]  # keep link names
