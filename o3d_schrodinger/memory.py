@@ -23,7 +23,8 @@ import os
 
 from o3d_schrodinger.errors import InsufficientMemoryError
 
-__all__ = ["estimate", "available", "check", "peak_rss", "MEMORY_ENV", "HEADROOM"]
+__all__ = ["estimate", "available", "check", "largest_fitting", "peak_rss", "MEMORY_ENV",
+           "HEADROOM"]
 
 #: Environment variable: the memory (GiB) describe may use, instead of what the machine has.
 MEMORY_ENV = "O3DS_MEMORY"
@@ -119,7 +120,7 @@ def available() -> int | None:
 
 
 def _gib(b: float) -> str:
-    return f"{b / 2 ** 30:.1f} GiB"
+    return f"{b / 2 ** 30:.1f} GiB" if b >= 2 ** 30 else f"{b / 2 ** 20:.0f} MiB"
 
 
 def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
@@ -147,21 +148,68 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
     have = available()
     est["available"] = have
     if have is not None and est["total"] > HEADROOM * have:
-        # the largest n that fits, for the hint (the estimate grows about linearly in n)
-        fits = int(n * HEADROOM * have / est["total"])
+        budget = HEADROOM * have
+        hint = []
         smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k
-                          and estimate(n, kk, block=block)["total"] <= HEADROOM * have), None)
-        hint = [f"decimate the mesh to about {max(fits, 1000):,} vertices "
-                "(e.g. Open3D's simplify_quadric_decimation)"]
+                          and estimate(n, kk, block=block)["total"] <= budget), None)
         if smaller_k is not None:
-            hint.insert(0, f"use --k {smaller_k} (k={smaller_k} needs "
-                           f"{_gib(estimate(n, smaller_k, block=block)['total'])})")
+            hint.append(f"use --k {smaller_k} (k={smaller_k} needs "
+                        f"{_gib(estimate(n, smaller_k, block=block)['total'])})")
+        fits = largest_fitting(k, budget, block=block)
+        if fits is not None and fits < n:
+            hint.append(f"decimate the mesh to about {fits:,} vertices (e.g. Open3D's "
+                        "simplify_quadric_decimation)")
+        if not hint:  # not even the smallest mesh fits: the machine, not the mesh
+            where = (f"{MEMORY_ENV}={os.environ[MEMORY_ENV].strip()} allows only that: raise it"
+                     if os.environ.get(MEMORY_ENV, "").strip() else
+                     "free memory (close other programs)")
+            hint.append(f"the interpreter and its libraries alone take about {_gib(BASE)}, so "
+                        f"no mesh fits; {where}")
         raise InsufficientMemoryError(
             f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
             f"(Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, mesh and "
             f"operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
             + " or ".join(hint))
     return est
+
+
+def largest_fitting(k: int, budget: float, *, block: int = 8) -> int | None:
+    """The most vertices whose describe with ``k`` eigenpairs fits ``budget`` bytes by
+    :func:`estimate`, rounded down to two significant digits (a target that itself fits), or
+    None when not even ``k + 2`` vertices fit.
+
+    Parameters
+    ----------
+    k : int
+    budget : float
+        Bytes.
+    block : int
+
+    Returns
+    -------
+    int or None
+
+    Examples
+    --------
+    >>> n = largest_fitting(100, 8 * 2 ** 30)
+    >>> estimate(n, 100)["total"] <= 8 * 2 ** 30 < estimate(2 * n, 100)["total"]
+    True
+    """
+    lo = int(k) + 2
+    if estimate(lo, k, block=block)["total"] > budget:
+        return None
+    hi = lo
+    while estimate(hi * 2, k, block=block)["total"] <= budget and hi < 2 ** 40:
+        hi *= 2
+    hi *= 2                                  # estimate(lo) fits, estimate(hi) does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if estimate(mid, k, block=block)["total"] <= budget:
+            lo = mid
+        else:
+            hi = mid
+    step = 10 ** max(len(str(lo)) - 2, 0)
+    return max(lo // step * step, int(k) + 2)
 
 
 def peak_rss() -> int:

@@ -50,8 +50,10 @@ def test_a_mesh_too_large_for_the_memory_is_refused_before_the_solve(ply, monkey
 
     real = pipeline.heat_smooth
     monkeypatch.setattr(pipeline, "heat_smooth", lambda *a, **k: calls.append(1))
+    # 10 MiB is less than the interpreter itself takes: no decimation would help, and the
+    # refusal says so (test_memory_hints.py checks that every target it suggests fits)
     with pytest.raises(InsufficientMemoryError, match=r"642 vertices with k=20 need about .* "
-                                                      r"GiB .* available; .*decimate") as info:
+                                                      r"MiB .* available; .*no mesh fits") as info:
         describe(str(ply), k=20)
     assert isinstance(info.value, MemoryError) and not calls  # refused before the smoothing
     monkeypatch.setenv(memory.MEMORY_ENV, "64")
@@ -78,8 +80,8 @@ def test_the_cli_prints_the_refusal_as_one_error_line(ply, tmp_path):
     lines = [ln for ln in r.stderr.splitlines()
              if ln.strip() and not ln.startswith("warning: OpenCL unusable")]
     assert r.returncode == 1 and len(lines) == 1, r.stderr
-    assert lines[0].startswith("error: ") and "GiB" in lines[0]
-    assert "need about" in lines[0] and "decimate" in lines[0]
+    assert lines[0].startswith("error: ") and "MiB" in lines[0]
+    assert "need about" in lines[0] and "O3DS_MEMORY=0.01 allows only that" in lines[0]
     assert not (tmp_path / "o.npz").exists()
 
 
