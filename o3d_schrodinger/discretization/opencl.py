@@ -47,6 +47,7 @@ import warnings
 from pathlib import Path
 
 from o3d_schrodinger.errors import BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError
+from o3d_schrodinger.files import disk_full
 
 __all__ = ["available", "ensure_pocl_cache", "prepare_environment", "kernel_dir", "kernel_source", "kernel_files",
            "get_context", "get_program", "get_kernel", "launch", "list_devices", "select_device",
@@ -287,7 +288,9 @@ class Unavailable:
         One line: what to do.
     kind : str
         ``"disabled"``, ``"no-pyopencl"``, ``"no-platform"``, ``"no-fp64"``, ``"source"`` (a
-        kernel file is missing), ``"selection"`` or ``"build"``.
+        kernel file is missing), ``"selection"`` (the selected device matches nothing, or does
+        not build the kernels while another device does), ``"cache-full"`` (PoCL's kernel cache
+        is on a full disk) or ``"build"``.
     reports : tuple of DeviceReport
         The devices tried.
     build_log : str
@@ -306,7 +309,7 @@ class Unavailable:
 
     def error(self) -> OpenCLUnavailableError:
         """A fresh exception for ``backend="opencl"`` (never the same object twice)."""
-        if self.kind in ("build", "source"):
+        if self.kind in ("build", "source", "cache-full") or self.build_log:
             return KernelBuildError(self.message(), build_log=self.build_log,
                                     options=BUILD_OPTIONS)
         return OpenCLUnavailableError(self.message())
@@ -534,6 +537,7 @@ def _probe_now():
     if failed is not None:
         return failed
     selector, source = _selection()
+    others = []
     if selector is not None:
         chosen = _match_device(candidates, selector)
         if chosen is None:
@@ -542,6 +546,7 @@ def _probe_now():
                                f"device; the devices are: {names}",
                                f"set {source} to one of them, or unset it", "selection",
                                tuple(_report(*c) for c in candidates))
+        others = [c for c in candidates if c is not chosen]
         candidates = [chosen]
     reports, first_log = [], ""
     for c in candidates:
@@ -553,6 +558,23 @@ def _probe_now():
         log.info("OpenCL kernels do not build on %s: %s", report.label, report.error)
         first_log = first_log or build_log
     tried = "; ".join(f"{r.label}: {r.error}" for r in reports)
+    # the selected device fails: say whether another one builds (the fix is then the selection)
+    builds = [r for r in (_try_device(*c, sources)[1] for c in others) if r.builds]
+    if builds:
+        ids = f"{builds[0].platform_index}:{builds[0].device_index}"
+        return Unavailable(f"the OpenCL kernels do not build on the device {source}={selector!r} "
+                           f"selects ({tried}), but they build on "
+                           + ", ".join(r.label for r in builds),
+                           f"set {source}={ids}, or unset {source} (the first device that "
+                           "builds is then used), or use --backend numpy", "selection",
+                           tuple(reports + builds), first_log)
+    cache = os.environ.get("POCL_CACHE_DIR")
+    if cache and disk_full(cache):  # PoCL writes every compiled kernel there: its build fails
+        return Unavailable(f"PoCL's kernel cache {cache} is on a full disk (no space left on "
+                           f"device), so no kernel can be built ({tried})",
+                           "free space on that disk, or set POCL_CACHE_DIR (or XDG_CACHE_HOME) "
+                           "to a folder on another disk, or use --backend numpy", "cache-full",
+                           tuple(reports), first_log)
     return Unavailable(f"the OpenCL kernels do not build on any device ({tried})",
                        _build_fix(reports[0].error or ""), "build", tuple(reports), first_log)
 
