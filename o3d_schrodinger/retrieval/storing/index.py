@@ -50,6 +50,7 @@ from o3d_schrodinger.retrieval.measuring.metrics import (check_comparable, descr
                                                signature_distances_to)
 from o3d_schrodinger.signature.descriptors import DEFAULT_SIGNATURE, signature_length
 from o3d_schrodinger.errors import O3DSchrodingerError
+from o3d_schrodinger.files import disk_full
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
            "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
@@ -115,9 +116,16 @@ def _difference(stored_json: str, params: dict) -> str:
     return "; ".join(diff) or "same values but a different parameter key (another version?)"
 
 
-def _disk_full(exc) -> bool:
+def _disk_full(exc, path=None) -> bool:
+    """SQLite's "database or disk is full", or an I/O error (writing its WAL index, say) where
+    the folder of ``path`` has no space left: SQLite says "disk I/O error" for a full disk when
+    it cannot grow its ``-shm`` file."""
     code = getattr(exc, "sqlite_errorcode", None)
-    return code == getattr(sqlite3, "SQLITE_FULL", 13) or "disk is full" in str(exc)
+    if code == getattr(sqlite3, "SQLITE_FULL", 13) or "disk is full" in str(exc):
+        return True
+    io_error = (code is not None and code & 0xFF == getattr(sqlite3, "SQLITE_IOERR", 10)) \
+        or "disk i/o error" in str(exc).lower()
+    return bool(io_error and path is not None and disk_full(Path(path).absolute().parent))
 
 
 def _guarded(method):
@@ -128,7 +136,7 @@ def _guarded(method):
         try:
             return method(self, *args, **kwargs)
         except sqlite3.Error as exc:
-            if _disk_full(exc):
+            if _disk_full(exc, self.path):
                 raise IndexFileError(f"{self.path}: cannot write the index (no space left on "
                                      "device); the shapes committed so far are kept") from exc
             raise IndexFileError(f"{self.path}: SQLite error ({type(exc).__name__}: {exc}); the "
@@ -195,9 +203,13 @@ class SignatureIndex:
             self.close()
             if not existed:
                 self._remove_new_file()
-            if _disk_full(exc):
+            if _disk_full(exc, self.path):
                 raise IndexFileError(f"{self.path}: cannot write the index (no space left on "
                                      "device)" + ("" if existed else "; no file was left")) from exc
+            if "disk i/o error" in str(exc).lower():  # the file may be fine: the disk is not
+                raise IndexFileError(f"{self.path}: SQLite cannot write beside the index "
+                                     f"({exc}: its -wal or -shm file); check the disk and the "
+                                     "folder's permissions") from exc
             raise IndexFileError(f"{self.path}: not a usable SQLite database ({exc})") from exc
         except BaseException:
             self.close()
