@@ -123,16 +123,27 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
     -------
     dict
         ``{"file", "seconds", "signatures": {copy: {(kind_run, potential): signature}},
-        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}}``, where
-        ``kind_run`` is ``"both"`` (histogram and spectrum) or ``"parts"``.
+        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points},
+        "warnings": [(category, message)]}``, where ``kind_run`` is ``"both"`` (histogram and
+        spectrum) or ``"parts"``; ``warnings`` holds the machine's (OpenCL's fallback), not the
+        repairs of the copies.
+
+    Raises
+    ------
+    Exception
+        What describing the file or one of its copies raised, its message naming the file and
+        the copy.
     """
+    from o3d_schrodinger.errors import BackendFallbackWarning
     from o3d_schrodinger.pipeline import Points, describe_each
     from o3d_schrodinger.retrieval.measuring.baselines import baseline_descriptors
 
     start = time.perf_counter()
     params = {k: v for k, v in params.items() if k not in ("potential", "signature")}
-    with warnings.catch_warnings():
+    machine = {}  # OpenCL's fallback: about the machine, so passed on (the repairs are not)
+    with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("ignore")
+        warnings.simplefilter("always", BackendFallbackWarning)
         dec, cloud = derived_copies(path, decimate=decimate, points=points, seed=seed)
         inputs = {"original": str(path), "decimated": _arrays(dec), "cloud": Points(cloud)}
         sets = [dict(params, signature=s, potential=p) for p in POTENTIALS_RUN
@@ -140,9 +151,12 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
         out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {}}
         for copy, obj in inputs.items():
             sigs = {}
-            for opts, (desc, _) in zip(sets, describe_each(obj, sets)):
+            for opts, (desc, got) in zip(sets, describe_each(obj, sets)):
+                for w in got:
+                    if issubclass(w.category, BackendFallbackWarning):
+                        machine[str(w.message)] = w.category
                 if isinstance(desc, Exception):
-                    raise desc
+                    raise _named(desc, path, copy, decimate, points) from desc
                 sigs[(opts["signature"], opts["potential"])] = desc.signature
                 out["sizes"][copy] = int(desc.params["n_vertices"])
                 if opts["signature"] == "both":
@@ -154,8 +168,29 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
         out["baselines"]["cloud"] = baseline_descriptors(
             np.asarray(cloud.points), None,
             np.asarray(cloud.colors) if cloud.has_colors() else None, rng=seed)
+    for w in caught:
+        if issubclass(w.category, BackendFallbackWarning):
+            machine[str(w.message)] = w.category
+    out["warnings"] = [(category, message) for message, category in machine.items()]
     out["seconds"] = time.perf_counter() - start
     return out
+
+
+def _named(exc, path, copy, decimate, points):
+    """``exc`` again with the file and the copy it was raised for in its message (a copy is
+    described from arrays or an Open3D cloud, whose messages cannot name the file)."""
+    what = {"original": "",
+            "decimated": f" (its copy decimated to {decimate:g} of the triangles: --decimate "
+                         "keeps more)",
+            "cloud": f" (its Poisson-disk cloud of {points} points: --cloud-points sets them)"}
+    text = str(exc)
+    if copy == "original" and str(path) in text:
+        return exc
+    message = f"{path}{what[copy]}: {text}"
+    try:
+        return type(exc)(message)
+    except Exception:  # noqa: BLE001 - an exception class with other arguments
+        return RuntimeError(message)
 
 
 def _arrays_of_original(path):
@@ -215,6 +250,8 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
         for done, (i, outcome) in enumerate(executor.run(benchmark_task, tasks, labels=paths), 1):
             if isinstance(outcome, BaseException):
                 raise outcome
+            for category, message in outcome.get("warnings", ()):
+                warnings.warn(message, category, stacklevel=2)
             results[i] = outcome
             if progress is not None:
                 progress(done, len(paths), outcome["file"])
