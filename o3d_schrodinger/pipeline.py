@@ -514,6 +514,35 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
 #: Block-column solves an eigen-solve takes per wanted pair, for its ETA: 2.96-3.7 measured
 #: (296 from the interior shift, 368 from below, at k = 100 on TOSCA and subdivided scans).
 SOLVES_PER_PAIR = 3.7
+def eigen_fraction(done: int, total: int, solves: int, k: int) -> float | None:
+    """The share of an eigen-solve done, for its ETA: the block solves so far over the
+    :data:`SOLVES_PER_PAIR` ``k`` a solve takes, while well within that; past 90 % of it (a
+    slower solve than foreseen) None, so that the ETA follows the pairs converged (unknown while
+    none has) instead of staying at 0 s.
+
+    Parameters
+    ----------
+    done, total : int
+        Pairs converged and wanted.
+    solves : int
+        Block solves so far.
+    k : int
+
+    Returns
+    -------
+    float or None
+
+    Examples
+    --------
+    >>> eigen_fraction(0, 100, 37, 100), eigen_fraction(0, 100, 400, 100)
+    (0.1, None)
+    """
+    if done >= total:
+        return 1.0
+    expected = SOLVES_PER_PAIR * k
+    return solves / expected if solves < 0.9 * expected else None
+
+
 #: Shift of the shift-invert solve below ``min(V)``, in eigenvalue units (``lambda_2`` of a
 #: closed surface is 0.2-30 units): far enough to keep the factorisation regular, near enough
 #: to separate the lowest modes well.
@@ -593,8 +622,7 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     task = progress.Task("eigen-solve", k, unit="pairs converged")
 
     def report(done, total, solves):  # the ETA from the solves: about SOLVES_PER_PAIR k in all
-        task.update(done, f"{solves} solves", fraction=min(solves / (SOLVES_PER_PAIR * k), 0.99)
-                    if done < total else 1.0)
+        task.update(done, f"{solves} solves", fraction=eigen_fraction(done, total, solves, k))
 
     with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
                         f"({factor_choice('auto', n)} factorisation)"):

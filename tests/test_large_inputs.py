@@ -171,7 +171,7 @@ def test_the_eigen_solve_reports_its_progress(ply, monkeypatch):
     describe((v, f, colors), k=20)
     assert seen and all(label == "eigen-solve" for label, *_ in seen)
     assert seen[-1][1] == 20 and seen[-1][3] == 1.0 and "solves" in seen[-1][2]
-    assert all(0 <= fr <= 1 for *_, fr in seen)
+    assert all(fr is None or 0 <= fr <= 1 for *_, fr in seen)  # None: paced by the pairs
 
 
 # -------------------------------------------------------------------- large eigen-solves
