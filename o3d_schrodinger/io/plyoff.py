@@ -201,6 +201,11 @@ def _read_ascii_element(path, tokens, pos, count, props):
             raise MeshFileError(f"{path}: corrupt ASCII PLY (a value that is not a number)") from None
         if kind != "f" and np.any(a != np.round(a)):
             raise MeshFileError(f"{path}: corrupt ASCII PLY (a fraction where an integer belongs)")
+        if kind != "f" and np.any(np.abs(a) >= 2.0 ** 53):   # no exact int64 for it: say so
+            big = next(t for t, x in zip(chunk, a) if abs(x) >= 2.0 ** 53)
+            raise MeshFileError(f"{path}: corrupt ASCII PLY (the integer "
+                                f"{big.decode('ascii', 'replace')} is out of range for a count "
+                                "or an index)")
         return a
 
     if all(p[0] == "scalar" for p in props):
