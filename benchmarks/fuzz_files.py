@@ -6,6 +6,12 @@ A *crash* is a process killed by a signal (negative return code, or 139 from a s
 ``error: ...`` line. Prints the counts per format and in total as JSON.
 
     python benchmarks/fuzz_files.py --files 300 --jobs 2 --seed 0
+
+``--clouds N`` adds ``N`` coloured point clouds (``.xyzrgb``, 602 points of a sphere) with one to
+three coordinates each blown up to ``±10^u``, ``u`` uniform in [1, 245]: a scanner's stray points,
+counted apart (``"clouds"``):
+
+    python benchmarks/fuzz_files.py --files 0 --clouds 35 --jobs 2 --seed 0
 """
 
 from __future__ import annotations
@@ -161,9 +167,26 @@ def run_one(path: Path, timeout: float = 120) -> dict:
     return {"file": path.name, "outcome": outcome, "rc": r.returncode, "stderr": err[-400:]}
 
 
-def fuzz(n_files: int, *, seed: int = 0, jobs: int = 2, folder=None) -> dict:
-    """Mutate ``n_files`` files (round-robin over the formats) and run each; returns counts and
-    the details of every crash, traceback, timeout or odd exit."""
+def stray_clouds(n: int, rng, where: Path) -> list:
+    """``n`` cloud files, each a sphere's 602 points with 1-3 coordinates blown up."""
+    v = _sphere(16, 40)[0]
+    c = 0.5 + 0.4 * np.sign(np.sin(3 * np.pi * v[:, 2:3])) * np.ones((1, 3))
+    paths = []
+    for i in range(n):
+        p = v.copy()
+        for _ in range(int(rng.integers(1, 4))):
+            p[int(rng.integers(len(p))), int(rng.integers(3))] = \
+                float(rng.choice([-1, 1])) * 10.0 ** rng.uniform(1, 245)
+        path = where / f"c{i:04d}-cloud.xyzrgb"
+        np.savetxt(path, np.hstack([p, c]), fmt="%.17g")
+        paths.append(path)
+    return paths
+
+
+def fuzz(n_files: int, *, seed: int = 0, jobs: int = 2, folder=None, clouds: int = 0) -> dict:
+    """Mutate ``n_files`` files (round-robin over the formats) and run each, with ``clouds``
+    clouds of stray points (:func:`stray_clouds`); returns counts and the details of every
+    crash, traceback, timeout or odd exit."""
     rng = np.random.default_rng(seed)
     base = seeds()
     tmp = tempfile.TemporaryDirectory(prefix="o3ds-fuzz-") if folder is None else None
@@ -175,8 +198,10 @@ def fuzz(n_files: int, *, seed: int = 0, jobs: int = 2, folder=None) -> dict:
         p = where / f"m{i:04d}-{fmt}.{suffix}"
         p.write_bytes(mutate(base[fmt], rng))
         paths.append(p)
+    cloud_paths = stray_clouds(clouds, rng, where)
     with cf.ThreadPoolExecutor(jobs) as pool:
         results = list(pool.map(run_one, paths))
+        cloud_results = list(pool.map(run_one, cloud_paths))
     if tmp:
         tmp.cleanup()
     total = Counter(r["outcome"] for r in results)
@@ -185,8 +210,10 @@ def fuzz(n_files: int, *, seed: int = 0, jobs: int = 2, folder=None) -> dict:
                  for fmt in FORMATS}
     errors = Counter(r["stderr"].strip().splitlines()[-1].split(": ", 2)[-1][:60]
                      for r in results if r["outcome"] == "error")
-    bad = [r for r in results if r["outcome"] in ("crash", "traceback", "timeout", "odd")]
+    bad = [r for r in results + cloud_results
+           if r["outcome"] in ("crash", "traceback", "timeout", "odd")]
     return {"files": n_files, "seed": seed, "total": dict(total), "by_format": by_format,
+            "clouds": dict(Counter(r["outcome"] for r in cloud_results)),
             "common_errors": dict(errors.most_common(12)), "bad": bad}
 
 
@@ -195,8 +222,9 @@ def main(argv=None) -> int:
     ap.add_argument("--files", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--clouds", type=int, default=0, help="clouds with stray points, apart")
     args = ap.parse_args(argv)
-    res = fuzz(args.files, seed=args.seed, jobs=args.jobs)
+    res = fuzz(args.files, seed=args.seed, jobs=args.jobs, clouds=args.clouds)
     print(json.dumps(res, indent=1))
     return 0 if not res["bad"] else 1
 
