@@ -158,6 +158,8 @@ def test_process_pool_without_dask(folder, serial_ranking, tmp_path, monkeypatch
     db = tmp_path / "pool.sqlite"
     code = main(["index", str(folder_bad), "--db", str(db), "--workers", "2", *FAST])
     out = capsys.readouterr()
-    assert code == 1 and out.err.startswith("failed: broken.ply: ") and out.err.count("\n") == 1
+    # (a run over 5 s, on a busy machine, adds progress lines: not part of this contract)
+    lines = [ln for ln in out.err.splitlines() if not ln.startswith("signatures: ")]
+    assert code == 1 and len(lines) == 1 and lines[0].startswith("failed: broken.ply: ")
     assert re.search(rf"{N_SHAPES} added, 0 replaced, 0 skipped, 1 failed", out.out)
     assert rankings(db) == serial_ranking
