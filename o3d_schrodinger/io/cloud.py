@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning
-from o3d_schrodinger.io.mesh import (MIN_COMPONENT, MeshData, _rescale_extreme, check_colors,
-                                     components_to_keep, merge_duplicate_points)
+from o3d_schrodinger.io.mesh import (MIN_COMPONENT, MeshData, check_colors, components_to_keep,
+                                     merge_duplicate_points, rescale_extreme)
 from o3d_schrodinger.io.meshfile import check_ply_size, native_output_captured
 from o3d_schrodinger.io.plyoff import ply_header
 
@@ -248,7 +248,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
         p, c = p[keep], (None if c is None else c[keep])
         inverse = np.where(inverse >= 0, new_index[inverse], -1)
         repairs.append(line)
-    p = _rescale_extreme(p, repairs, what="point cloud")
+    p = rescale_extreme(p, repairs, what="point cloud")
     if p.shape[0] < need:
         raise InvalidMeshError(f"{tag}point cloud has {p.shape[0]} distinct points, at least {need} "
                                f"are needed ({why})")

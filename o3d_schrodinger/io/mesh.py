@@ -30,7 +30,7 @@ from o3d_schrodinger.io.meshfile import (NATIVE_SUFFIXES, native_output_captured
 
 __all__ = ["MeshData", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
            "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
-           "merge_duplicate_points", "components_to_keep"]
+           "merge_duplicate_points", "components_to_keep", "rescale_extreme"]
 
 log = logging.getLogger(__name__)
 LUMA = np.array([0.299, 0.587, 0.114])
@@ -255,7 +255,23 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
 SCALE_LIMITS = (1e-50, 1e50)
 
 
-def _rescale_extreme(v, repairs, what="mesh"):
+def rescale_extreme(v, repairs, what="mesh"):
+    """``v`` rescaled to unit size about its centre, with a line in ``repairs``, when its extent
+    lies outside :data:`SCALE_LIMITS`; else ``v`` itself.
+
+    Parameters
+    ----------
+    v : (n, 3) float64
+        Finite coordinates.
+    repairs : list of str
+        Receives the repair line.
+    what : str
+        How the line names the input (``"mesh"``, ``"point cloud"``).
+
+    Returns
+    -------
+    (n, 3) float64
+    """
     hi, lo = v.max(axis=0), v.min(axis=0)
     size = float(np.max(hi / 2 - lo / 2) * 2)
     if size == 0 or SCALE_LIMITS[0] <= size <= SCALE_LIMITS[1]:
@@ -331,7 +347,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     n0 = v.shape[0]
     repairs: list[str] = []
     c = check_colors(colors, n0, tag, need_colors, repairs)
-    v = _rescale_extreme(v, repairs)
+    v = rescale_extreme(v, repairs)
 
     # exact duplicate vertices (texture seams): merge, average colours
     v, c, inverse, merged = merge_duplicate_points(v, c)

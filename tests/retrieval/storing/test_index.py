@@ -290,7 +290,9 @@ def test_bad_mesh_is_reported_and_skipped(tmp_path, cli):
     for _ in range(2):  # the rerun skips the good ones and fails on the bad one again
         code, out, err = cli("index", folder, "--db", db, *FAST)
         assert code == 1
-        assert err.count("\n") == 1 and err.startswith("failed: broken.ply: ")
+        # (a run over 5 s, on a busy machine, adds progress lines: not part of this contract)
+        lines = [ln for ln in err.splitlines() if not ln.startswith("signatures: ")]
+        assert len(lines) == 1 and lines[0].startswith("failed: broken.ply: ")
         assert summary(out)["failed"] == 1 and summary(out)["total"] == 2
     assert sorted(rows(db)) == ["shape00.ply", "shape01.ply"]
     good = folder / "shape01.ply"
