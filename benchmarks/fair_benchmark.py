@@ -64,7 +64,7 @@ def load_labels(folder: Path):
 
 def build_sumner_twins(folder: Path, shared: bool = True, seed: int = 0):
     """The Sumner-Popovic twin set (module docstring)."""
-    from o3d_schrodinger.io.meshfile import read_mesh_arrays
+    from o3d_schrodinger.io.formats import read_mesh_arrays
     from o3d_schrodinger.retrieval.measuring.fairsets import SUMNER_TWIN_KINDS, twin_set
 
     shapes = []
@@ -183,7 +183,7 @@ def run_set(folder, which, params, workers, shapedna=True, max_vertices=None,
                                ("both", H)):
                 D = signature_distance_matrix(part, kind=kind, bins=bins)
                 results[f"{pot}/{kind}"] = {**score(D, labels), "wall_s": wall}
-            from o3d_schrodinger.signature.kinds import WEIGHTS
+            from o3d_schrodinger.signature.parts import WEIGHTS
 
             for weights in WEIGHTS:
                 D = signature_distance_matrix(P, kind="parts", weights=weights)

@@ -9,14 +9,15 @@ whose message names the file and the cause ("no space left on device").
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from pathlib import Path
 
 from o3d_schrodinger.errors import O3DSchrodingerError
 
-__all__ = ["OutputFileError", "os_reason", "write_atomically", "fsync_dir", "free_bytes",
-           "disk_full", "LOW_SPACE_BYTES"]
+__all__ = ["OutputFileError", "os_reason", "write_atomically", "fsync_dir", "file_digest",
+           "free_bytes", "disk_full", "LOW_SPACE_BYTES"]
 
 #: A folder whose file system has less free space than this counts as full (a failure there is
 #: reported as "no space left on device", whatever the library that failed said).
@@ -162,3 +163,26 @@ def write_atomically(path, *, what: str = "output file", mode: str = "wb"):
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def file_digest(path) -> str:
+    """SHA-256 of the file's bytes, as 64 hex digits.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    OSError
+        The file cannot be opened or read.
+    """
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

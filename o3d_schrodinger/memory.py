@@ -23,8 +23,7 @@ import os
 
 from o3d_schrodinger.errors import InsufficientMemoryError
 
-__all__ = ["estimate", "available", "check", "largest_fitting", "peak_rss", "MEMORY_ENV",
-           "HEADROOM"]
+__all__ = ["estimate", "available", "check", "largest_fitting", "MEMORY_ENV", "HEADROOM"]
 
 #: Environment variable: the memory (GiB) describe may use, instead of what the machine has.
 MEMORY_ENV = "O3DS_MEMORY"
@@ -210,19 +209,3 @@ def largest_fitting(k: int, budget: float, *, block: int = 8) -> int | None:
             hi = mid
     step = 10 ** max(len(str(lo)) - 2, 0)
     return max(lo // step * step, int(k) + 2)
-
-
-def peak_rss() -> int:
-    """Peak resident memory of this process so far.
-
-    Returns
-    -------
-    int
-        Bytes; 0 where unknown.
-    """
-    try:
-        import resource
-    except ImportError:  # pragma: no cover - not on POSIX
-        return 0
-    return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
-

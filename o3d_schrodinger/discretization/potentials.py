@@ -1,21 +1,114 @@
-"""The potentials ``V >= 0`` made from the texture."""
+"""The potentials ``V >= 0`` made from the texture: one table, one entry per potential.
+
+Each :class:`Potential` says what it reads of the texture (the smoothed intensity's gradient
+norm ``|grad I|``, the intensity ``I``, or nothing), its formula, and the options of
+:func:`~o3d_schrodinger.describe` it uses. The pipeline (which stages run: the smoothing and
+the gradient only for a potential that reads the gradient), the options table (which options
+are read, so which shape a signature and its cache key) and the command line read this table,
+so a new potential is one entry in :data:`TABLE`.
+
+``alpha`` has the units of the operator's eigenvalues in every case; ``beta`` turns the gradient
+(1 / length) into a dimensionless number.
+"""
 
 from __future__ import annotations
 
 import math
+import math
 import numbers
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
-__all__ = ["POTENTIALS", "potential"]
+__all__ = ["Potential", "TABLE", "POTENTIALS", "potential_entry", "potential", "TextureState"]
+
+#: The options a potential that reads the gradient uses: its strength, its scale, the smoothing
+#: before the gradient and the texture length both are measured in.
+_GRADIENT_OPTIONS = ("alpha0", "beta0", "smoothing", "texture_scale")
 
 
-POTENTIALS = ("none", "log-gradient", "gradient", "intensity", "log-intensity")
+@dataclass(frozen=True)
+class Potential:
+    """One potential of :data:`TABLE`.
+
+    Attributes
+    ----------
+    name : str
+        The ``potential`` option's value.
+    reads : frozenset of {"gradient", "intensity"}
+        What of the texture the formula reads (empty: no texture, no colours needed).
+    formula : str
+        ``V`` in words, for the docs and ``--help``.
+    options : tuple of str
+        The describe options it uses.
+    values : callable
+        ``values(gradient, intensity, alpha, beta) -> (n,) V`` (the arrays as float64; an array
+        the potential does not read may be None).
+    """
+
+    name: str
+    reads: frozenset
+    formula: str
+    options: tuple
+    values: Callable
+
+    @property
+    def reads_gradient(self) -> bool:
+        """Whether ``V`` reads ``|grad I|`` (then the smoothing and gradient stages run)."""
+        return "gradient" in self.reads
+
+    @property
+    def needs_colors(self) -> bool:
+        """Whether the input must have colours."""
+        return bool(self.reads)
+
+    @property
+    def uses_beta(self) -> bool:
+        """Whether ``V`` has a gradient scale ``beta``."""
+        return "beta0" in self.options
+
+
+def _none(gradient, intensity, alpha, beta):
+    return np.zeros(len(gradient) if gradient is not None else len(intensity))
+
+
+#: Every potential, in the order the ``potential`` option lists them.
+TABLE: dict[str, Potential] = {p.name: p for p in (
+    Potential("none", frozenset(), "0 (plain heat diffusion)", (), _none),
+    Potential("log-gradient", frozenset({"gradient"}), "alpha log(1 + beta |grad I|) (the paper's)",
+              _GRADIENT_OPTIONS, lambda g, i, alpha, beta: alpha * np.log1p(beta * g)),
+    Potential("gradient", frozenset({"gradient"}), "alpha beta |grad I|", _GRADIENT_OPTIONS,
+              lambda g, i, alpha, beta: alpha * (beta * g)),
+    Potential("intensity", frozenset({"intensity"}), "alpha I", ("alpha0",),
+              lambda g, i, alpha, beta: alpha * i),
+    Potential("log-intensity", frozenset({"intensity"}), "alpha log(1 + I)", ("alpha0",),
+              lambda g, i, alpha, beta: alpha * np.log1p(i)),
+)}
+#: The potentials' names.
+POTENTIALS = tuple(TABLE)
+
+
+def potential_entry(name: str) -> Potential:
+    """The :class:`Potential` called ``name``; ``ValueError`` naming the potentials otherwise.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    Potential
+    """
+    try:
+        return TABLE[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"potential must be one of {POTENTIALS}, got {name!r}") from None
 
 
 def potential(name: str, *, gradient=None, intensity=None, alpha: float | None = None,
               beta: float | None = None):
-    """The potential ``V >= 0`` named ``name``.
+    """The potential ``V >= 0`` named ``name`` (:data:`TABLE`).
 
     ``none``: 0; ``log-gradient``: ``alpha log(1 + beta |grad I|)`` (the paper's);
     ``gradient``: ``alpha beta |grad I|``; ``intensity``: ``alpha I``;
@@ -65,15 +158,13 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
     >>> potential("log-gradient", gradient=[0.0, 1.0], alpha=2.0, beta=np.e - 1).tolist()
     [0.0, 2.0]
     """
-    if not isinstance(name, str) or name not in POTENTIALS:
-        raise ValueError(f"potential must be one of {POTENTIALS}, got {name!r}")
-    if name == "none":
-        given = gradient if gradient is not None else intensity
-        if given is None:
-            raise TypeError("potential('none') is zero on every vertex: give gradient= or "
+    entry = potential_entry(name)
+    if not entry.reads:
+        if gradient is None and intensity is None:
+            raise TypeError(f"potential({name!r}) is zero on every vertex: give gradient= or "
                             "intensity= (one value per vertex) to size it")
-        return np.zeros(len(_field(given, "gradient" if gradient is not None else "intensity")))
-    uses_beta = name in ("log-gradient", "gradient")
+        return entry.values(gradient, intensity, alpha, beta)
+    uses_beta = entry.uses_beta
     if alpha is None or (uses_beta and beta is None):
         raise TypeError(f"potential({name!r}) needs alpha" + (" and beta" if uses_beta else "")
                         + ": describe uses alpha = alpha0 * kappa / area (alpha0 = 100, kappa = 1 "
@@ -86,15 +177,13 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
             raise TypeError(f"{what} must be a number, got {type(value).__name__} {value!r}")
     if not (alpha >= 0 and math.isfinite(alpha)) or not (beta >= 0 and math.isfinite(beta)):
         raise ValueError(f"alpha and beta must be finite and >= 0, got alpha={alpha!r}, beta={beta!r}")
-    if name in ("log-gradient", "gradient"):
-        if gradient is None:
-            raise TypeError(f"potential({name!r}) needs gradient= (|grad I| per vertex)")
-        g = _field(gradient, "gradient")
-        return alpha * (np.log1p(beta * g) if name == "log-gradient" else beta * g)
-    if intensity is None:
-        raise TypeError(f"potential({name!r}) needs intensity= (I per vertex)")
-    i = _field(intensity, "intensity")
-    return alpha * (i if name == "intensity" else np.log1p(i))
+    for field, given in (("gradient", gradient), ("intensity", intensity)):
+        if field in entry.reads and given is None:
+            raise TypeError(f"potential({name!r}) needs {field}= "
+                            f"({'|grad I|' if field == 'gradient' else 'I'} per vertex)")
+    g = _field(gradient, "gradient") if entry.reads_gradient else None
+    i = _field(intensity, "intensity") if "intensity" in entry.reads else None
+    return entry.values(g, i, alpha, beta)
 
 
 def _field(values, name):
@@ -112,3 +201,32 @@ def _field(values, name):
                          f"{int(np.sum(a < 0))} negative, {int(np.sum(np.isnan(a)))} NaN, "
                          f"{int(np.sum(np.isinf(a)))} infinite values; first at {first}")
     return a
+
+
+@dataclass(frozen=True)
+class TextureState:
+    """The texture stage of one description: what the potential was made from, and ``V``.
+
+    Attributes
+    ----------
+    intensity : (n,) float64
+        The per-vertex intensity (zeros without colours).
+    gradient : (n,) float64
+        ``|grad I|`` of the smoothed intensity (zeros unless the potential reads it).
+    potential : (n,) float64
+        ``V``.
+    texture_length : float
+        ``ell``, the length the texture is smoothed and measured in.
+    smoothing_tau : float
+        The heat-diffusion time of the smoothing.
+    alpha, beta : float
+        The potential's strength and gradient scale.
+    """
+
+    intensity: np.ndarray
+    gradient: np.ndarray
+    potential: np.ndarray
+    texture_length: float
+    smoothing_tau: float
+    alpha: float
+    beta: float

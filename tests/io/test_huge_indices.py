@@ -12,7 +12,7 @@ import pytest
 
 import o3d_schrodinger as o3s
 from o3d_schrodinger.errors import InvalidMeshError, MeshFileError
-from o3d_schrodinger.io.mesh import MeshData
+from o3d_schrodinger.io.record import InputRecord
 
 V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
 F = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 2 ** 64 - 1]]
@@ -45,7 +45,7 @@ def _files(tmp_path):
 def test_2_64_minus_1_is_an_error_showing_the_value(tmp_path, entry):
     ply, obj, off = _files(tmp_path)
     inputs = {"arrays": (V, np.array(F, dtype=np.uint64)), "tensor": _tensor(),
-              "record": MeshData(vertices=V, triangles=np.array(F, dtype=np.uint64), colors=None,
+              "record": InputRecord(vertices=V, triangles=np.array(F, dtype=np.uint64), colors=None,
                                  vertex_map=np.arange(4), n_input_vertices=4),
               "ply": ply, "obj": obj, "off": off}
     with warnings.catch_warnings():

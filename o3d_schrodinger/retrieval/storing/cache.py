@@ -44,7 +44,7 @@ import numpy as np
 
 from o3d_schrodinger.errors import CacheWarning
 from o3d_schrodinger.files import fsync_dir, os_reason
-from o3d_schrodinger.signature.descriptors import signature_length
+from o3d_schrodinger.signature.kinds import KINDS
 
 __all__ = ["ENV_MAX_MB", "DEFAULT_MAX_MB", "default_cache_dir", "max_cache_bytes", "CacheEntry",
            "SignatureCache", "json_default", "cache_entries", "cache_info", "evict", "clear_cache"]
@@ -154,8 +154,10 @@ def _unusable_signature(signature, params) -> str | None:
     if not all(key in params for key in ("signature", "k", "bins")):
         return None  # an entry written by other code: its content digest is the check
     try:
-        want = signature_length(params["signature"], bins=int(params["bins"]), k=int(params["k"]))
-    except (TypeError, ValueError):
+        options = {**(params.get("options") or {}), "k": int(params["k"]),
+                   "bins": int(params["bins"])}
+        want = KINDS[params["signature"]].length(options)
+    except (TypeError, ValueError, KeyError):
         return "its parameters do not say the signature's length"
     if sig.size != want:
         return (f"its signature has {sig.size} values, a {params.get('signature')!r} signature "

@@ -1,5 +1,5 @@
 """What a query's distance to its own indexed file is: exactly 0 on one installation and BLAS
-kernel whatever the thread counts (tests/test_faults_round3.py), rounding under another OpenBLAS
+kernel whatever the thread counts (test_index_faults.py), rounding under another OpenBLAS
 kernel (OPENBLAS_CORETYPE): about 1e-12, ranked first by many orders of magnitude."""
 
 from __future__ import annotations
