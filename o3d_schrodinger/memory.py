@@ -1,19 +1,28 @@
 """How much memory a describe will need, estimated before the heavy stages, and the refusal.
 
 :func:`estimate` adds up the large arrays of the stages after the operator, from ``n``
-(vertices), ``k`` (eigenpairs) and the solver's sizes: the block Krylov basis
-(``n (basis + block)`` doubles), the sparse factorisation (``nnz(L)``, estimated for a
-fill-reducing order of a surface mesh as ``FILL_PER_LOG2 n log2 n``, stored with its index and
-its row- and column-ordered copies for the block solve), the eigenvectors and their products at
-the end (``ENDGAME_COPIES n k`` doubles) and the mesh, operators and per-vertex fields
-(``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
+(vertices), ``k`` (eigenpairs), whether the eigenvectors are wanted, and the solver's sizes:
+
+* with the eigenvectors (``keep_eigenvectors``, or a signature that reads them), the block
+  Krylov basis (``n (basis + block)`` doubles) and, at the end, the eigenvectors and their
+  products (``ENDGAME_COPIES n k`` doubles; for ``parts`` the eigenvectors beside a second
+  factorisation, its texture resolvents);
+* the eigenvalues only (the default ``spectrum`` signature without ``keep_eigenvectors``, the
+  CLI's ``describe``) from ``VALUES_MIN`` rows (below it the full solve runs and its vectors
+  are dropped): the solver's float64 window (``WINDOW_LARGE + block`` columns) and the
+  locked vectors in float32 (``4 k`` bytes a row);
+* the sparse factorisation (``nnz(L)``, estimated for a fill-reducing order of a surface mesh as
+  ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
+  below ``factorization.ONE_COPY_MIN`` rows, by columns only from there), and its read-back
+  from CHOLMOD (``READBACK_ENTRY_BYTES`` an entry), whichever is larger with the basis;
+* the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
 machine has available (``MemAvailable`` of ``/proc/meminfo``, psutil where that is missing, or
 the ``O3DS_MEMORY`` environment variable in GiB) and raises
 :class:`~o3d_schrodinger.errors.InsufficientMemoryError` with the figures and a hint, instead
 of letting the machine swap.
 
 The constants were measured on subdivided scans and TOSCA meshes (``benchmarks/bench_scaling.py``
-prints the estimate beside the measured peak).
+prints the estimate beside the measured peak; ``docs/benchmarks.md``, "Large scans").
 """
 
 from __future__ import annotations
@@ -31,16 +40,42 @@ MEMORY_ENV = "O3DS_MEMORY"
 HEADROOM = 0.9
 #: ``nnz(L) ~ FILL_PER_LOG2 n log2(n)`` (AMD on surface meshes: 6.6-8.1M at 131k rows).
 FILL_PER_LOG2 = 3.6
-#: Bytes a factor entry costs at the solve: value and index, in the factorisation and in the
-#: row- and column-ordered copies of the block solve.
-FACTOR_ENTRY_BYTES = 36
+#: The same for METIS's nested dissection, the order from ``factorization.ND_MIN`` rows (a
+#: subdivided scan: 22.9M entries at 524k rows, 108.9M at 2.1M, 2.3 and 2.5 n log2 n).
+FILL_PER_LOG2_ND = 2.6
+#: Bytes a factor entry costs at the solve: value and index, in the block solve's row- and
+#: column-ordered copies.
+FACTOR_ENTRY_BYTES = 24
+#: The same up to ``factorization.QDLDL_MAX`` rows, where QDLDL keeps its own factor and the
+#: copy it hands out beside the solve's two, and the interior shift's refactorisations (131k
+#: vertices: 1.23-1.31 GiB peak measured).
+FACTOR_ENTRY_BYTES_QDLDL = 56
+#: The same from ``factorization.ONE_COPY_MIN`` rows, where the block solve keeps one copy.
+FACTOR_ENTRY_BYTES_ONE = 12
+#: Bytes a factor entry costs while it is read back from CHOLMOD (the supernodal factor and
+#: cvxopt's copy of it, before the solve's tables replace them).
+READBACK_ENTRY_BYTES = 28
+#: The block solve's right-hand sides, work and solution, and the new block (bytes a row).
+SOLVE_BUFFERS = 256
 #: Copies of the ``(n, k)`` eigenvectors alive at once at the end of the solve (the Ritz
 #: vectors, their row-ordered copy, ``S X`` and the residual of the checks).
 ENDGAME_COPIES = 4
-#: Mesh, operators, intensity, gradient and the other per-vertex arrays (bytes a vertex).
-PER_VERTEX = 700
-#: The interpreter and its libraries (bytes).
-BASE = 250 * 2 ** 20
+#: Mesh, operators, intensity, gradient and the other per-vertex arrays (bytes a vertex): at the
+#: eigen-solve's start (its factor aside) 1.05 GiB at 524k vertices and 2.70 GiB at 2.1M.
+PER_VERTEX = 1350
+#: The interpreter, its libraries and the OpenCL runtime (bytes; 0.39 GiB measured).
+BASE = 400 * 2 ** 20
+# The solver's sizes this model follows (this module sits below the stages and imports none of
+# them; tests/test_large_inputs.py checks that these equal spectral's):
+#: ``spectrum.VALUES_MIN``: from here the eigenvalues-only solver runs without eigenvectors.
+VALUES_MIN = 1_000_000
+#: ``krylov.WINDOW_LARGE``: its float64 window there (columns).
+WINDOW_LARGE = 64
+#: ``factorization.ONE_COPY_MIN``: from here the block solve keeps one copy of the factor.
+ONE_COPY_MIN = 1_000_000
+#: ``factorization.QDLDL_MAX`` and ``factorization.ND_MIN``: up to here QDLDL with AMD, from
+#: here CHOLMOD with METIS.
+QDLDL_MAX = ND_MIN = 250_000
 
 
 def _basis_columns(k: int, block: int = 8) -> int:
@@ -48,7 +83,8 @@ def _basis_columns(k: int, block: int = 8) -> int:
     return -(-m // block) * block + block
 
 
-def estimate(n: int, k: int, *, block: int = 8) -> dict:
+def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
+             signature: str | None = None) -> dict:
     """Bytes a describe of ``n`` vertices with ``k`` eigenpairs needs at its peak, by part.
 
     Parameters
@@ -56,13 +92,18 @@ def estimate(n: int, k: int, *, block: int = 8) -> dict:
     n, k : int
     block : int
         The Krylov block.
+    vectors : bool
+        The eigenvectors are computed (False: the eigenvalues only).
+    signature : str, optional
+        The signature kind; ``"parts"`` adds its texture resolvents (a factorisation beside the
+        eigenvectors).
 
     Returns
     -------
     dict
         ``basis``, ``factor``, ``eigenvectors``, ``mesh`` and ``total`` (bytes); ``total`` is
-        the base, the mesh and the larger of the solve (basis and factor) and its end
-        (eigenvectors).
+        the base, the mesh and the largest of the solve (basis and factor), the factor's
+        read-back and the end (eigenvectors); ``vectors`` as given.
 
     Examples
     --------
@@ -71,14 +112,23 @@ def estimate(n: int, k: int, *, block: int = 8) -> dict:
     (3.7, True)
     """
     n, k = int(n), int(k)
-    basis = 8 * n * _basis_columns(k, block)
-    nnz = FILL_PER_LOG2 * n * math.log2(max(n, 2))
-    factor = int(FACTOR_ENTRY_BYTES * nnz)
-    vectors = 8 * n * k * ENDGAME_COPIES
+    if vectors or n < VALUES_MIN:  # (below VALUES_MIN the full solve runs either way)
+        basis = 8 * n * _basis_columns(k, block)
+    else:
+        basis = n * (8 * (-(-WINDOW_LARGE // block) * block + block) + 4 * k)
+    fill = FILL_PER_LOG2_ND if n >= ND_MIN else FILL_PER_LOG2
+    nnz = fill * n * math.log2(max(n, 2))
+    per_entry = (FACTOR_ENTRY_BYTES_QDLDL if n <= QDLDL_MAX else FACTOR_ENTRY_BYTES
+                 if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE)
+    factor = int(per_entry * nnz + SOLVE_BUFFERS * n)
+    readback = int(READBACK_ENTRY_BYTES * nnz)
+    end = 8 * n * k * ENDGAME_COPIES if vectors or n < VALUES_MIN else 0
+    if vectors and signature == "parts":  # the resolvents' factorisation beside the vectors
+        end = max(end, 8 * n * k + factor)
     mesh = PER_VERTEX * n
-    total = BASE + mesh + max(basis + factor, vectors)
-    return {"basis": basis, "factor": factor, "eigenvectors": vectors, "mesh": mesh,
-            "total": int(total)}
+    total = BASE + mesh + max(basis + factor, readback, end)
+    return {"basis": basis, "factor": factor, "eigenvectors": end, "mesh": mesh,
+            "total": int(total), "vectors": bool(vectors)}
 
 
 def available() -> int | None:
@@ -122,7 +172,8 @@ def _gib(b: float) -> str:
     return f"{b / 2 ** 30:.1f} GiB" if b >= 2 ** 30 else f"{b / 2 ** 20:.0f} MiB"
 
 
-def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
+def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: bool = True,
+          signature: str | None = None) -> dict:
     """Raise :class:`~o3d_schrodinger.errors.InsufficientMemoryError` when a describe of ``n``
     vertices with ``k`` eigenpairs would not fit the available memory; return the estimate.
 
@@ -132,6 +183,8 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
     source : str
         Named in the message.
     block : int
+    vectors, signature
+        As :func:`estimate`.
 
     Returns
     -------
@@ -143,36 +196,46 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8) -> dict:
     InsufficientMemoryError
         The estimate exceeds ``HEADROOM`` of the available memory.
     """
-    est = estimate(n, k, block=block)
+    est = estimate(n, k, block=block, vectors=vectors, signature=signature)
     have = available()
     est["available"] = have
     if have is not None and est["total"] > HEADROOM * have:
-        budget = HEADROOM * have
-        hint = []
-        smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k
-                          and estimate(n, kk, block=block)["total"] <= budget), None)
-        if smaller_k is not None:
-            hint.append(f"use --k {smaller_k} (k={smaller_k} needs "
-                        f"{_gib(estimate(n, smaller_k, block=block)['total'])})")
-        fits = largest_fitting(k, budget, block=block)
-        if fits is not None and fits < n:
-            hint.append(f"decimate the mesh to about {fits:,} vertices (e.g. Open3D's "
-                        "simplify_quadric_decimation)")
-        if not hint:  # not even the smallest mesh fits: the machine, not the mesh
-            where = (f"{MEMORY_ENV}={os.environ[MEMORY_ENV].strip()} allows only that: raise it"
-                     if os.environ.get(MEMORY_ENV, "").strip() else
-                     "free memory (close other programs)")
-            hint.append(f"the interpreter and its libraries alone take about {_gib(BASE)}, so "
-                        f"no mesh fits; {where}")
-        raise InsufficientMemoryError(
-            f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
-            f"(Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, mesh and "
-            f"operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
-            + " or ".join(hint))
+        raise InsufficientMemoryError(_refusal(n, k, est, have, source, block, signature))
     return est
 
 
-def largest_fitting(k: int, budget: float, *, block: int = 8) -> int | None:
+def _refusal(n, k, est, have, source, block, signature):
+    """The message of :func:`check`: the figures and what would fit."""
+    vectors = est["vectors"]
+    fits = largest_fitting(k, HEADROOM * have, block=block, vectors=vectors, signature=signature)
+
+    def need(kk, vec=vectors):
+        return estimate(n, kk, block=block, vectors=vec, signature=signature)["total"]
+    smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k and need(kk) <= HEADROOM * have),
+                     None)
+    hint = [f"decimate the mesh to about {fits:,} vertices (e.g. Open3D's "
+            "simplify_quadric_decimation)"] if fits is not None and fits < n else []
+    if smaller_k is not None:
+        hint.insert(0, f"use --k {smaller_k} (k={smaller_k} needs {_gib(need(smaller_k))})")
+    if vectors and signature in (None, "spectrum") and need(k, False) <= HEADROOM * have:
+        hint.insert(0, f"describe with keep_eigenvectors=False (the eigenvalues only need "
+                       f"{_gib(need(k, False))}; the CLI keeps none)")
+    if not hint:  # not even the smallest mesh fits: the machine, not the mesh
+        where = (f"{MEMORY_ENV}={os.environ[MEMORY_ENV].strip()} allows only that: raise it"
+                 if os.environ.get(MEMORY_ENV, "").strip()
+                 else "free memory (close other programs)")
+        hint.append(f"the interpreter and its libraries alone take about {_gib(BASE)}, so no "
+                    f"mesh fits; {where}")
+    what = "with the eigenvectors" if vectors else "the eigenvalues only"
+    return (f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
+            f"({what}: Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, "
+            + (f"eigenvectors {_gib(est['eigenvectors'])}, " if vectors else "")
+            + f"mesh and operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
+            + " or ".join(hint))
+
+
+def largest_fitting(k: int, budget: float, *, block: int = 8, vectors: bool = True,
+                    signature: str | None = None) -> int | None:
     """The most vertices whose describe with ``k`` eigenpairs fits ``budget`` bytes by
     :func:`estimate`, rounded down to two significant digits (a target that itself fits), or
     None when not even ``k + 2`` vertices fit.
@@ -183,6 +246,8 @@ def largest_fitting(k: int, budget: float, *, block: int = 8) -> int | None:
     budget : float
         Bytes.
     block : int
+    vectors, signature
+        As :func:`estimate`.
 
     Returns
     -------
@@ -194,18 +259,19 @@ def largest_fitting(k: int, budget: float, *, block: int = 8) -> int | None:
     >>> estimate(n, 100)["total"] <= 8 * 2 ** 30 < estimate(2 * n, 100)["total"]
     True
     """
+    def fits(m):
+        return estimate(m, k, block=block, vectors=vectors, signature=signature)["total"] <= budget
+
     lo = int(k) + 2
-    if estimate(lo, k, block=block)["total"] > budget:
+    if not fits(lo):
         return None
     hi = lo
-    while estimate(hi * 2, k, block=block)["total"] <= budget and hi < 2 ** 40:
+    while fits(hi * 2) and hi < 2 ** 40:
         hi *= 2
-    hi *= 2                                  # estimate(lo) fits, estimate(hi) does not
+    hi *= 2                                  # lo fits, hi does not
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if estimate(mid, k, block=block)["total"] <= budget:
-            lo = mid
-        else:
-            hi = mid
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
     step = 10 ** max(len(str(lo)) - 2, 0)
-    return max(lo // step * step, int(k) + 2)
+    rounded = max(lo // step * step, int(k) + 2)
+    return rounded if fits(rounded) else lo

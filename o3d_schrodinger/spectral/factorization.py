@@ -153,6 +153,12 @@ class _CholespySolve:
         return X
 
 
+#: From this many rows the block solve keeps the factor on the device by columns only
+#: (``ldl_solve_cols``: its forward pass scatters), not by rows and by columns (``ldl_solve``,
+#: both passes gather): half the factor's memory.
+ONE_COPY_MIN = 1_000_000
+
+
 class _LdlTables:
     """The block solve shared by the ``LDL^T`` factors of :class:`_QdldlSolve` and
     :class:`_CvxoptSolve`: ``self._tables = (L, d, perm)`` with ``P A P^T = L D L^T`` (``L``
@@ -177,24 +183,33 @@ class _LdlTables:
             opencl.get_program("ldl")  # a kernel that fails to build is an error, not a fallback
             L, d, perm = self._tables
             self._tables = None
-            ro = cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR
+            log.debug("block solve: factor of %d rows with %d entries read back", self.n, L.nnz)
+            # the device reads the host's arrays in place (USE_HOST_PTR: PoCL's CPU device
+            # makes no copy of its own); they live as long as the buffers
+            ro = cl.mem_flags.READ_ONLY | cl.mem_flags.USE_HOST_PTR
+            self._host = []
 
-            def upload(m):  # one copy of the factor on the host at a time beside L
-                return [cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(a, dtype=dt))
-                        for a, dt in zip((m.indptr, m.indices, m.data),
-                                         (np.int32, np.int32, np.float64))]
+            def upload(m):
+                arrays = [np.ascontiguousarray(a, dtype=dt)
+                          for a, dt in zip((m.indptr, m.indices, m.data),
+                                           (np.int32, np.int32, np.float64))]
+                self._host += arrays
+                return [cl.Buffer(ctx, ro, hostbuf=a) for a in arrays]
             cols = sp.csc_matrix(L)
             del L
             cols.sort_indices()
-            rows = sp.csr_matrix(cols)
-            rows.sort_indices()
-            tables = upload(rows)
-            del rows
+            tables = []
+            if self.n < ONE_COPY_MIN:
+                rows = sp.csr_matrix(cols)
+                rows.sort_indices()
+                tables = upload(rows)
+                del rows
             tables += upload(cols)
             del cols
-            tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(1.0 / d)))
-            tables.append(cl.Buffer(ctx, ro, hostbuf=np.ascontiguousarray(perm, dtype=np.int32)))
+            self._host += [np.ascontiguousarray(1.0 / d), np.ascontiguousarray(perm, dtype=np.int32)]
+            tables += [cl.Buffer(ctx, ro, hostbuf=a) for a in self._host[-2:]]
             self._device = (ctx, queue, tables)
+            log.debug("block solve: factor on the device")
         return self._device or None
 
     def _block_solve(self, B):
@@ -212,12 +227,17 @@ class _LdlTables:
         rhs[:, :m] = B
         if self._blocks.get("chunks") != c:  # device buffers for this block width, kept
             rw = cl.mem_flags.READ_WRITE
-            self._blocks = {"chunks": c, "bufs": [cl.Buffer(ctx, rw, size=rhs.nbytes)
-                                                  for _ in range(3)]}
+            bufs = [cl.Buffer(ctx, rw, size=rhs.nbytes) for _ in range(3 if len(tables) > 5 else 2)]
+            self._blocks = {"chunks": c, "bufs": bufs + [None] * (3 - len(bufs))}
         b_buf, work, out = self._blocks["bufs"]
         cl.enqueue_copy(queue, b_buf, rhs)
-        launch("ldl", "ldl_solve", queue, (c,), (1,), np.int32(self.n), np.int32(c), *tables,
-               b_buf, work, out)
+        if len(tables) == 5:  # L by columns only: the solution overwrites the right-hand sides
+            launch("ldl", "ldl_solve_cols", queue, (c,), (1,), np.int32(self.n), np.int32(c),
+                   *tables, b_buf, work, b_buf)
+            out = b_buf
+        else:
+            launch("ldl", "ldl_solve", queue, (c,), (1,), np.int32(self.n), np.int32(c),
+                   *tables, b_buf, work, out)
         cl.enqueue_copy(queue, rhs, out)
         return rhs[:, :m]
 
@@ -292,7 +312,7 @@ class _QdldlSolve(_LdlTables):
         QDLDL factorisation of the same pattern overwrites it), or drop it. Calling the solver
         afterwards is an error."""
         factor, self._factor = self._factor, None
-        self._device, self._blocks, self._tables = False, {}, None
+        self._device, self._blocks, self._tables, self._host = False, {}, None, []
         if factor is not None and self._cache is not None:
             self._cache.put("qdldl", self._pattern, factor)
 
@@ -341,6 +361,10 @@ def _fill_reducing_order(low: sp.csc_matrix, Ac, ordering: str):
     G.sort_indices()
     perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(G.indptr, G.indices))
     return cvxopt.matrix(np.asarray(perm, dtype=np.int64).tolist(), tc="i")
+
+
+#: Factor entries per chunk when :class:`_CvxoptSolve` reads its factor back.
+LDL_CHUNK = 1 << 22
 
 
 class _CvxoptSolve(_LdlTables):
@@ -429,17 +453,28 @@ class _CvxoptSolve(_LdlTables):
         indptr = indptr.astype(np.int64)
         first = indptr[:-1]  # each column's diagonal comes first (sorted rows)
         diag = values[first].copy()
-        keep = values != 0.0
-        keep[first] = False
-        cols = np.repeat(np.arange(self.n, dtype=np.int32), np.diff(indptr))[keep]
-        scaled = values[keep] / diag[cols]
-        rows = indices[keep].astype(np.int32)
-        del values, indices, keep, ccs
-        counts = np.bincount(cols, minlength=self.n)
-        del cols
-        ptr = np.zeros(self.n + 1, dtype=np.int32)
+        # column chunks of about LDL_CHUNK entries: the kept entries counted, then copied,
+        # so that beside cvxopt's copy only the result and one chunk's temporaries are alive
+        cuts = np.searchsorted(indptr, np.arange(0, indptr[-1], LDL_CHUNK)).tolist() + [self.n]
+        spans = [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        counts = np.zeros(self.n, dtype=np.int64)
+        for a, b in spans:
+            nz = values[indptr[a]:indptr[b]] != 0.0
+            counts[a:b] = np.add.reduceat(nz, indptr[a:b] - indptr[a]) if nz.size else 0
+            counts[a:b] -= nz[indptr[a:b] - indptr[a]]  # the diagonal is not in L_u
+        ptr = np.zeros(self.n + 1, dtype=np.int64)
         np.cumsum(counts, out=ptr[1:])
-        strict = sp.csc_matrix((scaled, rows, ptr), shape=(self.n, self.n))
+        rows = np.empty(ptr[-1], dtype=np.int32)
+        scaled = np.empty(ptr[-1])
+        for a, b in spans:
+            lo, hi = indptr[a], indptr[b]
+            keep = values[lo:hi] != 0.0
+            keep[first[a:b] - lo] = False
+            cols = np.repeat(np.arange(a, b), np.diff(indptr[a:b + 1]))[keep]
+            rows[ptr[a]:ptr[b]] = indices[lo:hi][keep]
+            scaled[ptr[a]:ptr[b]] = values[lo:hi][keep] / diag[cols]
+        del values, indices, ccs
+        strict = sp.csc_matrix((scaled, rows, ptr.astype(np.int32)), shape=(self.n, self.n))
         strict.has_sorted_indices = True
         return strict, diag * diag, self._perm
 
@@ -453,7 +488,7 @@ class _CvxoptSolve(_LdlTables):
         """Done with this solver: hand its symbolic factorisation to the cache it was made with
         (or drop it). Calling the solver afterwards is an error."""
         F, self._F = self._F, None
-        self._device, self._blocks, self._tables = False, {}, None
+        self._device, self._blocks, self._tables, self._host = False, {}, None, []
         if F is not None and self._cache is not None:
             self._cache.put("cvxopt", self._pattern, F)
 
