@@ -32,7 +32,7 @@ import os
 
 from o3d_schrodinger.errors import InsufficientMemoryError
 
-__all__ = ["estimate", "available", "check", "MEMORY_ENV", "HEADROOM"]
+__all__ = ["estimate", "available", "check", "largest_fitting", "MEMORY_ENV", "HEADROOM"]
 
 #: Environment variable: the memory (GiB) describe may use, instead of what the machine has.
 MEMORY_ENV = "O3DS_MEMORY"
@@ -169,7 +169,7 @@ def available() -> int | None:
 
 
 def _gib(b: float) -> str:
-    return f"{b / 2 ** 30:.1f} GiB"
+    return f"{b / 2 ** 30:.1f} GiB" if b >= 2 ** 30 else f"{b / 2 ** 20:.0f} MiB"
 
 
 def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: bool = True,
@@ -207,22 +207,71 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: boo
 def _refusal(n, k, est, have, source, block, signature):
     """The message of :func:`check`: the figures and what would fit."""
     vectors = est["vectors"]
-    fits = int(n * HEADROOM * have / est["total"])  # the estimate grows about linearly in n
+    fits = largest_fitting(k, HEADROOM * have, block=block, vectors=vectors, signature=signature)
 
     def need(kk, vec=vectors):
         return estimate(n, kk, block=block, vectors=vec, signature=signature)["total"]
     smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k and need(kk) <= HEADROOM * have),
                      None)
-    hint = [f"decimate the mesh to about {max(fits, 1000):,} vertices "
-            "(e.g. Open3D's simplify_quadric_decimation)"]
+    hint = [f"decimate the mesh to about {fits:,} vertices (e.g. Open3D's "
+            "simplify_quadric_decimation)"] if fits is not None and fits < n else []
     if smaller_k is not None:
         hint.insert(0, f"use --k {smaller_k} (k={smaller_k} needs {_gib(need(smaller_k))})")
     if vectors and signature in (None, "spectrum") and need(k, False) <= HEADROOM * have:
         hint.insert(0, f"describe with keep_eigenvectors=False (the eigenvalues only need "
                        f"{_gib(need(k, False))}; the CLI keeps none)")
+    if not hint:  # not even the smallest mesh fits: the machine, not the mesh
+        where = (f"{MEMORY_ENV}={os.environ[MEMORY_ENV].strip()} allows only that: raise it"
+                 if os.environ.get(MEMORY_ENV, "").strip()
+                 else "free memory (close other programs)")
+        hint.append(f"the interpreter and its libraries alone take about {_gib(BASE)}, so no "
+                    f"mesh fits; {where}")
     what = "with the eigenvectors" if vectors else "the eigenvalues only"
     return (f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
             f"({what}: Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, "
             + (f"eigenvectors {_gib(est['eigenvectors'])}, " if vectors else "")
             + f"mesh and operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
             + " or ".join(hint))
+
+
+def largest_fitting(k: int, budget: float, *, block: int = 8, vectors: bool = True,
+                    signature: str | None = None) -> int | None:
+    """The most vertices whose describe with ``k`` eigenpairs fits ``budget`` bytes by
+    :func:`estimate`, rounded down to two significant digits (a target that itself fits), or
+    None when not even ``k + 2`` vertices fit.
+
+    Parameters
+    ----------
+    k : int
+    budget : float
+        Bytes.
+    block : int
+    vectors, signature
+        As :func:`estimate`.
+
+    Returns
+    -------
+    int or None
+
+    Examples
+    --------
+    >>> n = largest_fitting(100, 8 * 2 ** 30)
+    >>> estimate(n, 100)["total"] <= 8 * 2 ** 30 < estimate(2 * n, 100)["total"]
+    True
+    """
+    def fits(m):
+        return estimate(m, k, block=block, vectors=vectors, signature=signature)["total"] <= budget
+
+    lo = int(k) + 2
+    if not fits(lo):
+        return None
+    hi = lo
+    while fits(hi * 2) and hi < 2 ** 40:
+        hi *= 2
+    hi *= 2                                  # lo fits, hi does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    step = 10 ** max(len(str(lo)) - 2, 0)
+    rounded = max(lo // step * step, int(k) + 2)
+    return rounded if fits(rounded) else lo

@@ -20,8 +20,9 @@ from o3d_schrodinger.retrieval.storing.cache import json_default
 __all__ = ["normalize_params", "params_key"]
 
 #: Bump when the layout of a cache entry or the rule of the key changes (2: digest and
-#: params_key in the entry; 3: the options table's rule, smoothing kept for every potential).
-_CACHE_FORMAT = 3
+#: params_key in the entry; 3: the options table's rule, smoothing kept for every potential;
+#: 4: the entry's content digest).
+_CACHE_FORMAT = 4
 #: Bump when the numbers a signature is computed from change within one version (2: the eigen-
 #: solver's shift inside the spectrum, eigenvalues within 1e-11 of the previous ones), so an
 #: entry computed by the earlier code is not read as this code's.
