@@ -55,17 +55,19 @@ class SpectrumKind(Kind):
 
     def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
         self.check_weights(weights)
+        self.finite(self.stack(signatures))
         return euclidean_matrix(self.stack(signatures))
 
     def to_many(self, query, signatures, *, bins=None, weights=None):
         self.check_weights(weights)
         q, H = self.query_and_stack(query, signatures)
-        return np.linalg.norm(H - q[None, :], axis=1)
+        return np.linalg.norm(self.finite(H) - self.finite(q, "the query")[None, :], axis=1)
 
     def pair(self, a, b, *, bins=None, weights=None):
         self.check_weights(weights)
         a, b = self.two(a, b)
-        return float(np.linalg.norm(a - b))
+        return float(np.linalg.norm(self.finite(a, "the first signature")
+                                    - self.finite(b, "the second signature")))
 
 
 #: The ``"spectrum"`` kind.

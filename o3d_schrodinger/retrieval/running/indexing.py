@@ -137,11 +137,13 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
     >>> best[0]["file"] == os.path.join(folder, "zebra0.ply"), round(best[0]["distance"], 9)
     (True, 0.0)
     """
+    from o3d_schrodinger import memory
     from o3d_schrodinger.discretization.opencl import prepare_environment
 
     folder = Path(os.fspath(folder))
     if not folder.is_dir():
         raise ValueError(f"must be a folder of mesh files, got {os.fspath(folder)!r}")
+    memory.available()  # a bad O3DS_MEMORY is one error now, not one per file
     if params is None:
         params = {}
         if not new and Path(os.fspath(db)).is_file():
