@@ -194,22 +194,7 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
             if own:
                 ex.close()
         out.added, out.replaced = counts["added"], counts["replaced"]
-        out.missing = [] if prune else idx.missing()
-        if out.missing:
-            shown = ", ".join(out.missing[:3]) + (", ..." if len(out.missing) > 3 else "")
-            warnings.warn(f"{db}: {len(out.missing)} indexed shapes have no file any more "
-                          f"({shown}); `index --prune` removes them", UserWarning, stacklevel=user_stacklevel())
-        classes = idx.classes()
-        out.unlabelled = [p.name for p in paths if idx.key(p) in classes
-                          and classes[idx.key(p)] is None]
-        if out.unlabelled and table:
-            shown = ", ".join(out.unlabelled[:5]) + (", ..." if len(out.unlabelled) > 5 else "")
-            warnings.warn(f"{db}: {len(out.unlabelled)} indexed file(s) of {folder} have no "
-                          f"class in the labels ({shown}); add them to the labels CSV "
-                          "(file,class) to label them", UserWarning, stacklevel=user_stacklevel())
-        elif out.unlabelled:
-            log.info("%s: no labels (%s/labels.csv or labels=): %d files indexed without a class",
-                     db, folder, len(out.unlabelled))
+        _warn_missing_and_unlabelled(idx, out, paths, table, folder, db, prune)
         digests = Counter(idx.digests().values())
         out.duplicates = sum(n - 1 for n in digests.values() if n > 1)
         if out.duplicates:
@@ -218,3 +203,24 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
                           stacklevel=user_stacklevel())
         out.total = len(idx)
     return out
+
+
+def _warn_missing_and_unlabelled(idx, out, paths, table, folder, db, prune):
+    """Fill ``out.missing`` and ``out.unlabelled`` of :func:`index_folder` and warn of each:
+    indexed shapes whose file is gone, indexed files without a class in the labels."""
+    out.missing = [] if prune else idx.missing()
+    if out.missing:
+        shown = ", ".join(out.missing[:3]) + (", ..." if len(out.missing) > 3 else "")
+        warnings.warn(f"{db}: {len(out.missing)} indexed shapes have no file any more "
+                      f"({shown}); `index --prune` removes them", UserWarning, stacklevel=user_stacklevel())
+    classes = idx.classes()
+    out.unlabelled = [p.name for p in paths if idx.key(p) in classes
+                      and classes[idx.key(p)] is None]
+    if out.unlabelled and table:
+        shown = ", ".join(out.unlabelled[:5]) + (", ..." if len(out.unlabelled) > 5 else "")
+        warnings.warn(f"{db}: {len(out.unlabelled)} indexed file(s) of {folder} have no "
+                      f"class in the labels ({shown}); add them to the labels CSV "
+                      "(file,class) to label them", UserWarning, stacklevel=user_stacklevel())
+    elif out.unlabelled:
+        log.info("%s: no labels (%s/labels.csv or labels=): %d files indexed without a class",
+                 db, folder, len(out.unlabelled))
