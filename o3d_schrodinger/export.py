@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FIELDS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
+__all__ = ["FIELDS", "MARKERS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
            "field_time", "source_vertex", "MARKER_COLOR", "SAMPLE_COLOR"]
 
 
@@ -94,6 +94,8 @@ def save_npz(desc: Any, path: str | os.PathLike, *, eigenvectors: bool = True,
 
 
 FIELDS = ("texture", "potential", "kernel", "distance", "sources")
+#: The marker spheres :func:`to_open3d` and :func:`marker_geometries` can add.
+MARKERS = ("auto", "none", "source", "samples")
 #: Colour of the sphere that marks a kernel's or distance map's source (cyan).
 MARKER_COLOR = (0.0, 0.85, 1.0)
 #: Colour of the spheres that mark the signature's sources (``field="sources"``).
@@ -291,7 +293,7 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
 
     if field not in FIELDS:
         raise ValueError(f"field must be one of {FIELDS}, got {field!r}")
-    if markers not in ("auto", "none", "source", "samples"):
+    if markers not in MARKERS:
         raise ValueError(f"markers must be 'auto', 'none', 'source' or 'samples', got {markers!r}")
     if markers == "auto":
         markers = {"sources": "samples", "kernel": "source", "distance": "source"}.get(field, "none")
@@ -361,7 +363,7 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, ten
 
     if field not in FIELDS:
         raise ValueError(f"field must be one of {FIELDS}, got {field!r}")
-    if markers not in ("auto", "none", "source", "samples"):
+    if markers not in MARKERS:
         raise ValueError(f"markers must be 'auto', 'none', 'source' or 'samples', got {markers!r}")
     _check_description(desc, field)
     md = desc.mesh

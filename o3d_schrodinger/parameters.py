@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any
 
 from o3d_schrodinger.discretization.base import BuildOptions
 from o3d_schrodinger.discretization.belkin import BANDWIDTH_RULES
@@ -202,13 +204,13 @@ class Parameter:
     """
 
     name: str
-    default: object
+    default: Any  # its type is the option's: str, int, float, bool or None
     doc: str
-    check: object
+    check: Callable[[str, Any], Any]
     unit: str | None = None
     choices: tuple | None = None
     signature: bool = True
-    used: object = field(default=_always)
+    used: Callable[[Mapping[str, Any]], bool] = field(default=_always)
     cli: bool = True
 
     @property

@@ -73,6 +73,8 @@ from o3d_schrodinger.spectral.factorization import factor_choice
 from o3d_schrodinger.spectral.factor_cache import FactorCache
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 from o3d_schrodinger.timing import StageClock
+from o3d_schrodinger.types import (Bandwidth, BackendName, Errors, HistogramRule, OperatorName,
+                                   PotentialName, SignatureName, Threads)
 from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 
 __all__ = ["describe", "describe_each", "Described", "DescribedList", "NOT_OPTIONS",
@@ -97,14 +99,15 @@ _D = DEFAULTS
 INTENSITY_RULE = "BT.601 luma 0.299 r + 0.587 g + 0.114 b"
 
 
-def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
-             samples: int = _D["samples"], bins: int = _D["bins"], backend: str = _D["backend"],
-             operator: str = _D["operator"], signature: str = _D["signature"],
-             bandwidth=_D["bandwidth"], t0: float = _D["t0"], alpha0: float = _D["alpha0"],
-             beta0: float = _D["beta0"], histogram: str = _D["histogram"],
+def describe(mesh: Any, *, potential: PotentialName = _D["potential"], k: int = _D["k"],
+             samples: int = _D["samples"], bins: int = _D["bins"],
+             backend: BackendName = _D["backend"], operator: OperatorName = _D["operator"],
+             signature: SignatureName = _D["signature"], bandwidth: Bandwidth = _D["bandwidth"],
+             t0: float = _D["t0"], alpha0: float = _D["alpha0"], beta0: float = _D["beta0"],
+             histogram: HistogramRule = _D["histogram"],
              histogram_upper: float = _D["histogram_upper"],
              keep_largest: bool = _D["keep_largest"], min_component: float = _D["min_component"],
-             threads: int | str | None = _D["threads"],
+             threads: Threads = _D["threads"],
              keep_eigenvectors: bool = _D["keep_eigenvectors"], smoothing: float = _D["smoothing"],
              texture_scale: float = _D["texture_scale"],
              progress: bool | None = None) -> Description:
@@ -267,7 +270,7 @@ class DescribedList(list):
         return [d.description for d in self]
 
 
-def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: str = "raise",
+def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: Errors = "raise",
                   progress: bool | None = None) -> DescribedList:
     """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
     checked and discretised once for every set that builds it alike.
@@ -484,9 +487,9 @@ def _operator_input(mesh, triangles, colors, extra):
     return (mesh, triangles) if colors is None else (mesh, triangles, colors)
 
 
-def laplacian(mesh, triangles=None, *extra, backend: str = _D["backend"],
-              operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
-              min_component: float = _D["min_component"]):
+def laplacian(mesh, triangles=None, *extra, backend: BackendName = _D["backend"],
+              operator: OperatorName = _D["operator"], keep_largest: bool = _D["keep_largest"],
+              min_component: float = _D["min_component"]) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """``(K, M)``: the stiffness and lumped mass :func:`describe` builds (its default
     cotangent operator: ``K phi = lambda M phi`` has the Laplace-Beltrami eigenvalues, in
     ``1 / length^2``).
@@ -532,11 +535,13 @@ def laplacian(mesh, triangles=None, *extra, backend: str = _D["backend"],
 
 
 def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
-                         potential: str = _D["potential"], alpha0: float = _D["alpha0"],
+                         potential: PotentialName = _D["potential"], alpha0: float = _D["alpha0"],
                          beta0: float = _D["beta0"], smoothing: float = _D["smoothing"],
-                         texture_scale: float = _D["texture_scale"], backend: str = _D["backend"],
-                         operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
-                         min_component: float = _D["min_component"]):
+                         texture_scale: float = _D["texture_scale"],
+                         backend: BackendName = _D["backend"],
+                         operator: OperatorName = _D["operator"], keep_largest: bool = _D["keep_largest"],
+                         min_component: float = _D["min_component"]
+                         ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """``(S, M)`` with ``S = K + M diag(V)``: the operator whose lowest eigenpairs
     :func:`describe` computes (``S phi = lambda M phi``), ``V`` the texture potential as
     :func:`describe` makes it.
