@@ -10,6 +10,9 @@ from __future__ import annotations
 import importlib.metadata
 import platform
 import sys
+from typing import Any
+
+from o3d_schrodinger.types import BackendName
 
 __all__ = ["machine_report", "self_check", "DEPENDENCIES"]
 
@@ -67,8 +70,9 @@ def self_check() -> dict:
 
     shape = embedded_dataset(poses=1)[0]
     mesh = (shape.vertices, shape.triangles, shape.colors)
-    out, values = {}, {}
-    backends = ["numpy"] + (["opencl"] if opencl.available() else [])
+    out: dict[str, Any] = {}
+    values: dict[str, np.ndarray] = {}
+    backends: list[BackendName] = ["numpy"] + (["opencl"] if opencl.available() else [])
     for backend in backends:
         try:
             with warnings.catch_warnings():

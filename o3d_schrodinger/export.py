@@ -384,6 +384,7 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, ten
     spheres = marker_geometries(desc, field, source=src, markers=markers)
 
     is_mesh = md.triangles.shape[0] > 0
+    geom: o3d.geometry.TriangleMesh | o3d.geometry.PointCloud
     if is_mesh:
         geom = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v.copy()),
                                          o3d.utility.Vector3iVector(
@@ -398,14 +399,20 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, ten
         for s in spheres:
             pts.append(np.asarray(s.vertices))
             cols.append(np.asarray(s.vertex_colors))
-        geom = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(pts)))
-        geom.colors = o3d.utility.Vector3dVector(np.concatenate(cols))
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(pts)))
+        cloud.colors = o3d.utility.Vector3dVector(np.concatenate(cols))
+        geom = cloud
     if not tensor:
         return geom
-    out = (o3d.t.geometry.TriangleMesh if is_mesh else o3d.t.geometry.PointCloud).from_legacy(geom)
+    out: o3d.t.geometry.TriangleMesh | o3d.t.geometry.PointCloud
+    if isinstance(geom, o3d.geometry.TriangleMesh):
+        out = o3d.t.geometry.TriangleMesh.from_legacy(geom)
+        total, attributes = len(geom.vertices), out.vertex
+    else:
+        out = o3d.t.geometry.PointCloud.from_legacy(geom)
+        total, attributes = len(geom.points), out.point
     if values is not None:
-        total = len(geom.vertices) if is_mesh else len(geom.points)
         raw = np.full((total, 1), np.nan, dtype=np.float32)
         raw[:md.n, 0] = values
-        (out.vertex if is_mesh else out.point)[field] = o3d.core.Tensor(raw)
+        attributes[field] = o3d.core.Tensor(raw, o3d.core.float32, o3d.core.Device("CPU:0"))
     return out

@@ -148,7 +148,7 @@ def write_atomically(path, *, what: str = "output file", mode: str = "wb"):
         raise OutputFileError(f"{path}: cannot write the {what} ({os_reason(exc)})") from exc
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a plain open() would not
-        with os.fdopen(fd, mode, **({"encoding": "utf-8"} if "b" not in mode else {})) as fh:
+        with os.fdopen(fd, mode, encoding=None if "b" in mode else "utf-8") as fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())

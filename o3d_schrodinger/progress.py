@@ -131,9 +131,10 @@ class Task:
         self.stream = sys.stderr if stream is None else stream
         self.bar = _is_tty(self.stream) if bar is None else bool(bar)
         self.interval, self.min_seconds = float(interval), float(min_seconds)
-        self.done, self.extra, self.fraction = 0, "", None
+        self.done, self.extra = 0, ""
+        self.fraction: float | None = None
         self.start = time.perf_counter()
-        self._last_line = None   # time of the last line printed (no bar)
+        self._last_line: float | None = None   # time of the last line printed (no bar)
         self._drawn = False      # a bar is on the screen
 
     def eta(self) -> float | None:

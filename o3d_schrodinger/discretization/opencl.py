@@ -45,6 +45,7 @@ import tempfile
 import threading
 import warnings
 from pathlib import Path
+from typing import Any
 
 from o3d_schrodinger.errors import (BackendFallbackWarning, KernelBuildError, OpenCLUnavailableError,
                                     user_stacklevel)
@@ -129,7 +130,7 @@ def _cache_root() -> Path:
     return Path(base) / "o3d_schrodinger"
 
 
-_POCL = {"dir": None, "lock": None}
+_POCL: dict[str, Any] = {"dir": None, "lock": None}
 
 
 def ensure_pocl_cache() -> None:
@@ -628,12 +629,12 @@ def survey() -> dict:
     sources, missing = _sources()
     found = []
     for p, platform in enumerate(platforms or ()):
-        entry = {"index": p, "name": _text(platform, "name"),
+        entry: dict[str, Any] = {"index": p, "name": _text(platform, "name"),
                  "version": _text(platform, "version"), "devices": []}
         try:
             devices = platform.get_devices()
         except Exception as exc:  # noqa: BLE001
-            entry["error"] = first_error_line(exc)
+            entry["error"] = first_error_line(str(exc))
             devices = []
         for d, device in enumerate(devices):
             if _has_fp64(device) and sources is not None:

@@ -288,7 +288,8 @@ def point_laplacian(points, *, neighbors: int = BELKIN_NEIGHBORS, bandwidth="rob
     rows = np.repeat(np.arange(n), dist.shape[1])
     cols = idx.reshape(-1)
     A = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n)).tocsr()
-    A = ((A + A.T) > 0).tocoo()                 # symmetrised K-NN graph
+    # symmetrised K-NN graph (scipy-stubs leave out a sparse matrix > a number; SciPy has it)
+    A = ((A + A.T) > 0).tocoo()  # type: ignore[operator]
     i, j = A.row, A.col
     d2 = np.sum((p[i] - p[j]) ** 2, axis=1)
     w = 0.5 * (areas[i] + areas[j]) * np.exp(-d2 / (4.0 * s))

@@ -147,12 +147,15 @@ def build_topology(triangles: np.ndarray, n: int) -> Topology:
     np.cumsum(np.bincount(flat, minlength=n), out=vt_ptr[1:])
     entry_corner = corner_of.astype(np.int32)
     pairs = _entry_pairs(entry_corner, entry_ptr, m)
-    arrays = _readonly(indptr, indices, entry_ptr, tags.astype(np.int32), diag_pos, vt_ptr,
-                       (pos // 3).astype(np.int32), (pos % 3).astype(np.int32),
-                       entry_corner, np.ascontiguousarray(tri, dtype=np.int32))
+    entry_tris, vt_tri, vt_corner = (tags.astype(np.int32), (pos // 3).astype(np.int32),
+                                     (pos % 3).astype(np.int32))
+    tri32 = np.ascontiguousarray(tri, dtype=np.int32)
+    _readonly(indptr, indices, entry_ptr, entry_tris, diag_pos, vt_ptr, vt_tri, vt_corner,
+              entry_corner, tri32)
     if pairs is not None:
         _readonly(pairs)
-    return Topology(n, *arrays, entry_pairs=pairs)
+    return Topology(n, indptr, indices, entry_ptr, entry_tris, diag_pos, vt_ptr, vt_tri,
+                    vt_corner, entry_corner, tri32, entry_pairs=pairs)
 
 
 def _entry_pairs(corner_of, entry_ptr, m):

@@ -55,6 +55,8 @@ class InputFormat:
     def holds_points(self, path) -> bool:
         """Whether the file ``path`` of this format holds a point cloud."""
         if self.holds == "mesh or cloud":
+            if self.is_cloud is None:
+                raise TypeError(f"format {self.name} holds a mesh or a cloud: it needs is_cloud")
             return bool(self.is_cloud(path))
         return self.holds == "cloud"
 
@@ -184,7 +186,7 @@ def read_mesh_arrays(path) -> tuple:
         A format our own reader does not read.
     """
     fmt = format_of(path)
-    if not fmt.native:
+    if not fmt.native or fmt.read_mesh is None:
         native = ", ".join(s for f in FORMATS if f.native for s in f.suffixes)
         raise ValueError(f"{os.fspath(path)}: read_mesh_arrays reads {native} files")
     return fmt.read_mesh(path)

@@ -174,6 +174,8 @@ def _recheck(md: InputRecord, **checks) -> InputRecord:
         old_inverse = np.full(md.n_input_vertices, -1, dtype=np.int64)
         old_inverse[np.asarray(md.vertex_map, dtype=np.int64)] = np.arange(md.n)
     new_inverse = again.inverse
+    if new_inverse is None:
+        raise RuntimeError("check_mesh returned a record without its inverse vertex map")
     inverse = np.where(old_inverse >= 0, new_inverse[np.clip(old_inverse, 0, None)], -1)
     vertex_map = np.asarray(md.vertex_map, dtype=np.int64)[again.vertex_map]
     return InputRecord(vertices=again.vertices, triangles=again.triangles, colors=again.colors,

@@ -32,6 +32,7 @@ import tempfile
 import threading
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -226,7 +227,8 @@ def _open3d_read(p: Path):
 
     with native_output_captured() as native:
         try:
-            mesh = o3d.io.read_triangle_mesh(str(p))
+            # Open3D's stubs name os.PathLike; its readers take a str as well
+            mesh = o3d.io.read_triangle_mesh(str(p))  # type: ignore[arg-type]
         except Exception as exc:  # Open3D raises RuntimeError for unknown formats
             raise MeshFileError(f"{p}: cannot be read as a mesh ({exc})") from exc
     reader_said = _first_line(native.text)
@@ -266,8 +268,8 @@ def _check_obj(p: Path) -> dict:
     counts = {b"v": 0, b"vt": 0, b"vn": 0}
     verts, cols, faces = [], [], []
     coloured = polygons = 0
-    mtllib = []
-    uv_faces = [0, 0, None]  # faces with texture coordinates, faces without, first line without
+    mtllib: list[str] = []
+    uv_faces: list[Any] = [0, 0, None]  # faces with texture coordinates, faces without, first line without
     with open(p, "rb") as fh:
         for number, raw in enumerate(fh, 1):
             parts = raw.split(b"#", 1)[0].split()
@@ -510,7 +512,7 @@ def _verify_image(img: Path):
         from PIL import Image  # noqa: F401 - Pillow comes with matplotlib
     except ImportError:  # pragma: no cover
         return None, (None, None)
-    info = (None, None)
+    info: tuple[str | None, str | None] = (None, None)
     try:
         with _pillow_unlimited() as Image:
             with Image.open(img) as im:
@@ -610,7 +612,8 @@ def _read_isolated(p: Path):
     if "uvs" in got:
         mesh.triangle_uvs = o3d.utility.Vector2dVector(got["uvs"])
         mesh.triangle_material_ids = o3d.utility.IntVector(got["ids"].astype(np.int32))
-        mesh.textures = [o3d.geometry.Image(np.ascontiguousarray(got[k]))
+        # an ndarray is a buffer (NumPy's stubs say so from Python 3.12 on)
+        mesh.textures = [o3d.geometry.Image(np.ascontiguousarray(got[k]))  # type: ignore[call-overload]
                          for k in sorted((k for k in got if k.startswith("texture")),
                                          key=lambda k: int(k[7:]))]
     return mesh
@@ -673,7 +676,8 @@ def native_output_captured(*, open3d: bool = True):
     if open3d:
         import open3d as o3d
 
-        quiet = o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error)
+        quiet: contextlib.AbstractContextManager[Any] = o3d.utility.VerbosityContextManager(
+            o3d.utility.VerbosityLevel.Error)
     else:
         quiet = contextlib.nullcontext()
     with quiet, tempfile.TemporaryFile(mode="w+b") as tmp:

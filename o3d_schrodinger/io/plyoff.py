@@ -15,6 +15,7 @@ endian) PLY and ASCII OFF/COFF, and returns plain arrays:
 from __future__ import annotations
 
 import struct
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +73,7 @@ def ply_header(path) -> dict:
                             f"{min(len(head), MAX_HEADER_BYTES)} bytes)")
     nl = head.find(b"\n", end)
     header_len = nl + 1 if nl >= 0 else len(head)
-    info = {"_header_len": header_len, "_elements": [], "_format": None}
+    info: dict[str, Any] = {"_header_len": header_len, "_elements": [], "_format": None}
     for number, raw in enumerate(head[:end].split(b"\n")[1:], 2):
         line = raw.decode("ascii", "replace").strip()
         parts = line.split()
@@ -424,7 +425,7 @@ def read_off(path) -> dict:
                             f"{nf} faces, the file has {len(lines) - body} data lines)")
     vlines = lines[body:body + nv]
     try:
-        rows = [np.asarray(ln.split()).astype(np.float64) if ln else None for ln in vlines]
+        rows = [np.asarray(ln.split()).astype(np.float64) for ln in vlines]  # none is empty
         if any(r.size < 3 for r in rows):
             raise ValueError
     except ValueError:

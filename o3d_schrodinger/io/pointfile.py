@@ -70,7 +70,8 @@ def _open3d_points(p: Path):
 
     with native_output_captured():
         try:
-            cloud = o3d.io.read_point_cloud(str(p))
+            # Open3D's stubs name os.PathLike; its readers take a str as well
+            cloud = o3d.io.read_point_cloud(str(p))  # type: ignore[arg-type]
         except Exception as exc:  # Open3D raises RuntimeError for unknown formats
             raise MeshFileError(f"{p}: cannot be read as a point cloud ({exc})") from exc
     if len(cloud.points) == 0:

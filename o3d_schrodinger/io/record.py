@@ -112,7 +112,11 @@ class InputRecord:
         keep = np.asarray(keep, dtype=np.int64)
         new_index = np.full(self.n, -1)
         new_index[keep] = np.arange(keep.size)
-        inverse = np.where(self.inverse >= 0, new_index[self.inverse], -1)
+        old = self.inverse
+        if old is None:  # a record made without it: the vertex map, inverted
+            old = np.full(self.n_input_vertices, -1, dtype=np.int64)
+            old[np.asarray(self.vertex_map, dtype=np.int64)] = np.arange(self.n)
+        inverse = np.where(old >= 0, new_index[old], -1)
         warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=user_stacklevel())
         log.info("%s: %s", self.source, repair)
         return InputRecord(vertices=self.vertices[keep], triangles=self.triangles,

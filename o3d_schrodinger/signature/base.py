@@ -16,9 +16,11 @@ names), the texture state, the farthest-point sources, the diffusion time and th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
+
+from o3d_schrodinger.discretization.base import Discretization
 
 __all__ = ["Kind", "SignatureContext", "euclidean_matrix", "median_normalised", "median_scaled"]
 
@@ -53,8 +55,8 @@ class SignatureContext:
         ``lap(stage)`` ends a stage of the call's timings.
     """
 
-    disc: object
-    options: object
+    disc: Discretization
+    options: Any  # parameters.Options, a layer above the signatures
     eigenvalues: np.ndarray
     eigenvectors: np.ndarray | None
     texture: object

@@ -32,6 +32,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -263,7 +264,7 @@ def _gourd_colors(u, th, xyz, length, rng):
 
 # length, profile, segments, spacing, texture, joints: list of (x, width, (up angles), (side angles))
 # with one angle per pose (degrees); pose p uses the p-th angle of every joint (cycled).
-_SPECS = {
+_SPECS: dict[str, dict[str, Any]] = {
     "horse": dict(length=4.0, profile=_horse_profile, segments=30, spacing=0.065, colors=_horse_colors,
                   joints=[(0.80, 0.22, (0, 45, -25, 60), (0, 15, 30, -20)),
                           (0.40, 0.35, (0, -8, 12, 6), (0, 12, -10, 15)),
@@ -434,7 +435,8 @@ def _write_ply_atomically(path: Path, mesh) -> None:
     said = ""
     try:
         with native_output_captured() as native:
-            ok = o3d.io.write_triangle_mesh(tmp, mesh, write_ascii=False,
+            # Open3D's stubs name os.PathLike; its writers take a str as well
+            ok = o3d.io.write_triangle_mesh(tmp, mesh, write_ascii=False,  # type: ignore[arg-type]
                                             write_vertex_normals=False)
         said = next((ln.strip() for ln in native.text.splitlines() if ln.strip()), "")
         back = read_ply(tmp) if ok else None

@@ -22,12 +22,15 @@ Analysis with Texture" (Table 1: nearest / second nearest in class, normalised m
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from o3d_schrodinger.description import described, is_description
 from o3d_schrodinger.errors import ParameterMismatchError
 from o3d_schrodinger.parameters import check_comparable, options_of
 from o3d_schrodinger.signature.kinds import SIGNATURES, kind_of
+from o3d_schrodinger.types import EmdMethod, SignatureName, Weights
 
 __all__ = ["compare", "signature_distance_matrix", "signature_distances_to", "distance_matrix",
            "check_distance_matrix", "check_comparable", "is_description", "described",
@@ -70,9 +73,9 @@ def _collection(signatures, kind, bins, allow_mismatch):
     return H, kind_of(kind), bins
 
 
-def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int | None = None,
-                              method: str = "closed-form",
-                              allow_mismatch: bool = False, weights=None) -> np.ndarray:
+def signature_distance_matrix(signatures, *, kind: SignatureName | None = None,
+                              bins: int | None = None, method: EmdMethod = "closed-form",
+                              allow_mismatch: bool = False, weights: Weights = None) -> np.ndarray:
     """``(N, N)`` distances between signatures, by their kind's distance.
 
     Parameters
@@ -120,9 +123,9 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     return k.matrix(H, bins=bins, method=method, weights=weights)
 
 
-def distance_matrix(signatures, *, kind: str | None = None, bins: int | None = None,
-                    method: str = "closed-form", allow_mismatch: bool = False,
-                    weights=None) -> np.ndarray:
+def distance_matrix(signatures, *, kind: SignatureName | None = None, bins: int | None = None,
+                    method: EmdMethod = "closed-form", allow_mismatch: bool = False,
+                    weights: Weights = None) -> np.ndarray:
     """The same as :func:`signature_distance_matrix`: the distance follows the signature kind
     (read from Descriptions; ``kind=`` required for an array).
 
@@ -147,7 +150,7 @@ def distance_matrix(signatures, *, kind: str | None = None, bins: int | None = N
                                      allow_mismatch=allow_mismatch, weights=weights)
 
 
-def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
+def compare(a, b, *, allow_mismatch: bool = False, weights: Weights = None) -> float:
     """Distance between two :class:`~o3d_schrodinger.pipeline.Description` of one parameter
     set: Euclidean for spectra, EMD in bins for histograms, the sum of both for ``"both"``
     (not median-normalised: for a collection use :func:`signature_distance_matrix`).
@@ -199,8 +202,9 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
     return kind_of(kind).pair(a.signature, b.signature, bins=bins, weights=weights)
 
 
-def signature_distances_to(query, signatures, *, kind: str | None = None,
-                           bins: int | None = None, allow_mismatch: bool = False, weights=None):
+def signature_distances_to(query, signatures, *, kind: SignatureName | None = None,
+                           bins: int | None = None, allow_mismatch: bool = False,
+                           weights: Weights = None) -> np.ndarray:
     """``(N,)`` distances from one signature to each of ``signatures``, by their kind's distance
     (see :func:`signature_distance_matrix`; for ``"both"`` each part is divided by its median
     over the ``N`` distances).
@@ -406,8 +410,8 @@ def retrieval_metrics(D, labels) -> dict:
     Dn = D / top if top > 0 else np.full_like(D, np.nan)
     within = Dn[same & off]
     between = Dn[~same]
-    out = {"n": int(N)}
-    per = {"nearest": [], "second": [], "ft": [], "st": [], "dcg": [], "ap": []}
+    out: dict[str, Any] = {"n": int(N)}
+    per: dict[str, list[float]] = {"nearest": [], "second": [], "ft": [], "st": [], "dcg": [], "ap": []}
     for i in range(N):
         rel = same[i, _ranking(D, i)]            # (N - 1,) gains in rank order
         R = int(rel.sum())

@@ -43,6 +43,7 @@ import struct
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 from o3d_schrodinger.errors import DaskUnavailableError, WorkerCrashError
 from o3d_schrodinger.spectral.spectrum import usable_cpus
@@ -498,7 +499,7 @@ def _worker_main() -> None:
             return
         (module, name), (args, kwargs) = msg
         try:
-            fn = importlib.import_module(module)
+            fn: Any = importlib.import_module(module)
             for part in name.split("."):
                 fn = getattr(fn, part)
             value = (True, fn(*args, **kwargs))

@@ -218,7 +218,7 @@ class SignatureIndex:
         if params is None and new:
             raise ValueError("new=True needs the params of the new index")
         self.root = self.path.absolute().parent
-        self._con = None
+        self._con: sqlite3.Connection | None = None
         existed = self.path.exists()
         try:
             self._connect(read_only=params is None)
@@ -254,22 +254,24 @@ class SignatureIndex:
         try:
             if read_only:
                 uri = "file:" + urllib.parse.quote(str(self.path.absolute())) + "?mode=ro"
-                self._con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level=None)
+                con = self._con = sqlite3.connect(uri, uri=True, timeout=60.0,
+                                                  isolation_level=None)
                 try:
-                    self._con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+                    con.execute("SELECT count(*) FROM sqlite_master").fetchone()
                 except sqlite3.OperationalError:  # WAL in a read-only folder: no -shm file
-                    self._con.close()
-                    self._con = sqlite3.connect(uri + "&immutable=1", uri=True, timeout=60.0,
-                                                isolation_level=None)
+                    con.close()
+                    con = self._con = sqlite3.connect(uri + "&immutable=1", uri=True,
+                                                      timeout=60.0, isolation_level=None)
             else:
-                self._con = sqlite3.connect(str(self.path), timeout=60.0, isolation_level=None)
-            self._con.execute("PRAGMA busy_timeout = 60000")
+                con = self._con = sqlite3.connect(str(self.path), timeout=60.0,
+                                                  isolation_level=None)
+            con.execute("PRAGMA busy_timeout = 60000")
         except sqlite3.Error as exc:
             raise IndexFileError(f"{self.path}: cannot be opened as SQLite ({exc})") from exc
 
     # -- opening ---------------------------------------------------------------------------
     def _check_file(self, tables):
-        con = self._con
+        con = self._db
         rows = [r[0] for r in con.execute("PRAGMA quick_check").fetchall()]
         if rows != ["ok"]:
             raise IndexFileError(f"{self.path}: the SQLite file is damaged ({rows[0][:120]}); "
@@ -283,7 +285,7 @@ class SignatureIndex:
                                          f"index (table {name!r} has columns {sorted(have)})")
 
     def _setup(self, params, new):
-        con = self._con
+        con = self._db
         tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
         self._check_file(tables)
         if params is None:
@@ -344,7 +346,7 @@ class SignatureIndex:
         self._read_meta()
 
     def _read_meta(self):
-        meta = dict(self._con.execute("SELECT key, value FROM meta").fetchall())
+        meta = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
         missing = {"schema_version", "params_key", "params_json", "bins"} - meta.keys()
         if missing:
             raise IndexFileError(f"{self.path}: index metadata lacks {sorted(missing)}")
@@ -370,7 +372,7 @@ class SignatureIndex:
         if bins != expected:
             raise IndexFileError(damaged.format(
                 f"it says signatures have {bins} values, its parameters give {expected}"))
-        bad = self._con.execute("SELECT file, length(signature) FROM shapes WHERE bins != ? OR "
+        bad = self._db.execute("SELECT file, length(signature) FROM shapes WHERE bins != ? OR "
                                 "length(signature) != 8 * ? LIMIT 1", (bins, bins)).fetchone()
         if bad is not None:
             raise IndexFileError(damaged.format(
@@ -379,7 +381,7 @@ class SignatureIndex:
         self.params_key = meta["params_key"]
         self.bins = bins
         self.package_version = meta.get("package_version")
-        self._has_path = "path" in {r[1] for r in self._con.execute(
+        self._has_path = "path" in {r[1] for r in self._db.execute(
             "PRAGMA table_info(shapes)").fetchall()}
         created = meta.get("created")
         self._created = created
@@ -405,7 +407,7 @@ class SignatureIndex:
         (other parameters, ``--new``) since this one opened it, :class:`IndexResetError` is
         raised before anything is written, so no row of the old parameters lands in the new
         index."""
-        con = self._con
+        con = self._db
         index = self
 
         class _Tx:
@@ -425,8 +427,8 @@ class SignatureIndex:
         return _Tx()
 
     def _check_not_reset(self) -> None:
-        row = self._con.execute("SELECT value FROM meta WHERE key = 'params_key'").fetchone()
-        created = self._con.execute("SELECT value FROM meta WHERE key = 'created'").fetchone()
+        row = self._db.execute("SELECT value FROM meta WHERE key = 'params_key'").fetchone()
+        created = self._db.execute("SELECT value FROM meta WHERE key = 'created'").fetchone()
         if row is None or row[0] != self.params_key or \
                 (created[0] if created else None) != self._created:
             raise IndexResetError(
@@ -434,6 +436,13 @@ class SignatureIndex:
                 + (f" with parameter key {row[0]}" if row and row[0] != self.params_key else "")
                 + ") while this one was writing to it; nothing more is added: run `index` "
                 "again with the new index's options, or another --db file")
+
+    @property
+    def _db(self) -> sqlite3.Connection:
+        """The open connection; :class:`ValueError` once the index is closed (as a closed file)."""
+        if self._con is None:
+            raise ValueError(f"{self.path}: the index is closed")
+        return self._con
 
     def close(self) -> None:
         if self._con is not None:
@@ -449,12 +458,12 @@ class SignatureIndex:
     # -- contents --------------------------------------------------------------------------
     @_guarded
     def __len__(self) -> int:
-        return int(self._con.execute("SELECT count(*) FROM shapes").fetchone()[0])
+        return int(self._db.execute("SELECT count(*) FROM shapes").fetchone()[0])
 
     @_guarded
     def digests(self) -> dict:
         """``{file name: sha256}`` of every indexed shape."""
-        return dict(self._con.execute("SELECT file, digest FROM shapes").fetchall())
+        return dict(self._db.execute("SELECT file, digest FROM shapes").fetchall())
 
     @_guarded
     def plan(self, paths, *, digest=None):
@@ -493,7 +502,7 @@ class SignatureIndex:
         """Remove the shapes whose file no longer exists; returns their keys."""
         gone = self.missing()
         with self._transaction(check=True):
-            self._con.executemany("DELETE FROM shapes WHERE file = ?", [(k,) for k in gone])
+            self._db.executemany("DELETE FROM shapes WHERE file = ?", [(k,) for k in gone])
         return gone
 
     @_guarded
@@ -530,8 +539,8 @@ class SignatureIndex:
                              f"bins), got shape {sig.shape}")
         blob = np.ascontiguousarray(sig, dtype="<f8").tobytes()
         with self._transaction(check=True):
-            old = self._con.execute("SELECT 1 FROM shapes WHERE file = ?", (name,)).fetchone()
-            self._con.execute(
+            old = self._db.execute("SELECT 1 FROM shapes WHERE file = ?", (name,)).fetchone()
+            self._db.execute(
                 "INSERT OR REPLACE INTO shapes(file, digest, class, bins, signature, params_json, "
                 "timings_json, added, path) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (name, digest, label, self.bins, blob, shape_params, timings, time.time(), given))
@@ -541,13 +550,13 @@ class SignatureIndex:
     def remove(self, file: str) -> bool:
         """Delete the shape named ``file``; whether there was one."""
         with self._transaction(check=True):
-            return self._con.execute("DELETE FROM shapes WHERE file = ?", (str(file),)).rowcount > 0
+            return self._db.execute("DELETE FROM shapes WHERE file = ?", (str(file),)).rowcount > 0
 
     @_guarded
     def set_classes(self, labels: dict) -> int:
         """Update the class of indexed shapes named in ``labels``; returns how many changed."""
         with self._transaction(check=True):
-            cur = self._con.executemany(
+            cur = self._db.executemany(
                 "UPDATE shapes SET class = ? WHERE file = ? AND class IS NOT ?",
                 [(str(c), str(f), str(c)) for f, c in labels.items()])
             return max(cur.rowcount, 0)
@@ -562,7 +571,7 @@ class SignatureIndex:
             Keys of indexed shapes and the paths to report for them.
         """
         with self._transaction(check=True):
-            self._con.executemany("UPDATE shapes SET path = ? WHERE file = ?",
+            self._db.executemany("UPDATE shapes SET path = ? WHERE file = ?",
                                   [(str(p), str(k)) for k, p in paths.items()])
 
     @_guarded
@@ -573,7 +582,7 @@ class SignatureIndex:
         -------
         dict
         """
-        return dict(self._con.execute("SELECT file, class FROM shapes").fetchall())
+        return dict(self._db.execute("SELECT file, class FROM shapes").fetchall())
 
     def _given(self, key: str, path: str | None) -> str:
         """The path a result reports: as the user gave it, or (an index of schema 2) the
@@ -591,7 +600,7 @@ class SignatureIndex:
         if not self._has_path:
             return {k: self._given(k, None) for k in self.digests()}
         return {k: self._given(k, p) for k, p in
-                self._con.execute("SELECT file, path FROM shapes").fetchall()}
+                self._db.execute("SELECT file, path FROM shapes").fetchall()}
 
     @_guarded
     def load(self):
@@ -603,7 +612,7 @@ class SignatureIndex:
         classes : list of str or None
         H : (N, bins) float64
         """
-        rows = self._con.execute("SELECT file, class, signature FROM shapes ORDER BY file").fetchall()
+        rows = self._db.execute("SELECT file, class, signature FROM shapes ORDER BY file").fetchall()
         files = [r[0] for r in rows]
         classes = [r[1] for r in rows]
         H = np.frombuffer(b"".join(r[2] for r in rows), dtype="<f8").astype(np.float64)
@@ -616,9 +625,9 @@ class SignatureIndex:
 
     @_guarded
     def _stored(self, key: str) -> np.ndarray | None:
-        row = self._con.execute("SELECT signature FROM shapes WHERE file = ?", (key,)).fetchone()
+        row = self._db.execute("SELECT signature FROM shapes WHERE file = ?", (key,)).fetchone()
         if row is None and self._has_path:
-            row = self._con.execute("SELECT signature FROM shapes WHERE path = ?",
+            row = self._db.execute("SELECT signature FROM shapes WHERE path = ?",
                                     (key,)).fetchone()
         if row is None:
             return None
