@@ -34,7 +34,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -154,6 +154,12 @@ class Description:
         if self.mesh is None:
             return np.arange(self.n, dtype=np.int64)
         return np.asarray(self.mesh.vertex_map, dtype=np.int64)
+
+    @overload
+    def index_from_input(self, index: int | np.integer) -> int: ...
+
+    @overload
+    def index_from_input(self, index: ArrayLike) -> int | np.ndarray: ...
 
     def index_from_input(self, index: ArrayLike) -> int | np.ndarray:
         """The described vertex of each input vertex index (the inverse of :attr:`vertex_map`).

@@ -72,7 +72,7 @@ def self_check() -> dict:
     mesh = (shape.vertices, shape.triangles, shape.colors)
     out: dict[str, Any] = {}
     values: dict[str, np.ndarray] = {}
-    backends: list[BackendName] = ["numpy"] + (["opencl"] if opencl.available() else [])
+    backends: list[BackendName] = ["numpy", "opencl"] if opencl.available() else ["numpy"]
     for backend in backends:
         try:
             with warnings.catch_warnings():

@@ -457,7 +457,9 @@ def texture_potential(disc: Discretization, options: Options, *, lap=None,
     """
     md, n, potential = disc.data, disc.n, options.potential
     kappa = disc.diffusivity
-    intensity = md.intensity if md.colors is not None else np.zeros(n)
+    intensity = md.intensity  # None without colours
+    if intensity is None:
+        intensity = np.zeros(n)
     ell = texture_length(disc.area, disc.spacing, options.texture_scale)
     tau = smoothing_time(options.smoothing, kappa=kappa, length=ell)
     if potential_entry(potential).reads_gradient:

@@ -28,12 +28,15 @@ This module imports nothing of the package, so that every layer can use it.
 
 from __future__ import annotations
 
-from typing import Literal, TypeAlias
+from typing import TYPE_CHECKING, Literal, TypeAlias
+
+if TYPE_CHECKING:
+    from scipy.sparse._base import _spbase
 
 __all__ = ["PotentialName", "OperatorName", "SignatureName", "BackendName", "HistogramRule",
            "BandwidthRule", "Bandwidth", "WeightsTask", "Weights", "Threads", "EmdMethod",
            "Field", "Markers", "SolverMethod", "FactorName", "SamplingMethod", "ExecutorMode",
-           "Errors"]
+           "Errors", "SparseMatrix"]
 
 #: The texture potential ``V`` (``describe(potential=...)``).
 PotentialName: TypeAlias = Literal["none", "log-gradient", "gradient", "intensity", "log-intensity"]
@@ -71,3 +74,7 @@ SamplingMethod: TypeAlias = Literal["uniform", "poisson"]
 ExecutorMode: TypeAlias = Literal["serial", "processes", "dask-local", "dask"]
 #: What ``describe_each`` does with a set that fails (``errors=``).
 Errors: TypeAlias = Literal["raise", "return"]
+
+#: Any SciPy sparse matrix or array (``csr_matrix``, ``csc_array``, ...): their common base
+#: class, which SciPy does not name in public (``scipy.sparse.spmatrix`` is a mixin there).
+SparseMatrix: TypeAlias = "_spbase"

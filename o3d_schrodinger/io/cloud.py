@@ -189,7 +189,7 @@ def _stray_points(p, *, keep_largest: bool, min_component: float, neighbors: int
     k = min(STRAY_NEIGHBORS, n - 1)
     with np.errstate(over="ignore", invalid="ignore"):
         dist, idx = cKDTree(q).query(q, k=k + 1)
-    dist, idx = dist[:, 1:], idx[:, 1:]
+    dist, idx = np.asarray(dist)[:, 1:], np.asarray(idx)[:, 1:]
     reach = STRAY_GAP * float(np.median(dist[:, -1]))
     near = np.isfinite(dist) & (dist <= reach) & (idx < n)
     rows = np.repeat(np.arange(n), k)[near.reshape(-1)]

@@ -32,6 +32,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.spectral.factor_cache import FactorCache
+from o3d_schrodinger.types import SparseMatrix
 
 __all__ = ["FACTORS", "shift_invert", "count_below", "cholmod_available", "cholespy_available",
            "qdldl_available", "cvxopt_available", "factor_choice", "interior_shift_invert",
@@ -510,7 +511,7 @@ def _is_positive_definite_hint(A: sp.csc_matrix) -> bool:
     return bool(np.all(A.diagonal() > 0))
 
 
-def shift_invert(A: sp.spmatrix, *, factor: str = "auto", cache: FactorCache | None = None,
+def shift_invert(A: SparseMatrix, *, factor: str = "auto", cache: FactorCache | None = None,
                  definite: bool = False):
     """Factorise the symmetric ``A`` (``S - sigma I``) once; return ``(solve, name)``.
 
@@ -611,7 +612,7 @@ INTERIOR_GROWTH = 1e3
 INTERIOR_TRIES = 3
 
 
-def interior_shift_invert(S: sp.spmatrix, k: int, lower: float, area: float, *,
+def interior_shift_invert(S: SparseMatrix, k: int, lower: float, area: float, *,
                           cache: FactorCache | None = None):
     """A QDLDL ``LDL^T`` of ``S - sigma I`` for a shift ``sigma`` inside the lowest ``k``
     eigenvalues of the symmetric ``S``, or None when none was accepted in ``INTERIOR_TRIES``
@@ -683,7 +684,7 @@ def qdldl_available() -> bool:
     return True
 
 
-def count_below(S: sp.spmatrix, x: float, *, factor: str = "auto") -> int | None:
+def count_below(S: SparseMatrix, x: float, *, factor: str = "auto") -> int | None:
     """Number of eigenvalues of the symmetric ``S`` below ``x`` (Sylvester's law of inertia).
 
     The negative pivots of an ``LDL^T`` factorisation of ``S - x I`` without pivoting, from the

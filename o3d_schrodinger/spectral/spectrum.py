@@ -27,6 +27,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from o3d_schrodinger.errors import SpectrumError
+from o3d_schrodinger.types import FactorName, SolverMethod, SparseMatrix
 from o3d_schrodinger.spectral.krylov import (REORTH, ROW_PARTS, block_krylov_schur,
                                             block_krylov_schur_values, default_window)
 from o3d_schrodinger.spectral.factorization import FACTORS, NotDefiniteError, count_below, factor_choice, interior_shift_invert, shift_invert
@@ -157,7 +158,7 @@ def blas_threads(n: int = 1):
         yield
 
 
-def check_operator(S: sp.spmatrix, *, rtol: float = 1e-12) -> None:
+def check_operator(S: SparseMatrix, *, rtol: float = 1e-12) -> None:
     """Raise :class:`SpectrumError` unless ``S`` is square, finite and symmetric.
 
     Parameters
@@ -184,7 +185,7 @@ def check_operator(S: sp.spmatrix, *, rtol: float = 1e-12) -> None:
                             f"max |S| = {scale:.3g})")
 
 
-def default_shift(S: sp.spmatrix) -> float:
+def default_shift(S: SparseMatrix) -> float:
     """A shift strictly below the spectrum of ``S`` (Gershgorin), suited to ``S = L + diag(V)``.
 
     For ``S = L + diag(V)``: ``V = diag - (sum of |off-diagonal|)`` per row and ``S - min(V) I``
@@ -209,7 +210,7 @@ def default_shift(S: sp.spmatrix) -> float:
     return vmin - (step if step > 0 else max(abs(vmin), 1.0) * 1e-12)
 
 
-def _lower_shift(S: sp.spmatrix, generalised: bool) -> float:
+def _lower_shift(S: SparseMatrix, generalised: bool) -> float:
     """The default shift of :func:`eigenpairs`: :func:`default_shift`, and for the mass-scaled
     operator of a generalised problem at most ``mean(diag) / n`` below zero."""
     shift = default_shift(S)
@@ -228,7 +229,7 @@ def _lower_shift(S: sp.spmatrix, generalised: bool) -> float:
 SINGULAR_RTOL = 1e-9
 
 
-def checked_shift(S: sp.spmatrix, shift: float, lower: float, *, factor: str = "auto",
+def checked_shift(S: SparseMatrix, shift: float, lower: float, *, factor: str = "auto",
                   known_bad: bool = False) -> float:
     """``shift`` when it lies below every eigenvalue of the symmetric ``S``, else ``lower``.
 
@@ -467,7 +468,7 @@ def _values_only(S, solve, k, block, window, rng, tol, reorth, threads, progress
     return theta, np.asarray(quotients), info
 
 
-def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray, *, sort: bool = True):
+def rayleigh_quotients(S: SparseMatrix, vecs: np.ndarray, *, sort: bool = True):
     """``x^T S x / x^T x`` of every column of ``vecs``, ascending, with the columns and ``S X``
     in that order.
 
@@ -494,7 +495,7 @@ def rayleigh_quotients(S: sp.spmatrix, vecs: np.ndarray, *, sort: bool = True):
     return vals[order], np.ascontiguousarray(X[:, order]), np.ascontiguousarray(SX[:, order])
 
 
-def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed: int = 0,
+def check_converged(S: SparseMatrix, vals: np.ndarray, vecs: np.ndarray, *, seed: int = 0,
                     rng=None, residual_rtol: float = RESIDUAL_RTOL,
                     ortho_tol: float = ORTHO_TOL, products: np.ndarray | None = None) -> dict:
     """Check computed eigenpairs of the symmetric ``S`` against the eigen-equation itself.
@@ -525,7 +526,8 @@ def check_converged(S: sp.spmatrix, vals: np.ndarray, vecs: np.ndarray, *, seed:
     SpectrumError
         A check fails: the eigenpairs are wrong, whatever the solver reported.
     """
-    norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0
+    # (scipy-stubs give the base class's sum(axis=...) no overload without out=; SciPy has it)
+    norm = float(abs(S).sum(axis=0).max()) if S.nnz else 0.0  # type: ignore[call-overload]
     SX = sp.csr_matrix(S) @ np.ascontiguousarray(vecs) if products is None else products
     squares = np.zeros(vecs.shape[1])
     for r0 in range(0, vecs.shape[0], CHECK_ROWS):  # S x - lambda x by row slices: no (n, k) copy
@@ -570,12 +572,13 @@ def _mass_diagonal(mass, n: int) -> np.ndarray:
                             f"or a diagonal sparse matrix, got {type(mass).__name__} ({exc})") from None
 
 
-def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
+def eigenpairs(S: SparseMatrix, k: int = 100, *, mass=None, shift: float | None = None,
                tol: float = 0.0, threads: int | None = 1, seed: int = 0, rng=None,
                psd_rtol: float = 1e-8,
-               maxiter: int = 1000, method: str = "auto", block: int = 8,
-               factor: str = "auto", verify: bool | str = "auto", interior: bool = True,
-               factors=None, progress=None, vectors: bool = True, window: int | None = None):
+               maxiter: int = 1000, method: SolverMethod = "auto", block: int = 8,
+               factor: FactorName = "auto", verify: bool | str = "auto", interior: bool = True,
+               factors=None, progress=None, vectors: bool = True, window: int | None = None
+               ) -> tuple[np.ndarray, np.ndarray | None]:
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
     Parameters
@@ -697,6 +700,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         threads = 1
     ctx = blas_threads(threads) if threads else contextlib.nullcontext()
     products = None  # S vecs, when the solver computed it
+    vecs: np.ndarray | None
     try:
         with ctx:
             if which == "dense":  # all of them: the k lowest, whatever the shift

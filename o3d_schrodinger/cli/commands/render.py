@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 from o3d_schrodinger.io.formats import format_names
 from o3d_schrodinger.cli.options import add_signature_options, signature_kwargs
@@ -71,6 +72,8 @@ def run(args) -> int:
     options = signature_kwargs(args)
     desc = describe(args.mesh, **options)
     md = desc.mesh
+    if md is None:
+        raise RuntimeError(f"{args.mesh}: describe returned no checked input to draw")
     try:  # --source is an index in the file; the library's indices are the described vertices'
         src = source_vertex(desc, None if args.source is None
                             else desc.index_from_input(args.source))
@@ -98,7 +101,8 @@ def run(args) -> int:
     if "kernel" in fields:
         rows = [("V", desc)]
         if args.compare and p["potential"] != "none":
-            rows.append(("V = 0", describe(args.mesh, **dict(options, potential="none"))))
+            plain: dict[str, Any] = dict(options, potential="none")
+            rows.append(("V = 0", describe(args.mesh, **plain)))
         for name, dd in rows:
             for t in times:
                 h, info = field_values(dd, "kernel", source=dd.index_from_input(src_input),
@@ -112,7 +116,8 @@ def run(args) -> int:
         title = f"{Path(md.source).name}: {p['n_vertices']} {kind}, potential {p['potential']}"
         if any(f in fields for f in ("kernel", "distance")):
             title += f", source vertex {src_input} (cyan); t0 in units of 1/lambda_u"
-    ncols, starts = None, ()      # kernels: one row per potential, one column per time
+    ncols: int | None = None      # kernels: one row per potential, one column per time
+    starts: tuple[int, ...] = ()
     if "kernel" in fields:
         lead = len(panels) - len(times) * len(rows)
         ncols = max(len(times), lead + (colors is not None))

@@ -36,6 +36,7 @@ import contextlib
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -248,7 +249,7 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
     memory.available()
     paths = [str(p) for p in paths]
     start = time.perf_counter()
-    results = [None] * len(paths)
+    results: list[Any] = [None] * len(paths)  # each file's outcome (a dict), in order
     with contextlib.ExitStack() as stack:
         if executor is None:
             executor = stack.enter_context(open_executor(workers=workers, tasks=len(paths)))
@@ -338,7 +339,7 @@ def score_benchmark(results, labels) -> dict:
     names = [r["file"] for r in results]
     n = len(results)
     mats = {}
-    out = {p: {} for p in PROTOCOLS}
+    out: dict[str, dict] = {p: {} for p in PROTOCOLS}
     for name, (kind, weights, get) in methods.items():
         if kind == "L1+":
             continue

@@ -29,6 +29,8 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Callable
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -232,7 +234,7 @@ def signature_set_task(path: str, param_sets: list) -> list:
     ensure_pocl_cache()
     path = os.fspath(path)
     digest = file_digest(path)
-    out = []
+    out: list[dict | Exception] = []
     with warnings.catch_warnings(record=True):  # each set's warnings come back in its record
         warnings.simplefilter("always")
         each = describe_each(path, [dict(p or {}) for p in param_sets], errors="return")
@@ -456,9 +458,9 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                 if hit is None:
                     missing.append(s)
                     continue
-                results[s][i] = {"file": p.name, "digest": digest, **hit, "path": str(p),
-                                 "cached": True}
-                rewarn(results[s][i])
+                found = {"file": p.name, "digest": digest, **hit, "path": str(p), "cached": True}
+                results[s][i] = found
+                rewarn(found)
                 bar.step(cached=True)
         if missing:
             todo.append((i, missing))
@@ -470,9 +472,11 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
     try:
         if todo:
             own = executor is None
-            ex = open_executor(workers=nworkers, tasks=len(todo)) if own else executor
+            ex = open_executor(workers=nworkers, tasks=len(todo)) if executor is None else executor
             todo = [todo[j] for j in largest_first([paths[i] for i, _ in todo], ex)]
             try:
+                fn: Callable[..., Any]
+                tasks: list[tuple[tuple, dict]]
                 if len(sets) == 1:  # one set: the plain task
                     fn = signature_task
                     tasks = [((str(paths[i]), task_params(sets[0], ex)), {}) for i, _ in todo]
@@ -491,8 +495,9 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                             failed = failed or one
                             continue
                         written += store(keys[s], one["digest"], one)
-                        results[s][i] = {**one, "path": str(paths[i]), "cached": False}
-                        rewarn(results[s][i])
+                        made = {**one, "path": str(paths[i]), "cached": False}
+                        results[s][i] = made
+                        rewarn(made)
                         bar.step()
                     if failed is not None:
                         raise failed
@@ -501,13 +506,16 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                     ex.close()
     finally:
         bar.close()
-        if written:
+        if written and cache is not None:
             try:
                 evict(cache.root)
             except OSError as exc:
                 warnings.warn(f"signature cache {cache.root}: its size limit could not be "
                               f"applied ({exc})", CacheWarning, stacklevel=user_stacklevel())
-    return results
+    done = [[r for r in row if r is not None] for row in results]
+    if any(len(row) != len(paths) for row in done):
+        raise RuntimeError("a signature was neither found in the cache nor computed")
+    return done
 
 
 def _checked_keys(sets) -> list:

@@ -175,7 +175,8 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
         try:
             if todo:
                 todo = [todo[j] for j in largest_first(todo, ex)]
-                tasks = [((str(p), task_params(params, ex)), {}) for p in todo]
+                tasks: list[tuple[tuple, dict]] = [((str(p), task_params(params, ex)), {})
+                                                   for p in todo]
                 for i, outcome in ex.run(signature_task, tasks, [str(p) for p in todo]):
                     path = todo[i]
                     bar.step()

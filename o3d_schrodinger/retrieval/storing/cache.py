@@ -39,6 +39,7 @@ import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -391,7 +392,7 @@ def cache_entries(root=None) -> list:
         the folder are not listed and never removed.
     """
     root = _folder(root)
-    out = []
+    out: list[CacheEntry] = []
     try:
         children = list(root.iterdir())
     except OSError:
@@ -406,7 +407,7 @@ def cache_entries(root=None) -> list:
                 kind = ("signature" if _ENTRY.fullmatch(f.name) else
                         "temporary" if f.name.startswith(".tmp-") and f.suffix == ".npz" else None)
                 got = _stat(f) if kind else None
-                if got is not None:
+                if kind is not None and got is not None:
                     out.append(CacheEntry(f, kind, got[0], got[1]))
         elif child.is_dir() and child.name == "pocl":
             for slot in sorted(child.iterdir()):
@@ -509,7 +510,7 @@ def cache_info(root=None) -> dict:
     """
     root = _folder(root)
     entries = cache_entries(root)
-    info = {"folder": str(root), "limit_bytes": max_cache_bytes(),
+    info: dict[str, Any] = {"folder": str(root), "limit_bytes": max_cache_bytes(),
             "bytes": sum(e.bytes for e in entries),
             "oldest": entries[0].mtime if entries else None,
             "newest": max(e.mtime for e in entries) if entries else None}
