@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike
 
 from o3d_schrodinger.export import FILE_FORMAT
 from o3d_schrodinger.io.mesh import InputRecord
+from o3d_schrodinger.types import Field
 
 __all__ = ["Description", "load", "FILE_FORMAT", "is_description", "described"]
 
@@ -266,7 +267,7 @@ class Description:
         return float(t0) * self.time_unit
 
     # -- output ------------------------------------------------------------------------------
-    def to_open3d(self, field: str = "texture", **options: Any) -> Any:
+    def to_open3d(self, field: Field = "texture", **options: Any) -> Any:
         """An Open3D mesh or point cloud coloured by ``field``.
 
         Parameters
@@ -283,7 +284,7 @@ class Description:
 
         return to_open3d(self, field, **options)
 
-    def markers(self, field: str = "kernel", **options: Any) -> list:
+    def markers(self, field: Field = "kernel", **options: Any) -> list:
         """The marker spheres of ``field`` (the source of a kernel, the signature's sources) as
         separate Open3D meshes.
 

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from o3d_schrodinger.types import Field, Markers
+
 __all__ = ["FIELDS", "MARKERS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
            "field_time", "source_vertex", "MARKER_COLOR", "SAMPLE_COLOR"]
 
@@ -190,7 +192,7 @@ def field_time(desc: Any, t: float | None = None, t0: float | None = None) -> fl
     return float(tt)
 
 
-def field_values(desc: Any, field: str, *, source: int | np.integer | None = None,
+def field_values(desc: Any, field: Field, *, source: int | np.integer | None = None,
                  t: float | None = None, t0: float | None = None) -> tuple[np.ndarray, dict]:
     """Per-vertex values of ``field`` and how to colour them.
 
@@ -271,7 +273,8 @@ def _sphere(o3d, centre, radius, color):
     return s
 
 
-def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str = "auto") -> list:
+def marker_geometries(desc, field: Field = "kernel", *, source=None,
+                      markers: Markers = "auto") -> list:
     """The marker spheres of a field, as separate Open3D meshes to draw beside the geometry
     (``o3d.visualization.draw([d.to_open3d("kernel"), *d.markers("kernel")])``).
 
@@ -296,7 +299,8 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
     if markers not in MARKERS:
         raise ValueError(f"markers must be 'auto', 'none', 'source' or 'samples', got {markers!r}")
     if markers == "auto":
-        markers = {"sources": "samples", "kernel": "source", "distance": "source"}.get(field, "none")
+        auto: dict[str, Markers] = {"sources": "samples", "kernel": "source", "distance": "source"}
+        markers = auto.get(field, "none")
     v = np.asarray(desc.mesh.vertices, dtype=np.float64)
     diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))) or 1.0
     if markers == "source":
@@ -306,8 +310,9 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
     return []
 
 
-def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, tensor: bool = False,
-              markers: str = "none", cmap=None, vmin=None, vmax=None, normals: bool = True):
+def to_open3d(desc, field: Field = "texture", *, source=None, t=None, t0=None, tensor: bool = False,
+              markers: Markers = "none", cmap=None, vmin=None, vmax=None, normals: bool = True
+              ) -> Any:
     """An Open3D mesh (or point cloud) coloured by one field of a description.
 
     Parameters

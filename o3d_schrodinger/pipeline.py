@@ -232,6 +232,8 @@ def _reporting(on: bool | None) -> contextlib.AbstractContextManager:
 #: Keywords of :func:`describe` that are not options of the signature (how it reports, not what
 #: it computes): not in :data:`DEFAULTS`, ``params`` or any key.
 NOT_OPTIONS = ("progress",)
+#: What :func:`describe_each` does with an option set that fails: raise, or return the error.
+ERRORS = ("raise", "return")
 
 
 class Described(NamedTuple):
@@ -317,7 +319,7 @@ def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: Errors = "r
     those of a shared stage (a repair of the input, say) once, not once per set. Each pair's
     ``warnings`` also lists the warnings of its set, those of the shared stages included.
     """
-    if errors not in ("raise", "return"):
+    if errors not in ERRORS:
         raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
     defaults = DEFAULTS
     built: dict = {}  # build options -> (discretisation or error, its warnings)

@@ -17,10 +17,12 @@ type                   table
 :data:`WeightsTask`    :data:`~o3d_schrodinger.signature.parts.WEIGHTS`
 :data:`EmdMethod`      :data:`~o3d_schrodinger.retrieval.measuring.metrics.EMD_METHODS`
 :data:`Field`          :data:`~o3d_schrodinger.export.FIELDS`
+:data:`Markers`        :data:`~o3d_schrodinger.export.MARKERS`
 :data:`SolverMethod`   :data:`~o3d_schrodinger.spectral.spectrum.METHODS`
 :data:`FactorName`     :data:`~o3d_schrodinger.spectral.factorization.FACTORS`
 :data:`SamplingMethod` :data:`~o3d_schrodinger.io.sampling.SAMPLING_METHODS`
 :data:`ExecutorMode`   :data:`~o3d_schrodinger.retrieval.running.executor.MODES`
+:data:`Errors`         :data:`~o3d_schrodinger.pipeline.ERRORS`
 =====================  ====================================================================
 
 This module imports nothing of the package, so that every layer can use it.

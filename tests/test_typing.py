@@ -24,6 +24,7 @@ from o3d_schrodinger.discretization.operators import OPERATORS
 from o3d_schrodinger.discretization.potentials import POTENTIALS
 from o3d_schrodinger.export import FIELDS, MARKERS
 from o3d_schrodinger.io.sampling import SAMPLING_METHODS
+from o3d_schrodinger.pipeline import ERRORS
 from o3d_schrodinger.retrieval.measuring.metrics import EMD_METHODS
 from o3d_schrodinger.retrieval.running.executor import MODES
 from o3d_schrodinger.signature.histogram import HISTOGRAM_RULES
@@ -38,7 +39,7 @@ TABLES = {
     "BackendName": BACKENDS, "HistogramRule": HISTOGRAM_RULES, "BandwidthRule": BANDWIDTH_RULES,
     "WeightsTask": tuple(WEIGHTS), "EmdMethod": EMD_METHODS, "Field": FIELDS, "Markers": MARKERS,
     "SolverMethod": METHODS, "FactorName": FACTORS, "SamplingMethod": SAMPLING_METHODS,
-    "ExecutorMode": MODES,
+    "ExecutorMode": MODES, "Errors": ERRORS,
 }
 
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from o3d_schrodinger.errors import (InvalidMeshError, InvalidTextureError, RepairWarning,
                                     user_stacklevel)
+from o3d_schrodinger.types import SamplingMethod
 
 __all__ = ["vertex_colors", "sample_points", "SAMPLING_METHODS"]
 
@@ -203,7 +204,7 @@ def _normals(tex: SimpleNamespace, tri: np.ndarray, bary: np.ndarray) -> np.ndar
     return nrm / np.where(length > 0, length, 1.0)
 
 
-def sample_points(mesh: Any, n: int, *, method: str = "uniform", seed: int | None = 0,
+def sample_points(mesh: Any, n: int, *, method: SamplingMethod = "uniform", seed: int | None = 0,
                   normals: bool = True, init_factor: float = 5.0, tensor: bool = False) -> Any:
     """Points on a textured mesh, coloured by the texture at each point.
 

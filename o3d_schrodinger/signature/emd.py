@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from o3d_schrodinger.errors import InvalidHistogramError
+from o3d_schrodinger.types import EmdMethod
 
 __all__ = ["check_histogram", "emd", "emd_closed_form", "emd_pyemd", "pairwise_emd",
            "emd_to_many", "ground_distance", "quantize", "PYEMD_RESOLUTION", "HISTOGRAM_TOL"]
@@ -212,7 +213,7 @@ def emd_pyemd(a, b, *, threshold: float | None = None, normalize: bool = False) 
 _DIVISORS = sorted(2 ** i * 5 ** j for i in range(7) for j in range(7))
 
 
-def emd(a, b, *, method: str = "closed-form", threshold: float | None = None,
+def emd(a, b, *, method: EmdMethod = "closed-form", threshold: float | None = None,
         normalize: bool = False) -> float:
     """EMD between two histograms; ``method`` is ``"closed-form"`` (default) or ``"pyemd"``.
 
@@ -256,7 +257,7 @@ def _check_stack(H, name="signatures", normalize=False):
                      for i, h in enumerate(H)])
 
 
-def pairwise_emd(H, *, method: str = "closed-form", threshold: float | None = None,
+def pairwise_emd(H, *, method: EmdMethod = "closed-form", threshold: float | None = None,
                  chunk: int = 16, normalize: bool = False) -> np.ndarray:
     """Symmetric ``(N, N)`` EMD matrix of the signatures ``H`` (``(N, bins)``).
 

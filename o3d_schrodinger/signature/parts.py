@@ -88,6 +88,7 @@ import scipy.sparse as sp
 
 from o3d_schrodinger import progress
 from o3d_schrodinger.signature.base import Kind
+from o3d_schrodinger.types import Weights, WeightsTask
 
 __all__ = ["PART_NAMES", "SHAPE_TIMES", "TEXTURE_TIMES", "LEVELS", "parts_length", "part_slices",
            "split_parts", "spectrum_part", "shape_part", "texture_parts", "potential_part",
@@ -374,10 +375,10 @@ WEIGHTS = {
     "texture": {"spectrum": 1.0, "shape": 0.0, "colour": 2.0, "survival": 2.0, "potential": 2.0},
 }
 #: The task whose weights a ``parts`` distance uses unless told otherwise.
-DEFAULT_WEIGHTS = "category"
+DEFAULT_WEIGHTS: WeightsTask = "category"
 
 
-def part_weights(weights=None) -> dict:
+def part_weights(weights: Weights = None) -> dict:
     """``{part: weight / unit}`` of a ``parts`` distance.
 
     Parameters

@@ -47,6 +47,7 @@ from typing import Any
 
 from o3d_schrodinger.errors import DaskUnavailableError, WorkerCrashError
 from o3d_schrodinger.spectral.spectrum import usable_cpus
+from o3d_schrodinger.types import ExecutorMode
 
 __all__ = ["Executor", "SerialExecutor", "WorkerPool", "DaskExecutor", "open_executor",
            "default_workers", "resolve_workers", "MODES"]
@@ -266,7 +267,8 @@ class DaskExecutor(Executor):
                 self.client.cancel(pending)
 
 
-def open_executor(mode=None, *, workers=None, scheduler=None, tasks=None) -> Executor:
+def open_executor(mode: ExecutorMode | None = None, *, workers=None, scheduler=None,
+                  tasks=None) -> Executor:
     """The executor for ``mode`` (one of :data:`MODES`), or the one the other arguments imply.
 
     Parameters
