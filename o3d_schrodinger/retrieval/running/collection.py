@@ -458,8 +458,8 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                 if hit is None:
                     missing.append(s)
                     continue
-                found = {"file": p.name, "digest": digest, **hit, "path": str(p), "cached": True}
-                results[s][i] = found
+                results[s][i] = found = {"file": p.name, "digest": digest, **hit, "path": str(p),
+                                         "cached": True}
                 rewarn(found)
                 bar.step(cached=True)
         if missing:
@@ -475,11 +475,9 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
             ex = open_executor(workers=nworkers, tasks=len(todo)) if executor is None else executor
             todo = [todo[j] for j in largest_first([paths[i] for i, _ in todo], ex)]
             try:
-                fn: Callable[..., Any]
-                tasks: list[tuple[tuple, dict]]
                 if len(sets) == 1:  # one set: the plain task
-                    fn = signature_task
-                    tasks = [((str(paths[i]), task_params(sets[0], ex)), {}) for i, _ in todo]
+                    fn: Callable[..., Any] = signature_task
+                    tasks: list[tuple[tuple, dict]] = [((str(paths[i]), task_params(sets[0], ex)), {}) for i, _ in todo]
                 else:
                     fn = signature_set_task
                     tasks = [((str(paths[i]), [task_params(sets[s], ex) for s in missing]), {})
@@ -495,8 +493,7 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                             failed = failed or one
                             continue
                         written += store(keys[s], one["digest"], one)
-                        made = {**one, "path": str(paths[i]), "cached": False}
-                        results[s][i] = made
+                        results[s][i] = made = {**one, "path": str(paths[i]), "cached": False}
                         rewarn(made)
                         bar.step()
                     if failed is not None:
@@ -512,8 +509,13 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
             except OSError as exc:
                 warnings.warn(f"signature cache {cache.root}: its size limit could not be "
                               f"applied ({exc})", CacheWarning, stacklevel=user_stacklevel())
+    return _all_in(results)
+
+
+def _all_in(results: list[list[dict | None]]) -> list[list[dict]]:
+    """``results`` once every file's every set is in, from the cache or computed."""
     done = [[r for r in row if r is not None] for row in results]
-    if any(len(row) != len(paths) for row in done):
+    if any(len(a) != len(b) for a, b in zip(done, results)):
         raise RuntimeError("a signature was neither found in the cache nor computed")
     return done
 
