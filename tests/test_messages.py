@@ -32,7 +32,7 @@ def test_one_kind_with_another_k_names_k_not_other_kinds(sphere_input):
     with pytest.raises(ParameterMismatchError, match=r"\bk: 20 against 21") as exc:
         o3s.compare(a, b)
     assert "other kinds" not in str(exc.value)
-    with pytest.raises(ValueError, match=r"'spectrum' signatures of other lengths .*k 20 against 21"):
+    with pytest.raises(ValueError, match=r"two 'spectrum' signatures of 20 and 21 values .*k 20 and 21"):
         o3s.compare(a, b, allow_mismatch=True)
     h = o3s.describe(sphere_input, **dict(FAST, signature="histogram"))
     with pytest.raises(ValueError, match="other kinds"):              # still said when true
