@@ -42,7 +42,7 @@ __all__ = ["BANDWIDTH_RULES", "MAX_EXPONENT", "gaussian_bandwidth", "bandwidth",
 BANDWIDTH_RULES = ("robust", "paper")
 
 
-#: Largest exponent |v_i - w|^2 / (4 s) the ``robust`` rule allows on any edge: the Gaussian may
+#: Largest exponent ``|v_i - w|^2 / (4 s)`` the ``robust`` rule allows on any edge: the Gaussian may
 #: reweight an edge by e^-4 ~ 2 % at most, never cut the operator apart.
 MAX_EXPONENT = 4.0
 
