@@ -20,7 +20,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-__all__ = ["Kind", "SignatureContext", "euclidean_matrix", "median_normalised", "median_scaled"]
+__all__ = ["Kind", "SignatureContext", "euclidean_matrix"]
 
 
 @dataclass(frozen=True)
@@ -206,34 +206,3 @@ def euclidean_matrix(S) -> np.ndarray:
     S = np.asarray(S, dtype=np.float64)
     sq = np.sum((S[:, None, :] - S[None, :, :]) ** 2, axis=2)
     return np.sqrt(np.maximum(sq, 0.0))
-
-
-def median_normalised(D) -> np.ndarray:
-    """``D`` divided by the median of its off-diagonal entries (unless that is 0).
-
-    Parameters
-    ----------
-    D : (N, N) ndarray
-
-    Returns
-    -------
-    (N, N) ndarray
-    """
-    off = D[~np.eye(len(D), dtype=bool)]
-    med = float(np.median(off)) if off.size else 0.0
-    return D / med if med > 0 else D
-
-
-def median_scaled(d) -> np.ndarray:
-    """``d`` divided by its median (unless that is 0).
-
-    Parameters
-    ----------
-    d : (N,) ndarray
-
-    Returns
-    -------
-    (N,) ndarray
-    """
-    med = float(np.median(d)) if d.size else 0.0
-    return d / med if med > 0 else d

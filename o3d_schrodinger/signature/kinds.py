@@ -15,7 +15,7 @@ Each kind is one object in a module of its own (:class:`~o3d_schrodinger.signatu
 * ``spectrum`` (:mod:`~o3d_schrodinger.signature.spectrum`, the default): ShapeDNA of the
   Schrodinger operator, Euclidean distance;
 * ``both`` (:mod:`~o3d_schrodinger.signature.both`): the two side by side, each part's distance
-  median-normalised over a collection;
+  in a fixed unit (measured once on the real-scan development set);
 * ``parts`` (:mod:`~o3d_schrodinger.signature.parts`): geometry and texture kept apart, their
   distance weighted per task.
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -36,15 +37,89 @@ def test_both_is_histogram_then_spectrum():
     np.testing.assert_array_equal(both, np.concatenate([hist, spec]))
 
 
-def test_both_distance_gives_each_part_its_median():
+def _both_by_hand(a, b, bins):
+    """The ``both`` distance as documented, from the two kinds' own distances: the EMD (in
+    bins) over the bins, plus the RMS difference of the spectra, each in its fixed unit."""
+    from o3d_schrodinger import emd
+    from o3d_schrodinger.signature.both import PART_UNITS
+
+    hist = emd(a[:bins], b[:bins]) / bins
+    spec = np.linalg.norm(a[bins:] - b[bins:]) / np.sqrt(a.size - bins)
+    return hist / PART_UNITS["histogram"] + spec / PART_UNITS["spectrum"]
+
+
+def _both_stack(rng, n, bins=4, k=6):
+    H = rng.random((n, bins + k))
+    H[:, :bins] /= H[:, :bins].sum(axis=1, keepdims=True)
+    H[:, bins:] *= 30.0
+    return H
+
+
+def test_both_distance_is_each_part_in_its_fixed_unit():
     rng = np.random.default_rng(0)
-    H = rng.random((6, 10))
-    H[:, :4] /= H[:, :4].sum(axis=1, keepdims=True)
+    H = _both_stack(rng, 6)
     D = signature_distance_matrix(H, kind="both", bins=4)
-    emd = signature_distance_matrix(H[:, :4], kind="histogram")
-    l2 = np.linalg.norm(H[:, None, 4:] - H[None, :, 4:], axis=2)
-    off = ~np.eye(6, dtype=bool)
-    np.testing.assert_allclose(D, emd / np.median(emd[off]) + l2 / np.median(l2[off]))
+    expected = np.array([[_both_by_hand(a, b, 4) for b in H] for a in H])
+    np.testing.assert_allclose(D, expected, rtol=1e-12, atol=1e-12)
+    # neither part is normalised by the collection: two shapes are not always 2 apart
+    assert signature_distance_matrix(H[:2], kind="both", bins=4)[0, 1] != pytest.approx(2.0)
+
+
+def test_both_units_are_the_measured_medians_of_real_dev():
+    """The units are the documented measurement (benchmarks/kind_units.py on real_dev: median
+    EMD / bins 0.0052, median RMS spectrum difference 1.02), rounded to one digit."""
+    from o3d_schrodinger.signature.both import PART_UNITS
+
+    assert PART_UNITS == {"histogram": 0.005, "spectrum": 1.0}
+
+
+def test_a_both_distance_does_not_depend_on_the_collection():
+    """Adding shapes to a collection changes no pair's distance, in a matrix or a query."""
+    from o3d_schrodinger.retrieval.measuring.metrics import signature_distances_to
+
+    rng = np.random.default_rng(1)
+    H = _both_stack(rng, 8)
+    small = signature_distance_matrix(H[:3], kind="both", bins=4)
+    large = signature_distance_matrix(H, kind="both", bins=4)
+    np.testing.assert_allclose(large[:3, :3], small, rtol=1e-12, atol=0)
+    row = signature_distances_to(H[0], H[:3], kind="both", bins=4)
+    np.testing.assert_allclose(signature_distances_to(H[0], H, kind="both", bins=4)[:3], row,
+                               rtol=1e-12)
+    np.testing.assert_allclose(row, small[0], rtol=1e-12, atol=1e-15)
+
+
+def test_both_pair_matrix_and_index_query_agree(tmp_path):
+    """compare(a, b), the row of distance_matrix and an index query give the same number for
+    each pair, and indexing more shapes changes none of them."""
+    from o3d_schrodinger import compare, distance_matrix
+    from o3d_schrodinger.retrieval.running.indexing import index_folder
+    from o3d_schrodinger.retrieval.storing.index import open_index
+
+    params = dict(signature="both", k=20, samples=20, bins=16, backend="numpy")
+    folder = tmp_path / "shapes"
+    write_folder(folder, 5)
+    files = sorted(folder.glob("*.ply"))
+    d = [describe(f, **params) for f in files]
+    D = distance_matrix(d)
+    for i in range(len(d)):
+        for j in range(len(d)):
+            assert compare(d[i], d[j]) == pytest.approx(D[i, j], rel=1e-12, abs=1e-12)
+    results = {}
+    for count in (3, 5):
+        sub = tmp_path / f"first{count}"
+        sub.mkdir()
+        for f in files[:count]:
+            (sub / f.name).write_bytes(f.read_bytes())
+        db = tmp_path / f"idx{count}.sqlite"
+        index_folder(sub, db, params, workers=1)
+        with open_index(db) as index:
+            hits = index.query(d[0], k=count)
+        results[count] = {Path(h["file"]).name: h["distance"] for h in hits}
+        for name, dist in results[count].items():
+            j = [f.name for f in files].index(name)
+            assert dist == pytest.approx(D[0, j], rel=1e-12, abs=1e-12), (count, name)
+    for name, dist in results[3].items():
+        assert results[5][name] == dist
 
 
 @pytest.mark.parametrize("kind", ["spectrum", "both"])
@@ -92,7 +167,9 @@ def test_compare_uses_the_kinds_distance():
     b = describe((v * [1.0, 1.2, 0.9], t), signature="both", **kw)
     ha, hb = a.signature[:a.params["bins"]], b.signature[:b.params["bins"]]
     sa, sb = a.signature[a.params["bins"]:], b.signature[b.params["bins"]:]
-    assert compare(a, b) == pytest.approx(emd(ha, hb) + np.linalg.norm(sa - sb))
+    bins = a.params["bins"]
+    assert compare(a, b) == pytest.approx(emd(ha, hb) / bins / 0.005
+                                          + np.linalg.norm(sa - sb) / np.sqrt(sa.size))
     spec = describe((v, t), signature="spectrum", **kw)
     with pytest.raises(ValueError, match="other kinds"):
         compare(a, spec)

@@ -80,9 +80,9 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     kind : {"histogram", "spectrum", "both", "parts"}, optional
         Required for an array: ``"histogram"``: EMD in bins (each row must sum to 1);
         ``"spectrum"``: Euclidean distance of the ShapeDNA vectors (as ShapeDNA compares them);
-        ``"both"``: each of the two divided by its median over the pairs of the collection,
-        then added, so neither part dominates by its units
-        (:mod:`o3d_schrodinger.signature.kinds`).
+        ``"both"``: the histogram's EMD over its bins plus the spectra's RMS difference, each
+        in a fixed unit (:mod:`o3d_schrodinger.signature.both`), so a pair's distance does
+        not depend on the rest of the collection.
     bins : int
         Histogram bins (the split of a ``"both"`` array).
     method : {"closed-form", "pyemd"}
@@ -142,8 +142,8 @@ def distance_matrix(signatures, *, kind: str | None = None, bins: int | None = N
 
 def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
     """Distance between two :class:`~o3d_schrodinger.pipeline.Description` of one parameter
-    set: Euclidean for spectra, EMD in bins for histograms, the sum of both for ``"both"``
-    (not median-normalised: for a collection use :func:`signature_distance_matrix`).
+    set: Euclidean for spectra, EMD in bins for histograms, the two parts in their fixed units
+    for ``"both"``: the number :func:`signature_distance_matrix` gives for the pair.
 
     Parameters
     ----------
@@ -189,8 +189,8 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
 def signature_distances_to(query, signatures, *, kind: str | None = None,
                            bins: int | None = None, allow_mismatch: bool = False, weights=None):
     """``(N,)`` distances from one signature to each of ``signatures``, by their kind's distance
-    (see :func:`signature_distance_matrix`; for ``"both"`` each part is divided by its median
-    over the ``N`` distances).
+    (see :func:`signature_distance_matrix`): the row of the pair's distances, each what
+    :func:`compare` gives.
 
     Parameters
     ----------
