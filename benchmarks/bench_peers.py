@@ -93,7 +93,7 @@ def run_mesh(name, mesh, k, repeat):
     row["describe"], desc = best_of(lambda: describe(mesh, k=k, threads=1), reps)
     row["describe_eigen"] = float(desc.timings.get("eigen", np.nan))
     K, mass = cotangent_operator(v, t, backend="numpy")
-    row["ours_v0"], _ = best_of(lambda: eigenpairs(K, k, mass=mass, shift=shift), reps)
+    row["ours_v0"], _ = best_of(lambda: eigenpairs(K, k, mass, shift=shift), reps)
     # b: LaPy with its defaults, then the lumped problem both ways
     tria = lapy.TriaMesh(v, t.astype(np.int32))
 
@@ -105,7 +105,7 @@ def run_mesh(name, mesh, k, repeat):
     A, B = solver.stiffness.tocsc(), solver.mass.tocsc()
     row["lapy_lumped"], (lv, lx) = best_of(lambda: solver.eigs(k=k), reps)
     b_mass = B.diagonal()
-    row["ours_lapy"], (ov, ox) = best_of(lambda: eigenpairs(A, k, mass=b_mass, shift=shift), reps)
+    row["ours_lapy"], (ov, ox) = best_of(lambda: eigenpairs(A, k, b_mass, shift=shift), reps)
     row["acc_b"] = accuracy(ov, ox, lv, lx, b_mass)
     # c: robust-laplacian + eigsh, and ours on the same L, M
 
@@ -116,13 +116,13 @@ def run_mesh(name, mesh, k, repeat):
     row["robust"], (L, M, (rv, rx)) = best_of(robust, reps)
     row["robust_eigsh"], _ = best_of(lambda: arpack(L, M, k, shift), reps)
     m = M.diagonal()
-    row["ours_robust"], (ov, ox) = best_of(lambda: eigenpairs(L, k, mass=m, shift=shift), reps)
+    row["ours_robust"], (ov, ox) = best_of(lambda: eigenpairs(L, k, m, shift=shift), reps)
     row["acc_c"] = accuracy(ov, ox, rv, rx, m)
     # the same with the solver's own threads (threads="auto"): the same eigenpairs bit for bit
     auto = solver_threads("auto")
     row["describe_auto"], _ = best_of(lambda: describe(mesh, k=k, threads=auto), reps)
     row["ours_robust_auto"], (av, ax) = best_of(
-        lambda: eigenpairs(L, k, mass=m, shift=shift, threads=auto), reps)
+        lambda: eigenpairs(L, k, m, shift=shift, threads=auto), reps)
     row["auto_same"] = bool(np.array_equal(av, ov) and np.array_equal(ax, ox))
     return row
 

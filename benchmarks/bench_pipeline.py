@@ -78,7 +78,8 @@ def operator_of(desc):
     from o3d_schrodinger.pipeline import SHIFT_UNITS
 
     md = desc.mesh
-    S, mass = cotangent_operator(md.vertices, md.triangles, desc.potential, backend="numpy")
+    S, M = cotangent_operator(md.vertices, md.triangles, desc.potential, backend="numpy")
+    mass = M.diagonal()
     shift = float(desc.potential.min()) - SHIFT_UNITS * desc.params["eigenvalue_unit"]
     return S, mass, shift
 
@@ -178,10 +179,10 @@ def main(argv=None):
         n = len(desc.potential)
         desc_rows.append((name, n, t_desc, dict(desc.timings)))
         S, mass, shift = operator_of(desc)
-        t_fast, (vals, vecs) = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift), repeat)
-        t_auto, _ = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift,
+        t_fast, (vals, vecs) = best_of(lambda: eigenpairs(S, args.k, mass, shift=shift), repeat)
+        t_auto, _ = best_of(lambda: eigenpairs(S, args.k, mass, shift=shift,
                                                threads=solver_threads("auto")), repeat)
-        t_slu, _ = best_of(lambda: eigenpairs(S, args.k, mass=mass, shift=shift, factor="superlu"), 1)
+        t_slu, _ = best_of(lambda: eigenpairs(S, args.k, mass, shift=shift, factor="superlu"), 1)
         row = dict(name=name, n=n, describe=t_desc, fast=t_fast, auto=t_auto, superlu=t_slu)
         if n <= args.scipy_max:
             row["scipy1"], (rv, rx) = scipy_eigsh(S, mass, args.k, shift, 1)

@@ -70,17 +70,16 @@ from o3d_schrodinger.discretization.operators import cotangent_laplacian
 with threadpool_limits(1):
     start = time.perf_counter()
     mesh = o3d.io.read_triangle_mesh({path!r})
-    K, mass = cotangent_laplacian(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
-                                  backend="numpy")
-    vals = sla.eigsh(K.tocsc(), k={k}, M=sp.diags(mass, format="csc"), sigma=-1e-8,
-                     which="LM")[0]
+    K, M = cotangent_laplacian(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
+                               backend="numpy")
+    vals = sla.eigsh(K.tocsc(), k={k}, M=M.tocsc(), sigma=-1e-8, which="LM")[0]
     seconds = time.perf_counter() - start
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
 vals = np.sort(vals)
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 start = time.perf_counter()
 from o3d_schrodinger.spectral.spectrum import solver_threads
-ours = eigenpairs(K, {k}, mass=mass, threads=solver_threads("auto"))[0]
+ours = eigenpairs(K, {k}, M, threads=solver_threads("auto"))[0]
 ours_seconds = time.perf_counter() - start
 top = float(np.abs(vals).max())
 rel = np.abs(ours - vals) / np.maximum(np.abs(vals), 1e-12 * top)

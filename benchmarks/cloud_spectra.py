@@ -73,7 +73,7 @@ def robust_laplacian_spectrum(cloud, k: int):
 
     L, M = robust_laplacian.point_cloud_laplacian(np.asarray(cloud.points))
     m = np.asarray(M.diagonal(), dtype=np.float64)
-    vals, _ = eigenpairs(L.tocsr(), k, mass=m, shift=-0.1 / m.sum())
+    vals, _ = eigenpairs(L.tocsr(), k, m, shift=-0.1 / m.sum())
     return vals
 
 

@@ -18,7 +18,7 @@ from o3d_schrodinger.signature.emd import emd, emd_closed_form, emd_pyemd, pairw
 from o3d_schrodinger.errors import (BackendFallbackWarning, DisconnectedOperatorWarning,
                                     InvalidHistogramError, InvalidMeshError, InvalidTextureError,
                                     KernelBuildError, MeshFileError, OpenCLUnavailableError,
-                                    RepairWarning, SpectrumError)
+                                    InputWarning, RepairWarning, SpectrumError)
 from o3d_schrodinger.io.mesh import InputRecord, as_mesh, intensity_from_colors
 from o3d_schrodinger.discretization.operators import (bandwidth, potential, vertex_gradient_norm)
 from o3d_schrodinger.discretization.operators import bandwidth as belkin_bandwidth
@@ -44,7 +44,7 @@ __all__ = [
     "farthest_point_sampling", "distance_histogram", "emd", "emd_closed_form", "emd_pyemd",
     "pairwise_emd", "InvalidMeshError", "InvalidTextureError", "InvalidHistogramError",
     "MeshFileError", "SpectrumError", "OpenCLUnavailableError", "KernelBuildError",
-    "RepairWarning", "BackendFallbackWarning", "DisconnectedOperatorWarning",
+    "RepairWarning", "InputWarning", "BackendFallbackWarning", "DisconnectedOperatorWarning",
 ]
 
 

@@ -19,6 +19,7 @@ __all__ = [
     "DaskUnavailableError",
     "CacheWarning",
     "RepairWarning",
+    "InputWarning",
     "BackendFallbackWarning",
     "DisconnectedOperatorWarning",
 ]
@@ -97,6 +98,11 @@ class DaskUnavailableError(O3DSchrodingerError, ImportError):
 
 class RepairWarning(UserWarning):
     """Input was repaired on a copy (one summary warning per repair)."""
+
+
+class InputWarning(UserWarning):
+    """The input is used as given, but holds what a caller rarely means (vertices at one
+    position kept apart, say); the message names the option that changes it."""
 
 
 class BackendFallbackWarning(RuntimeWarning):

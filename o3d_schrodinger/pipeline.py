@@ -69,7 +69,13 @@ from o3d_schrodinger.spectral.factorization import factor_choice
 from o3d_schrodinger.spectral.factor_cache import FactorCache
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 from o3d_schrodinger.timing import StageClock
-from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
+from o3d_schrodinger.discretization.triangle_mesh import given_mesh_operator, mesh_discretization
+from o3d_schrodinger.discretization.mass import mass_matrix
+from o3d_schrodinger.errors import InputWarning
+from o3d_schrodinger.io.checks import validate_arrays
+from o3d_schrodinger.io.cloud import is_point_cloud
+from o3d_schrodinger.io.mesh import (MIN_COMPONENT, SCALE_LIMITS, InputRecord,
+                                     count_duplicate_points, given_arrays)
 
 __all__ = ["describe", "describe_each", "describe_points", "describe_discretization",
            "discretize", "Description", "DEFAULTS", "Options", "resolve_options", "laplacian",
@@ -371,7 +377,10 @@ def texture_potential(disc: Discretization, options: Options, *, lap=None,
                         smoothing_tau=tau, alpha=alpha, beta=beta)
 
 
+# --------------------------------------------------------------------------- operators
 def _operator_input(mesh, triangles, colors, extra):
+    """The input of :func:`laplacian` / :func:`schrodinger_operator`: arrays as a mesh tuple, an
+    ``(n, 3)`` array alone as a point cloud (as robust-laplacian's ``point_cloud_laplacian``)."""
     if extra:
         raise TypeError("o3d_schrodinger.laplacian and schrodinger_operator take a mesh (or "
                         "vertices, triangles[, colors]) and describe's options, no bandwidth: "
@@ -379,81 +388,265 @@ def _operator_input(mesh, triangles, colors, extra):
                         "is o3d_schrodinger.belkin_laplacian(vertices, triangles, s) / "
                         "belkin_operator(vertices, triangles, s, V)")
     if triangles is None:
+        if _point_array(mesh):
+            return Points((mesh,) if colors is None else (mesh, colors))
         return mesh
     return (mesh, triangles) if colors is None else (mesh, triangles, colors)
 
 
-def laplacian(mesh, triangles=None, *extra, backend: str = _D["backend"],
+def _point_array(obj) -> bool:
+    """An ``(n, 3)`` array of numbers (a list of points included)."""
+    if not isinstance(obj, (np.ndarray, list)):
+        return False
+    try:
+        a = np.asarray(obj)
+    except ValueError:   # ragged: a list of arrays, a mesh tuple written as a list
+        return False
+    return a.ndim == 2 and a.shape[1] == 3 and np.issubdtype(a.dtype, np.number) and \
+        a.dtype != bool
+
+
+def _check_repair_options(repair, keep_largest, min_component) -> None:
+    if not isinstance(repair, bool):
+        raise TypeError(f"repair must be True or False, got {type(repair).__name__} {repair!r}")
+    if not repair and keep_largest:
+        raise ValueError("keep_largest drops vertices: it is a repair, pass repair=True (the "
+                         "operator of the repaired input is then returned with its vertex map)")
+    if not repair and min_component not in (MIN_COMPONENT, 0, 0.0):
+        raise ValueError(f"min_component={min_component!r} drops vertices: it is a repair, pass "
+                         "repair=True (the operator of the repaired input is then returned "
+                         "with its vertex map)")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Operator:
+    """An operator over some vertices: ``S``, the mass's diagonal (None: pointwise), and, when
+    a repair made them, the input vertex of each (``vertex_map``) and the discretisation."""
+
+    S: sp.csr_matrix
+    mass: np.ndarray | None
+    n: int
+    vertex_map: np.ndarray | None = None
+    disc: Discretization | None = None
+
+
+def _matrices(op: _Operator, V=None):
+    """``(S, M)`` of an operator, ``M diag(V)`` added when ``V`` is given."""
+    mass = op.mass if op.mass is not None else np.ones(op.n)
+    S = sp.csr_matrix(op.S)
+    if V is not None and np.any(V):
+        S = (S + mass_matrix(mass * V)).tocsr()
+    return S, mass_matrix(mass)
+
+
+def _repaired_operator(given, build: BuildOptions) -> _Operator:
+    """describe's operator: the input read, checked and repaired at the door."""
+    disc = discretize(given, build)
+    vmap = np.asarray(disc.data.vertex_map, dtype=np.int64)
+    return _Operator(disc.stiffness, disc.mass, disc.n, vmap, disc)
+
+
+def _given_operator(given, build: BuildOptions, V=None) -> _Operator:
+    """The operator over the vertices given (:func:`laplacian`, ``repair=False``)."""
+    if isinstance(given, Discretization) or (isinstance(given, Discretizable)
+                                             and not isinstance(given, Points)):
+        disc = discretize(given, build)
+        S, _ = _matrices(_Operator(disc.stiffness, disc.mass, disc.n), V)
+        return _Operator(S, disc.mass, disc.n)
+    if isinstance(given, Points) or _is_cloud(given):
+        return _given_cloud(given, build, V)
+    g = given_arrays(given, colors=False)
+    v, t = validate_arrays(g.vertices, g.triangles, source=g.source, copy=False,
+                           index_dtype=np.int32)
+    tag = "" if g.source == "<array>" else f"{g.source}: "
+    _check_extent(v, tag)
+    if V is not None:
+        V = _user_potential(V, v.shape[0])
+    op = given_mesh_operator(v, t, V, operator=build.operator, bandwidth=build.bandwidth,
+                             backend=build.backend)
+    if op.degenerate == len(t):
+        raise InvalidMeshError(f"{tag}no triangle has three distinct vertices")
+    if op.repeated:
+        raise InvalidMeshError(f"{tag}{op.repeated} triangles repeat the vertices of another: each "
+                               "would count twice in the operator; pass repair=True to drop them "
+                               "(as describe does: the operator of the repaired mesh and its "
+                               "vertex map come back)")
+    # a cut (a texture seam) is two rims of vertices at the same positions, on the boundary
+    dups = count_duplicate_points(v[op.boundary])
+    if dups:
+        warnings.warn(f"{tag}{dups} boundary vertices repeat the position of another: the surface "
+                      "is cut there (a texture seam?) and the operator keeps the two sides "
+                      "apart, as the triangles give them (as igl.cotmatrix does); repair=True "
+                      "merges them as describe does", InputWarning, stacklevel=4)
+    return _Operator(op.S, op.mass, v.shape[0])
+
+
+def _check_extent(v, tag) -> None:
+    """Refuse coordinates whose squared lengths would under- or overflow (the repairs rescale
+    them)."""
+    lo, hi = SCALE_LIMITS
+    flat = v.reshape(-1)          # one strided pass per axis (an axis-0 reduction is slower)
+    size = max(float(flat[j::3].max() / 2 - flat[j::3].min() / 2) * 2 for j in range(3))
+    if size != 0 and not lo <= size <= hi:
+        raise InvalidMeshError(f"{tag}the mesh's extent {size:.3g} lies outside [{lo:g}, {hi:g}]: "
+                               "its areas and squared lengths do not fit a float64; rescale it, "
+                               "or pass repair=True (which rescales it, as describe does)")
+
+
+def _is_cloud(obj) -> bool:
+    return (isinstance(obj, InputRecord) and obj.kind == "cloud") or \
+        (not isinstance(obj, InputRecord) and is_point_cloud(obj))
+
+
+def _given_cloud(given, build: BuildOptions, V=None) -> _Operator:
+    """A point cloud's operator over every point given: repeated points have no operator of
+    their own, so they are refused (``repair=True`` merges them)."""
+    source, neighbors, normals = given, None, "auto"
+    if isinstance(given, Points):
+        source, neighbors, normals = given.cloud, given.neighbors, given.normals
+    neighbors, normals = cloud_options(build.operator, neighbors, normals)
+    record = read_input(source, neighbors=neighbors, kind="cloud", warn=False,
+                        min_vertices=build.min_vertices)
+    if record.n != record.n_input_vertices:
+        raise InvalidMeshError(f"{record.source}: {record.n_input_vertices - record.n} points "
+                               "repeat another point: a cloud's operator needs distinct points; "
+                               "pass repair=True to merge them (the operator and the vertex map "
+                               "come back)")
+    disc = point_discretization(record, neighbors=neighbors, normals=normals,
+                                min_vertices=build.min_vertices, keep_largest=False,
+                                min_component=0.0, **build.building())
+    if V is not None:
+        V = _user_potential(V, disc.n)
+    S, _ = _matrices(_Operator(disc.stiffness, disc.mass, disc.n), V)
+    return _Operator(S, disc.mass, disc.n)
+
+
+def _user_potential(V, n: int) -> np.ndarray:
+    """The caller's ``V``: ``n`` finite numbers."""
+    try:
+        V = np.asarray(V, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"V must be an (n,) array of float, got {type(V).__name__}") from None
+    if V.shape != (n,):
+        raise ValueError(f"V must hold one value per input vertex, {n}, got shape {V.shape}")
+    if not np.all(np.isfinite(V)):
+        raise ValueError(f"V has {int(np.sum(~np.isfinite(V)))} NaN or infinite values")
+    return V
+
+
+def laplacian(mesh, triangles=None, *extra, repair: bool = False, backend: str = _D["backend"],
               operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
               min_component: float = _D["min_component"]):
-    """``(K, M)``: the stiffness and lumped mass :func:`describe` builds (its default
-    cotangent operator: ``K phi = lambda M phi`` has the Laplace-Beltrami eigenvalues, in
-    ``1 / length^2``).
+    """``(K, M)``: the cotangent stiffness and lumped mass over the vertices given (as
+    ``igl.cotmatrix`` / ``robust_laplacian.mesh_laplacian``), or, with ``repair=True``, those
+    :func:`describe` builds on the repaired input, with its vertex map.
+
+    ``K phi = lambda M phi`` has the Laplace-Beltrami eigenvalues, in ``1 / length^2``.
 
     Parameters
     ----------
-    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor), path, InputRecord, or (n, 3) vertices
-        Any input of :func:`describe`; with ``triangles``, the vertices.
+    mesh : open3d.geometry.TriangleMesh or PointCloud (legacy or tensor), path, InputRecord, (n, 3) vertices or (n, 3) points
+        Any input of :func:`describe`; with ``triangles``, the vertices; an ``(n, 3)`` array
+        without ``triangles`` is a point cloud (as robust-laplacian's
+        ``point_cloud_laplacian``: describe's cloud operator).
     triangles : (m, 3) array_like of int, optional
         With vertices as ``mesh``.
-    backend, operator, keep_largest, min_component
+    repair : bool
+        False (default): the operator of the input as given, ``n x n`` for its ``n`` vertices
+        (``K @ vertices`` works). The input is checked, not repaired: indices outside
+        ``[0, n)``, NaN or infinite coordinates and a repeated triangle are errors (a repeated
+        triangle would count twice); a vertex of no triangle gets a zero row, column and mass
+        (as igl gives; drop it before an eigen-solve, e.g. with ``repair=True``); a triangle
+        with a repeated index or zero area adds nothing; vertices at one position stay apart
+        (the surface is cut there) with an :class:`~o3d_schrodinger.errors.InputWarning`. A
+        point cloud with repeated points is an error. True: :func:`describe`'s repairs
+        (:func:`~o3d_schrodinger.io.mesh.check_mesh`: duplicates merged, degenerate and repeated
+        triangles and unreferenced vertices dropped, fragments under ``min_component`` of the
+        area dropped), and ``(K, M, vertex_map)`` comes back.
+    backend, operator
         As for :func:`describe` (``operator="belkin"`` gives Belkin's pointwise operator and
-        ``M`` the identity's diagonal).
+        ``M`` the identity).
+    keep_largest, min_component
+        Repairs, with ``repair=True``: as for :func:`describe` (``min_component`` defaults to
+        :data:`~o3d_schrodinger.io.mesh.MIN_COMPONENT`, 5 % of the area, as in
+        :func:`describe` and :func:`~o3d_schrodinger.as_mesh`). Without a repair
+        ``keep_largest=True`` or another ``min_component`` is an error.
 
     Returns
     -------
     K : (n, n) scipy.sparse.csr_matrix
-        Symmetric positive semi-definite.
+        Symmetric positive semi-definite, rows summing to zero.
     M : (n, n) scipy.sparse.csr_matrix
-        Diagonal, the lumped mass (``M.diagonal()``). ``n`` counts the vertices after
-        :func:`describe`'s checks and repairs (the same vertices as ``describe(...).mesh``).
+        Diagonal, the lumped mass (``M.diagonal()``: each vertex's area).
+    vertex_map : (n,) int64
+        With ``repair=True`` only: the input index of each of the ``n`` kept vertices (the
+        first of merged duplicates), as ``describe(...).mesh.vertex_map``; ``K @
+        vertices[vertex_map]`` works.
 
     Raises
     ------
+    InvalidMeshError
+        Bad indices, NaN/inf coordinates, repeated triangles (without ``repair``), ...
     TypeError
         A bandwidth passed as a third argument (Belkin's operator is :func:`belkin_laplacian`).
 
     Examples
     --------
     >>> import numpy as np
-    >>> v = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+    >>> v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
     >>> K, M = laplacian(v, [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], backend="numpy")
     >>> bool(abs(K.sum()) < 1e-12), round(float(M.diagonal().sum()), 6)   # zero row sums; area
     (True, 2.366025)
+    >>> (K @ v).shape
+    (4, 3)
     """
     options = resolve_options(backend=backend, operator=operator, keep_largest=keep_largest,
                               min_component=min_component, potential="none")
+    _check_repair_options(repair, keep_largest, min_component)
     build = dataclasses.replace(options.build_options(), min_vertices=3)
-    disc = discretize(_operator_input(mesh, triangles, None, extra), build)
-    mass = disc.mass if disc.mass is not None else np.ones(disc.n)
-    return sp.csr_matrix(disc.stiffness), sp.diags(np.asarray(mass, dtype=np.float64),
-                                                   format="csr")
+    given = _operator_input(mesh, triangles, None, extra)
+    if repair:
+        op = _repaired_operator(given, build)
+        return (*_matrices(op), op.vertex_map)
+    return _matrices(_given_operator(given, build))
 
 
-def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
+def schrodinger_operator(mesh, triangles=None, colors=None, *extra, V=None, repair: bool = False,
                          potential: str = _D["potential"], alpha0: float = _D["alpha0"],
                          beta0: float = _D["beta0"], smoothing: float = _D["smoothing"],
                          texture_scale: float = _D["texture_scale"], backend: str = _D["backend"],
                          operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
                          min_component: float = _D["min_component"]):
     """``(S, M)`` with ``S = K + M diag(V)``: the operator whose lowest eigenpairs
-    :func:`describe` computes (``S phi = lambda M phi``), ``V`` the texture potential as
-    :func:`describe` makes it.
+    :func:`describe` computes (``S phi = lambda M phi``), over the vertices given (or, with
+    ``repair=True``, over the repaired input's, with its vertex map), with the caller's ``V``
+    or the texture potential as :func:`describe` makes it.
 
     Parameters
     ----------
     mesh, triangles
         As for :func:`laplacian`.
     colors : (n, 3) array_like of float in [0, 1], optional
-        With vertices and triangles: the vertex colours.
+        With vertices (and triangles): the vertex colours.
+    V : (n,) array_like of float, optional
+        The potential, one value per input vertex (``S = K + M diag(V)``; the texture options
+        are then not used). Omitted: the texture potential of ``potential``, ``alpha0``,
+        ``beta0``, ``smoothing`` and ``texture_scale``, computed as :func:`describe` does on
+        the repaired input and, without ``repair``, given to each input vertex from its kept
+        vertex (0 on vertices a repair would drop).
+    repair : bool
+        As for :func:`laplacian`. With ``repair=True`` a given ``V`` is averaged over the input
+        vertices merged into one.
     potential, alpha0, beta0, smoothing, texture_scale, backend, operator, keep_largest, min_component
-        As for :func:`describe`.
+        As for :func:`describe` (the repairs as for :func:`laplacian`).
 
     Returns
     -------
     S : (n, n) scipy.sparse.csr_matrix
     M : (n, n) scipy.sparse.csr_matrix
         Diagonal lumped mass (the identity for ``operator="belkin"``).
+    vertex_map : (n,) int64
+        With ``repair=True`` only, as for :func:`laplacian`.
 
     Raises
     ------
@@ -464,12 +657,21 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
                               smoothing=smoothing, texture_scale=texture_scale, backend=backend,
                               operator=operator, keep_largest=keep_largest,
                               min_component=min_component)
-    build = dataclasses.replace(options.build_options(), min_vertices=3)
-    disc = discretize(_operator_input(mesh, triangles, colors, extra), build)
-    V = texture_potential(disc, options).potential
-    mass = np.asarray(disc.mass if disc.mass is not None else np.ones(disc.n), dtype=np.float64)
-    S = sp.csr_matrix(disc.stiffness) + sp.diags(mass * V, format="csr")
-    return S.tocsr(), sp.diags(mass, format="csr")
+    _check_repair_options(repair, keep_largest, min_component)
+    given = _operator_input(mesh, triangles, colors, extra)
+    build = dataclasses.replace(options.build_options(), min_vertices=3,
+                                need_colors=options.build_options().need_colors and V is None)
+    if repair:
+        op = _repaired_operator(given, build)
+        if V is None:
+            V = texture_potential(op.disc, options).potential
+        else:
+            V = op.disc.data.to_kept(_user_potential(V, op.disc.data.n_input_vertices))
+        return (*_matrices(op, V), op.vertex_map)
+    if V is None and potential_entry(options.potential).needs_colors:
+        repaired = discretize(given, build)
+        V = repaired.data.to_input(texture_potential(repaired, options).potential, fill=0.0)
+    return _matrices(_given_operator(given, build, V))
 
 
 #: Block-column solves an eigen-solve takes per wanted pair, for its ETA (the largest count
@@ -579,7 +781,7 @@ def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
 
     with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
                         f"({factor_choice('auto', n)} factorisation)"):
-        vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads,
+        vals, vecs = eigenpairs(S, k, mass, shift=shift, threads=options.threads,
                                 factors=factors, progress=report)
         task.close()
     lap("eigen")

@@ -190,18 +190,18 @@ def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(factor):
     """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
     vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
     auto takes above 250k), against scipy's eigsh to 1e-8 relative."""
-    from o3d_schrodinger.discretization.operators import cotangent_laplacian
+    from o3d_schrodinger.discretization.operators import cotangent_assembly
     from o3d_schrodinger.spectral.spectrum import eigenpairs
 
     if factor == "cvxopt":
         require_module("cvxopt", "cvxopt is not installed")
     mesh = subdivided_scan(2)
-    K, mass = cotangent_laplacian(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
-                                  backend="numpy")
+    K, mass = cotangent_assembly(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
+                                 backend="numpy")
     assert K.shape[0] == 131072
     ref = np.sort(sla.eigsh(K.tocsc(), k=100, M=sp.diags(mass, format="csc"), sigma=-1e-8,
                             which="LM")[0])
-    vals, _ = eigenpairs(K, 100, mass=mass, factor=factor, threads=2)
+    vals, _ = eigenpairs(K, 100, mass, factor=factor, threads=2)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)
     assert abs(vals[0]) < 1e-8 * ref[-1]
 

@@ -4,7 +4,8 @@
 every input becomes; ``triangle_mesh`` and ``pointcloud`` build it; ``cotangent`` (stiffness and
 lumped mass) and ``belkin`` (the paper's Gaussian one-ring operator and its bandwidth rule) are
 the operators, ``gradient`` the texture gradient, ``potentials`` the table of potentials,
-``measures`` areas, edges and the diffusivity; ``assembly`` and ``topology`` assemble the
+``measures`` areas, edges and the diffusivity, ``mass`` the lumped mass as the API hands it over;
+``assembly`` and ``topology`` assemble the
 matrices (the NumPy twin), ``opencl`` runs the kernels of ``kernels/``, and ``operators`` is
 their public surface.
 """

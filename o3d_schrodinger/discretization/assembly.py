@@ -7,7 +7,7 @@ import numpy as np
 
 from o3d_schrodinger.discretization.topology import Topology, build_topology
 
-__all__ = ["prepare_arrays", "segment_sums", "device_buffers", "topology_buffers",
+__all__ = ["prepare_arrays", "segment_sums", "device_buffers", "topology_buffers", "TopologyBuffers",
            "output_buffer", "read_back"]
 
 
@@ -101,8 +101,37 @@ def device_buffers(ctx, *, in_place=False, **arrays):
     return {k: cl.Buffer(ctx, flags, hostbuf=a) for k, a in arrays.items()}
 
 
+#: The device buffers of a topology, by name: the table each is made of.
+_TABLES = {"t": "triangles", "indptr": "indptr", "indices": "indices", "eptr": "entry_ptr",
+           "etri": "entry_tris", "ecorner": "entry_corner", "vt_ptr": "vt_ptr",
+           "vt_tri": "vt_tri", "diag_pos": "diag_pos", "pairs": "entry_pairs"}
+
+
+class TopologyBuffers(dict):
+    """Device copies of a topology's tables, each made the first time a kernel asks for it
+    (``buffers["indptr"]``): a kernel that reads the pairs never makes the lists."""
+
+    def __init__(self, ctx, topo: Topology, triangles=None):
+        super().__init__()
+        self.ctx, self.topo, self.triangles = ctx, topo, triangles
+
+    def __missing__(self, key):
+        if key not in _TABLES:
+            raise KeyError(key)
+        host = getattr(self.topo, _TABLES[key])
+        if key == "t" and host is None:
+            host = self.triangles
+        if host is None:
+            raise KeyError(f"the topology has no {_TABLES[key]}")
+        dtype = np.int64 if key == "diag_pos" else np.int32
+        buf = device_buffers(self.ctx, **{key: np.ascontiguousarray(host, dtype=dtype)})[key]
+        self[key] = buf
+        return buf
+
+
 def topology_buffers(ctx, topo: Topology, triangles):
-    """Device copies of the (read-only) topology tables, made once per topology and context.
+    """Device copies of the (read-only) topology tables, made once per topology and context
+    (each when first asked for, :class:`TopologyBuffers`).
 
     Parameters
     ----------
@@ -113,18 +142,17 @@ def topology_buffers(ctx, topo: Topology, triangles):
 
     Returns
     -------
-    dict of str to pyopencl.Buffer
+    TopologyBuffers
+        A dict of str to pyopencl.Buffer: ``t``, ``indptr``, ``indices``, ``eptr``, ``etri``,
+        ``ecorner``, ``vt_ptr``, ``vt_tri``, ``diag_pos``, ``pairs``.
     """
     cache = topo.device.get(id(ctx))
     if cache is None or cache[0] is not ctx:
-        tri = topo.triangles if topo.triangles is not None else triangles
-        bufs = device_buffers(ctx, t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
-                        indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
-                        ecorner=topo.entry_corner, vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri,
-                        diag_pos=np.ascontiguousarray(topo.diag_pos, dtype=np.int64))
-        if topo.entry_pairs is not None:
-            bufs.update(device_buffers(ctx, pairs=topo.entry_pairs))
         topo.device.clear()  # one context at a time (opencl.reset() makes a new one)
+        cache = topo.device[id(ctx)] = (ctx, TopologyBuffers(ctx, topo, triangles))
+    elif not isinstance(cache[1], TopologyBuffers):   # buffers the builder left: kept
+        bufs = TopologyBuffers(ctx, topo, triangles)
+        bufs.update(cache[1])
         cache = topo.device[id(ctx)] = (ctx, bufs)
     return cache[1]
 

@@ -17,16 +17,20 @@ M. Reuter, F.-E. Wolter, N. Peinecke, "Laplace-Beltrami spectra as Shape-DNA", C
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
 from o3d_schrodinger.discretization.assembly import (output_buffer, prepare_arrays, read_back,
                                                      segment_sums, device_buffers,
                                                      topology_buffers)
+from o3d_schrodinger.discretization.mass import mass_matrix
 from o3d_schrodinger.discretization.opencl import get_context, launch, resolve_backend
-from o3d_schrodinger.discretization.topology import Topology
+from o3d_schrodinger.discretization.topology import MAX_CORNERS, ROW_GROUP, Topology
 
-__all__ = ["cotangent_operator", "cotangent_laplacian", "DEGENERATE"]
+__all__ = ["cotangent_assembly", "cotangent_operator", "cotangent_laplacian", "cotangent_direct",
+           "DirectRows", "DEGENERATE"]
 
 
 #: A triangle with ``2 A <= DEGENERATE * (longest edge)^2`` (an angle below ~1e-12 rad) adds
@@ -85,11 +89,136 @@ def _cotangent_data_opencl(vertices, triangles, topo: Topology, potential):
     mass, mass_out = output_buffer(ctx, n)
     launch("cotangent", "triangle_cotangents", queue, ((m + 3) // 4 + 1,), None, b["v"], tb["t"],
            np.int32(m), np.float64(DEGENERATE), half, areas)
-    paired = "pairs" in tb  # no edge with more than two triangles: the branch-free rows
+    # no edge with more than two triangles: the branch-free rows read the pairs, not the lists
+    paired = topo.entry_pairs is not None
+    pairs, eptr, ecorner = ((tb["pairs"],) * 3 if paired
+                            else (tb["eptr"], tb["eptr"], tb["ecorner"]))   # unread stand-ins
     launch("cotangent", "cotangent_rows", queue, (n,), None, half, areas, tb["indptr"],
-           tb["diag_pos"], np.int32(paired), tb["pairs"] if paired else tb["eptr"], tb["eptr"],
-           tb["ecorner"], tb["vt_ptr"], tb["vt_tri"], b["pot"], np.int32(n), out, mass_out)
+           tb["diag_pos"], np.int32(paired), pairs, eptr, ecorner, tb["vt_ptr"], tb["vt_tri"],
+           b["pot"], np.int32(n), out, mass_out)
     return read_back(queue, data, out, topo.nnz), read_back(queue, mass, mass_out, n)
+
+
+@dataclass(frozen=True, eq=False)
+class DirectRows:
+    """The cotangent operator of :func:`cotangent_direct`, with what its kernels found.
+
+    Attributes
+    ----------
+    S : (n, n) scipy.sparse.csr_matrix
+    mass : (n,) float64
+    boundary : (n,) bool
+        The vertices of an edge of one triangle.
+    repeated : int
+        Triangles on the vertex set of an earlier one.
+    """
+
+    S: sp.csr_matrix
+    mass: np.ndarray
+    boundary: np.ndarray
+    repeated: int
+
+
+def cotangent_direct(vertices, triangles, potential=None) -> DirectRows | None:
+    """``S = K + M diag(V)`` and the mass straight from the triangles, on the OpenCL device,
+    without the :class:`~o3d_schrodinger.discretization.topology.Topology` tables
+    (``kernels/direct.cl``: one pass over the triangles that hands each vertex its corners, the
+    half-cotangents and the areas, then two passes per row that read them in order); the rows
+    sum the same terms in the same order as ``cotangent_rows``: the same bits as
+    :func:`cotangent_assembly` and its NumPy twin. For an operator that is all the caller wants
+    (``o3s.laplacian``); describe's later stages need the tables.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        Checked.
+    triangles : (m, 3) int32
+        Checked indices in ``[0, n)``.
+    potential : (n,) array_like of float, optional
+
+    Returns
+    -------
+    DirectRows or None
+        None where the device cannot build the rows (a triangle with a repeated index, more
+        than :data:`~o3d_schrodinger.discretization.topology.MAX_CORNERS` triangles at a
+        vertex, no triangle): :func:`cotangent_assembly` then does.
+    """
+    import pyopencl as cl
+
+    n, m = len(vertices), len(triangles)
+    tri = np.ascontiguousarray(triangles, dtype=np.int32)
+    counts = np.bincount(tri.reshape(-1), minlength=n) if m else None
+    if counts is None or counts.max() > MAX_CORNERS or 6 * m + n >= 2 ** 31 - 1:
+        return None
+    ctx, queue = get_context()
+    mf = cl.mem_flags
+    vt_ptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(counts, out=vt_ptr[1:])
+    pot = np.zeros(n) if potential is None else np.ascontiguousarray(potential, dtype=np.float64)
+    row_len, flags = np.empty(n, dtype=np.int32), np.zeros(2, dtype=np.int32)
+    b = device_buffers(ctx, in_place=True, v=np.ascontiguousarray(vertices, np.float64), t=tri,
+                       vt_ptr=vt_ptr, pot=pot)
+    b.update({key: cl.Buffer(ctx, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=host)
+              for key, host in (("row_len", row_len), ("flags", flags))})
+    b["items"] = cl.Buffer(ctx, mf.READ_WRITE, size=16 * 3 * m)
+    b["weights"] = cl.Buffer(ctx, mf.READ_WRITE, size=16 * 3 * m)
+    b["areas"] = cl.Buffer(ctx, mf.READ_WRITE, size=8 * m)
+    cursor = cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=np.zeros(n, np.int32))
+    launch("direct", "direct_corners", queue, (m,), None, b["v"], b["t"], np.int32(m),
+           np.float64(DEGENERATE), b["vt_ptr"], cursor, b["items"], b["weights"], b["areas"])
+    rows = (-(-n // ROW_GROUP) * ROW_GROUP,)   # whole groups of ROW_GROUP rows
+    launch("direct", "direct_lengths", queue, rows, (ROW_GROUP,), b["vt_ptr"], np.int32(n),
+           b["items"], b["row_len"], b["flags"])
+    cl.enqueue_copy(queue, flags, b["flags"])
+    if flags[0] & 1:     # a triangle with a repeated index: the tables' assembly handles it
+        return None
+    cl.enqueue_copy(queue, row_len, b["row_len"])
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(row_len, out=indptr[1:])
+    nnz = int(indptr[-1])
+    out = {"indices": np.empty(nnz, dtype=np.int32), "data": np.empty(nnz),
+           "mass": np.empty(n), "boundary": np.empty(n, dtype=np.int8)}
+    b.update({key: cl.Buffer(ctx, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=host)
+              for key, host in out.items()})
+    b.update(device_buffers(ctx, in_place=True, indptr=indptr))
+    launch("direct", "direct_rows", queue, rows, (ROW_GROUP,), b["vt_ptr"], b["items"],
+           b["weights"], b["areas"], b["indptr"], np.int32(n), b["pot"], b["indices"], b["data"], b["mass"],
+           b["boundary"], b["flags"])
+    for key, host in (*out.items(), ("flags", flags)):
+        cl.enqueue_copy(queue, host, b[key])   # synchronises USE_HOST_PTR memory with the host
+    S = sp.csr_matrix((out["data"], out["indices"], indptr), shape=(n, n))
+    return DirectRows(S, out["mass"], out["boundary"].view(bool), int(flags[1]) // 6)
+
+
+def cotangent_assembly(vertices, triangles, potential=None, *, backend="auto",
+                       topology: Topology | None = None):
+    """``S = K + M diag(V)`` and the vertex areas (the lumped mass's diagonal), as the layers
+    below the public API keep them; :func:`cotangent_operator` gives ``M`` as a matrix.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    potential : (n,) array_like of float, optional
+        ``V >= 0`` per vertex (zero when omitted).
+    backend : {"auto", "opencl", "numpy"}
+    topology : Topology, optional
+        The CSR pattern, when the caller has built it from checked arrays.
+
+    Returns
+    -------
+    S : (n, n) scipy.sparse.csr_matrix
+        As :func:`cotangent_operator`.
+    areas : (n,) float64
+        ``M_ii = sum_{tau ∋ i} A(tau) / 3``: the area each vertex stands for.
+    """
+    v, t, topo = prepare_arrays(vertices, triangles, topology)
+    pot = np.zeros(len(v)) if potential is None else np.ascontiguousarray(potential, dtype=np.float64)
+    which = resolve_backend(backend)
+    fn = _cotangent_data_opencl if which == "opencl" else _cotangent_data_numpy
+    data, mass = fn(v, t, topo, pot)  # fresh host arrays: no copies
+    S = sp.csr_matrix((data, topo.indices, topo.indptr), shape=(topo.n, topo.n))
+    return S, mass
 
 
 def cotangent_operator(vertices, triangles, potential=None, *, backend="auto",
@@ -111,8 +240,9 @@ def cotangent_operator(vertices, triangles, potential=None, *, backend="auto",
     S : (n, n) scipy.sparse.csr_matrix
         ``K_ij = -sum_{tau ∋ i,j} cot(angle opposite ij) / 2`` (``j != i``), ``K_ii = -sum_j K_ij``,
         plus ``M_ii V_i`` on the diagonal. Symmetric; rows of ``K`` sum to zero.
-    mass : (n,) float64
-        ``M_ii = sum_{tau ∋ i} A(tau) / 3`` (barycentric lumping); sums to the surface area.
+    M : (n, n) scipy.sparse.csr_matrix
+        Diagonal, ``M_ii = sum_{tau ∋ i} A(tau) / 3`` (barycentric lumping); sums to the
+        surface area. A vertex of no triangle has a zero row in ``S`` and a zero mass.
 
     Notes
     -----
@@ -122,23 +252,19 @@ def cotangent_operator(vertices, triangles, potential=None, *, backend="auto",
     Examples
     --------
     >>> import numpy as np
-    >>> S, mass = cotangent_operator([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], backend="numpy")
+    >>> S, M = cotangent_operator([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], backend="numpy")
     >>> S.toarray().round(3).tolist()
     [[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]]
-    >>> mass.round(4).tolist()
+    >>> M.diagonal().round(4).tolist()
     [0.1667, 0.1667, 0.1667]
     """
-    v, t, topo = prepare_arrays(vertices, triangles, topology)
-    pot = np.zeros(len(v)) if potential is None else np.ascontiguousarray(potential, dtype=np.float64)
-    which = resolve_backend(backend)
-    fn = _cotangent_data_opencl if which == "opencl" else _cotangent_data_numpy
-    data, mass = fn(v, t, topo, pot)  # fresh host arrays: no copies
-    S = sp.csr_matrix((data, topo.indices, topo.indptr), shape=(topo.n, topo.n))
-    return S, mass
+    S, areas = cotangent_assembly(vertices, triangles, potential, backend=backend,
+                                  topology=topology)
+    return S, mass_matrix(areas)
 
 
 def cotangent_laplacian(vertices, triangles, *, backend="auto", topology=None):
-    """The stiffness ``K`` (``S`` with ``V = 0``) and the lumped mass, see
+    """The stiffness ``K`` (``S`` with ``V = 0``) and the lumped mass ``M``, see
     :func:`cotangent_operator`.
 
     Parameters
@@ -153,8 +279,8 @@ def cotangent_laplacian(vertices, triangles, *, backend="auto", topology=None):
     -------
     K : (n, n) scipy.sparse.csr_matrix
         The cotangent stiffness; symmetric, rows sum to zero.
-    mass : (n,) float64
-        The lumped (barycentric) mass; sums to the surface area.
+    M : (n, n) scipy.sparse.csr_matrix
+        The lumped (barycentric) mass, diagonal; sums to the surface area.
 
     Raises
     ------

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from o3d_schrodinger.discretization.mass import mass_diagonal
+
 __all__ = ["edge_lengths", "triangle_areas", "diffusivity", "natural_scale"]
 
 
@@ -78,8 +80,9 @@ def diffusivity(L: sp.spmatrix, vertices: np.ndarray, mass=None) -> float:
         The operator (its potential-free part).
     vertices : (n, 3) array_like of float
         The coordinates (centred here before use).
-    mass : (n,) array_like of float, optional
-        The lumped mass of a weak-form operator; omitted for a pointwise operator.
+    mass : (n, n) diagonal sparse matrix or (n,) array_like of float, optional
+        The lumped mass of a weak-form operator (the matrix or its diagonal); omitted for a
+        pointwise operator.
 
     Returns
     -------
@@ -90,7 +93,9 @@ def diffusivity(L: sp.spmatrix, vertices: np.ndarray, mass=None) -> float:
     energy = float(np.einsum("ij,ij->", x, L @ x))
     if mass is None:
         return energy / (2.0 * x.shape[0])
-    return energy / (2.0 * float(np.sum(mass)))
+    vector = isinstance(mass, np.ndarray) and mass.ndim == 1   # the layers' own form
+    m = mass if vector else mass_diagonal(mass, x.shape[0])
+    return energy / (2.0 * float(np.sum(m)))
 
 
 def natural_scale(L: sp.spmatrix, vertices, triangles) -> float:

@@ -89,7 +89,7 @@ def kernel_dir() -> Path:
 
 
 #: Every kernel file of the project (stems); a device is used only when all of them build on it.
-KERNEL_FILES = ("cotangent", "gradient", "laplacian", "ldl")
+KERNEL_FILES = ("cotangent", "direct", "gradient", "laplacian", "ldl", "topology")
 
 
 def kernel_files() -> tuple[str, ...]:

@@ -18,8 +18,9 @@ from __future__ import annotations
 from o3d_schrodinger.discretization.assembly import segment_sums
 from o3d_schrodinger.discretization.belkin import (BANDWIDTH_RULES, MAX_EXPONENT, bandwidth,
                                                    laplacian, portable_exp, schrodinger_operator)
-from o3d_schrodinger.discretization.cotangent import (DEGENERATE, cotangent_laplacian,
-                                                      cotangent_operator)
+from o3d_schrodinger.discretization.cotangent import (DEGENERATE, cotangent_assembly,
+                                                      cotangent_laplacian, cotangent_operator)
+from o3d_schrodinger.discretization.mass import mass_diagonal, mass_matrix
 from o3d_schrodinger.discretization.gradient import vertex_gradient_norm
 from o3d_schrodinger.discretization.measures import (diffusivity, edge_lengths, natural_scale,
                                                      triangle_areas)
@@ -28,7 +29,8 @@ from o3d_schrodinger.discretization.potentials import POTENTIALS, potential
 __all__ = [
     "POTENTIALS", "OPERATORS", "BANDWIDTH_RULES", "MAX_EXPONENT", "DEGENERATE", "edge_lengths",
     "bandwidth", "triangle_areas", "portable_exp", "segment_sums", "laplacian",
-    "schrodinger_operator", "cotangent_operator", "cotangent_laplacian", "vertex_gradient_norm",
+    "schrodinger_operator", "cotangent_assembly", "cotangent_operator", "cotangent_laplacian",
+    "mass_matrix", "mass_diagonal", "vertex_gradient_norm",
     "potential", "diffusivity", "natural_scale",
 ]
 

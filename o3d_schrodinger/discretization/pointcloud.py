@@ -52,7 +52,7 @@ from o3d_schrodinger.errors import DisconnectedOperatorWarning, InvalidMeshError
 from o3d_schrodinger.io.mesh import MIN_COMPONENT, components_to_keep
 from o3d_schrodinger.io.meshfile import native_output_captured
 from o3d_schrodinger.discretization.opencl import resolve_backend
-from o3d_schrodinger.discretization.operators import OPERATORS, cotangent_laplacian
+from o3d_schrodinger.discretization.operators import OPERATORS, cotangent_assembly
 from o3d_schrodinger.discretization.topology import build_topology
 from o3d_schrodinger.discretization.triangle_mesh import TriangleGradient
 
@@ -378,8 +378,8 @@ def cloud_operator(points, *, neighbors: int = NEIGHBORS, backend="auto", knn=No
     else:
         tri = local_triangulation(points, neighbors=neighbors, knn=knn)
     topo = build_topology(tri, len(points))
-    K, mass = cotangent_laplacian(np.asarray(points, dtype=np.float64), tri, backend=backend,
-                                  topology=topo)
+    K, mass = cotangent_assembly(np.asarray(points, dtype=np.float64), tri, backend=backend,
+                                 topology=topo)
     return K / 3.0, mass / 3.0, tri, topo
 
 

@@ -21,13 +21,15 @@ from o3d_schrodinger.discretization.base import (Discretization, bandwidth_rule_
 from o3d_schrodinger.discretization.belkin import gaussian_bandwidth
 from o3d_schrodinger.io.mesh import MIN_COMPONENT
 from o3d_schrodinger.discretization.opencl import resolve_backend
-from o3d_schrodinger.discretization.operators import (OPERATORS, cotangent_laplacian,
+from o3d_schrodinger.discretization.cotangent import cotangent_direct
+from o3d_schrodinger.discretization.operators import (OPERATORS, cotangent_assembly,
                                                       edge_lengths, laplacian, triangle_areas,
                                                       vertex_gradient_norm)
-from o3d_schrodinger.discretization.topology import Topology, build_topology
+from o3d_schrodinger.discretization.belkin import schrodinger_operator as belkin_operator
+from o3d_schrodinger.discretization.topology import Topology, build_topology, repeated_triangles
 
-__all__ = ["mesh_discretization", "triangle_operator", "lumped_areas", "numerical_components",
-           "TriangleGradient"]
+__all__ = ["mesh_discretization", "triangle_operator", "given_mesh_operator", "GivenOperator",
+           "lumped_areas", "numerical_components", "TriangleGradient"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +91,7 @@ def mesh_discretization(record, *, operator: str = "cotangent", bandwidth="robus
     md = require_record(record, "mesh", "mesh_discretization")
     which = resolve_backend(backend)
     v, tri = md.vertices, md.triangles
-    topo = build_topology(tri, md.n)
+    topo = build_topology(tri, md.n, backend=which)
     lengths = edge_lengths(v, tri, topo)
     h = float(np.median(lengths))
     area = float(triangle_areas(v, tri).sum())
@@ -106,6 +108,95 @@ def mesh_discretization(record, *, operator: str = "cotangent", bandwidth="robus
         bandwidth_rule=bandwidth_rule_name(bandwidth) if operator == "belkin" else None,
         n_triangles=int(len(tri)),
         record={"min_component": float(min_component), "defects": dict(md.defects or {})})
+
+
+@dataclass(frozen=True, eq=False)
+class GivenOperator:
+    """The operator of a triangulation as given (:func:`given_mesh_operator`).
+
+    Attributes
+    ----------
+    S : (n, n) scipy.sparse.csr_matrix
+        ``K + M diag(V)`` (cotangent) or ``-Delta_s + diag(V)`` (Belkin's), over every vertex.
+    mass : (n,) float64, or None
+        The lumped mass's diagonal (zero at a vertex of no triangle); None for Belkin's
+        (pointwise) operator.
+    boundary : (n,) bool
+        The vertices of an edge of one triangle.
+    degenerate : int
+        Triangles with a repeated index, which add nothing and are left out of the pattern.
+    repeated : int
+        Triangles on the vertex set of an earlier one (each adds its terms again).
+    bandwidth : float, or None
+        Belkin's ``s``.
+    """
+
+    S: sp.csr_matrix
+    mass: np.ndarray | None
+    boundary: np.ndarray
+    degenerate: int
+    repeated: int
+    bandwidth: float | None = None
+
+
+def given_mesh_operator(vertices, triangles, potential=None, *, operator: str = "cotangent",
+                        bandwidth="robust", backend: str = "auto") -> GivenOperator:
+    """The operator of checked arrays over every vertex given, with no repair.
+
+    The finite-element assembly of the triangles as they are: a vertex of no triangle keeps a
+    zero row, column and mass; a triangle with a repeated index or zero area adds nothing (it
+    is left out of the sparsity pattern); vertices at one position stay apart (the surface is
+    cut there); a repeated triangle adds its terms twice (counted in ``repeated``, for the
+    caller to refuse). The cotangent operator on the OpenCL device is built straight from the
+    triangles (:func:`~o3d_schrodinger.discretization.cotangent.cotangent_direct`); otherwise
+    from the topology's tables; the same bits either way.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        Checked (:func:`~o3d_schrodinger.io.checks.validate_arrays`).
+    triangles : (m, 3) int32
+        Checked indices in ``[0, n)``.
+    potential : (n,) array_like of float, optional
+        ``V`` (zero when omitted).
+    operator : {"cotangent", "belkin"}
+    bandwidth : {"robust", "paper"} or float
+        Of ``"belkin"``.
+    backend : {"auto", "opencl", "numpy"}
+        Of the topology and the operator.
+
+    Returns
+    -------
+    GivenOperator
+    """
+    if operator not in OPERATORS:
+        raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
+    v, t, n = vertices, triangles, vertices.shape[0]
+    which = resolve_backend(backend)
+    if operator == "cotangent" and which == "opencl":
+        direct = cotangent_direct(v, t, potential)   # None for a repeated index, a huge fan
+        if direct is not None:
+            return GivenOperator(direct.S, direct.mass, direct.boundary, 0, direct.repeated)
+    same = (t[:, 0] == t[:, 1]) | (t[:, 1] == t[:, 2]) | (t[:, 0] == t[:, 2])
+    degenerate = int(np.count_nonzero(same))
+    if degenerate:
+        t = t[~same]
+    topo = build_topology(t, n, backend=which)
+    repeated = repeated_triangles(topo)
+    if operator == "cotangent":
+        S, mass = cotangent_assembly(v, t, potential, backend=which, topology=topo)
+        return GivenOperator(S, mass, topo.boundary_vertices, degenerate, repeated)
+    s = gaussian_bandwidth(bandwidth, *_median_and_longest(v, t, topo))
+    S = belkin_operator(v, t, s, potential, backend=which, topology=topo)
+    return GivenOperator(S, None, topo.boundary_vertices, degenerate, repeated, s)
+
+
+def _median_and_longest(v, t, topo) -> tuple[float, float]:
+    """The median and the longest edge (zeros without an edge)."""
+    if len(t) == 0:
+        return 0.0, 0.0
+    lengths = edge_lengths(v, t, topo)
+    return float(np.median(lengths)), float(lengths.max())
 
 
 def triangle_operator(vertices, triangles, *, operator="cotangent", bandwidth="robust",
@@ -137,7 +228,7 @@ def triangle_operator(vertices, triangles, *, operator="cotangent", bandwidth="r
     if operator not in OPERATORS:
         raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
     if operator == "cotangent":
-        K, mass = cotangent_laplacian(vertices, triangles, backend=backend, topology=topology)
+        K, mass = cotangent_assembly(vertices, triangles, backend=backend, topology=topology)
         return K, mass, None
     if lengths is None:
         lengths = edge_lengths(vertices, triangles)

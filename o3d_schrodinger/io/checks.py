@@ -91,8 +91,9 @@ def _shape_error(name, arr, expected):
                             f"and dtype {getattr(arr, 'dtype', type(arr).__name__)}")
 
 
-def validate_arrays(vertices, triangles, *, source: str = "<array>"):
-    """Float64 vertices and int64 triangles (copies), or an error; nothing is repaired.
+def validate_arrays(vertices, triangles, *, source: str = "<array>", copy: bool = True,
+                    index_dtype=np.int64):
+    """Float64 vertices and integer triangles, or an error; nothing is repaired.
 
     Parameters
     ----------
@@ -100,11 +101,17 @@ def validate_arrays(vertices, triangles, *, source: str = "<array>"):
     triangles : (m, 3) array_like of int
     source : str
         File name or description of the input, named in the messages.
+    copy : bool
+        Return copies (the default). False returns the arrays themselves where they are
+        already of the returned type and C-contiguous (the caller then must not change them).
+    index_dtype : numpy integer type
+        Of the returned triangles (``np.int32`` for the OpenCL kernels; the indices must then
+        fit, which holds for any mesh of fewer than 2**31 vertices).
 
     Returns
     -------
     vertices : (n, 3) float64
-    triangles : (m, 3) int64
+    triangles : (m, 3) of ``index_dtype``
 
     Raises
     ------
@@ -112,6 +119,11 @@ def validate_arrays(vertices, triangles, *, source: str = "<array>"):
         (a ``ValueError``) for wrong shapes or dtypes (the message shows what arrived), no
         vertices or no triangles, indices outside ``[0, n)`` (the first listed) and NaN/inf
         coordinates (count and first indices).
+
+    Notes
+    -----
+    The checks are whole-array reductions (the smallest and largest index, one finiteness
+    test); the offending rows are looked for only when one fails.
     """
     tag = f"{source}: " if source != "<array>" else ""
     v = np.asarray(vertices)
@@ -123,20 +135,19 @@ def validate_arrays(vertices, triangles, *, source: str = "<array>"):
                                "with at least one triangle is needed")
     if t.ndim != 2 or t.shape[1] != 3 or not np.issubdtype(t.dtype, np.integer):
         raise _shape_error(f"{tag}triangles", t, "an (m, 3) array of int")
-    v = v.astype(np.float64, copy=True)
     n0 = v.shape[0]
     if n0 == 0:
         raise InvalidMeshError(f"{tag}mesh is empty (0 vertices)")
     # the range is checked in the indices' own type, before a cast could wrap a uint64 of
     # 2**64 - 1 to -1 (or an int64 to int32), so the message shows the values given
-    bad = np.flatnonzero((t < 0).any(axis=1) | (t >= n0).any(axis=1))
-    if bad.size:
+    if t.min() < 0 or t.max() >= n0:
+        bad = np.flatnonzero((t < 0).any(axis=1) | (t >= n0).any(axis=1))
         first = ", ".join(f"{i}:{t[i].tolist()}" for i in bad[:5])
         raise InvalidMeshError(f"{tag}{bad.size} triangles index outside [0, {n0}) vertices; "
                                f"first: {first}")
-    t = t.astype(np.int64, copy=True)
-    nonfinite = np.flatnonzero(~np.isfinite(v).all(axis=1))
-    if nonfinite.size:
+    v = np.array(v, dtype=np.float64, order="C", copy=True if copy else None)
+    if not np.isfinite(v).all():
+        nonfinite = np.flatnonzero(~np.isfinite(v).all(axis=1))
         raise InvalidMeshError(f"{tag}{nonfinite.size} vertices have NaN or infinite coordinates; "
                                f"first indices: {nonfinite[:5].tolist()}")
-    return v, t
+    return v, np.array(t, dtype=index_dtype, order="C", copy=True if copy else None)

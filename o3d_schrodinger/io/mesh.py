@@ -28,7 +28,8 @@ from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, Repair
 from o3d_schrodinger.io.formats import read_mesh, read_mesh_file
 from o3d_schrodinger.io.meshfile import native_output_captured
 
-__all__ = ["InputRecord", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
+__all__ = ["InputRecord", "LUMA", "as_mesh", "check_mesh", "given_arrays", "GivenMesh",
+           "validate_arrays", "intensity_from_colors", "count_duplicate_points",
            "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
            "merge_duplicate_points", "components_to_keep"]
 
@@ -44,7 +45,7 @@ MIN_COMPONENT = 0.05
 
 # --------------------------------------------------------------------------- checks and repairs
 def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_largest: bool = False,
-            min_component: float = 0.0, warn: bool = True) -> InputRecord:
+            min_component: float = MIN_COMPONENT, warn: bool = True) -> InputRecord:
     """Turn an Open3D ``TriangleMesh``, a mesh file path, a ``(vertices, triangles[, colors])``
     tuple or a :class:`InputRecord` into a checked :class:`InputRecord`.
 
@@ -65,7 +66,9 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     keep_largest : bool
         Keep only the largest connected component (by area).
     min_component : float
-        Drop components smaller than this fraction of the total area.
+        Drop components smaller than this fraction of the total area: by default
+        :data:`MIN_COMPONENT`, the default of :func:`~o3d_schrodinger.describe` and of
+        ``laplacian(..., repair=True)`` (one default wherever a repair is made); 0 keeps all.
     warn : bool
         Issue the repair warnings (they are logged either way).
 
@@ -88,6 +91,62 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
                             "either)")
         return _recheck(obj, need_colors=need_colors, min_vertices=min_vertices,
                         keep_largest=keep_largest, min_component=min_component, warn=warn)
+    given = given_arrays(obj)
+    return check_mesh(given.vertices, given.triangles, given.colors, need_colors=need_colors,
+                      min_vertices=min_vertices, keep_largest=keep_largest,
+                      min_component=min_component, source=given.source, warn=warn,
+                      uv_seams=given.uv_seams)
+
+
+@dataclass(frozen=True)
+class GivenMesh:
+    """A mesh input's arrays as given, before any check (:func:`given_arrays`).
+
+    Attributes
+    ----------
+    vertices : (n, 3) array_like
+    triangles : (m, 3) array_like
+    colors : (n, 3) array_like or None
+    source : str
+        File name or a description of the input.
+    uv_seams : bool
+        The colours were sampled from a UV texture (its reader duplicates vertices at seams).
+    """
+
+    vertices: object
+    triangles: object
+    colors: object
+    source: str
+    uv_seams: bool = False
+
+
+def given_arrays(obj, *, colors: bool = True) -> GivenMesh:
+    """The arrays of a mesh input as given: nothing checked, nothing repaired, no copies where
+    the input's own arrays can be read.
+
+    Parameters
+    ----------
+    obj : TriangleMesh (legacy or tensor), str, os.PathLike, tuple or InputRecord
+        As :func:`as_mesh`.
+    colors : bool
+        Read the colours (for a legacy mesh with a UV texture and no vertex colours: sample
+        them from the texture image, which checks the arrays first). False leaves them None.
+
+    Returns
+    -------
+    GivenMesh
+
+    Raises
+    ------
+    TypeError
+        ``obj`` is none of the accepted types (a point cloud's record included).
+    MeshFileError
+        A mesh file that cannot be read.
+    """
+    if isinstance(obj, InputRecord):
+        if obj.kind == "cloud":
+            raise TypeError(f"{obj.source}: a point cloud's record, not a mesh")
+        return GivenMesh(obj.vertices, obj.triangles, obj.colors if colors else None, obj.source)
     source = "<array>"
     if isinstance(obj, (str, os.PathLike)):
         source = str(obj)
@@ -105,30 +164,29 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
         obj, source = tensor_mesh_arrays(obj), "<t.geometry.TriangleMesh>"
         seams = not had_colors and obj[2] is not None
     if tm_type and isinstance(obj, tm_type):
-        vertices = np.asarray(obj.vertices, dtype=np.float64).copy()
-        triangles = np.asarray(obj.triangles).copy()
+        vertices = np.asarray(obj.vertices)
+        triangles = np.asarray(obj.triangles)
+        vcolors = None
         # has_vertex_colors() is False for a wrong colour count: look at the colours themselves
-        colors = np.asarray(obj.vertex_colors, dtype=np.float64).copy() if len(obj.vertex_colors) else None
+        if colors and len(obj.vertex_colors):
+            vcolors = np.asarray(obj.vertex_colors, dtype=np.float64).copy()
         if source == "<array>":
             source = "<TriangleMesh>"
-        if colors is None:
+        if colors and vcolors is None:
             from o3d_schrodinger.io.uvtexture import has_uv_texture, texture_vertex_colors
 
             if has_uv_texture(obj):
-                validate_arrays(vertices, triangles, source=source)
-                colors = texture_vertex_colors(obj)
+                validate_arrays(vertices, triangles, source=source, copy=False)
+                vcolors = texture_vertex_colors(obj)
                 seams = True
                 log.info("%s: vertex colours taken from the texture image (Voronoi-area means)", source)
-    elif isinstance(obj, (tuple, list)) and len(obj) in (2, 3):
-        vertices, triangles = obj[0], obj[1]
-        colors = obj[2] if len(obj) == 3 else None
-    else:
-        raise TypeError("expected an open3d.geometry.TriangleMesh, an open3d.t.geometry."
-                        "TriangleMesh, a mesh file path or a (vertices, triangles[, colors]) "
-                        f"tuple, got {class_path(obj)}")
-    return check_mesh(vertices, triangles, colors, need_colors=need_colors, min_vertices=min_vertices,
-                      keep_largest=keep_largest, min_component=min_component, source=source,
-                      warn=warn, uv_seams=seams)
+        return GivenMesh(vertices, triangles, vcolors, source, seams)
+    if isinstance(obj, (tuple, list)) and len(obj) in (2, 3):
+        return GivenMesh(obj[0], obj[1], obj[2] if len(obj) == 3 and colors else None, source,
+                         seams and colors)
+    raise TypeError("expected an open3d.geometry.TriangleMesh, an open3d.t.geometry."
+                    "TriangleMesh, a mesh file path or a (vertices, triangles[, colors]) "
+                    f"tuple, got {class_path(obj)}")
 
 
 #: Meshes whose extent lies outside this range are rescaled to unit size first: squared
@@ -167,7 +225,7 @@ def _recheck(md: InputRecord, **checks) -> InputRecord:
 
 
 def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_vertices=3,
-               keep_largest=False, min_component=0.0, source="<array>", warn=True,
+               keep_largest=False, min_component=MIN_COMPONENT, source="<array>", warn=True,
                uv_seams=False) -> InputRecord:
     """Check arrays and repair a copy.
 
@@ -423,6 +481,38 @@ def merge_duplicate_points(points, colors=None):
         np.add.at(sums, inverse, colors)
         colors = sums / np.bincount(inverse, minlength=merged.shape[0])[:, None]
     return merged, colors, inverse, n0 - merged.shape[0]
+
+
+def count_duplicate_points(points) -> int:
+    """How many points repeat an earlier point exactly (``-0.0`` equals ``0.0``).
+
+    One hash per point and a sort; the points whose hashes collide are then compared exactly.
+
+    Parameters
+    ----------
+    points : (n, 3) float64
+
+    Returns
+    -------
+    int
+        ``n`` minus the number of distinct points.
+
+    Examples
+    --------
+    >>> count_duplicate_points(np.array([[0.0, 0, 0], [1, 0, 0], [-0.0, 0, 0]]))
+    1
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.shape[0] < 2:
+        return 0
+    h = _point_hash(p)
+    hs = np.sort(h)
+    same = hs[1:] == hs[:-1]
+    if not same.any():
+        return 0
+    repeated = np.unique(hs[1:][same])
+    rows = p[np.isin(h, repeated)] + 0.0
+    return int(rows.shape[0] - np.unique(rows, axis=0).shape[0])
 
 
 def components_to_keep(comp_area, *, keep_largest: bool, min_component: float) -> np.ndarray:

@@ -95,6 +95,32 @@ class InputRecord:
             out[ok] = values[inverse[ok]]
         return out
 
+    def to_kept(self, values) -> np.ndarray:
+        """Gather a per-vertex array of the caller's vertices onto the kept ones: for each kept
+        vertex, the mean over the input vertices merged into it (the inverse of
+        :meth:`to_input` where nothing was merged).
+
+        Parameters
+        ----------
+        values : (n_input_vertices, ...) array_like of float
+
+        Returns
+        -------
+        (n, ...) float64
+        """
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape[:1] != (self.n_input_vertices,):
+            raise ValueError(f"{self.source}: {values.shape[:1]} values for "
+                             f"{self.n_input_vertices} input vertices")
+        inverse = self.inverse
+        if inverse is None:
+            return values[self.vertex_map]
+        ok = inverse >= 0
+        sums = np.zeros((self.n,) + values.shape[1:])
+        np.add.at(sums, inverse[ok], values[ok])
+        counts = np.bincount(inverse[ok], minlength=self.n).reshape((-1,) + (1,) * (values.ndim - 1))
+        return sums / np.maximum(counts, 1)
+
     def subset(self, keep, repair: str) -> "InputRecord":
         """The points ``keep`` of a point cloud's record, with the repair line added (the
         discretisation drops the components of its neighbour graph this way).

@@ -18,7 +18,9 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
+from o3d_schrodinger.discretization.mass import mass_diagonal
 from o3d_schrodinger.signature.base import Kind, SignatureContext
 from o3d_schrodinger.signature.emd import emd, emd_to_many, pairwise_emd
 from o3d_schrodinger.spectral.diffusion import (diffusion_distances, source_areas,
@@ -73,10 +75,10 @@ def rms_distance(eigenvalues, eigenvectors, t: float, *, shifted: bool = True,
     shifted : bool
         Shift the eigenvalues by the smallest (see
         :func:`~o3d_schrodinger.spectral.diffusion.spectral_weights`).
-    weights : (n,) array_like of float, optional
-        The area each vertex stands for (the lumped mass): the pairs are then drawn from the
-        surface, not from the vertex list, and the variance is the area-weighted one. Equal
-        weights when omitted.
+    weights : (n,) array_like of float, or (n, n) diagonal sparse matrix, optional
+        The area each vertex stands for (the lumped mass, or its matrix ``M``): the pairs are
+        then drawn from the surface, not from the vertex list, and the variance is the
+        area-weighted one. Equal weights when omitted.
 
     Returns
     -------
@@ -87,7 +89,8 @@ def rms_distance(eigenvalues, eigenvectors, t: float, *, shifted: bool = True,
     if weights is None:
         var = phi.var(axis=0)
     else:
-        a = np.asarray(weights, dtype=np.float64)
+        vector = not sp.issparse(weights) and np.ndim(weights) == 1   # the pipeline's own form
+        a = np.asarray(weights, dtype=np.float64) if vector else mass_diagonal(weights, len(phi))
         a = a / a.sum()
         mean = a @ phi
         var = a @ (phi * phi) - mean * mean

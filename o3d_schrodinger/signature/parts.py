@@ -87,6 +87,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from o3d_schrodinger import progress
+from o3d_schrodinger.discretization.mass import mass_diagonal
 from o3d_schrodinger.signature.base import Kind
 
 __all__ = ["PART_NAMES", "SHAPE_TIMES", "TEXTURE_TIMES", "LEVELS", "parts_length", "part_slices",
@@ -201,8 +202,8 @@ def shape_part(points, mass, eigenvalues, eigenvectors, area: float,
     Parameters
     ----------
     points : (n, 3) array_like of float
-    mass : (n,) array_like of float
-        Lumped mass (the eigenvectors are ``M``-orthonormal).
+    mass : (n, n) diagonal sparse matrix or (n,) array_like of float
+        Lumped mass (the eigenvectors are ``M``-orthonormal), or its diagonal.
     eigenvalues : (k,) array_like of float
         Of the operator without potential.
     eigenvectors : (n, k) array_like of float
@@ -216,7 +217,8 @@ def shape_part(points, mass, eigenvalues, eigenvectors, area: float,
         Per time, ``log`` of the eigenvalues of ``G(t)`` (descending, floored at ``1e-12``).
     """
     x = np.asarray(points, dtype=np.float64)
-    m = np.asarray(mass, dtype=np.float64)
+    vector = isinstance(mass, np.ndarray) and mass.ndim == 1   # the pipeline's own form
+    m = np.asarray(mass, dtype=np.float64) if vector else mass_diagonal(mass, x.shape[0])
     x = x - (m @ x) / m.sum()
     c = np.asarray(eigenvectors, dtype=np.float64).T @ (m[:, None] * x)      # (k, 3)
     lam = (np.asarray(eigenvalues, dtype=np.float64) - float(np.min(eigenvalues))) * float(area)
@@ -264,8 +266,8 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
     ----------
     stiffness : (n, n) sparse
         ``K``.
-    mass : (n,) array_like of float
-        Lumped mass ``M``.
+    mass : (n, n) diagonal sparse matrix or (n,) array_like of float
+        Lumped mass ``M``, or its diagonal.
     potential : (n,) array_like of float
         ``V >= 0`` (in the eigenvalues' unit).
     colors : (n, 3) array_like of float
@@ -289,7 +291,8 @@ def texture_parts(stiffness, mass, potential, colors, area: float, ell: float, *
         Quantiles of ``s_tau``, per ``tau``.
     """
     K = sp.csr_matrix(stiffness)
-    m = np.asarray(mass, dtype=np.float64)
+    vector = isinstance(mass, np.ndarray) and mass.ndim == 1   # the pipeline's own form
+    m = np.asarray(mass, dtype=np.float64) if vector else mass_diagonal(mass, K.shape[0])
     V = np.asarray(potential, dtype=np.float64)
     F = np.asarray(colors, dtype=np.float64)
     H = (K + sp.diags(m * V)).tocsr()
@@ -334,7 +337,7 @@ def potential_part(eigenvalues, eigenvectors, mass, potential, area: float) -> n
         Ascending eigenvalues of ``K phi = lambda M phi``.
     eigenvectors : (n, k) array_like of float
         ``M``-orthonormal.
-    mass : (n,) array_like of float
+    mass : (n, n) diagonal sparse matrix or (n,) array_like of float
     potential : (n,) array_like of float
         ``V``, in the eigenvalues' unit.
     area : float
@@ -353,7 +356,9 @@ def potential_part(eigenvalues, eigenvectors, mass, potential, area: float) -> n
     """
     lam = np.asarray(eigenvalues, dtype=np.float64)
     phi = np.asarray(eigenvectors, dtype=np.float64)
-    mv = np.asarray(mass, dtype=np.float64) * np.asarray(potential, dtype=np.float64)
+    vector = isinstance(mass, np.ndarray) and mass.ndim == 1   # the pipeline's own form
+    m = np.asarray(mass, dtype=np.float64) if vector else mass_diagonal(mass, phi.shape[0])
+    mv = m * np.asarray(potential, dtype=np.float64)
     if not np.any(mv):
         return np.zeros(lam.size - 1)
     P = phi.T @ (mv[:, None] * phi)

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from o3d_schrodinger.discretization.mass import mass_diagonal
 from o3d_schrodinger.spectral.factorization import CVXOPT_MIN, QDLDL_MAX, cvxopt_available, qdldl_available, shift_invert
 
 __all__ = ["heat_smooth", "smoothing_time", "texture_length", "TEXTURE_SCALE"]
@@ -122,8 +123,9 @@ def heat_smooth(L, values, tau: float, *, mass=None, factors=None) -> np.ndarray
     values : (n,) array_like of float
     tau : float
         Diffusion time in the units of ``L`` (``>= 0``; 0 returns a copy).
-    mass : (n,) array_like of float, optional
-        The lumped mass ``M`` of ``K``: the step is then the backward-Euler step of
+    mass : (n, n) diagonal sparse matrix or (n,) array_like of float, optional
+        The lumped mass ``M`` of ``K`` (as :func:`~o3d_schrodinger.laplacian` returns it, or its
+        diagonal): the step is then the backward-Euler step of
         ``M dI/dt = -K I``, which keeps the area-weighted mean and, for a cotangent ``K`` with
         obtuse triangles, may leave ``[0, 1]`` by round-off-sized amounts only.
     factors : FactorCache, optional
@@ -152,7 +154,11 @@ def heat_smooth(L, values, tau: float, *, mass=None, factors=None) -> np.ndarray
     x = np.asarray(values, dtype=np.float64)
     if tau == 0 or x.size == 0:
         return x.copy()
-    m = np.ones(x.size) if mass is None else np.asarray(mass, dtype=np.float64)
+    if mass is None:
+        m = np.ones(x.size)
+    else:   # the pipeline's own form is the 1-D diagonal; a caller's matrix is converted
+        vector = isinstance(mass, np.ndarray) and mass.ndim == 1
+        m = np.asarray(mass, dtype=np.float64) if vector else mass_diagonal(mass, x.size)
     A = (sp.diags(m, format="csr") + tau * sp.csr_matrix(L)).tocsc()
     # solve for the deviation from one value: K maps constants to zero, so this is the same
     # step, and a constant intensity comes back exactly (its gradient, the potential, is 0)

@@ -21,11 +21,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from o3d_schrodinger.discretization.mass import mass_diagonal
 from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.spectral.krylov import REORTH, ROW_PARTS, block_krylov_schur
 from o3d_schrodinger.spectral.factorization import FACTORS, NotDefiniteError, count_below, factor_choice, interior_shift_invert, shift_invert
@@ -509,7 +511,27 @@ def _solve_scipy(S, k, shift, tol, rng, maxiter):
     return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
 
 
-def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None = None,
+def _checked_mass(mass, n: int) -> np.ndarray:
+    """The positive, finite ``(n,)`` diagonal of the lumped mass ``M`` (a diagonal matrix or its
+    diagonal, :func:`~o3d_schrodinger.discretization.mass.mass_diagonal`)."""
+    vector = isinstance(mass, np.ndarray) and mass.ndim == 1   # the pipeline's own form
+    try:
+        d = np.asarray(mass, dtype=np.float64) if vector else mass_diagonal(mass, n, name="mass M")
+    except ValueError as exc:
+        raise SpectrumError(str(exc)) from None
+    if d.shape != (n,):
+        raise SpectrumError(f"mass M must be the (n, n) lumped mass matrix or its (n,) diagonal, "
+                            f"n = {n}; got shape {d.shape}")
+    if not np.all(np.isfinite(d)) or not np.all(d > 0):
+        zero = int(np.sum(d == 0))
+        hint = (f"; {zero} zero masses are vertices of no triangle (laplacian(..., "
+                "repair=True) drops them)" if zero else "")
+        raise SpectrumError(f"mass M must be {n} positive finite values, got "
+                            f"{int(np.sum(~(np.isfinite(d) & (d > 0))))} bad value(s){hint}")
+    return d
+
+
+def eigenpairs(S: sp.spmatrix, k: int = 100, M=None, *, mass=None, shift: float | None = None,
                tol: float = 0.0, threads: int | None = 1, seed: int = 0, rng=None,
                psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: str = "auto", block: int = 8,
@@ -517,16 +539,22 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
                factors=None, progress=None):
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
+    The arguments follow :func:`scipy.sparse.linalg.eigsh`'s order: ``eigenpairs(S, k, M)``.
+
     Parameters
     ----------
     S : (n, n) sparse symmetric positive semi-definite matrix
-    mass : (n,) array_like of float, optional
-        The positive diagonal of a lumped mass matrix ``M`` (identity when omitted). The
-        generalised problem is solved exactly as the standard problem of
-        ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors ``psi`` give
-        ``phi = M^-1/2 psi``.
     k : int
         Number of eigenpairs; ``k + 2 <= n`` is required.
+    M : (n, n) diagonal sparse matrix, or (n,) array_like of float, optional
+        A lumped (diagonal, positive) mass matrix, as :func:`~o3d_schrodinger.laplacian` returns
+        it, or its diagonal (identity when omitted). The generalised problem is solved exactly
+        as the standard problem of ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors
+        ``psi`` give ``phi = M^-1/2 psi``. A matrix with off-diagonal entries (a consistent
+        mass) is refused.
+    mass : optional
+        Deprecated: the same as ``M`` (its keyword-only name before), still accepted with a
+        ``FutureWarning``; pass ``M``, as for ``eigsh``. Both at once is an error.
     shift : float, optional
         Shift-invert point, below the smallest eigenvalue (default: :func:`default_shift`; with
         a ``mass``, at most ``mean(diag) / n`` below zero, ``S`` being PSD). A shift that is not
@@ -596,6 +624,13 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
         residual and orthonormality, checked after every iterative solve).
     """
     n = S.shape[0]
+    if M is not None and mass is not None:
+        raise TypeError("eigenpairs() got M and mass= (the same argument): pass M")
+    if mass is not None:
+        warnings.warn("eigenpairs(S, k, mass=...) is deprecated: pass the mass as the third "
+                      "argument, eigenpairs(S, k, M), as for scipy.sparse.linalg.eigsh",
+                      FutureWarning, stacklevel=2)
+    mass = M if M is not None else mass
     if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
         raise ValueError(f"k must be a positive integer, got {k!r}")
     if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
@@ -610,11 +645,7 @@ def eigenpairs(S: sp.spmatrix, k: int = 100, *, mass=None, shift: float | None =
     S = sp.csc_matrix(S)
     scale = None
     if mass is not None:
-        mass = np.asarray(mass, dtype=np.float64).reshape(-1)
-        if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
-            bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
-            raise SpectrumError(f"mass must be {n} positive finite values, got shape "
-                                f"{mass.shape} with {bad} bad value(s)")
+        mass = _checked_mass(mass, n)
         scale = 1.0 / np.sqrt(mass)
         D = sp.diags(scale, format="csc")
         S = sp.csc_matrix(D @ S @ D)

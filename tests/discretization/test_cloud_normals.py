@@ -119,7 +119,7 @@ def test_real_scan_clouds_have_their_mesh_s_spectrum(real_dev_dir, name):
     ours = relative_error(d.eigenvalues, ref)
     L, M = rl.point_cloud_laplacian(np.asarray(cloud.points))
     m = M.diagonal()
-    theirs = relative_error(eigenpairs(L.tocsr(), 100, mass=m, shift=-0.1 / m.sum())[0], ref)
+    theirs = relative_error(eigenpairs(L.tocsr(), 100, m, shift=-0.1 / m.sum())[0], ref)
     assert ours < 0.02 and ours < theirs
 
 

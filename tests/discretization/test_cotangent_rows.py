@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from o3d_schrodinger.discretization.operators import cotangent_operator, vertex_gradient_norm
+from o3d_schrodinger.discretization.operators import (cotangent_assembly, cotangent_operator,
+                                                      vertex_gradient_norm)
 from o3d_schrodinger.discretization.topology import build_topology
 
 from surfaces import graded_sphere
@@ -94,8 +95,8 @@ def test_both_row_kernels_give_the_numpy_bits(make, pairs, opencl_required):
     rng = np.random.default_rng(3)
     V = rng.uniform(0.0, 2.0, len(v))
     intensity = np.where(rng.random(len(v)) < 0.3, 0.5, rng.random(len(v)))  # flat patches too
-    ref = cotangent_operator(v, t, V, backend="numpy", topology=topo)
-    got = cotangent_operator(v, t, V, backend="opencl", topology=topo)
+    ref = cotangent_assembly(v, t, V, backend="numpy", topology=topo)
+    got = cotangent_assembly(v, t, V, backend="opencl", topology=topo)
     assert np.array_equal(_bits(got[0].data), _bits(ref[0].data))
     assert np.array_equal(_bits(got[1]), _bits(ref[1]))
     assert np.array_equal(_bits(vertex_gradient_norm(v, t, intensity, backend="opencl",
@@ -110,8 +111,8 @@ def test_every_tail_of_the_four_triangle_lanes(drop, opencl_required):
     leaves a tail of 1-3 that must be stored alone."""
     v, t = graded_sphere(2, 4.0)
     t = t[: len(t) - 4 - drop]   # an open sphere, m = 4 q + (4 - drop) % 4
-    ref = cotangent_operator(v, t, None, backend="numpy")
-    got = cotangent_operator(v, t, None, backend="opencl")
+    ref = cotangent_assembly(v, t, None, backend="numpy")
+    got = cotangent_assembly(v, t, None, backend="opencl")
     assert np.array_equal(_bits(got[0].data), _bits(ref[0].data))
     assert np.array_equal(_bits(got[1]), _bits(ref[1]))
 

@@ -8,7 +8,7 @@ import pytest
 import scipy.sparse as sp
 
 from o3d_schrodinger import describe
-from o3d_schrodinger.discretization.operators import (cotangent_laplacian,
+from o3d_schrodinger.discretization.operators import (cotangent_assembly, cotangent_laplacian,
                                                       cotangent_operator, vertex_gradient_norm)
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 
@@ -26,8 +26,8 @@ SPHERES = {
 @pytest.fixture(params=sorted(SPHERES), scope="module")
 def sphere_pairs(request):
     v, t = SPHERES[request.param]()
-    K, mass = cotangent_laplacian(v, t, backend="numpy")
-    vals, vecs = eigenpairs(K, 17, mass=mass, method="block")
+    K, mass = cotangent_assembly(v, t, backend="numpy")
+    vals, vecs = eigenpairs(K, 17, mass, method="block")
     return request.param, v, t, K, mass, vals, vecs
 
 
@@ -66,8 +66,8 @@ def test_block_solver_matches_dense_generalised_lapack():
     v, t = latlong_sphere(24, 48)
     rng = np.random.default_rng(3)
     V = 20.0 * rng.random(len(v))
-    S, mass = cotangent_operator(v, t, V, backend="numpy")
-    vals, vecs = eigenpairs(S, 20, mass=mass, method="block", shift=float(V.min()) - 0.1)
+    S, mass = cotangent_assembly(v, t, V, backend="numpy")
+    vals, vecs = eigenpairs(S, 20, mass, method="block", shift=float(V.min()) - 0.1)
     ref = sla.eigh(S.toarray(), np.diag(mass), eigvals_only=True, subset_by_index=[0, 19])
     np.testing.assert_allclose(vals, ref, rtol=1e-10)
 
@@ -80,9 +80,9 @@ def test_matrices_equal_robust_laplacian_on_a_delaunay_mesh(backend):
     import robust_laplacian  # the test extra installs it
     for v, t in (icosphere(3), latlong_sphere(12, 24)):
         L, M = robust_laplacian.mesh_laplacian(v, t, mollify_factor=0.0)
-        K, mass = cotangent_laplacian(v, t, backend=backend)
+        K, ours = cotangent_laplacian(v, t, backend=backend)
         assert abs(K - L).max() <= 1e-12 * abs(L).max()
-        np.testing.assert_allclose(mass, M.diagonal(), rtol=1e-12)
+        np.testing.assert_allclose(ours.diagonal(), M.diagonal(), rtol=1e-12)
 
 
 def _nonmanifold_with_boundary():
@@ -104,7 +104,7 @@ def test_opencl_and_numpy_agree(make, opencl_required):
     # the same terms summed in the same order: bit for bit
     assert np.array_equal(S_np.indptr, S_cl.indptr) and np.array_equal(S_np.indices, S_cl.indices)
     assert np.array_equal(S_np.data, S_cl.data)
-    assert np.array_equal(m_cl, m_np)
+    assert np.array_equal(m_cl.diagonal(), m_np.diagonal())
     intensity = np.cos(3.0 * v[:, 0]) + v[:, 1] ** 2
     assert np.array_equal(vertex_gradient_norm(v, t, intensity, backend="opencl"),
                           vertex_gradient_norm(v, t, intensity, backend="numpy"))
@@ -113,7 +113,7 @@ def test_opencl_and_numpy_agree(make, opencl_required):
 def test_hand_computed_nonmanifold_fan():
     """Three triangles on edge 0-1 sum their three opposite half-cotangents; K stays PSD."""
     v, t = _nonmanifold_with_boundary()
-    K, mass = cotangent_laplacian(v, t, backend="numpy")
+    K, mass = cotangent_assembly(v, t, backend="numpy")
 
     def half_cot(a, b, c):      # at corner a
         e1, e2 = v[b] - v[a], v[c] - v[a]
@@ -141,7 +141,7 @@ def test_degenerate_triangle_adds_nothing():
     K1, m1 = cotangent_laplacian(v, [[0, 1, 2]], backend="numpy")
     K2, m2 = cotangent_laplacian(v, [[0, 1, 2], [0, 3, 1]], backend="numpy")
     np.testing.assert_allclose(K2.toarray(), K1.toarray(), atol=0)
-    assert m2[3] == 0.0 and np.all(np.isfinite(K2.data))
+    assert m2.diagonal()[3] == 0.0 and np.all(np.isfinite(K2.data))
 
 
 def test_cotangent_diffusivity_is_exactly_one():
@@ -177,7 +177,7 @@ def test_point_cloud_operator_has_the_sphere_spectrum_and_area():
     p = _random_sphere_points()
     K, mass, _, _ = cloud_operator(p, backend="numpy")
     assert mass.sum() == pytest.approx(4 * np.pi, rel=0.01)
-    vals, _ = eigenpairs(K, 16, mass=mass, method="block")
+    vals, _ = eigenpairs(K, 16, mass, method="block")
     np.testing.assert_allclose(vals[1:16], SPHERE[1:16], rtol=0.08)
     import robust_laplacian  # the test extra installs it
     import scipy.sparse.linalg as sla

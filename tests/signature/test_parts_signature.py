@@ -71,10 +71,10 @@ def test_shape_part_is_the_surface_s_second_moments():
 def test_texture_parts_of_a_constant_potential_are_closed_form():
     """With V = alpha everywhere, (M + tau (K + alpha M))^-1 M 1 = 1 / (1 + tau alpha) and a
     constant colour c diffuses to c / (1 + tau alpha)."""
-    from o3d_schrodinger.discretization.operators import cotangent_laplacian
+    from o3d_schrodinger.discretization.operators import cotangent_assembly
 
     v, f = icosphere(3)
-    K, m = cotangent_laplacian(v, f, backend="numpy")
+    K, m = cotangent_assembly(v, f, backend="numpy")
     area, ell, alpha = m.sum(), 0.3, 2.5
     c = np.array([0.2, 0.5, 0.9])
     colour, survival = texture_parts(K, m, np.full(len(v), alpha), np.tile(c, (len(v), 1)),
@@ -91,18 +91,18 @@ def test_potential_part_is_the_shift_of_the_spectrum():
     """A constant V = alpha shifts every eigenvalue by alpha (exactly, K + alpha M); a potential
     on part of the sphere shifts lambda_1 by its mean (first order: int V phi_1^2 dA) and keeps
     the Rayleigh-Ritz values above the true ones."""
-    from o3d_schrodinger.discretization.operators import cotangent_laplacian
+    from o3d_schrodinger.discretization.operators import cotangent_assembly
     from o3d_schrodinger.spectral.spectrum import eigenpairs
 
     v, f = icosphere(3)
-    K, m = cotangent_laplacian(v, f, backend="numpy")
+    K, m = cotangent_assembly(v, f, backend="numpy")
     area = m.sum()
-    lam, phi = eigenpairs(K, 20, mass=m, shift=-0.1 / area)
+    lam, phi = eigenpairs(K, 20, m, shift=-0.1 / area)
     np.testing.assert_allclose(potential_part(lam, phi, m, np.full(len(v), 0.7), area),
                                0.7 * area, rtol=1e-8)
     V = np.where(v[:, 2] > 0.3, 0.05, 0.0)
     part = potential_part(lam, phi, m, V, area)
-    true, _ = eigenpairs((K + sp.diags(m * V)).tocsr(), 20, mass=m, shift=-0.1 / area)
+    true, _ = eigenpairs((K + sp.diags(m * V)).tocsr(), 20, m, shift=-0.1 / area)
     assert np.all(lam[1:] + part / area >= true[1:] - 1e-9)
     mean = float(m @ V / area)
     assert np.all(np.abs(part / area) <= V.max()) and mean > 0

@@ -173,10 +173,13 @@ def test_rms_distance_matches_a_pair_mean_of_diffusion_distances_on_a_mesh():
     from conftest import icosphere
 
     v, f = icosphere(1)
-    S, mass = cotangent_operator(v, f, backend="numpy")
-    lam, phi = eigenpairs(S, 10, mass=mass, method="dense")
+    S, M = cotangent_operator(v, f, backend="numpy")
+    lam, phi = eigenpairs(S, 10, M, method="dense")
     t = 0.2
     D = diffusion_distances(lam, phi, np.arange(len(v)), t)
     assert rms_distance(lam, phi, t) == pytest.approx(np.sqrt(np.mean(D ** 2)), rel=1e-9)
+    mass = M.diagonal()
     a = mass / mass.sum()
-    assert rms_distance(lam, phi, t, weights=mass) == pytest.approx(np.sqrt(a @ D ** 2 @ a), rel=1e-9)
+    for weights in (mass, M):     # the mass's diagonal or the matrix itself
+        assert rms_distance(lam, phi, t, weights=weights) == pytest.approx(np.sqrt(a @ D ** 2 @ a),
+                                                                           rel=1e-9)

@@ -442,17 +442,17 @@ def test_auto_verify_grows_the_block_through_sphere_multiplicities(monkeypatch):
     exactly equal): a block of 2 cannot hold them, the found clusters reveal it, the count
     runs and the block grows until LAPACK's spectrum is matched, multiplicities and all."""
     import o3d_schrodinger.spectral.spectrum as spectrum
-    from o3d_schrodinger.discretization.operators import cotangent_laplacian
+    from o3d_schrodinger.discretization.operators import cotangent_assembly
 
     v, f = icosphere(3)
-    K, mass = cotangent_laplacian(v, f, backend="numpy")
+    K, mass = cotangent_assembly(v, f, backend="numpy")
     S = sp.diags(mass ** -0.5) @ K @ sp.diags(mass ** -0.5)
     dense = np.linalg.eigvalsh(S.toarray())
     counts = []
     real = spectrum.count_below
     monkeypatch.setattr(spectrum, "count_below",
                         lambda *a, **kw: counts.append(1) or real(*a, **kw))
-    vals, _ = eigenpairs(K, 12, mass=mass, method="block", block=2)
+    vals, _ = eigenpairs(K, 12, mass, method="block", block=2)
     np.testing.assert_allclose(vals[1:], dense[1:12], rtol=1e-9)
     assert counts  # the clusters triggered the count
     assert spectrum.largest_cluster(vals, -1e-3) == 5

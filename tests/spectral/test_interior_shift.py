@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as la
 import scipy.sparse as sp
 
-from o3d_schrodinger.discretization.operators import cotangent_laplacian
+from o3d_schrodinger.discretization.operators import cotangent_assembly
 from o3d_schrodinger.spectral import factorization
 from o3d_schrodinger.spectral import spectrum
 from o3d_schrodinger.spectral.factorization import interior_shift_invert, qdldl_available
@@ -26,7 +26,7 @@ def problem():
     v, f = icosphere(3)
     rng = np.random.default_rng(7)
     v = v * (1.0 + 0.04 * rng.standard_normal(len(v)))[:, None]
-    K, mass = cotangent_laplacian(v, f, backend="numpy")
+    K, mass = cotangent_assembly(v, f, backend="numpy")
     V = 3.0 * rng.random(len(v))
     S = (K + sp.diags(mass * V)).tocsr()
     vals, vecs = la.eigh(S.toarray(), np.diag(mass))
@@ -77,11 +77,11 @@ def test_the_shift_lands_inside_with_the_inertia_of_lapack(problem):
 def test_interior_eigenpairs_match_lapack(problem, monkeypatch):
     S, mass, vals, vecs, lower = problem
     shifts = spy_solves(monkeypatch)
-    got, X = eigenpairs(S, K_WANTED, mass=mass, shift=lower, method="block", factor="qdldl")
+    got, X = eigenpairs(S, K_WANTED, mass, shift=lower, method="block", factor="qdldl")
     assert len(shifts) == 1 and shifts[0] is not None and shifts[0] > vals[0]  # from inside
     np.testing.assert_allclose(got, vals[:K_WANTED], rtol=1e-10)
     assert space_error(vals[:K_WANTED], X, vecs[:, :K_WANTED], mass) < 1e-8
-    old, Y = eigenpairs(S, K_WANTED, mass=mass, shift=lower, method="block", factor="qdldl",
+    old, Y = eigenpairs(S, K_WANTED, mass, shift=lower, method="block", factor="qdldl",
                         interior=False)
     assert shifts[1:] == [None]  # from below the spectrum
     np.testing.assert_allclose(old, vals[:K_WANTED], rtol=1e-10)
@@ -95,7 +95,7 @@ def test_a_shift_too_high_is_caught_by_the_count(problem, monkeypatch, caplog):
     monkeypatch.setattr(factorization, "INTERIOR_RANGE", (0.0, 1.0))
     shifts = spy_solves(monkeypatch)
     with caplog.at_level(logging.INFO, logger=spectrum.__name__):
-        got, _ = eigenpairs(S, K_WANTED, mass=mass, shift=lower, method="block", factor="qdldl")
+        got, _ = eigenpairs(S, K_WANTED, mass, shift=lower, method="block", factor="qdldl")
     assert len(shifts) == 2 and shifts[0] is not None and shifts[1] is None
     assert "solving from below the spectrum" in caplog.text
     np.testing.assert_allclose(got, vals[:K_WANTED], rtol=1e-10)
@@ -109,7 +109,7 @@ def test_a_count_out_of_range_moves_the_shift(problem, monkeypatch):
     monkeypatch.setattr(factorization._QdldlSolve, "refactor",
                         lambda self, A: refactors.append(1) or real(self, A))
     shifts = spy_solves(monkeypatch)
-    got, _ = eigenpairs(S, K_WANTED, mass=mass, shift=lower, method="block", factor="qdldl")
+    got, _ = eigenpairs(S, K_WANTED, mass, shift=lower, method="block", factor="qdldl")
     assert refactors and len(shifts) == 1 and shifts[0] is not None
     assert int(np.sum(vals < shifts[0])) <= factorization.INTERIOR_RANGE[1] * K_WANTED
     np.testing.assert_allclose(got, vals[:K_WANTED], rtol=1e-10)
@@ -120,7 +120,7 @@ def test_no_accepted_factorisation_solves_from_below(problem, monkeypatch):
     monkeypatch.setattr(factorization, "INTERIOR_GROWTH", 0.0)  # no factorisation passes
     shifts = spy_solves(monkeypatch)
     assert interior_shift_invert(scaled(S, mass), K_WANTED, lower, float(mass.sum())) is None
-    got, _ = eigenpairs(S, K_WANTED, mass=mass, shift=lower, method="block", factor="qdldl")
+    got, _ = eigenpairs(S, K_WANTED, mass, shift=lower, method="block", factor="qdldl")
     assert shifts == [None]
     np.testing.assert_allclose(got, vals[:K_WANTED], rtol=1e-10)
 
@@ -128,7 +128,7 @@ def test_no_accepted_factorisation_solves_from_below(problem, monkeypatch):
 def test_without_a_mass_or_with_another_factor_the_shift_stays_below(problem, monkeypatch):
     S, mass, vals, _, lower = problem
     shifts = spy_solves(monkeypatch)
-    eigenpairs(S, 20, mass=mass, shift=lower, method="block", factor="superlu")
+    eigenpairs(S, 20, mass, shift=lower, method="block", factor="superlu")
     eigenpairs(scaled(S, mass), 20, shift=lower, method="block", factor="qdldl")
     assert shifts == [None, None]
 

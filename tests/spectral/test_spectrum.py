@@ -36,8 +36,8 @@ def sphere_operator():
 def cotangent_sphere():
     """Cotangent stiffness and lumped mass of the unit icosphere: ``S phi = lambda M phi``."""
     v, f = icosphere(3)
-    S, mass = cotangent_operator(v, f, backend="numpy")
-    return S, mass
+    S, M = cotangent_operator(v, f, backend="numpy")
+    return S, M.diagonal()
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_unit_sphere_cotangent_spectrum_is_l_l_plus_1(cotangent_sphere, method):
     """With the mass matrix the eigenvalues are in 1 / length^2: l(l+1) itself on the unit sphere."""
     S, mass = cotangent_sphere
     k = 16
-    vals, vecs = eigenpairs(S, k, mass=mass, method=method)
+    vals, vecs = eigenpairs(S, k, mass, method=method)
     assert vals[0] == pytest.approx(0, abs=1e-9)
     expected = np.repeat([0.0, 2.0, 6.0, 12.0], [1, 3, 5, 7])
     np.testing.assert_allclose(vals[1:], expected[1:], rtol=0.02)
@@ -123,7 +123,7 @@ def test_iterative_matches_dense_generalised(cotangent_sphere, dense_reference, 
     S, mass = cotangent_sphere
     k = 12
     dvals, dvecs = dense_reference["generalised"]
-    vals, vecs = eigenpairs(S, k, mass=mass, method=method)
+    vals, vecs = eigenpairs(S, k, mass, method=method)
     np.testing.assert_allclose(vals[1:], dvals[1:k], rtol=1e-9)
     root = np.sqrt(mass)[:, None]                          # M^1/2 phi: orthonormal columns
     for g in groups(dvals[:k])[:-1]:
@@ -211,7 +211,7 @@ def test_bad_mass_is_refused(cotangent_sphere, method):
     for bad in (mass[:-1], np.where(np.arange(mass.size) == 5, 0.0, mass),
                 np.where(np.arange(mass.size) == 5, np.nan, mass)):
         with pytest.raises(SpectrumError, match="mass"):
-            eigenpairs(S, 5, mass=bad, method=method)
+            eigenpairs(S, 5, bad, method=method)
 
 
 # ------------------------------------------------------------------ a shift that is not below
@@ -224,7 +224,7 @@ def test_a_shift_inside_the_spectrum_is_moved_below_it(cotangent_sphere, dense_r
     S, mass = cotangent_sphere
     ref = dense_reference["generalised"][0][:20]
     with caplog.at_level("INFO", logger="o3d_schrodinger.spectral.spectrum"):
-        vals, vecs = eigenpairs(S, 20, mass=mass, shift=60.0, method=method, verify=True)
+        vals, vecs = eigenpairs(S, 20, mass, shift=60.0, method=method, verify=True)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)
     assert abs(vals[0]) < 1e-8 * ref[-1]
     np.testing.assert_allclose(vecs.T @ (mass[:, None] * vecs), np.eye(20), atol=1e-8)
@@ -248,7 +248,7 @@ def test_a_singular_shift_is_reported_and_moved(sphere_operator, dense_reference
 def test_a_shift_below_the_spectrum_is_kept(cotangent_sphere, caplog):
     S, mass = cotangent_sphere
     with caplog.at_level("INFO", logger="o3d_schrodinger.spectral.spectrum"):
-        eigenpairs(S, 10, mass=mass, shift=-0.5, method="scipy")
+        eigenpairs(S, 10, mass, shift=-0.5, method="scipy")
     assert "must lie below" not in caplog.text
     with pytest.raises(ValueError, match="finite"):
-        eigenpairs(S, 10, mass=mass, shift=float("nan"), method="block")
+        eigenpairs(S, 10, mass, shift=float("nan"), method="block")
