@@ -38,9 +38,20 @@ def test_the_estimate_grows_linearly_and_counts_the_basis():
     248 columns for k = 100; the rest is linear in n up to the factor's log."""
     e = memory.estimate(1_000_000, 100)
     assert e["basis"] == 8 * 1_000_000 * 248
-    small, large = memory.estimate(100_000, 100)["total"], memory.estimate(1_000_000, 100)["total"]
-    assert 9 < (large - memory.BASE) / (small - memory.BASE) < 13
+    # (between 250k and 1M rows one order, one factorisation and two copies of its factor)
+    small, large = memory.estimate(300_000, 100)["total"], memory.estimate(900_000, 100)["total"]
+    assert 2.9 < (large - memory.BASE) / (small - memory.BASE) < 3.6
     assert memory.estimate(1_000_000, 20)["total"] < memory.estimate(1_000_000, 100)["total"]
+
+
+def test_the_memory_model_follows_the_solver_sizes():
+    """memory.py sits below the stages: the solver sizes it models are its own copies."""
+    from o3d_schrodinger.spectral import factorization, krylov, spectrum
+
+    assert memory.VALUES_MIN == spectrum.VALUES_MIN == krylov.WINDOW_LARGE_MIN
+    assert memory.WINDOW_LARGE == krylov.default_window(memory.VALUES_MIN, 100)
+    assert memory.ONE_COPY_MIN == factorization.ONE_COPY_MIN
+    assert memory.QDLDL_MAX == factorization.QDLDL_MAX and memory.ND_MIN == factorization.ND_MIN
 
 
 def test_a_mesh_too_large_for_the_memory_is_refused_before_the_solve(ply, monkeypatch):
@@ -50,8 +61,10 @@ def test_a_mesh_too_large_for_the_memory_is_refused_before_the_solve(ply, monkey
 
     real = pipeline.heat_smooth
     monkeypatch.setattr(pipeline, "heat_smooth", lambda *a, **k: calls.append(1))
+    # 10 MiB is less than the interpreter itself takes: no decimation would help, and the
+    # refusal says so (test_memory_hints.py checks that every target it suggests fits)
     with pytest.raises(InsufficientMemoryError, match=r"642 vertices with k=20 need about .* "
-                                                      r"GiB .* available; .*decimate") as info:
+                                                      r"MiB .* available; .*no mesh fits") as info:
         describe(str(ply), k=20)
     assert isinstance(info.value, MemoryError) and not calls  # refused before the smoothing
     monkeypatch.setenv(memory.MEMORY_ENV, "64")
@@ -78,8 +91,8 @@ def test_the_cli_prints_the_refusal_as_one_error_line(ply, tmp_path):
     lines = [ln for ln in r.stderr.splitlines()
              if ln.strip() and not ln.startswith("warning: OpenCL unusable")]
     assert r.returncode == 1 and len(lines) == 1, r.stderr
-    assert lines[0].startswith("error: ") and "GiB" in lines[0]
-    assert "need about" in lines[0] and "decimate" in lines[0]
+    assert lines[0].startswith("error: ") and "MiB" in lines[0]
+    assert "need about" in lines[0] and "O3DS_MEMORY=0.01 allows only that" in lines[0]
     assert not (tmp_path / "o.npz").exists()
 
 
@@ -169,7 +182,7 @@ def test_the_eigen_solve_reports_its_progress(ply, monkeypatch):
     describe((v, f, colors), k=20)
     assert seen and all(label == "eigen-solve" for label, *_ in seen)
     assert seen[-1][1] == 20 and seen[-1][3] == 1.0 and "solves" in seen[-1][2]
-    assert all(0 <= fr <= 1 for *_, fr in seen)
+    assert all(fr is None or 0 <= fr <= 1 for *_, fr in seen)  # None: paced by the pairs
 
 
 # -------------------------------------------------------------------- large eigen-solves
@@ -184,26 +197,99 @@ def subdivided_scan(times):
     return mesh.subdivide_loop(number_of_iterations=times)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("factor", ["qdldl", "cvxopt"])
-def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(factor):
-    """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
-    vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
-    auto takes above 250k), against scipy's eigsh to 1e-8 relative."""
+@pytest.fixture(scope="module")
+def scan_131k():
+    """A real scan subdivided twice (131k vertices): ``K``, ``M`` and scipy's eigsh's 100 lowest
+    eigenvalues of ``K phi = lambda M phi``."""
     from o3d_schrodinger.discretization.operators import cotangent_assembly
-    from o3d_schrodinger.spectral.spectrum import eigenpairs
 
-    if factor == "cvxopt":
-        require_module("cvxopt", "cvxopt is not installed")
     mesh = subdivided_scan(2)
     K, mass = cotangent_assembly(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
                                  backend="numpy")
     assert K.shape[0] == 131072
     ref = np.sort(sla.eigsh(K.tocsc(), k=100, M=sp.diags(mass, format="csc"), sigma=-1e-8,
                             which="LM")[0])
-    vals, _ = eigenpairs(K, 100, mass, factor=factor, threads=2)
+    return K, mass, ref
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vectors", [True, False])
+@pytest.mark.parametrize("factor", ["qdldl", "cvxopt"])
+def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vectors):
+    """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
+    vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
+    auto takes above 250k), with the eigenvectors and without them (the Krylov window and the
+    float32 locked vectors describe's default spectrum runs on), against scipy's eigsh to 1e-8
+    relative."""
+    from o3d_schrodinger.spectral import krylov
+    from o3d_schrodinger.spectral.spectrum import eigenpairs
+
+    if factor == "cvxopt":
+        require_module("cvxopt", "cvxopt is not installed")
+    K, mass, ref = scan_131k
+    # without vectors, the window describe runs from 1M rows (spectrum.VALUES_MIN)
+    vals, vecs = eigenpairs(K, 100, mass, factor=factor, threads=2, vectors=vectors,
+                            window=None if vectors else krylov.WINDOW_LARGE)
+    assert (vecs is None) == (not vectors)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)
     assert abs(vals[0]) < 1e-8 * ref[-1]
+
+
+def test_the_spectrum_without_eigenvectors_is_the_spectrum_with_them(ply):
+    """describe computes no eigenvectors where neither the signature nor keep_eigenvectors needs
+    them, and gets the same eigenvalues and signature; a kind that reads them still gets them."""
+    v, f = icosphere(4)  # 2562 vertices: the block solver
+    shape = (v, f, striped_colors(v))
+    full = describe(shape, k=30)
+    values = describe(shape, k=30, keep_eigenvectors=False)
+    assert full.eigenvectors is not None and values.eigenvectors is None
+    np.testing.assert_allclose(values.eigenvalues, full.eigenvalues, rtol=1e-10,
+                               atol=1e-12 * full.eigenvalues[-1])
+    np.testing.assert_allclose(values.signature, full.signature, rtol=1e-9, atol=1e-12)
+    hist = describe(shape, k=30, signature="histogram", keep_eigenvectors=False, samples=20)
+    assert hist.eigenvectors is None and np.isfinite(hist.signature).all()
+
+
+def test_the_cli_describe_computes_no_eigenvectors(ply, tmp_path, monkeypatch):
+    """The CLI writes no eigenvectors, so its describe asks the eigen-solve for none."""
+    import o3d_schrodinger.pipeline as pipeline
+    from o3d_schrodinger.cli.main import main
+
+    asked = []
+    real = pipeline.eigenpairs
+
+    def spy(*args, **kwargs):
+        asked.append(kwargs.get("vectors", True))
+        return real(*args, **kwargs)
+    monkeypatch.setattr(pipeline, "eigenpairs", spy)
+    assert main(["describe", str(ply), "-o", str(tmp_path / "o.npz"), "--k", "20"]) == 0
+    assert asked == [False]
+    assert main(["describe", str(ply), "-o", str(tmp_path / "h.npz"), "--k", "20",
+                 "--signature", "histogram"]) == 0
+    assert asked == [False, True]
+
+
+def test_every_kind_at_2m_vertices_fits_or_is_refused_with_its_estimate(monkeypatch):
+    """With the memory between the two estimates of 2.1M vertices, the eigenvalues-only
+    describe (the default spectrum, the CLI) is accepted and every kind that reads the
+    eigenvectors is refused up front, naming its larger estimate; the default spectrum with
+    keep_eigenvectors=True is told that the eigenvalues alone would fit."""
+    n, k = 2_097_152, 100
+    values = memory.estimate(n, k, vectors=False)["total"]
+    vectors = {kind: memory.estimate(n, k, vectors=True, signature=kind)["total"]
+               for kind in ("histogram", "both", "parts", "spectrum")}
+    assert vectors["parts"] >= vectors["histogram"] > values
+    gib = 1.05 * values / memory.HEADROOM / 2 ** 30
+    assert min(vectors.values()) > memory.HEADROOM * gib * 2 ** 30
+    monkeypatch.setenv(memory.MEMORY_ENV, f"{gib:.3f}")
+    memory.check(n, k, vectors=False, signature="spectrum")
+    for kind in ("histogram", "both", "parts"):
+        with pytest.raises(InsufficientMemoryError, match="with the eigenvectors") as info:
+            memory.check(n, k, vectors=True, signature=kind, source="scan.ply")
+        assert f"need about {vectors[kind] / 2 ** 30:.1f} GiB" in str(info.value)
+        assert "keep_eigenvectors" not in str(info.value)
+    with pytest.raises(InsufficientMemoryError, match="keep_eigenvectors=False"):
+        memory.check(n, k, vectors=True, signature="spectrum")
 
 
 def test_a_stage_prints_its_time_only_when_long_and_never_when_it_fails(monkeypatch, capsys):

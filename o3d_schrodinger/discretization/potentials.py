@@ -14,6 +14,8 @@ so a new potential is one entry in :data:`TABLE`.
 from __future__ import annotations
 
 import math
+import math
+import numbers
 from dataclasses import dataclass
 from typing import Callable
 
@@ -145,9 +147,11 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
     Raises
     ------
     TypeError
-        ``alpha`` (or, for the gradient potentials, ``beta``) not given.
+        ``alpha`` (or, for the gradient potentials, ``beta``) not given or not a number; no
+        ``gradient`` or ``intensity`` to size the zeros of ``none``.
     ValueError
-        An unknown ``name``, or ``alpha`` / ``beta`` negative or not finite.
+        An unknown ``name``; ``alpha`` / ``beta`` negative or not finite; a ``gradient`` or
+        ``intensity`` with negative, NaN or infinite values (``V >= 0`` is promised).
 
     Examples
     --------
@@ -156,6 +160,9 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
     """
     entry = potential_entry(name)
     if not entry.reads:
+        if gradient is None and intensity is None:
+            raise TypeError(f"potential({name!r}) is zero on every vertex: give gradient= or "
+                            "intensity= (one value per vertex) to size it")
         return entry.values(gradient, intensity, alpha, beta)
     uses_beta = entry.uses_beta
     if alpha is None or (uses_beta and beta is None):
@@ -165,11 +172,35 @@ def potential(name: str, *, gradient=None, intensity=None, alpha: float | None =
                         "(beta0 = 1; smoothing.texture_length(area, median edge))" if uses_beta
                         else "") + "; Description.params holds both")
     beta = 0.0 if beta is None else beta
+    for what, value in (("alpha", alpha), ("beta", beta)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise TypeError(f"{what} must be a number, got {type(value).__name__} {value!r}")
     if not (alpha >= 0 and math.isfinite(alpha)) or not (beta >= 0 and math.isfinite(beta)):
         raise ValueError(f"alpha and beta must be finite and >= 0, got alpha={alpha!r}, beta={beta!r}")
-    g = np.asarray(gradient, dtype=np.float64) if entry.reads_gradient else None
-    i = np.asarray(intensity, dtype=np.float64) if "intensity" in entry.reads else None
+    for field, given in (("gradient", gradient), ("intensity", intensity)):
+        if field in entry.reads and given is None:
+            raise TypeError(f"potential({name!r}) needs {field}= "
+                            f"({'|grad I|' if field == 'gradient' else 'I'} per vertex)")
+    g = _field(gradient, "gradient") if entry.reads_gradient else None
+    i = _field(intensity, "intensity") if "intensity" in entry.reads else None
     return entry.values(g, i, alpha, beta)
+
+
+def _field(values, name):
+    """A per-vertex field as float64, finite and >= 0 (what keeps ``V >= 0``), or an error
+    counting and locating the bad values."""
+    a = np.asarray(values)
+    if a.dtype == bool or not (np.issubdtype(a.dtype, np.number) and a.ndim == 1):
+        raise TypeError(f"{name} must be a 1-D array of numbers (one per vertex), got shape "
+                        f"{a.shape} and dtype {a.dtype}")
+    a = a.astype(np.float64)
+    bad = ~(a >= 0) | ~np.isfinite(a)            # NaN fails a >= 0
+    if bad.any():
+        first = np.flatnonzero(bad)[:5].tolist()
+        raise ValueError(f"{name} must be finite and >= 0 (V >= 0 is promised): "
+                         f"{int(np.sum(a < 0))} negative, {int(np.sum(np.isnan(a)))} NaN, "
+                         f"{int(np.sum(np.isinf(a)))} infinite values; first at {first}")
+    return a
 
 
 @dataclass(frozen=True)

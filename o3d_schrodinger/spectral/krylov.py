@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg as la
 from scipy.linalg.blas import dgemm
 
-__all__ = ["block_krylov_schur", "KrylovInfo", "REORTH", "STALL", "ROW_PARTS"]
+__all__ = ["block_krylov_schur", "block_krylov_schur_values", "WINDOW", "WINDOW_LARGE", "default_window", "KrylovInfo", "REORTH", "STALL", "ROW_PARTS"]
 
 log = logging.getLogger(__name__)
 #: Second Gram-Schmidt pass when a column keeps less than this fraction of its norm. One pass
@@ -360,3 +360,242 @@ def _krylov_schur(solve, n, k, block, basis, tol, seed, rng, maxrestart, reorth,
         locked += newly
         applied, ncol = p, p + b
         info.converged = locked
+
+
+#: :func:`block_krylov_schur_values`: columns of the float64 working basis (the next block
+#: besides; the locked Ritz vectors live apart in float32) from ``WINDOW_MIN`` rows up to
+#: ``WINDOW_LARGE_MIN``. Block-column solves for k = 100: on TOSCA's michael0 (52k vertices)
+#: windows of 64, 96 and 240 columns took 488, 352 and 328, as many as
+#: :func:`block_krylov_schur`'s 248 columns; on a 131k-vertex scan 64, 96, 128 and 240 columns
+#: took 528, 360, 352 and 352 (before the solve stopped inside a cycle).
+WINDOW = 96
+#: The window from ``WINDOW_LARGE_MIN`` rows, where the memory is what limits (48 columns took
+#: 776 solves on michael0).
+WINDOW_LARGE = 64
+WINDOW_LARGE_MIN = 1_000_000
+#: Below this many rows the window is :func:`block_krylov_schur`'s whole basis (the fewest
+#: solves; the memory is small there).
+WINDOW_MIN = 250_000
+
+
+def default_window(n: int, k: int, block: int = 8) -> int:
+    """The window :func:`block_krylov_schur_values` runs with for ``k`` pairs of an operator of
+    ``n`` rows.
+
+    Parameters
+    ----------
+    n, k : int
+        Rows of the operator and pairs wanted.
+    block : int
+        The Krylov block.
+
+    Returns
+    -------
+    int
+        :func:`block_krylov_schur`'s basis below ``WINDOW_MIN`` rows (at most what fits beside
+        the ``k`` locked vectors), ``WINDOW`` up to ``WINDOW_LARGE_MIN``, ``WINDOW_LARGE`` from
+        there.
+    """
+    if n < WINDOW_MIN:  # (at most what fits beside the k locked vectors)
+        return max(min(max(int(np.ceil(2.4 * k)), k + 8 * block), n - k - block), 4 * block)
+    return WINDOW_LARGE if n >= WINDOW_LARGE_MIN else WINDOW
+
+
+#: Rows per chunk of the locked vectors converted to float64 (524k rows, 100 locked against a
+#: block of 8, one thread: 0.53 s a projection with 8192 rows, 0.78 s with 1024, 1.07 s with 256).
+_LOCKED_CHUNK = 8192
+
+
+class _Locked:
+    """The locked Ritz vectors of :func:`block_krylov_schur_values`, stored in float32 (4 bytes
+    a vertex and pair): the solver only projects them out of each new block (the deflation), in
+    float64, by row chunks of ``_ROW_CHUNK`` converted on the fly. Their rounding leaves a
+    component of order ``eps32 / sqrt(n)`` of a new block along a true eigenvector, which the
+    next projection removes again."""
+
+    def __init__(self, n: int, k: int, rows: _Rows):
+        self.Z = np.empty((n, k), dtype=np.float32, order="F")
+        self.count = 0
+        self._chunks = [slice(r0, min(r0 + _LOCKED_CHUNK, n)) for r0 in range(0, n, _LOCKED_CHUNK)]
+        self._rows = rows
+
+    def add(self, X):
+        self.Z[:, self.count:self.count + X.shape[1]] = X
+        self.count += X.shape[1]
+
+    def _parts(self):
+        """The chunks grouped into the row slices of :class:`_Rows` (one list per thread)."""
+        return [[c for c in self._chunks if s.start <= c.start < s.stop] for s in self._rows.slices]
+
+    def project_out(self, W):
+        """``W -= Z Z^T W`` (float64 arithmetic); returns ``|Z^T W|^2`` per column."""
+        L = self.count
+        if L == 0:
+            return np.zeros(W.shape[1])
+
+        def dot(chunks):
+            C = np.zeros((W.shape[1], L))
+            for r in chunks:
+                C += W[r].T @ self.Z[r, :L].astype(np.float64)
+            return C
+        C = None
+        for part in self._rows.map(dot, self._parts()):
+            C = part if C is None else C + part
+
+        def sub(chunks):
+            for r in chunks:
+                W[r] -= self.Z[r, :L].astype(np.float64) @ C.T
+        self._rows.map(sub, self._parts())
+        return np.einsum("ij,ij->i", C, C)
+
+
+def block_krylov_schur_values(solve, n: int, k: int, lock, *, block: int = 8,
+                              window: int | None = None, tol: float = 1e-10, seed: int = 0,
+                              rng=None,
+                              maxrestart: int = 200, reorth: float = REORTH, threads: int = 1,
+                              progress=None):
+    """The ``k`` eigenvalues of largest ``|theta|`` of the symmetric ``T`` (``solve(X) = T X``)
+    with a working basis of ``window`` columns: the memory of a few dozen vectors, not ``2.4 k``.
+
+    The Krylov-Schur iteration of :func:`block_krylov_schur` on a window of the spectrum: each
+    restart locks the leading converged Ritz pairs, hands their vectors to ``lock`` and keeps
+    them only in float32, to project them out of every new block (deflation); the window moves
+    on to the next pairs. With a shift below the spectrum (or inside it), the pairs lock from the
+    one nearest the shift outwards.
+
+    Parameters
+    ----------
+    solve : callable
+        ``(n, block)`` float64 array -> ``(n, block)`` array, the operator ``T``.
+    n, k : int
+    lock : callable
+        ``lock(X, theta)`` with the ``(n, j)`` float64 Ritz vectors (orthonormal, C order)
+        of the pairs just locked and their values, before they are rounded to float32 (the
+        caller's Rayleigh quotients and residual checks); it may raise to stop the solve.
+    block, tol, seed, rng, reorth, threads, progress
+        As :func:`block_krylov_schur`.
+    window : int, optional
+        Columns of the float64 basis before a restart, rounded up to whole blocks (at least
+        ``4 block``; default :func:`default_window`).
+    maxrestart : int
+        Restarts before giving up (also after ``STALL`` restarts without a newly locked pair).
+
+    Returns
+    -------
+    theta : (k,) float64
+        In the order the pairs locked.
+    info : KrylovInfo
+
+    Raises
+    ------
+    RuntimeError
+        No convergence, or the basis does not fit.
+    """
+    rows = _Rows(n, threads)
+    try:
+        window = default_window(n, k, block) if window is None else int(window)
+        return _values_kernel(solve, n, k, lock, int(block), window, tol,
+                              np.random.default_rng(seed if rng is None else rng), maxrestart,
+                              reorth, rows, progress)
+    finally:
+        rows.close()
+
+
+def _values_kernel(solve, n, k, lock, b, window, tol, rng, maxrestart, reorth, rows, progress):
+    m_max = max(-(-window // b) * b, 4 * b)
+    M = m_max + b
+    if M + k > n:
+        raise RuntimeError(f"Krylov window of {M} columns and {k} locked do not fit n = {n}")
+    Q = np.zeros((n, M), order="F")
+    H = np.zeros((M, M))
+    Q[:, :b] = la.qr(rng.standard_normal((n, b)), mode="economic")[0]
+    locked = _Locked(n, k, rows)
+    thetas, info = [], KrylovInfo()
+    applied, ncol, best_at = 0, b, 0
+    while True:
+        want, ritz = k - locked.count, None
+        while ncol + b <= M:
+            _values_step(solve, Q, H, applied, ncol, b, locked, rows, rng, reorth, info)
+            applied += b
+            ncol += b
+            if progress is not None:
+                progress(locked.count, k, info.solves)
+            if applied - b >= want and ncol + b <= M:  # the last pairs may be done before the
+                ritz = _ritz_pairs(H, 0, applied, b, tol)  # window is full (an eigh of <= M^2)
+                if ritz[3][:want].all():
+                    break
+                ritz = None
+        theta, Y, BY, conv = ritz if ritz is not None else _ritz_pairs(H, 0, applied, b, tol)
+        newly = 0
+        while newly < min(want, applied - b) and conv[newly]:
+            newly += 1
+        if newly:
+            X = np.empty((n, newly))  # C-ordered: the caller's sparse products read rows
+            Yn = Y[:, :newly]
+
+            def ritz_rows(r):
+                X[r] = Q[r, :applied] @ Yn
+            rows.map(ritz_rows, [slice(r0, min(r0 + _ROW_CHUNK, n))
+                                 for r0 in range(0, n, _ROW_CHUNK)])
+            lock(X, theta[:newly])
+            locked.add(X)
+            del X
+            thetas.extend(theta[:newly])
+            best_at = info.restarts
+        info.converged = locked.count
+        if locked.count >= k:
+            if progress is not None:
+                progress(k, k, info.solves)
+            return np.asarray(thetas[:k]), info
+        if info.restarts >= maxrestart or info.restarts - best_at >= STALL:
+            raise RuntimeError(f"no convergence after {info.restarts} restarts "
+                               f"({locked.count} of {k} pairs converged)")
+        info.restarts += 1
+        applied, ncol = _values_restart(Q, H, theta, Y, BY, newly, applied, b, k - locked.count,
+                                        rows)
+
+
+def _values_step(solve, Q, H, a, ncol, b, locked, rows, rng, reorth, info):
+    """One block step of :func:`block_krylov_schur_values`: ``T`` applied to the block at
+    column ``a``, the result orthogonalised against the locked vectors and the window (twice
+    when a column lost more than ``1 - reorth`` of its norm) and written at column ``ncol``."""
+    W = np.array(solve(Q[:, a:a + b]), dtype=np.float64, order="F")
+    info.solves += b
+    info.steps += 1
+    if not np.all(np.isfinite(W)):
+        raise RuntimeError("the shift-invert solve returned non-finite values")
+    Qc = Q[:, :ncol]
+    gone = locked.project_out(W)
+    C = rows.project(Qc, W)
+    W = rows.subtract(W, Qc, C)
+    gram = W.T @ W
+    kept = np.diag(gram)
+    if np.any(kept < reorth ** 2 * (kept + gone + np.einsum("ij,ij->j", C, C))):
+        info.second_passes += 1
+        locked.project_out(W)
+        C2 = rows.project(Qc, W)
+        W = rows.subtract(W, Qc, C2)
+        C += C2
+        gram = None
+    _, R = _orthonormalise(W, Qc, rng, gram, out=Q[:, ncol:ncol + b])
+    H[:ncol, a:a + b] = C
+    H[ncol:ncol + b, a:a + b] = R
+
+
+def _values_restart(Q, H, theta, Y, BY, newly, m, b, want, rows):
+    """Thick restart of the window after ``newly`` pairs locked: the next ``p`` Ritz vectors
+    stay (``p`` about half the window beyond the wanted ones), the residual block follows them.
+    Returns ``(applied, ncol)``."""
+    nev = min(want, m // 2 // b * b)  # (keeping 3/4 or all of it took more solves)
+    p = max(min(nev + ((m - nev) // 2) // b * b, m - b), b)
+    keep = Y[:, newly:newly + p]
+    p = keep.shape[1]
+
+    def rotate(r):
+        Q[r, :p] = Q[r, :m] @ keep
+    rows.map(rotate, [slice(r0, r0 + _ROW_CHUNK) for r0 in range(0, Q.shape[0], _ROW_CHUNK)])
+    Q[:, p:p + b] = Q[:, m:m + b]
+    H[:] = 0.0
+    H[np.arange(p), np.arange(p)] = theta[newly:newly + p]
+    H[p:p + b, :p] = BY[:, newly:newly + p]
+    return p, p + b

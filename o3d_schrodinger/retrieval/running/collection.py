@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from o3d_schrodinger import memory
 from o3d_schrodinger.errors import CacheWarning
 from o3d_schrodinger.files import file_digest, os_reason
 from o3d_schrodinger.retrieval.storing.cache import SignatureCache, default_cache_dir, evict
@@ -426,7 +427,7 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
     sets = [dict(params or {}) for params in param_sets]
     if not sets:
         raise ValueError("param_sets is empty: give at least one dict of describe() keywords")
-    keys = [params_key(params) for params in sets]  # also validates the names
+    keys = _checked_keys(sets)
     nworkers = resolve_workers(workers)
     if executor is not None and not isinstance(executor, Executor):
         raise TypeError(f"executor must be an Executor, got {type(executor).__name__}")
@@ -499,6 +500,14 @@ def compute_signature_sets(paths, param_sets, *, workers=None, cache_dir=None, p
                 warnings.warn(f"signature cache {cache.root}: its size limit could not be "
                               f"applied ({exc})", CacheWarning, stacklevel=2)
     return results
+
+
+def _checked_keys(sets) -> list:
+    """The cache key of each parameter set (which checks the names and values), and the memory
+    setting every describe reads: a bad ``O3DS_MEMORY`` is one error now, not one per file."""
+    keys = [params_key(params) for params in sets]
+    memory.available()
+    return keys
 
 
 class _CacheWriter:
