@@ -20,7 +20,8 @@ Each result is checked against SciPy's: the largest difference of ``K`` over its
 and of the mass; ``same`` when both are at most :data:`SAME_RTOL` (``K`` is the same to
 rounding; ours sums the same terms in another order). The last line is issue 31's target: the
 public call at least 3x faster than SciPy on the same arrays, with the same ``K``.
-``--stages`` times the parts of the call one by one (the checks, the topology, the kernels).
+``--stages`` times the parts of the call one by one (the checks, the direct kernels, the seam
+check) and describe's device topology.
 ``--old PATH`` runs ``o3s.laplacian(mesh)`` of another checkout in a child process, after the
 in-process runs (before/after on the same machine in the same run).
 

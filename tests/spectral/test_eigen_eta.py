@@ -43,11 +43,11 @@ def test_describe_hands_the_task_no_fraction_past_the_forecast(monkeypatch):
     real = pipeline.eigenpairs
     seen = []
 
-    def slow(S, k, **kw):                      # the solver reports 3x the foreseen solves
+    def slow(S, k, M=None, **kw):              # the solver reports 3x the foreseen solves
         report = kw["progress"]
         for solves in (10, int(SOLVES_PER_PAIR * k), int(3 * SOLVES_PER_PAIR * k)):
             report(0, k, solves)
-        return real(S, k, **kw)
+        return real(S, k, M, **kw)
 
     def spy(self, done, extra="", fraction=None):
         seen.append((done, fraction))
