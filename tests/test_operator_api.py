@@ -20,6 +20,7 @@ import scipy.sparse.linalg as sla
 
 import o3d_schrodinger as o3s
 from o3d_schrodinger.errors import InputWarning
+from o3d_schrodinger.pipeline import discretize
 
 from conftest import icosphere
 
@@ -143,6 +144,9 @@ def test_every_layer_gives_a_sparse_mass_matrix():
                "laplacian": o3s.laplacian(v, f, backend="numpy")[1],
                "schrodinger_operator": o3s.schrodinger_operator(v, f, V=np.ones(len(v)),
                                                                 backend="numpy")[1]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", o3s.RepairWarning)
+        outputs["Discretization.M"] = discretize((v, f)).M
     for name, M in outputs.items():
         assert sp.issparse(M) and M.shape == (len(v), len(v)), name
         assert M.nnz == len(v) and (M - sp.diags(M.diagonal())).count_nonzero() == 0, name

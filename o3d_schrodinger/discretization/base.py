@@ -127,6 +127,14 @@ class Discretization:
         return self.data.n
 
     @property
+    def M(self) -> sp.csr_matrix | None:
+        """The lumped mass as the ``(n, n)`` diagonal sparse matrix (``mass`` is its diagonal,
+        the form the stages compute with); None for a pointwise operator."""
+        from o3d_schrodinger.discretization.mass import mass_matrix
+
+        return None if self.mass is None else mass_matrix(self.mass)
+
+    @property
     def repairs(self) -> tuple:
         """One line per repair made on the copy of the input."""
         return self.data.repairs
