@@ -73,8 +73,9 @@ def _mesh(v, f, colors=None):
 def test_laplacian_is_over_the_vertices_given(as_open3d, backend):
     v, f, seam = _seamed_sphere()
     given = (_mesh(v, f),) if as_open3d else (v, f)
-    with pytest.warns(InputWarning, match=f"{seam} boundary vertices repeat"):
+    with pytest.warns(InputWarning, match=f"{seam} boundary vertices repeat") as caught:
         K, M = o3s.laplacian(*given, backend=backend)
+    assert caught[0].filename == __file__                 # the caller's line
     assert K.shape == M.shape == (len(v), len(v))
     assert (K @ v).shape == v.shape                       # the failing call
     Kr, mr = scipy_cotangent(v, f)
@@ -93,7 +94,8 @@ def test_repair_returns_describes_operator_with_its_vertex_map():
     n = len(v) - seam - 1                                 # seam merged, stray vertex dropped
     assert K.shape == M.shape == (n, n) and vertex_map.shape == (n,)
     assert vertex_map[0] == 1                             # the stray vertex 0 is gone
-    np.testing.assert_array_equal(vertex_map, np.asarray(d.mesh.vertex_map))
+    np.testing.assert_array_equal(vertex_map, d.vertex_map)     # describe's one index space
+    np.testing.assert_array_equal(d.index_from_input(vertex_map), np.arange(n))
     np.testing.assert_array_equal(v[vertex_map], d.mesh.vertices)
     # the repaired operator is the closed sphere's: the cotangent matrices of its own arrays
     Kr, mr = scipy_cotangent(d.mesh.vertices, d.mesh.triangles)

@@ -17,6 +17,9 @@ def add_parser(sub):
     add_signature_options(p)
     p.add_argument("-o", "--output", metavar="OUT.npz", required=True, help="output file (.npz is appended when missing; a folder gets MESH's name)")
     p.add_argument("--timings", action="store_true", help="print each stage's time")
+    p.add_argument("--eigenvectors", action="store_true",
+                   help="also write the eigenvectors (n k values; o3d_schrodinger.load then gives "
+                        "the whole description back)")
     p.set_defaults(run=run)
 
 
@@ -33,9 +36,10 @@ def run(args) -> int:
     from o3d_schrodinger.pipeline import describe
 
     output = output_path(args.output, args.mesh)
-    # the file holds no eigenvectors: the eigen-solve keeps none unless the signature reads them
-    desc = describe(args.mesh, **signature_kwargs(args), keep_eigenvectors=False)
-    desc.save(output)
+    # without --eigenvectors the eigen-solve keeps none unless the signature reads them, and the
+    # file holds none: a description o3s.load reads back (its eigenvectors None)
+    desc = describe(args.mesh, **signature_kwargs(args), keep_eigenvectors=args.eigenvectors)
+    desc.save(output, eigenvectors=args.eigenvectors)
     args.output = str(output)
     p = desc.params
     print(f"{args.mesh}: {p['n_vertices']} vertices, potential {p['potential']}, backend "
