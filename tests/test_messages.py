@@ -50,14 +50,14 @@ def test_an_input_of_no_accepted_type_lists_clouds_too():
 def test_a_sparse_mass_is_taken_or_refused_by_name(sphere_input):
     v, f, _ = sphere_input
     K, M = o3s.laplacian(v, f, backend="numpy")
-    ref = o3s.eigenpairs(K, 8, mass=M.diagonal())[0]
-    np.testing.assert_array_equal(o3s.eigenpairs(K, 8, mass=M)[0], ref)     # diagonal: taken
+    ref = o3s.eigenpairs(K, 8, M.diagonal())[0]
+    np.testing.assert_array_equal(o3s.eigenpairs(K, 8, M)[0], ref)     # diagonal: taken
     consistent = M + sp.eye(M.shape[0], k=1, format="csr") * 1e-4
     with pytest.raises(SpectrumError, match="lumped .diagonal. mass") as exc:
-        o3s.eigenpairs(K, 8, mass=consistent)
+        o3s.eigenpairs(K, 8, consistent)
     assert "sequence" not in str(exc.value)
     with pytest.raises(SpectrumError, match="diagonal"):
-        o3s.eigenpairs(K, 8, mass=sp.eye(3, format="csr"))
+        o3s.eigenpairs(K, 8, sp.eye(3, format="csr"))
 
 
 def test_a_path_is_not_called_a_bare_array(tmp_path, sphere_input):
