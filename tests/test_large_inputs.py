@@ -201,11 +201,11 @@ def subdivided_scan(times):
 def scan_131k():
     """A real scan subdivided twice (131k vertices): ``K``, ``M`` and scipy's eigsh's 100 lowest
     eigenvalues of ``K phi = lambda M phi``."""
-    from o3d_schrodinger.discretization.operators import cotangent_laplacian
+    from o3d_schrodinger.discretization.operators import cotangent_assembly
 
     mesh = subdivided_scan(2)
-    K, mass = cotangent_laplacian(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
-                                  backend="numpy")
+    K, mass = cotangent_assembly(np.asarray(mesh.vertices), np.asarray(mesh.triangles),
+                                 backend="numpy")
     assert K.shape[0] == 131072
     ref = np.sort(sla.eigsh(K.tocsc(), k=100, M=sp.diags(mass, format="csc"), sigma=-1e-8,
                             which="LM")[0])
@@ -228,7 +228,7 @@ def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vec
         require_module("cvxopt", "cvxopt is not installed")
     K, mass, ref = scan_131k
     # without vectors, the window describe runs from 1M rows (spectrum.VALUES_MIN)
-    vals, vecs = eigenpairs(K, 100, mass=mass, factor=factor, threads=2, vectors=vectors,
+    vals, vecs = eigenpairs(K, 100, mass, factor=factor, threads=2, vectors=vectors,
                             window=None if vectors else krylov.WINDOW_LARGE)
     assert (vecs is None) == (not vectors)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)

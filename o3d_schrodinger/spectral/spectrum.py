@@ -21,11 +21,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from o3d_schrodinger.discretization.mass import mass_diagonal
 from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.types import FactorName, SolverMethod, SparseMatrix
 from o3d_schrodinger.spectral.krylov import (REORTH, ROW_PARTS, block_krylov_schur,
@@ -551,28 +553,27 @@ def _solve_scipy(S, k, shift, tol, rng, maxiter):
     return sla.eigsh(S, k=k, sigma=shift, which="LM", v0=v0, tol=tol, maxiter=maxiter)
 
 
-def _mass_diagonal(mass, n: int) -> np.ndarray:
-    """The diagonal of a lumped mass given as its ``(n,)`` diagonal or as a diagonal
-    ``(n, n)`` matrix (sparse or dense); a matrix with off-diagonal entries is refused."""
-    if sp.issparse(mass) or np.ndim(mass) == 2:
-        M = sp.csr_matrix(mass)
-        if M.shape != (n, n):
-            raise SpectrumError(f"mass must be the (n,) diagonal of M or an (n, n) diagonal "
-                                f"matrix, n = {n}; got a matrix of shape {M.shape}")
-        off = (M - sp.diags(M.diagonal(), format="csr")).count_nonzero()
-        if off:
-            raise SpectrumError(f"mass must be a lumped (diagonal) mass matrix: this one has "
-                                f"{off} off-diagonal entries (a consistent mass matrix is not "
-                                "supported; lump it: its row sums are the diagonal)")
-        return np.asarray(M.diagonal(), dtype=np.float64)
+def _checked_mass(mass, n: int) -> np.ndarray:
+    """The positive, finite ``(n,)`` diagonal of the lumped mass ``M`` (a diagonal matrix or its
+    diagonal, :func:`~o3d_schrodinger.discretization.mass.mass_diagonal`)."""
+    vector = isinstance(mass, np.ndarray) and mass.ndim == 1   # the pipeline's own form
     try:
-        return np.asarray(mass, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise SpectrumError(f"mass must be the (n,) diagonal of a lumped mass matrix (n = {n}) "
-                            f"or a diagonal sparse matrix, got {type(mass).__name__} ({exc})") from None
+        d = np.asarray(mass, dtype=np.float64) if vector else mass_diagonal(mass, n, name="mass M")
+    except ValueError as exc:
+        raise SpectrumError(str(exc)) from None
+    if d.shape != (n,):
+        raise SpectrumError(f"mass M must be the (n, n) lumped mass matrix or its (n,) diagonal, "
+                            f"n = {n}; got shape {d.shape}")
+    if not np.all(np.isfinite(d)) or not np.all(d > 0):
+        zero = int(np.sum(d == 0))
+        hint = (f"; {zero} zero masses are vertices of no triangle (laplacian(..., "
+                "repair=True) drops them)" if zero else "")
+        raise SpectrumError(f"mass M must be {n} positive finite values, got "
+                            f"{int(np.sum(~(np.isfinite(d) & (d > 0))))} bad value(s){hint}")
+    return d
 
 
-def eigenpairs(S: SparseMatrix, k: int = 100, *, mass=None, shift: float | None = None,
+def eigenpairs(S: SparseMatrix, k: int = 100, M=None, *, mass=None, shift: float | None = None,
                tol: float = 0.0, threads: int | None = 1, seed: int = 0, rng=None,
                psd_rtol: float = 1e-8,
                maxiter: int = 1000, method: SolverMethod = "auto", block: int = 8,
@@ -581,17 +582,22 @@ def eigenpairs(S: SparseMatrix, k: int = 100, *, mass=None, shift: float | None 
                ) -> tuple[np.ndarray, np.ndarray | None]:
     """The ``k`` smallest eigenpairs of ``S phi = lambda M phi``, ascending.
 
+    The arguments follow :func:`scipy.sparse.linalg.eigsh`'s order: ``eigenpairs(S, k, M)``.
+
     Parameters
     ----------
     S : (n, n) sparse symmetric positive semi-definite matrix
-    mass : (n,) array_like of float, or (n, n) diagonal sparse matrix, optional
-        The positive diagonal of a lumped mass matrix ``M`` (identity when omitted), or ``M``
-        itself when it is diagonal (the ``M`` of :func:`~o3d_schrodinger.laplacian`). The
-        generalised problem is solved exactly as the standard problem of
-        ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors ``psi`` give
-        ``phi = M^-1/2 psi``.
     k : int
         Number of eigenpairs; ``k + 2 <= n`` is required.
+    M : (n, n) diagonal sparse matrix, or (n,) array_like of float, optional
+        A lumped (diagonal, positive) mass matrix, as :func:`~o3d_schrodinger.laplacian` returns
+        it, or its diagonal (identity when omitted). The generalised problem is solved exactly
+        as the standard problem of ``M^-1/2 S M^-1/2`` (same sparsity), whose eigenvectors
+        ``psi`` give ``phi = M^-1/2 psi``. A matrix with off-diagonal entries (a consistent
+        mass) is refused.
+    mass : optional
+        Deprecated: the same as ``M`` (its keyword-only name before), still accepted with a
+        ``FutureWarning``; pass ``M``, as for ``eigsh``. Both at once is an error.
     shift : float, optional
         Shift-invert point, below the smallest eigenvalue (default: :func:`default_shift`; with
         a ``mass``, at most ``mean(diag) / n`` below zero, ``S`` being PSD). A shift that is not
@@ -673,6 +679,13 @@ def eigenpairs(S: SparseMatrix, k: int = 100, *, mass=None, shift: float | None 
         residual and orthonormality, checked after every iterative solve).
     """
     n = S.shape[0]
+    if M is not None and mass is not None:
+        raise TypeError("eigenpairs() got M and mass= (the same argument): pass M")
+    if mass is not None:
+        warnings.warn("eigenpairs(S, k, mass=...) is deprecated: pass the mass as the third "
+                      "argument, eigenpairs(S, k, M), as for scipy.sparse.linalg.eigsh",
+                      FutureWarning, stacklevel=2)
+    mass = M if M is not None else mass
     _check_arguments(n, k, block, factor)
     which = _resolve_method(method, n, k, int(block))
     if window is None and not vectors and n >= VALUES_MIN:
@@ -752,11 +765,7 @@ def _standard_problem(S, mass):
     S = sp.csc_matrix(S)
     if mass is None:
         return S, None, None
-    mass = _mass_diagonal(mass, n)
-    if mass.shape != (n,) or not np.all(np.isfinite(mass)) or not np.all(mass > 0):
-        bad = int(np.sum(~(np.isfinite(mass) & (mass > 0)))) if mass.shape == (n,) else n
-        raise SpectrumError(f"mass must be {n} positive finite values, got shape "
-                            f"{mass.shape} with {bad} bad value(s)")
+    mass = _checked_mass(mass, n)
     scale = 1.0 / np.sqrt(mass)
     D = sp.diags(scale, format="csc")
     S = sp.csc_matrix(D @ S @ D)

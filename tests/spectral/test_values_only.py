@@ -7,7 +7,7 @@ import pytest
 import scipy.linalg as la
 import scipy.sparse as sp
 
-from o3d_schrodinger.discretization.operators import cotangent_laplacian
+from o3d_schrodinger.discretization.operators import cotangent_assembly
 from o3d_schrodinger.errors import SpectrumError
 from o3d_schrodinger.spectral import krylov, spectrum
 from o3d_schrodinger.spectral.factorization import count_below, qdldl_available
@@ -31,7 +31,7 @@ def generalised():
     v, f = icosphere(3)
     rng = np.random.default_rng(3)
     v = v * (1.0 + 0.04 * rng.standard_normal(len(v)))[:, None]
-    K, mass = cotangent_laplacian(v, f, backend="numpy")
+    K, mass = cotangent_assembly(v, f, backend="numpy")
     S = (K + sp.diags(mass * 3.0 * rng.random(len(v)))).tocsr()
     return S, mass, la.eigh(S.toarray(), np.diag(mass), eigvals_only=True)
 
@@ -57,7 +57,7 @@ def test_the_default_window_agrees_with_the_full_basis(bumpy):
 @pytest.mark.parametrize("interior", [True, False])
 def test_the_generalised_problem_from_inside_and_from_below(generalised, interior):
     S, mass, dense = generalised
-    vals, _ = eigenpairs(S, 50, mass=mass, method="block", factor="qdldl", interior=interior,
+    vals, _ = eigenpairs(S, 50, mass, method="block", factor="qdldl", interior=interior,
                          vectors=False, window=32)
     np.testing.assert_allclose(vals, dense[:50], rtol=1e-10)
 
@@ -66,12 +66,12 @@ def test_the_sphere_spectrum_and_its_multiplicities():
     """The unit sphere's Laplace-Beltrami eigenvalues are l (l + 1) with multiplicity 2 l + 1:
     clusters of 3, 5, 7, 9 and 11 against a block of 4, so the count check must run."""
     v, f = icosphere(4)
-    K, mass = cotangent_laplacian(v, f, backend="numpy")
-    vals, _ = eigenpairs(K, 36, mass=mass, vectors=False, block=4, window=32)
+    K, mass = cotangent_assembly(v, f, backend="numpy")
+    vals, _ = eigenpairs(K, 36, mass, vectors=False, block=4, window=32)
     exact = np.concatenate([[l * (l + 1)] * (2 * l + 1) for l in range(6)])
     assert vals[0] == pytest.approx(0, abs=1e-9)
     np.testing.assert_allclose(vals[1:], exact[1:36], rtol=0.02)  # the mesh's discretisation
-    full, _ = eigenpairs(K, 36, mass=mass, block=4)
+    full, _ = eigenpairs(K, 36, mass, block=4)
     np.testing.assert_allclose(vals[1:], full[1:], rtol=1e-10)  # the same eigenvalues exactly
     below = count_below(sp.diags(mass ** -0.5) @ K @ sp.diags(mass ** -0.5),
                         0.5 * (vals[-1] + full[-1] * 1.001))
