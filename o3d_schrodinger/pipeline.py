@@ -779,10 +779,13 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra, V=None, repa
                                 need_colors=options.build_options().need_colors and V is None)
     if repair:
         op = _repaired_operator(given, build)
+        disc = op.disc
+        if disc is None:  # _repaired_operator always keeps it
+            raise RuntimeError("the repaired operator lost its discretisation")
         if V is None:
-            V = texture_potential(op.disc, options).potential
+            V = texture_potential(disc, options).potential
         else:
-            V = op.disc.data.to_kept(_user_potential(V, op.disc.data.n_input_vertices))
+            V = disc.data.to_kept(_user_potential(V, disc.data.n_input_vertices))
         return (*_matrices(op, V), op.vertex_map)
     if V is None and potential_entry(options.potential).needs_colors:
         repaired = discretize(given, build)

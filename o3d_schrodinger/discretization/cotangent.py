@@ -176,7 +176,7 @@ def cotangent_direct(vertices, triangles, potential=None) -> DirectRows | None:
     indptr = np.zeros(n + 1, dtype=np.int32)
     np.cumsum(row_len, out=indptr[1:])
     nnz = int(indptr[-1])
-    out = {"indices": np.empty(nnz, dtype=np.int32), "data": np.empty(nnz),
+    out: dict[str, np.ndarray] = {"indices": np.empty(nnz, dtype=np.int32), "data": np.empty(nnz),
            "mass": np.empty(n), "boundary": np.empty(n, dtype=np.int8)}
     b.update({key: cl.Buffer(ctx, mf.READ_WRITE | mf.USE_HOST_PTR, hostbuf=host)
               for key, host in out.items()})

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -132,8 +133,11 @@ class Topology:
         off-diagonal entry, ``-1`` alone on the diagonal)."""
         if self.lists is not None:
             return self.lists
+        pairs = self.entry_pairs
+        if pairs is None:  # a builder stores one of the two
+            raise RuntimeError("a Topology without its entry lists must have its entry pairs")
         pad = 3 * len(self.triangles)
-        first, second = self.entry_pairs[:, 0], self.entry_pairs[:, 1]
+        first, second = pairs[:, 0], pairs[:, 1]
         two = second != pad
         ptr = np.zeros(self.nnz + 1, dtype=np.int32)
         np.cumsum(1 + two, out=ptr[1:])
@@ -168,6 +172,10 @@ def _sorted_entries(tri, n, m):
     tags = np.concatenate([opposite, np.full(n, -1, np.int64)])
     order = np.lexsort((tags, pair))
     return pair[order], tags[order]
+
+
+#: The six tables every builder stores, in the order of :class:`Topology`'s fields after ``n``.
+_SixTables = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 def _readonly(*arrays):
@@ -237,8 +245,8 @@ def _build_numpy(triangles, n: int) -> Topology:
     np.cumsum(np.bincount(flat, minlength=n), out=vt_ptr[1:])
     entry_corner = corner_of.astype(np.int32)
     pairs = _entry_pairs(entry_corner, entry_ptr, m)
-    arrays = _readonly(indptr, indices, diag_pos, vt_ptr, (pos // 3).astype(np.int32),
-                       np.ascontiguousarray(tri, dtype=np.int32))
+    arrays: _SixTables = _readonly(indptr, indices, diag_pos, vt_ptr, (pos // 3).astype(np.int32),
+                                   np.ascontiguousarray(tri, dtype=np.int32))
     if pairs is not None:
         _readonly(pairs)
     topo = Topology(n, *arrays, entry_pairs=pairs, lists=_readonly(entry_ptr, entry_corner))
@@ -297,8 +305,8 @@ class _DeviceRows:
         Host side of ``buffers["flags"]``.
     """
 
-    ctx: object
-    queue: object
+    ctx: Any  # a pyopencl Context and its CommandQueue (pyopencl is imported lazily)
+    queue: Any
     triangles: np.ndarray
     indptr: np.ndarray
     vt_ptr: np.ndarray
@@ -393,7 +401,8 @@ def _build_opencl(triangles, n: int) -> Topology | None:
                        ("ecorner", entry_corner), ("pairs", pairs), ("diag_pos", diag_pos),
                        ("boundary", boundary), ("flags", rows.flags)):
         cl.enqueue_copy(rows.queue, host, b[name])   # synchronises USE_HOST_PTR memory
-    arrays = _readonly(rows.indptr, indices, diag_pos, rows.vt_ptr, rows.vt_tri, rows.triangles)
+    arrays: _SixTables = _readonly(rows.indptr, indices, diag_pos, rows.vt_ptr, rows.vt_tri,
+                                   rows.triangles)
     topo = Topology(n, *arrays, entry_pairs=_readonly(pairs)[0] if paired else None,
                     lists=None if paired else _readonly(entry_ptr, entry_corner),
                     repeated=int(rows.flags[1]) // 6)

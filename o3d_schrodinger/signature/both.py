@@ -104,7 +104,7 @@ class BothKind(Kind):
     def _distance(self, A, B, bins, weights) -> np.ndarray:
         self.check_weights(weights)
         parts = part_distances(A, B, bins=bins)
-        return sum(parts[name] / unit for name, unit in PART_UNITS.items())
+        return np.asarray(sum(parts[name] / unit for name, unit in PART_UNITS.items()))
 
     def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
         H = self.stack(signatures)
