@@ -144,6 +144,19 @@ MUTANTS = (
     Mutant("cloud-stiffness-x3", "the point cloud's stiffness three times too large",
            P + "discretization/pointcloud.py", "    return K / 3.0, mass / 3.0, tri, topo",
            "    return K, mass / 3.0, tri, topo", (T + "discretization/test_pointcloud.py",)),
+    Mutant("learned-scores-in-sample", "evaluate --weights learn scoring the weights fitted on "
+           "every label (in-sample) instead of the leave-one-out rows",
+           P + "retrieval/measuring/evaluation.py",
+           "    fitted = fit_weights(mats, labels, prior, starts=starts)\n",
+           "    fitted = fit_weights(mats, labels, prior, starts=starts)\n"
+           "    D = sum(fitted[p] * mats[p] for p in mats)\n",
+           (T + "signature/test_learned_weights.py",)),
+    Mutant("learned-folds-see-the-query", "each leave-one-out fold fitted with its own query",
+           P + "signature/learning.py", "        rest = np.flatnonzero(np.arange(N) != i)\n",
+           "        rest = np.arange(N)\n", (T + "signature/test_learned_weights.py",)),
+    Mutant("learned-weights-unbounded", "the weight fit without its bounds w >= 0",
+           P + "signature/learning.py", "bounds=[(0.0, None)] * w0.size",
+           "bounds=[(None, None)] * w0.size", (T + "signature/test_learned_weights.py",)),
 )
 
 

@@ -105,6 +105,9 @@ class Kind:
         same names are those signatures); empty for a kind of its own.
     min_k : int
         The fewest eigenpairs it can be made of (checked with the options, before any work).
+    learnable : bool
+        Whether its distance is ``sum_p w_p D_p`` over named parts, so that its weights can be
+        fitted to labels (:meth:`part_matrices`, :mod:`~o3d_schrodinger.signature.learning`).
     """
 
     name: str = ""
@@ -119,6 +122,7 @@ class Kind:
     record_keys: tuple = ()
     made_of: tuple = ()
     min_k: int = 1
+    learnable: bool = False
 
     def __repr__(self) -> str:
         return f"<signature kind {self.name!r}>"
@@ -169,6 +173,12 @@ class Kind:
     def pair(self, a, b, *, bins: int | None = None, weights=None) -> float:
         """The distance of two signatures."""
         raise NotImplementedError
+
+    def part_matrices(self, signatures) -> dict:
+        """``{part: (N, N) matrix}`` with ``matrix(signatures, weights=w) = sum_p w[p] D_p``
+        for every weight dict ``w`` (a :attr:`learnable` kind only)."""
+        raise ValueError(f"the distance of {self.name!r} signatures is not a weighted sum of "
+                         "part distances: its weights cannot be learned")
 
     # -- shared checks of the distances ---------------------------------------------------
     @staticmethod

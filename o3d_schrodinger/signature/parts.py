@@ -479,6 +479,7 @@ class PartsKind(Kind):
     default_task = DEFAULT_WEIGHTS
     record_keys = ("parts",)
     min_k = 2  # its spectrum and potential parts leave out the constant mode
+    learnable = True  # the distance is sum_p w_p rms_p / s_p (signature/learning.py)
 
     def reads(self, options):
         # the texture length sets the resolvent times of the texture parts
@@ -505,6 +506,16 @@ class PartsKind(Kind):
         w = part_weights(weights)
         D = part_distances(A, B)
         return sum(w[name] * D[name] for name in PART_NAMES)
+
+    def part_matrices(self, signatures):
+        H = self.finite(self.stack(signatures))
+        unit = part_weights({name: 1.0 for name in PART_NAMES})
+        out = {}
+        for name, D in part_distances(H, H).items():
+            D = unit[name] * D
+            np.fill_diagonal(D, 0.0)
+            out[name] = 0.5 * (D + D.T)
+        return out
 
     def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
         H = self.finite(self.stack(signatures))

@@ -14,6 +14,7 @@ from o3d_schrodinger.cli.options import (add_run_options, add_signature_options,
                                          signature_kwargs)
 from o3d_schrodinger.io.formats import input_suffixes
 from o3d_schrodinger.signature.kinds import KINDS, kind_of
+from o3d_schrodinger.signature.learning import LEARN, learnable
 
 __all__ = ["add_parser", "add_run_options", "compare_and_report", "run"]
 
@@ -35,10 +36,13 @@ def add_parser(sub):
     p.add_argument("--compare", action="store_true",
                    help="also run V = 0 (--potential none) and show both side by side")
     tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
-    p.add_argument("--weights", choices=tasks, default=None,
+    p.add_argument("--weights", choices=[*tasks, LEARN], default=None,
                    help="the task whose part weights a 'parts' signature's distance uses: "
                         "kinds of rigid objects, kinds of shapes in other poses, or classes "
-                        "only the paint separates (default: category)")
+                        "only the paint separates (default: category); 'learn': weights "
+                        "fitted to the labels, every score leave-one-out (each query ranked "
+                        "by weights fitted without it), the weights fitted on all labels "
+                        "printed and in --json")
     p.add_argument("--baselines", action="store_true",
                    help="the real-scan benchmark instead: every signature kind with V = 0 and "
                         "the texture potential beside D2, RGB, D2+RGB and ShapeDNA, on the "
@@ -72,6 +76,11 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
     first = next(iter(results.values()))
     print(f"{folder}: {len(first['files'])} meshes, {len(set(first['labels']))} classes", file=out)
     print(format_table(results), file=out)
+    for pot, res in results.items():
+        if res.get("weights_mode") == LEARN:
+            shown = ", ".join(f"{p} {w:.3g}" for p, w in res["weights"].items())
+            print(f"{pot}: scores leave-one-out (each query ranked by weights fitted without "
+                  f"it); weights fitted on all {len(res['labels'])} labels: {shown}", file=out)
     if json_path:
         write_json(results_document(results, main), json_path)
         print(f"wrote {json_path}", file=out)
@@ -137,7 +146,10 @@ def run(args) -> int:
         raise ValueError(f"{' and '.join(alone)} only shape{'s' if len(alone) == 1 else ''} the "
                          "copies of --baselines (the real-scan benchmark): add --baselines, or "
                          f"leave {'it' if len(alone) == 1 else 'them'} out")
-    if args.weights is not None and args.weights not in kind_of(args.signature).tasks:
+    if args.weights == LEARN and not learnable(kind_of(args.signature)):
+        raise ValueError(f"--weights learn fits the part weights of --signature parts, not "
+                         f"{args.signature!r}")
+    if args.weights not in (None, LEARN) and args.weights not in kind_of(args.signature).tasks:
         raise ValueError(f"--weights is for --signature parts, not {args.signature!r}")
 
     if args.bins < 2 and used("bins", vars(args)):

@@ -31,8 +31,11 @@ from o3d_schrodinger.retrieval.running.executor import open_executor
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics, signature_distance_matrix
 from o3d_schrodinger.parameters import DEFAULTS, resolve
 from o3d_schrodinger.signature.kinds import kind_of
+from o3d_schrodinger.signature.learning import (LEARN, fit_weights, learnable, learning_prior,
+                                                loo_distance_matrix)
 
 __all__ = ["ROWS", "load_collection", "evaluate_potentials", "evaluate_folder",
+           "score_signatures",
            "potentials_to_run", "format_table", "results_document", "write_json", "write_figure"]
 
 log = logging.getLogger(__name__)
@@ -116,7 +119,10 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         Progress bar on stderr; ``None``: when stderr is a terminal.
     weights : str or dict, optional
         Part weights of a ``"parts"`` signature's distance
-        (:func:`~o3d_schrodinger.signature.parts.part_weights`; default the category task's).
+        (:func:`~o3d_schrodinger.signature.parts.part_weights`; default the category task's),
+        or ``"learn"``: weights fitted to ``labels``
+        (:mod:`~o3d_schrodinger.signature.learning`), the scores leave-one-out (each query
+        ranked by weights fitted without it), ``weights`` the fit on every label.
 
     Returns
     -------
@@ -127,7 +133,11 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         ``cached`` (signatures read from the cache), ``wall_time_s`` (the signatures of every
         potential, computed together, plus this potential's distances and scores),
         ``computed_with`` (the potentials whose signatures shared those tasks; the table marks a
-        wall time shared by several as ``joint``) and ``emd``.
+        wall time shared by several as ``joint``) and ``emd``; for a kind with part weights
+        ``weights`` (the task, the dict, or the weights fitted on every label) and
+        ``weights_mode`` (``"preset"``, ``"dict"`` or ``"learn"``; with ``"learn"`` also
+        ``weights_folds`` and ``scores``, and the rows of ``distance_matrix`` are the
+        leave-one-out ones the scores read).
     """
     out = {}
     sets = [{**params, "potential": pot} for pot in potentials]
@@ -148,18 +158,82 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
 def _evaluate_one(labels, kw, sigs, shared, method, weights=None):
     start = time.perf_counter()
     options = resolve(kw)
-    kind = kind_of(options["signature"])
-    D = signature_distance_matrix(np.stack([s["signature"] for s in sigs]), kind=kind.name,
-                                  bins=options["bins"], method=method, weights=weights)
-    wall = shared + time.perf_counter() - start
-    res = retrieval_metrics(D, labels)
+    res = score_signatures(np.stack([s["signature"] for s in sigs]), labels,
+                           kind=options["signature"], bins=options["bins"], method=method,
+                           weights=weights)
     res.update(potential=kw["potential"], files=[Path(s["path"]).name for s in sigs],
-               labels=list(labels),
-               distance_matrix=D, params=kw, cached=sum(s["cached"] for s in sigs),
-               wall_time_s=wall, emd=method)
-    if kind.tasks:
-        res["weights"] = weights if weights is not None else kind.default_task
+               params=kw, cached=sum(s["cached"] for s in sigs),
+               wall_time_s=shared + time.perf_counter() - start, emd=method)
     return res
+
+
+def score_signatures(signatures, labels, *, kind: str, bins: int | None = None,
+                     method: str = "closed-form", weights=None) -> dict:
+    """The retrieval scores of a stack of signatures of one kind: what ``evaluate`` reports.
+
+    Parameters
+    ----------
+    signatures : (N, L) array_like of float
+    labels : sequence of N hashable
+    kind : str
+        The signatures' kind (it decides the distance).
+    bins : int, optional
+        As for :func:`~o3d_schrodinger.retrieval.measuring.metrics.signature_distance_matrix`.
+    method : str
+        EMD solver.
+    weights : str or dict, optional
+        A task, ``{part: weight}``, or ``"learn"``: weights fitted to ``labels``, every score
+        leave-one-out (row ``i`` of the distance matrix ranks the others by the weights fitted
+        without shape ``i``; :func:`~o3d_schrodinger.signature.learning.loo_distance_matrix`).
+
+    Returns
+    -------
+    dict
+        :func:`~o3d_schrodinger.retrieval.measuring.metrics.retrieval_metrics` of the distances
+        plus ``labels``, ``distance_matrix`` and, for a kind with part weights, ``weights``
+        (the task, the dict, or the weights fitted on every label) and ``weights_mode``
+        (``"preset"``, ``"dict"`` or ``"learn"``; with ``"learn"`` also ``weights_folds``,
+        each part's smallest and largest weight over the folds, and ``scores``:
+        ``"leave-one-out"``).
+
+    Raises
+    ------
+    ValueError
+        ``"learn"`` for a kind whose weights cannot be learned, or labels with no class of two.
+    """
+    k = kind_of(kind)
+    H = np.atleast_2d(np.asarray(signatures, dtype=np.float64))
+    learned = None
+    if weights == LEARN:
+        D, learned = _learned(k, H, labels)
+    else:
+        D = signature_distance_matrix(H, kind=k.name, bins=bins, method=method, weights=weights)
+    res = retrieval_metrics(D, labels)
+    res.update(labels=list(labels), distance_matrix=D)
+    if learned is not None:
+        res.update(learned)
+    elif k.tasks:
+        res["weights"] = weights if weights is not None else k.default_task
+        res["weights_mode"] = "dict" if isinstance(res["weights"], dict) else "preset"
+    return res
+
+
+def _learned(kind, H, labels) -> tuple:
+    """``(D, entries)`` of ``weights="learn"``: the leave-one-out distances (row ``i`` by the
+    weights fitted without shape ``i``: the scores are never in-sample) and the result's
+    ``weights`` (fitted on every label), ``weights_mode``, ``weights_folds`` (each part's
+    smallest and largest weight over the folds) and ``scores`` (``"leave-one-out"``)."""
+    if not learnable(kind):
+        raise ValueError(f"--weights learn fits the part weights of a distance that is a "
+                         f"weighted sum of part distances ('parts'); {kind.name!r} signatures "
+                         "have no such weights")
+    mats = kind.part_matrices(H)
+    prior, starts = learning_prior(kind)
+    D, folds = loo_distance_matrix(mats, labels, prior, starts=starts)
+    fitted = fit_weights(mats, labels, prior, starts=starts)
+    spread = {p: [min(f[p] for f in folds), max(f[p] for f in folds)] for p in fitted}
+    return D, {"weights": fitted, "weights_mode": LEARN, "weights_folds": spread,
+               "scores": "leave-one-out"}
 
 
 def potentials_to_run(potential: str, compare: bool) -> list[str]:
@@ -214,6 +288,11 @@ def evaluate_folder(folder, params, *, labels_csv=None, compare=False, **run) ->
     """
     params = dict(params)
     main = params.pop("potential", DEFAULTS["potential"])
+    if run.get("weights") == LEARN and labels_csv is None and \
+            not (Path(os.fspath(folder)) / "labels.csv").is_file():
+        raise ValueError(f"--weights learn fits the weights to the labels, and {folder} has no "
+                         "labels.csv: give --labels CSV (columns file,class); classes guessed "
+                         "from the file names are not labels to learn from")
     paths, labels = load_collection(folder, labels_csv)
     results = evaluate_potentials(paths, labels, params, potentials_to_run(main, compare), **run)
     return results, main
