@@ -157,6 +157,10 @@ MUTANTS = (
     Mutant("learned-weights-unbounded", "the weight fit without its bounds w >= 0",
            P + "signature/learning.py", "bounds=[(0.0, None)] * w0.size",
            "bounds=[(None, None)] * w0.size", (T + "signature/test_learned_weights.py",)),
+    Mutant("query-ignores-stored-weights", "a query of an index with learned weights ranking by "
+           "the kind's default task", P + "retrieval/storing/index.py",
+           "        elif weights is not None or spec is None:\n",
+           "        elif True:\n", (T + "retrieval/storing/test_index_weights.py",)),
 )
 
 

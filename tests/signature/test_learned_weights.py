@@ -3,6 +3,8 @@ them: leave-one-out, never in-sample."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -139,3 +141,47 @@ def test_learn_is_refused_for_kinds_without_part_weights():
     S = np.abs(np.random.default_rng(3).normal(size=(6, 5)))
     with pytest.raises(ValueError, match="learn"):
         score_signatures(S, list("aabbcc"), kind="spectrum", weights="learn")
+
+
+@pytest.fixture(scope="module")
+def small_folder(tmp_path_factory):
+    from shape_folders import write_folder
+
+    root = tmp_path_factory.mktemp("learn-cli")
+    write_folder(root / "scans", 8)
+    return root
+
+
+def test_evaluate_learn_writes_today_s_keys_and_the_fitted_weights(small_folder, cli):
+    root = small_folder
+    out = root / "learn.json"
+    code, text, err = cli("evaluate", root / "scans", "--signature", "parts", "--weights",
+                          "learn", "--k", "20", "--samples", "20", "--workers", "1",
+                          "--cache", root / "cache", "--json", out)
+    assert code == 0, err
+    assert "leave-one-out" in text
+    doc = json.loads(out.read_text())
+    assert {"n", "nearest_correct", "second_nearest_correct", "mean_within", "mean_between",
+            "first_tier", "second_tier", "dcg", "map", "files", "labels",
+            "distance_matrix"} <= set(doc)
+    assert doc["weights_mode"] == "learn" and doc["scores"] == "leave-one-out"
+    assert set(doc["weights"]) == set(WEIGHTS["category"])
+    assert all(v >= 0 for v in doc["weights"].values())
+    assert set(doc["weights_folds"]) == set(doc["weights"])
+    code, _, err = cli("evaluate", root / "scans", "--signature", "parts", "--k", "20",
+                       "--samples", "20", "--workers", "1", "--cache", root / "cache",
+                       "--json", root / "preset.json")
+    preset = json.loads((root / "preset.json").read_text())
+    assert code == 0 and preset["weights"] == "category" and preset["weights_mode"] == "preset"
+
+
+def test_evaluate_learn_errors_are_clear(small_folder, tmp_path, cli):
+    from shape_folders import write_folder
+
+    code, _, err = cli("evaluate", small_folder / "scans", "--weights", "learn", "--k", "20",
+                       "--workers", "1")
+    assert code != 0 and "--signature parts" in err and "Traceback" not in err
+    write_folder(tmp_path / "unlabelled", 4, labels=False)
+    code, _, err = cli("evaluate", tmp_path / "unlabelled", "--signature", "parts", "--weights",
+                       "learn", "--k", "20", "--workers", "1")
+    assert code != 0 and "--labels CSV" in err and "Traceback" not in err

@@ -54,6 +54,16 @@ def add_parser(sub):
     p.add_argument("--new", action="store_true",
                    help="discard what FILE.sqlite holds and start a new index (needed to change "
                         "the signature options of an existing index)")
+    from o3d_schrodinger.signature.kinds import KINDS
+    from o3d_schrodinger.signature.learning import LEARN
+
+    tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
+    p.add_argument("--weights", choices=[*tasks, LEARN], default=None,
+                   help="'parts' indexes: the weights its queries use unless told otherwise: a "
+                        "task, or 'learn': weights fitted to the labels of the indexed shapes "
+                        "(needs --labels CSV or DIR/labels.csv; refitted whenever a later run "
+                        "changes the shapes or their classes). Default: as stored, else the "
+                        "kind's default task")
     p.add_argument("--prune", action="store_true",
                    help="remove indexed shapes whose file no longer exists (without it, they are "
                         "kept and a warning counts them)")
@@ -84,12 +94,18 @@ def run(args) -> int:
                 raise ValueError("--scheduler needs Dask: pip install 'dask[distributed]'") from exc
         res = index_folder(args.dir, args.db, signature_kwargs(args), labels=args.labels,
                            executor=executor, workers=args.workers, new=args.new,
-                           prune=args.prune, on_failure=_print_failure)
+                           prune=args.prune, on_failure=_print_failure, weights=args.weights)
     extra = f", {res.relabelled} relabelled" if res.relabelled else ""
     extra += f", {len(res.pruned)} pruned" if res.pruned else ""
     unlabelled = f", {len(res.unlabelled)} of them without a class" if res.unlabelled else ""
     print(f"{args.db}: {res.added} added, {res.replaced} replaced, {res.skipped} skipped"
           f"{extra}, {len(res.failed)} failed; {res.total} shapes indexed{unlabelled}")
+    if res.weights is not None and res.weights["mode"] == "learn":
+        shown = ", ".join(f"{p} {w:.3g}" for p, w in res.weights["weights"].items())
+        print(f"weights learned from {res.weights['fitted_on']} labelled shapes (queries use "
+              f"them): {shown}")
+    elif res.weights is not None and args.weights is not None:
+        print(f"weights: {res.weights['weights']} (queries use them)")
     if res.unlabelled:
         shown = ", ".join(res.unlabelled[:5]) + (", ..." if len(res.unlabelled) > 5 else "")
         print(f"without a class: {shown} (labels: --labels CSV or DIR/labels.csv with the "

@@ -24,9 +24,10 @@ def add_parser(sub):
                    help="how many shapes (default: %(default)s; all when K exceeds the index "
                         "size)")
     tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
-    p.add_argument("--weights", choices=tasks, default=None,
-                   help="'parts' indexes only: the task whose part weights the distance uses "
-                        "(default: category)")
+    p.add_argument("--weights", choices=[*tasks, "learn"], default=None,
+                   help="'parts' indexes only: the task whose part weights the distance uses, "
+                        "or 'learn': the weights fitted to the index's labels (index --weights "
+                        "learn); default: the weights stored with the index, else category")
     p.add_argument("--json", action="store_true",
                    help='print {"results": [{"file", "key", "class", "distance"}, ...]}')
     p.set_defaults(run=run)

@@ -49,6 +49,10 @@ class IndexSummary:
         at all); when a labels table was given or found, a ``UserWarning`` names them.
     total : int
         Shapes in the index afterwards.
+    weights : dict or None
+        The weights the index's queries use unless told otherwise
+        (:attr:`~o3d_schrodinger.retrieval.storing.index.SignatureIndex.weights`: a task, or
+        weights learned from its labels), None when none are stored.
     """
 
     added: int = 0
@@ -61,6 +65,7 @@ class IndexSummary:
     duplicates: int = 0
     unlabelled: list = field(default_factory=list)
     total: int = 0
+    weights: dict | None = None
 
 
 def _one_line(exc) -> str:
@@ -76,7 +81,7 @@ def _folder_labels(folder: Path, labels) -> dict:
 
 
 def index_folder(folder, db, params=None, *, labels=None, executor=None, workers=None, new=False,
-                 prune=False, progress=None, on_failure=None) -> IndexSummary:
+                 prune=False, progress=None, on_failure=None, weights=None) -> IndexSummary:
     """Compute the signature of every mesh in ``folder`` that ``db`` lacks, and store it.
 
     Incremental: files already indexed with the same bytes are skipped, changed files replaced.
@@ -111,6 +116,12 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
     on_failure : callable, optional
         ``on_failure(name, message, removed)`` as each file fails (``removed``: its previous
         entry was deleted); default: a log record at WARNING.
+    weights : str, optional
+        The weights the index's queries use unless told otherwise (``"parts"`` indexes): a
+        task, or ``"learn"``: weights fitted to the labels of the indexed shapes after the
+        run (:meth:`~o3d_schrodinger.retrieval.storing.index.SignatureIndex.set_weights`).
+        Default: as stored; an index whose weights were learned refits them whenever a run
+        adds, replaces, relabels or prunes a shape.
 
     Returns
     -------
@@ -151,6 +162,7 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
                 params = dict(existing.params)
     prepare_environment()
     table = _folder_labels(folder, labels)
+    _check_weights(weights, params, table, folder)
     listed = list_meshes(folder)                                # as given: folder / name
     paths = [Path(p).absolute() for p in listed]  # keep link names
     given = {p: str(q) for p, q in zip(paths, listed)}
@@ -202,7 +214,52 @@ def index_folder(folder, db, params=None, *, labels=None, executor=None, workers
                           "indexed file (the same shape under two names)", UserWarning,
                           stacklevel=user_stacklevel())
         out.total = len(idx)
+        out.weights = _store_weights(idx, weights, out)
     return out
+
+
+def _check_weights(weights, params, table, folder) -> None:
+    """Refuse ``weights`` before any signature is computed: a kind without part weights, an
+    unknown task, or ``"learn"`` without labels."""
+    if weights is None:
+        return
+    from o3d_schrodinger.parameters import resolve
+    from o3d_schrodinger.retrieval.storing.index import IndexWeightsError
+    from o3d_schrodinger.signature.kinds import kind_of
+    from o3d_schrodinger.signature.learning import LEARN, learnable
+
+    kind = kind_of(resolve(params)["signature"])
+    if weights == LEARN and not learnable(kind):
+        raise IndexWeightsError(f"weights='learn' fits the part weights of a 'parts' index, not "
+                                f"a {kind.name!r} one")
+    if weights != LEARN and weights not in kind.tasks:
+        raise IndexWeightsError(f"weights must be one of {(*kind.tasks, LEARN)} for a "
+                                f"{kind.name!r} index, got {weights!r}" if kind.tasks else
+                                f"a {kind.name!r} index has no part weights")
+    if weights == LEARN and not table:
+        raise IndexWeightsError(f"weights='learn' fits the weights to the labels, and there are "
+                                f"none: give --labels CSV (columns file,class) or put a "
+                                f"labels.csv in {folder}")
+
+
+def _store_weights(idx, weights, out):
+    """Store (or, learned ones after a change, refit) the index's weights; its spec."""
+    from o3d_schrodinger.signature.learning import LEARN
+
+    from o3d_schrodinger.retrieval.storing.index import IndexWeightsError
+
+    stored = idx.weights
+    changed = out.added or out.replaced or out.relabelled or out.pruned
+    if weights is None and stored is not None and stored["mode"] == LEARN and changed:
+        try:   # refit to the changed shapes and classes
+            return idx.set_weights(LEARN)
+        except IndexWeightsError as exc:
+            warnings.warn(f"{exc}; the weights learned before are kept", UserWarning,
+                          stacklevel=user_stacklevel())
+            return stored
+    if weights is not None:
+        return idx.set_weights(weights)
+    return stored
 
 
 def _warn_missing_and_unlabelled(idx, out, paths, table, folder, db, prune):

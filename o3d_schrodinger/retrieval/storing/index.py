@@ -20,6 +20,14 @@ Layout (stdlib :mod:`sqlite3`, WAL journal)
     ``digest`` the sha256 of the mesh file's bytes, ``params_json`` the shape's own
     :attr:`~o3d_schrodinger.Description.params`. An index of schema 2 (no ``path``) is read
     as it is (its results give absolute paths) and gains the column when opened for writing.
+``meta.weights_json`` (schema 4)
+    The weights a ``query`` of a ``parts`` index uses unless told otherwise
+    (:meth:`SignatureIndex.set_weights`): ``{"mode": "preset", "weights": TASK}`` or
+    ``{"mode": "learn", "weights": {part: w}, "fitted_on": N, "labels_digest": ...}``, the
+    weights fitted to the index's own labels (:meth:`SignatureIndex.learn_weights`,
+    ``index DIR --labels CSV --weights learn``). An index of schema 2 or 3 has none (its
+    queries use the kind's default task) and is upgraded to 4 when opened for writing; an
+    older version of the package refuses a schema-4 file rather than ignore its weights.
 
 Durability
 ----------
@@ -41,6 +49,7 @@ same new index at once wait for each other.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import logging
 import os
@@ -48,6 +57,7 @@ import sqlite3
 import time
 import urllib.parse
 import warnings
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -60,14 +70,16 @@ from o3d_schrodinger.files import disk_full, file_digest
 from o3d_schrodinger.parameters import check_comparable, differences, resolve
 from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.signature.kinds import kind_of
+from o3d_schrodinger.signature.learning import LEARN, fit_weights, learnable, learning_prior
 
 __all__ = ["SignatureIndex", "IndexParameterError", "IndexFileError", "IndexResetError",
-           "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
+           "IndexWeightsError", "open_index", "load_signatures", "query", "SCHEMA_VERSION"]
 
 log = logging.getLogger(__name__)
-SCHEMA_VERSION = 3  # 2: shapes keyed by path relative to the index folder; 3: + path as given
-#: Schema versions this version reads (2 is upgraded when opened for writing).
-READABLE_SCHEMAS = ("2", "3")
+SCHEMA_VERSION = 4  # 2: shapes keyed by path relative to the index folder; 3: + path as given;
+#                    4: + meta weights_json (the weights a query uses: a task or learned ones)
+#: Schema versions this version reads (2 and 3 are upgraded when opened for writing).
+READABLE_SCHEMAS = ("2", "3", "4")
 _COLUMNS = {"meta": {"key", "value"},
             "shapes": {"file", "digest", "class", "bins", "signature", "params_json",
                        "timings_json", "added", "path"}}
@@ -95,6 +107,11 @@ class IndexParameterError(O3DSchrodingerError, ValueError):
 
 class IndexFileError(O3DSchrodingerError, ValueError):
     """The file is missing, not an SQLite database or not a signature index."""
+
+
+class IndexWeightsError(O3DSchrodingerError, ValueError):
+    """Weights that the index cannot use or learn (``"learn"`` for an index without learned
+    weights, learning without labels, or a kind whose weights cannot be learned)."""
 
 
 class IndexResetError(IndexParameterError):
@@ -383,6 +400,7 @@ class SignatureIndex:
             "PRAGMA table_info(shapes)").fetchall()}
         created = meta.get("created")
         self._created = created
+        self._weights_json = meta.get("weights_json")
 
     @_guarded
     def check_current(self) -> None:
@@ -398,6 +416,142 @@ class SignatureIndex:
                 f"the same parameters have key {now}: a signature computed now would not be "
                 "comparable with the indexed ones; rebuild the index with "
                 "`o3d-schrodinger index DIR --db FILE --new`")
+
+    # -- the weights of the distance -------------------------------------------------------
+    @property
+    def weights(self) -> dict | None:
+        """The stored weights of the distance (module docstring, ``weights_json``), or None.
+
+        Returns
+        -------
+        dict or None
+            ``{"mode": "preset", "weights": task}`` or ``{"mode": "learn", "weights": {part:
+            w}, "fitted_on": N, "labels_digest": str}``.
+        """
+        if not self._weights_json:
+            return None
+        try:
+            spec = json.loads(self._weights_json)
+        except (TypeError, ValueError):
+            spec = None
+        if not isinstance(spec, dict) or spec.get("mode") not in ("preset", LEARN):
+            raise IndexFileError(f"{self.path}: the index metadata is damaged (weights_json is "
+                                 f"{self._weights_json!r}); store them again with "
+                                 "`o3d-schrodinger index DIR --db FILE --weights ...`")
+        return spec
+
+    @_guarded
+    def set_weights(self, weights) -> dict:
+        """Store the weights a query uses unless told otherwise.
+
+        Parameters
+        ----------
+        weights : str
+            A task of the index's kind, or ``"learn"``: weights fitted now to the classes of
+            the indexed shapes (:meth:`learn_weights`).
+
+        Returns
+        -------
+        dict
+            The stored :attr:`weights`.
+
+        Raises
+        ------
+        IndexWeightsError
+            A kind without tasks, an unknown task, or ``"learn"`` that cannot learn
+            (:meth:`learn_weights`).
+        """
+        kind = kind_of(self.kind)
+        if weights == LEARN:
+            spec = self.learn_weights()
+        elif isinstance(weights, str) and weights in kind.tasks:
+            spec = {"mode": "preset", "weights": weights}
+        else:
+            raise IndexWeightsError(f"{self.path}: weights must be one of "
+                                    f"{(*kind.tasks, LEARN)} for a {self.kind!r} index, got "
+                                    f"{weights!r}" if kind.tasks else
+                                    f"{self.path}: a {self.kind!r} index has no part weights")
+        text = json.dumps(spec, sort_keys=True)
+        with self._transaction(check=True):
+            self._con.execute("INSERT OR REPLACE INTO meta(key, value) VALUES ('weights_json', "
+                              "?)", (text,))
+        self._weights_json = text
+        return spec
+
+    def _labelled(self):
+        files, classes, H = self.load()
+        rows = [i for i, c in enumerate(classes) if c is not None]
+        pairs = sorted((files[i], str(classes[i])) for i in rows)
+        digest = hashlib.sha256(json.dumps(pairs).encode()).hexdigest()[:16]
+        return [classes[i] for i in rows], H[rows], digest
+
+    def learn_weights(self) -> dict:
+        """Weights of the index's distance fitted to the classes of its labelled shapes
+        (:func:`~o3d_schrodinger.signature.learning.fit_weights`); not stored (that is
+        :meth:`set_weights`).
+
+        Returns
+        -------
+        dict
+            ``{"mode": "learn", "weights": {part: w}, "fitted_on": N, "labels_digest": str}``.
+
+        Raises
+        ------
+        IndexWeightsError
+            A kind whose weights cannot be learned, or no class with two labelled shapes.
+        """
+        kind = kind_of(self.kind)
+        if not learnable(kind):
+            raise IndexWeightsError(f"{self.path}: weights can be learned for 'parts' indexes "
+                                    f"(a weighted sum of part distances), not {self.kind!r}")
+        labels, H, digest = self._labelled()
+        if len(labels) < 3 or max(Counter(labels).values()) < 2:
+            raise IndexWeightsError(
+                f"{self.path}: learning the weights needs labelled shapes, at least two of one "
+                f"class ({len(labels)} of {len(self)} shapes have a class); give the labels "
+                "with `o3d-schrodinger index DIR --db FILE --labels CSV --weights learn` "
+                "(CSV columns file,class)")
+        prior, starts = learning_prior(kind)
+        fitted = fit_weights(kind.part_matrices(H), labels, prior, starts=starts)
+        return {"mode": LEARN, "weights": fitted, "fitted_on": len(labels),
+                "labels_digest": digest}
+
+    def query_weights(self, weights=None):
+        """The weights a query with ``weights`` uses: as given; ``"learn"``: the stored
+        learned ones; None: the stored ones, else the kind's default (None).
+
+        Parameters
+        ----------
+        weights : str, dict or None
+
+        Returns
+        -------
+        str, dict or None
+
+        Raises
+        ------
+        IndexWeightsError
+            ``"learn"`` and the index holds no learned weights.
+        """
+        kind = kind_of(self.kind)
+        spec = self.weights if kind.tasks else None
+        if weights == LEARN:
+            if spec is None or spec["mode"] != LEARN:
+                raise IndexWeightsError(
+                    f"{self.path} holds no learned weights: build them with `o3d-schrodinger "
+                    "index DIR --db FILE --labels CSV --weights learn`, or choose a task "
+                    f"({', '.join(kind.tasks) or 'none: its kind has no weights'})")
+        elif weights is not None or spec is None:
+            return kind.check_weights(weights)
+        if spec["mode"] == LEARN:
+            _, _, digest = self._labelled()
+            if digest != spec.get("labels_digest"):
+                warnings.warn(f"{self.path}: its learned weights were fitted on "
+                              f"{spec.get('fitted_on')} labelled shapes, and its shapes or "
+                              "classes have changed since; run `o3d-schrodinger index` with "
+                              "--weights learn again to refit them", UserWarning,
+                              stacklevel=user_stacklevel())
+        return spec["weights"]
 
     def _transaction(self, *, check=False):
         """``BEGIN IMMEDIATE`` ... ``COMMIT`` (``ROLLBACK`` on an error). With ``check``, the
@@ -678,7 +832,9 @@ class SignatureIndex:
         weights : str or dict, optional
             ``"parts"`` indexes only: the task whose part weights the distance uses
             (``"category"``, ``"articulated"``, ``"texture"`` or ``{part: weight}``,
-            :func:`~o3d_schrodinger.signature.parts.part_weights`).
+            :func:`~o3d_schrodinger.signature.parts.part_weights`), or ``"learn"``: the
+            weights fitted to the index's labels (``index --weights learn``). Default: the
+            index's stored :attr:`weights` (learned or a task), else the kind's default task.
         allow_mismatch : bool
             Rank a bare array, a Description of other parameters or a signature computed by
             another package version, all the same.
@@ -703,6 +859,8 @@ class SignatureIndex:
         IndexParameterError
             The index was built by a version that computes its parameters differently
             (:meth:`check_current`; ``allow_mismatch=True`` ranks all the same).
+        IndexWeightsError
+            ``weights="learn"`` and the index holds no learned weights.
         """
         if not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 1:
             raise ValueError(f"k must be a positive integer, got {k!r}")
@@ -728,7 +886,7 @@ class SignatureIndex:
             if not files:
                 raise IndexFileError(f"{self.path}: no indexed signature is usable")
         d = kind_of(self.kind).to_many(q, H, bins=resolve(self.params)["bins"],
-                                       weights=kind_of(self.kind).check_weights(weights))
+                                       weights=self.query_weights(weights))
         cand = np.arange(d.size)
         if k < d.size:  # the k smallest, plus every tie of the k-th, then an exact sort
             cut = d[np.argpartition(d, int(k) - 1)[:int(k)]].max()
