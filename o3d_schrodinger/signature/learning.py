@@ -4,17 +4,24 @@ A kind whose distance is a weighted sum of part distances (``d = sum_p w_p D_p``
 kind: :meth:`~o3d_schrodinger.signature.base.Kind.part_matrices`) can take its weights from a
 labelled collection instead of a preset. :func:`fit_weights` fits non-negative weights to the
 labels by the soft nearest-neighbour likelihood of neighbourhood components analysis
-(Goldberger et al., 2004):
+(Goldberger et al., 2004), on the distances ``d(u) = sum_p u_p D_p`` of the weights
+``u = w / s(w)``, ``s(w)`` the mean distance between two shapes of the collection (so the loss
+does not change with the scale of ``w``; a ranking does not either):
 
-``L(w) = -sum_i log sum_{j in class(i), j != i} p_ij + lambda N sum_p (w_p - w0_p)^2 / |w0|^2``,
-``p_ij = exp(-d_ij / T) / sum_{k != i} exp(-d_ik / T)``,
+``L(w) = -sum_i log sum_{j in class(i), j != i} p_ij + lambda Q |u - u0|^2 / |u0|^2``,
+``p_ij = exp(-d_ij(u) / T) / sum_{k != i} exp(-d_ik(u) / T)``,
 
-``w0`` the prior (the kind's default task: ``category`` for ``parts``) and ``T`` a fixed
-fraction (:data:`SHARPNESS`) of the median distance of the prior over the collection, so that
-``T`` is a unit of the collection and the scale of ``w`` is the sharpness of the soft
-neighbour. The smooth surrogate of "the nearest other shape is in my class" is minimised by
-L-BFGS-B with the bounds ``w >= 0`` from ``w0``, on precomputed part distance matrices: no
-signature is recomputed, so a fit on a hundred shapes takes a fraction of a second.
+over the ``Q`` shapes whose class has another member; ``u0`` is the prior (the kind's default
+task, ``category`` for ``parts``) on the same scale, ``T`` is :data:`SHARPNESS` (in mean
+distances) and ``lambda`` :data:`STRENGTH`. The smooth surrogate of "the nearest other shape is
+in my class" is minimised by L-BFGS-B with the bounds ``w >= 0``, from the prior and from each
+of the kind's other tasks (the lowest loss wins), on precomputed part distance matrices: no
+signature is recomputed, and a fit on a hundred shapes takes a fraction of a second. The
+weights come back on the prior's scale (the same mean distance), so they read like a preset.
+A part whose distances are all zero (the texture parts with ``potential="none"``) has no say
+and keeps its prior weight. ``T`` and ``lambda`` were chosen on a grid (``T`` 0.02-0.3,
+``lambda`` 0.01-0.2) over the development sets (docs/retrieval.md, "Weights learned from
+labels").
 
 :func:`loo_distance_matrix` is how an honest score is made: row ``i`` of its matrix ranks the
 others for the query ``i`` with the weights fitted on every shape but ``i`` (leave-one-out),
@@ -40,10 +47,10 @@ __all__ = ["LEARN", "SHARPNESS", "STRENGTH", "fit_weights", "loo_weights",
 
 #: The ``weights`` value that asks for weights learned from labels.
 LEARN = "learn"
-#: ``T`` of the soft neighbour as a fraction of the prior's median distance.
-SHARPNESS = 0.1
+#: ``T`` of the soft neighbour, in mean distances between two shapes of the collection.
+SHARPNESS = 0.05
 #: ``lambda`` of the pull toward the prior weights (per query).
-STRENGTH = 0.05
+STRENGTH = 0.03
 
 
 def _one_blas_thread(fn):
