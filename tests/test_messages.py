@@ -82,4 +82,6 @@ def test_the_weights_docs_name_only_tasks_that_exist(func):
     text = _weights_doc(func)
     assert text, f"{func.__qualname__} documents no weights"
     named = set(re.findall(r'"(\w+)"', text)) - {"parts"}
-    assert named <= set(WEIGHTS), f"{func.__qualname__}: unknown tasks {named - set(WEIGHTS)}"
+    # an index also takes the weights learned from its labels (index --weights learn)
+    known = set(WEIGHTS) | ({"learn"} if func is SignatureIndex.query else set())
+    assert named <= known, f"{func.__qualname__}: unknown tasks {named - known}"
