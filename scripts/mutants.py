@@ -190,6 +190,23 @@ MUTANTS = (
     Mutant("device-pairs-second-corner", "the device tables' second opposite corner never "
            "written", "kernels/topology.cl", "if (a - start == 1) entry_pairs[pos].y = corner;",
            "if (a - start == 2) entry_pairs[pos].y = corner;", (T + "discretization/test_device_topology.py",)),
+    Mutant("learned-scores-in-sample", "evaluate --weights learn scoring the weights fitted on "
+           "every label (in-sample) instead of the leave-one-out rows",
+           P + "retrieval/measuring/evaluation.py",
+           "    fitted = fit_weights(mats, labels, prior, starts=starts)\n",
+           "    fitted = fit_weights(mats, labels, prior, starts=starts)\n"
+           "    D = sum(fitted[p] * mats[p] for p in mats)\n",
+           (T + "signature/test_learned_weights.py",)),
+    Mutant("learned-folds-see-the-query", "each leave-one-out fold fitted with its own query",
+           P + "signature/learning.py", "        rest = np.flatnonzero(np.arange(N) != i)\n",
+           "        rest = np.arange(N)\n", (T + "signature/test_learned_weights.py",)),
+    Mutant("learned-weights-unbounded", "the weight fit without its bounds w >= 0",
+           P + "signature/learning.py", "bounds=[(0.0, None)] * w0.size",
+           "bounds=[(None, None)] * w0.size", (T + "signature/test_learned_weights.py",)),
+    Mutant("query-ignores-stored-weights", "a query of an index with learned weights ranking by "
+           "the kind's default task", P + "retrieval/storing/index.py",
+           "        elif weights is not None or spec is None:\n",
+           "        elif True:\n", (T + "retrieval/storing/test_index_weights.py",)),
 )
 
 
