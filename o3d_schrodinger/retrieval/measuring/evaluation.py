@@ -22,6 +22,7 @@ import math
 import os
 import time
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from o3d_schrodinger.retrieval.running.executor import open_executor
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics, signature_distance_matrix
 from o3d_schrodinger.parameters import DEFAULTS, resolve
 from o3d_schrodinger.signature.kinds import kind_of
+from o3d_schrodinger.types import EmdMethod, SignatureName
 from o3d_schrodinger.signature.learning import (LEARN, fit_weights, learnable, learning_prior,
                                                 loo_distance_matrix)
 
@@ -168,7 +170,7 @@ def _evaluate_one(labels, kw, sigs, shared, method, weights=None):
 
 
 def score_signatures(signatures, labels, *, kind: str, bins: int | None = None,
-                     method: str = "closed-form", weights=None) -> dict:
+                     method: EmdMethod = "closed-form", weights=None) -> dict:
     """The retrieval scores of a stack of signatures of one kind: what ``evaluate`` reports.
 
     Parameters
@@ -207,7 +209,9 @@ def score_signatures(signatures, labels, *, kind: str, bins: int | None = None,
     if weights == LEARN:
         D, learned = _learned(k, H, labels)
     else:
-        D = signature_distance_matrix(H, kind=k.name, bins=bins, method=method, weights=weights)
+        # k.name is a name of the kinds' table, which SignatureName spells (tests/test_typing.py)
+        D = signature_distance_matrix(H, kind=cast(SignatureName, k.name), bins=bins,
+                                      method=method, weights=weights)
     res = retrieval_metrics(D, labels)
     res.update(labels=list(labels), distance_matrix=D)
     if learned is not None:

@@ -475,7 +475,7 @@ class SignatureIndex:
                                     f"{self.path}: a {self.kind!r} index has no part weights")
         text = json.dumps(spec, sort_keys=True)
         with self._transaction(check=True):
-            self._con.execute("INSERT OR REPLACE INTO meta(key, value) VALUES ('weights_json', "
+            self._db.execute("INSERT OR REPLACE INTO meta(key, value) VALUES ('weights_json', "
                               "?)", (text,))
         self._weights_json = text
         return spec
