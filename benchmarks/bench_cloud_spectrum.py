@@ -24,7 +24,7 @@ compares the ``V = 0`` spectrum of each cloud operator with the mesh's:
   ``flipped``: the fraction of the cloud's points (seed of the first row) where Open3D's oriented
   normal estimate points against the mesh's normal (``n . n_mesh < 0``, up to a global sign).
 
-Methods (``--methods``, all by default):
+Methods (``--methods``, all but ``mesh normals`` by default):
 
 * ``default``: ``describe(Points(cloud), potential="none")``, the product's cloud operator
   (cotangent operator of local Delaunay triangulations with normal-aware neighbourhoods;
@@ -281,7 +281,9 @@ def main(argv=None) -> int:
     p.add_argument("--noise", type=float, default=0.002,
                    help="noise per coordinate, fraction of the bounding-box diagonal")
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
-    p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    p.add_argument("--methods", nargs="+", choices=METHODS,
+                   default=[m for m in METHODS if m != "mesh normals"],
+                   help="default: all but 'mesh normals'")
     p.add_argument("--normal-cos", type=float, nargs="+", default=[0.3],
                    help="thresholds of the 'mesh normals' method")
     p.add_argument("--json", type=Path)
