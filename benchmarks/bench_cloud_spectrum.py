@@ -243,7 +243,8 @@ def measure(path, sizes, seeds, noise, methods, normal_cos=(0.3,)) -> dict:
                 cloud = noisy_cloud(mesh, size, noise, seed)
                 row = {"seed": int(seed), "points": len(cloud)}
                 normals = vertex_normals[tree.query(cloud)[1]]
-                out.setdefault("flipped", flipped_against(cloud, normals))
+                if "flipped" not in out:             # the first cloud's
+                    out["flipped"] = flipped_against(cloud, normals)
                 for name in methods:
                     if name == "mesh normals":
                         for c in normal_cos:
