@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from o3d_schrodinger.errors import MeshFileError, RepairWarning
+from o3d_schrodinger.errors import MeshFileError, RepairWarning, user_stacklevel
 from o3d_schrodinger.io.plyoff import PLY_TYPES, read_off, read_ply
 
 __all__ = ["read_ply_mesh", "read_off_mesh", "read_obj", "read_stl", "read_gltf",
@@ -194,7 +194,7 @@ def read_with_open3d(path):
 def _note_polygons(p, polygons):
     if polygons:
         warnings.warn(f"{p}: triangulated {polygons} polygon faces (4 or more vertices) as fans",
-                      RepairWarning, stacklevel=4)
+                      RepairWarning, stacklevel=user_stacklevel())
 
 
 def mesh_from_arrays(vertices, triangles, colors=None):
