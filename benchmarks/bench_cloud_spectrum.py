@@ -143,7 +143,7 @@ def _normalised(L, mass, k=K):
 
     m = np.asarray(mass, dtype=np.float64).copy()
     m[m <= 0] = m[m > 0].min()                   # points in no triangle: the smallest area
-    vals, _ = eigenpairs(L.tocsr(), k, mass=m, shift=-0.1 / m.sum(), vectors=False)
+    vals, _ = eigenpairs(L.tocsr(), k, m, shift=-0.1 / m.sum(), vectors=False)
     return vals * m.sum(), float(m.sum())
 
 

@@ -54,6 +54,6 @@ def test_sparse_noisy_cloud_without_normals_has_the_sphere_spectrum():
     assert ours < 0.025
     L, M = rl.point_cloud_laplacian(p)
     m = M.diagonal()
-    theirs = median_error(eigenpairs(L.tocsr(), 100, mass=m, shift=-0.1 / m.sum())[0] * m.sum(),
+    theirs = median_error(eigenpairs(L.tocsr(), 100, m, shift=-0.1 / m.sum())[0] * m.sum(),
                           ref)
     assert ours < theirs
