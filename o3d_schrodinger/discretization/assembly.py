@@ -102,7 +102,11 @@ def device_buffers(ctx, *, in_place=False, **arrays):
 
 
 def topology_buffers(ctx, topo: Topology, triangles):
-    """Device copies of the (read-only) topology tables, made once per topology and context.
+    """Device buffers over the (read-only) topology tables, made once per topology and context.
+
+    The buffers read the tables in place (``USE_HOST_PTR``: no copy on CPU devices, where a copy
+    doubled the tables' memory, 0.6 GiB at 2.1M vertices); the tables live as long as the
+    topology, which holds the buffers.
 
     Parameters
     ----------
@@ -118,14 +122,16 @@ def topology_buffers(ctx, topo: Topology, triangles):
     cache = topo.device.get(id(ctx))
     if cache is None or cache[0] is not ctx:
         tri = topo.triangles if topo.triangles is not None else triangles
-        bufs = device_buffers(ctx, t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
-                        indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
-                        ecorner=topo.entry_corner, vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri,
-                        diag_pos=np.ascontiguousarray(topo.diag_pos, dtype=np.int64))
+        host = dict(t=np.ascontiguousarray(tri, dtype=np.int32), indptr=topo.indptr,
+                    indices=topo.indices, eptr=topo.entry_ptr, etri=topo.entry_tris,
+                    ecorner=topo.entry_corner, vt_ptr=topo.vt_ptr, vt_tri=topo.vt_tri,
+                    diag_pos=np.ascontiguousarray(topo.diag_pos, dtype=np.int64))
         if topo.entry_pairs is not None:
-            bufs.update(device_buffers(ctx, pairs=topo.entry_pairs))
+            host["pairs"] = topo.entry_pairs
+        bufs = device_buffers(ctx, in_place=True, **host)
         topo.device.clear()  # one context at a time (opencl.reset() makes a new one)
-        cache = topo.device[id(ctx)] = (ctx, bufs)
+        # the host arrays stay with their buffers (the triangles may be a copy made here)
+        cache = topo.device[id(ctx)] = (ctx, bufs, host)
     return cache[1]
 
 

@@ -39,19 +39,29 @@ class TriangleGradient:
     vertices : (n, 3) float64
     triangles : (m, 3) int
     backend : {"opencl", "numpy"}
-    topology : Topology
-        Of ``triangles`` on ``n`` vertices.
+    topology : Topology or None
+        Of ``triangles`` on ``n`` vertices; None after :meth:`release` (built again by the next
+        call).
     """
 
     vertices: np.ndarray
     triangles: np.ndarray
     backend: str
-    topology: Topology
+    topology: Topology | None
 
     def __call__(self, intensity: np.ndarray) -> np.ndarray:
         """``(n,)`` intensity -> ``(n,)`` float64 gradient norm (intensity per unit length)."""
+        if self.topology is None:
+            object.__setattr__(self, "topology", build_topology(self.triangles,
+                                                                len(self.vertices)))
         return vertex_gradient_norm(self.vertices, self.triangles, intensity, backend=self.backend,
                                     topology=self.topology)
+
+    def release(self) -> None:
+        """Drop the topology tables and their device buffers (about 300 bytes a vertex): the
+        owner of a describe does so after its gradient stage, before the eigen-solve. A later
+        call builds them again (the same tables)."""
+        object.__setattr__(self, "topology", None)
 
 
 def mesh_discretization(record, *, operator: str = "cotangent", bandwidth="robust",
