@@ -31,6 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from o3d_schrodinger import memory
 from o3d_schrodinger.spectral.factor_cache import FactorCache
 
 __all__ = ["FACTORS", "shift_invert", "count_below", "cholmod_available", "cholespy_available",
@@ -159,6 +160,15 @@ class _CholespySolve:
 ONE_COPY_MIN = 1_000_000
 
 
+def _aligned_zeros(shape, align: int = 4096):
+    """A C-ordered float64 array of zeros whose data start on an ``align``-byte boundary (a
+    ``USE_HOST_PTR`` buffer the kernels read as ``double8``)."""
+    count = int(np.prod(shape))
+    raw = np.zeros(count + align // 8, dtype=np.float64)
+    skip = (-raw.ctypes.data % align) // 8
+    return raw[skip:skip + count].reshape(shape)
+
+
 class _LdlTables:
     """The block solve shared by the ``LDL^T`` factors of :class:`_QdldlSolve` and
     :class:`_CvxoptSolve`: ``self._tables = (L, d, perm)`` with ``P A P^T = L D L^T`` (``L``
@@ -166,7 +176,12 @@ class _LdlTables:
     right-hand sides goes to the OpenCL kernel ``kernels/ldl.cl`` (both triangular passes in one
     launch, 8 columns per double8 row; splitting a block of 8 into two work-items of 4 columns
     was slower: the passes are bound by the factor's memory traffic, which each work-item reads
-    whole); without a device, ``_solve_columns`` solves it."""
+    whole); without a device, ``_solve_columns`` solves it.
+
+    ``one_copy``: keep the factor by columns only at any size (set by the eigenvalues-only
+    solve with a window, the memory-saving configuration), as from ``ONE_COPY_MIN`` rows."""
+
+    one_copy = False
 
     def _device_tables(self):
         """``(context, queue, buffers)`` of the factor on the OpenCL device, made at the first
@@ -199,7 +214,7 @@ class _LdlTables:
             del L
             cols.sort_indices()
             tables = []
-            if self.n < ONE_COPY_MIN:
+            if self.n < ONE_COPY_MIN and not self.one_copy:
                 rows = sp.csr_matrix(cols)
                 rows.sort_indices()
                 tables = upload(rows)
@@ -209,10 +224,15 @@ class _LdlTables:
             self._host += [np.ascontiguousarray(1.0 / d), np.ascontiguousarray(perm, dtype=np.int32)]
             tables += [cl.Buffer(ctx, ro, hostbuf=a) for a in self._host[-2:]]
             self._device = (ctx, queue, tables)
+            memory.release_freed()  # the read-back's temporaries, before the Krylov space
             log.debug("block solve: factor on the device")
         return self._device or None
 
     def _block_solve(self, B):
+        """``A^-1 B``, a new F-ordered array (the Krylov block's layout). The right-hand sides
+        go through one host array per block width, which the device reads and overwrites in
+        place (``USE_HOST_PTR``: no device copy of the block, one ``(n, 8)`` array less at the
+        solve's peak, 134 MB at 2.1M rows)."""
         device = self._device_tables() if B.shape[1] > 1 else None
         if device is None:
             return self._solve_columns(B)
@@ -223,14 +243,17 @@ class _LdlTables:
         ctx, queue, tables = device
         m = B.shape[1]
         c = -(-m // 8)
-        rhs = np.zeros((self.n, 8 * c))
-        rhs[:, :m] = B
-        if self._blocks.get("chunks") != c:  # device buffers for this block width, kept
+        if self._blocks.get("chunks") != c:  # the block's host array and buffers, kept
+            self._blocks = {}  # (the previous width's freed first)
+            rhs = _aligned_zeros((self.n, 8 * c))  # (the kernel reads double8 rows)
             rw = cl.mem_flags.READ_WRITE
-            bufs = [cl.Buffer(ctx, rw, size=rhs.nbytes) for _ in range(3 if len(tables) > 5 else 2)]
-            self._blocks = {"chunks": c, "bufs": bufs + [None] * (3 - len(bufs))}
+            b_buf = cl.Buffer(ctx, rw | cl.mem_flags.USE_HOST_PTR, hostbuf=rhs)
+            more = [cl.Buffer(ctx, rw, size=rhs.nbytes) for _ in range(2 if len(tables) > 5 else 1)]
+            self._blocks = {"chunks": c, "rhs": rhs, "bufs": [b_buf] + more + [None] * (2 - len(more))}
+        rhs = self._blocks["rhs"]
         b_buf, work, out = self._blocks["bufs"]
-        cl.enqueue_copy(queue, b_buf, rhs)
+        rhs[:, :m] = B
+        rhs[:, m:] = 0.0
         if len(tables) == 5:  # L by columns only: the solution overwrites the right-hand sides
             launch("ldl", "ldl_solve_cols", queue, (c,), (1,), np.int32(self.n), np.int32(c),
                    *tables, b_buf, work, b_buf)
@@ -238,8 +261,12 @@ class _LdlTables:
         else:
             launch("ldl", "ldl_solve", queue, (c,), (1,), np.int32(self.n), np.int32(c),
                    *tables, b_buf, work, out)
-        cl.enqueue_copy(queue, rhs, out)
-        return rhs[:, :m]
+        if out is b_buf:
+            cl.enqueue_copy(queue, rhs, b_buf)  # synchronises the host array with the device
+            return np.asfortranarray(rhs[:, :m])
+        X = np.empty((self.n, 8 * c))
+        cl.enqueue_copy(queue, X, out)
+        return np.asfortranarray(X[:, :m]) if m < 8 * c else np.asfortranarray(X)
 
 
 class _QdldlSolve(_LdlTables):
@@ -442,39 +469,45 @@ class _CvxoptSolve(_LdlTables):
 
     def _ldl_tables(self):
         """``(L_u strictly lower, d, perm)`` of the factor, from ``cholmod.getfactor``: the
-        supernodes' explicit zeros (about a sixth of the entries) are dropped."""
+        supernodes' explicit zeros (about a sixth of the entries) are dropped.
+
+        cvxopt's ``CCS`` of the whole factor is a second copy of it (16 bytes an entry, 1.6 GiB
+        at 2.1M rows); the factor is read a slice of about ``LDL_CHUNK`` entries' columns at a
+        time instead, into tables sized for every entry and cut to the kept ones at the end (in
+        place: ``realloc`` of a mapped block moves no data), so that beside cvxopt's factor only
+        the tables and one slice are alive."""
         _, cholmod = self._cvxopt
         # a simplicial copy of the supernodal factor (F keeps only its symbolic part after it:
         # the block solves are the device's from here on)
         L = cholmod.getfactor(self._F)
-        ccs = L.CCS  # cvxopt's own copies, read in place below, then dropped
+        n, total = self.n, len(L)
+        width = max(1, int(LDL_CHUNK * n / max(total, 1)))  # columns a slice
+        ptr = np.zeros(n + 1, dtype=np.int64)
+        rows = np.empty(max(total - n, 0), dtype=np.int32)
+        scaled = np.empty(max(total - n, 0))
+        diag = np.empty(n)
+        at = 0
+        for a in range(0, n, width):
+            b = min(a + width, n)
+            indptr, indices, values = (np.asarray(x).ravel() for x in L[:, a:b].CCS)
+            first = indptr[:-1]  # each column's diagonal comes first (sorted rows)
+            diag[a:b] = values[first]
+            keep = values != 0.0
+            keep[first] = False
+            counts = np.add.reduceat(keep, first) if keep.size else np.zeros(b - a, np.int64)
+            counts[np.diff(indptr) == 0] = 0  # (reduceat of an empty column: one entry)
+            np.cumsum(counts, out=ptr[a + 1:b + 1])
+            ptr[a + 1:b + 1] += at
+            m = int(ptr[b] - at)
+            cols = np.repeat(np.arange(b - a), np.diff(indptr))[keep]
+            rows[at:at + m] = indices[keep]
+            scaled[at:at + m] = values[keep] / diag[a:b][cols]
+            at += m
+            del indptr, indices, values, keep, cols
         del L
-        indptr, indices, values = (np.asarray(a).ravel() for a in ccs)
-        indptr = indptr.astype(np.int64)
-        first = indptr[:-1]  # each column's diagonal comes first (sorted rows)
-        diag = values[first].copy()
-        # column chunks of about LDL_CHUNK entries: the kept entries counted, then copied,
-        # so that beside cvxopt's copy only the result and one chunk's temporaries are alive
-        cuts = np.searchsorted(indptr, np.arange(0, indptr[-1], LDL_CHUNK)).tolist() + [self.n]
-        spans = [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
-        counts = np.zeros(self.n, dtype=np.int64)
-        for a, b in spans:
-            nz = values[indptr[a]:indptr[b]] != 0.0
-            counts[a:b] = np.add.reduceat(nz, indptr[a:b] - indptr[a]) if nz.size else 0
-            counts[a:b] -= nz[indptr[a:b] - indptr[a]]  # the diagonal is not in L_u
-        ptr = np.zeros(self.n + 1, dtype=np.int64)
-        np.cumsum(counts, out=ptr[1:])
-        rows = np.empty(ptr[-1], dtype=np.int32)
-        scaled = np.empty(ptr[-1])
-        for a, b in spans:
-            lo, hi = indptr[a], indptr[b]
-            keep = values[lo:hi] != 0.0
-            keep[first[a:b] - lo] = False
-            cols = np.repeat(np.arange(a, b), np.diff(indptr[a:b + 1]))[keep]
-            rows[ptr[a]:ptr[b]] = indices[lo:hi][keep]
-            scaled[ptr[a]:ptr[b]] = values[lo:hi][keep] / diag[cols]
-        del values, indices, ccs
-        strict = sp.csc_matrix((scaled, rows, ptr.astype(np.int32)), shape=(self.n, self.n))
+        rows.resize(at, refcheck=False)  # the explicit zeros' room handed back
+        scaled.resize(at, refcheck=False)
+        strict = sp.csc_matrix((scaled, rows, ptr.astype(np.int32)), shape=(n, n))
         strict.has_sorted_indices = True
         return strict, diag * diag, self._perm
 

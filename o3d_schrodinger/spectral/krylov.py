@@ -406,6 +406,12 @@ def default_window(n: int, k: int, block: int = 8) -> int:
 _LOCKED_CHUNK = 8192
 
 
+#: Ritz vectors formed, checked and locked at a time by :func:`block_krylov_schur_values` (a
+#: restart may lock dozens: their ``(n, j)`` float64 vectors and the caller's products of them
+#: were 1.5 GB at 2.1M rows for 30).
+_LOCK_GROUP = 8
+
+
 class _Locked:
     """The locked Ritz vectors of :func:`block_krylov_schur_values`, stored in float32 (4 bytes
     a vertex and pair): the solver only projects them out of each new block (the deflation), in
@@ -529,17 +535,19 @@ def _values_kernel(solve, n, k, lock, b, window, tol, rng, maxrestart, reorth, r
         newly = 0
         while newly < min(want, applied - b) and conv[newly]:
             newly += 1
-        if newly:
-            X = np.empty((n, newly))  # C-ordered: the caller's sparse products read rows
-            Yn = Y[:, :newly]
+        for j0 in range(0, newly, _LOCK_GROUP):  # a group at a time: (n, group) arrays only
+            j1 = min(j0 + _LOCK_GROUP, newly)
+            X = np.empty((n, j1 - j0))  # C-ordered: the caller's sparse products read rows
+            Yn = Y[:, j0:j1]
 
             def ritz_rows(r):
                 X[r] = Q[r, :applied] @ Yn
             rows.map(ritz_rows, [slice(r0, min(r0 + _ROW_CHUNK, n))
                                  for r0 in range(0, n, _ROW_CHUNK)])
-            lock(X, theta[:newly])
+            lock(X, theta[j0:j1])
             locked.add(X)
             del X
+        if newly:
             thetas.extend(theta[:newly])
             best_at = info.restarts
         info.converged = locked.count
@@ -559,7 +567,10 @@ def _values_step(solve, Q, H, a, ncol, b, locked, rows, rng, reorth, info):
     """One block step of :func:`block_krylov_schur_values`: ``T`` applied to the block at
     column ``a``, the result orthogonalised against the locked vectors and the window (twice
     when a column lost more than ``1 - reorth`` of its norm) and written at column ``ncol``."""
-    W = np.array(solve(Q[:, a:a + b]), dtype=np.float64, order="F")
+    W = solve(Q[:, a:a + b])  # a new F-ordered float64 array of the solve's is taken as is
+    own = (isinstance(W, np.ndarray) and W.dtype == np.float64 and W.flags.f_contiguous
+           and W.flags.writeable and not np.may_share_memory(W, Q))
+    W = W if own else np.array(W, dtype=np.float64, order="F")
     info.solves += b
     info.steps += 1
     if not np.all(np.isfinite(W)):
