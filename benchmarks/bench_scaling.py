@@ -24,6 +24,10 @@ For each mesh, each in a child process of its own (so its peak resident memory i
 under ``/usr/bin/time -v`` (its wall time and maximum resident set size: the interpreter's
 start, the imports, OpenCL's start and the ``.npz`` written included).
 
+``--memory GIB`` runs ours with ``O3DS_MEMORY=GIB`` (a machine with that much memory: where
+the default eigen-solve does not fit, describe runs the eigenvalues in a smaller window,
+``memory.plan``; the window is printed beside the estimate).
+
 ``--old PATH`` runs the same describe child from another checkout (``PYTHONPATH=PATH``) right
 after ours, for old against new on the same machine in the same run. Timings on a shared machine
 swing: compare only within one run.
@@ -31,7 +35,7 @@ swing: compare only within one run.
 Run::
 
     python benchmarks/bench_scaling.py [--sizes 19k 52k 131k 524k 2m] [--baseline-max 600000]
-        [--old ../old-checkout] [--json out.json]
+        [--old ../old-checkout] [--memory 4] [--json out.json]
 """
 
 from __future__ import annotations
@@ -58,12 +62,17 @@ start = time.perf_counter()
 desc = describe({path!r}, k={k}{keep})
 seconds = time.perf_counter() - start
 n = desc.params["n_vertices"]
+window = None
 try:
     from o3d_schrodinger import memory
-    est = memory.estimate(n, {k}, vectors={vectors})["total"] / 2 ** 30
+    fit = None
+    if hasattr(memory, "plan") and memory.available():  # the configuration describe ran
+        fit = memory.plan(n, {k}, memory.HEADROOM * memory.available(), vectors={vectors})
+    fit = fit or memory.estimate(n, {k}, vectors={vectors})
+    est, window = fit["total"] / 2 ** 30, fit.get("window")
 except TypeError:  # an older checkout
     est = None
-print(json.dumps({{"seconds": seconds, "timings": desc.timings, "n": n,
+print(json.dumps({{"seconds": seconds, "timings": desc.timings, "n": n, "window": window,
                   "factor": desc.params.get("factorisation"), "estimate_gib": est,
                   "eigenvalues": [float(x) for x in desc.eigenvalues],
                   "peak_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20}}))
@@ -160,6 +169,8 @@ def main(argv=None):
                     help="also time the whole describe command with /usr/bin/time -v")
     ap.add_argument("--with-eigenvectors", action="store_true",
                     help="describe as Python's default does (keep_eigenvectors=True)")
+    ap.add_argument("--memory", type=float,
+                    help="O3DS_MEMORY (GiB) for our describe: the memory it may plan with")
     ap.add_argument("--json", type=Path, help="write the results here")
     args = ap.parse_args(argv)
     args.work.mkdir(parents=True, exist_ok=True)
@@ -169,8 +180,9 @@ def main(argv=None):
     for size in args.sizes:
         path = mesh_path(size, args.work, args.data)
         row = {"size": size, "mesh": path.name}
+        ours_env = None if args.memory is None else dict(os.environ, O3DS_MEMORY=str(args.memory))
         row["ours"] = child(OURS.format(root=str(ROOT), path=str(path), k=args.k, keep=keep,
-                                        vectors=vectors))
+                                        vectors=vectors), env=ours_env)
         if args.old is not None:
             env = dict(os.environ, PYTHONPATH=str(args.old.resolve()))
             row["old"] = child(OURS.format(root=str(args.old.resolve()), path=str(path), k=args.k,
@@ -216,7 +228,9 @@ def row_summary(row):
     return {"n": o.get("n", "-"), "ours_s": f(o.get("seconds")),
             "stages": f"{f(t.get('eigen'))} / {f(t.get('gradient'))}",
             "peak": (f"{f(o.get('peak_gib'), 2)} ({o['peak_gib'] * 2 ** 30 / o['n']:.0f} B; "
-                     f"{f(o.get('estimate_gib'), 2)})") if o.get("peak_gib") else "-",
+                     f"{f(o.get('estimate_gib'), 2)}"
+                     + (f"; window {o['window']}" if o.get("window") else "") + ")")
+            if o.get("peak_gib") else "-",
             "old_s": f(old.get("seconds")), "base_s": f(b.get("seconds")),
             "base_peak": f(b.get("peak_gib"), 2), "ratio": "-" if ratio is None else f"{ratio:.1f}x",
             "agree": agree, "old_vs_new_eigenvalues": agree_old, "factor": o.get("factor"),

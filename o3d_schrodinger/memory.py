@@ -15,11 +15,16 @@
   ``FILL_PER_LOG2 n log2 n``, with its index; the block solve keeps it by rows and by columns
   below ``factorization.ONE_COPY_MIN`` rows, by columns only from there), and its read-back
   from CHOLMOD (``READBACK_ENTRY_BYTES`` an entry), whichever is larger with the basis;
-* the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex). :func:`check` compares the estimate with the memory the
-machine has available (``MemAvailable`` of ``/proc/meminfo``, psutil where that is missing, or
-the ``O3DS_MEMORY`` environment variable in GiB) and raises
-:class:`~o3d_schrodinger.errors.InsufficientMemoryError` with the figures and a hint, instead
-of letting the machine swap.
+* the mesh, operators and per-vertex fields (``PER_VERTEX`` bytes a vertex).
+
+:func:`check` compares the estimate with the memory the machine has available (``MemAvailable``
+of ``/proc/meminfo``, psutil where that is missing, or the ``O3DS_MEMORY`` environment variable
+in GiB). Where the default configuration does not fit and only the eigenvalues are wanted,
+:func:`plan` picks the largest of ``WINDOWS`` that fits: the eigenvalues-only solve in that
+window, with one copy of the factor, the same eigenvalues for more block solves (the memory
+and the time of each window: ``docs/benchmarks.md``). Where nothing fits it raises
+:class:`~o3d_schrodinger.errors.InsufficientMemoryError` with the figures of the least
+configuration and a hint, instead of letting the machine swap.
 
 The constants were measured on subdivided scans and TOSCA meshes (``benchmarks/bench_scaling.py``
 prints the estimate beside the measured peak; ``docs/benchmarks.md``, "Large scans").
@@ -32,7 +37,8 @@ import os
 
 from o3d_schrodinger.errors import InsufficientMemoryError
 
-__all__ = ["estimate", "available", "check", "largest_fitting", "MEMORY_ENV", "HEADROOM"]
+__all__ = ["estimate", "plan", "available", "check", "largest_fitting", "release_freed",
+           "MEMORY_ENV", "HEADROOM", "WINDOWS"]
 
 #: Environment variable: the memory (GiB) describe may use, instead of what the machine has.
 MEMORY_ENV = "O3DS_MEMORY"
@@ -71,11 +77,48 @@ BASE = 400 * 2 ** 20
 VALUES_MIN = 1_000_000
 #: ``krylov.WINDOW_LARGE``: its float64 window there (columns).
 WINDOW_LARGE = 64
+#: Windows (columns) the eigenvalues-only solve is given, largest first, where its default
+#: configuration (below ``VALUES_MIN`` the full solve, from there ``WINDOW_LARGE``) does not fit
+#: the available memory; with a window the factor is kept once at any size. Each step down
+#: costs block-column solves (TOSCA's michael0: 352, 488 and 776 for 96, 64 and 48 columns).
+WINDOWS = (96, 64, 48, 32)
 #: ``factorization.ONE_COPY_MIN``: from here the block solve keeps one copy of the factor.
 ONE_COPY_MIN = 1_000_000
 #: ``factorization.QDLDL_MAX`` and ``factorization.ND_MIN``: up to here QDLDL with AMD, from
 #: here CHOLMOD with METIS.
 QDLDL_MAX = ND_MIN = 250_000
+
+
+_LIBC = []
+
+
+def release_freed() -> bool:
+    """Hand the memory freed inside the C heap back to the system (glibc's ``malloc_trim``).
+
+    glibc serves allocations below its mmap threshold (which grows to 32 MiB as large blocks
+    are freed) from its heap, and keeps what they free: at 524k vertices the mesh's topology,
+    the smoothing step's temporaries and the factor's read-back left 0.3-0.5 GiB resident that
+    no later array reused (the Krylov window and the factor are allocated afresh). The stages
+    call this where such a set of arrays was dropped; it takes a few milliseconds.
+
+    Returns
+    -------
+    bool
+        False where the C library has no ``malloc_trim`` (not glibc).
+    """
+    if not _LIBC:
+        try:
+            import ctypes
+
+            trim = ctypes.CDLL(None).malloc_trim
+            trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+        except (OSError, AttributeError):
+            trim = None
+        _LIBC.append(trim)
+    if _LIBC[0] is None:
+        return False
+    _LIBC[0](0)
+    return True
 
 
 def _basis_columns(k: int, block: int = 8) -> int:
@@ -84,7 +127,7 @@ def _basis_columns(k: int, block: int = 8) -> int:
 
 
 def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
-             signature: str | None = None) -> dict:
+             signature: str | None = None, window: int | None = None) -> dict:
     """Bytes a describe of ``n`` vertices with ``k`` eigenpairs needs at its peak, by part.
 
     Parameters
@@ -97,13 +140,17 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     signature : str, optional
         The signature kind; ``"parts"`` adds its texture resolvents (a factorisation beside the
         eigenvectors).
+    window : int, optional
+        With ``vectors=False``: the eigenvalues-only solve with this float64 window at any size
+        (one copy of the factor); None: the default configuration.
 
     Returns
     -------
     dict
         ``basis``, ``factor``, ``eigenvectors``, ``mesh`` and ``total`` (bytes); ``total`` is
         the base, the mesh and the largest of the solve (basis and factor), the factor's
-        read-back and the end (eigenvectors); ``vectors`` as given.
+        read-back and the end (eigenvectors); ``vectors`` and ``window`` as given (None for the
+        default configuration).
 
     Examples
     --------
@@ -112,23 +159,73 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     (3.7, True)
     """
     n, k = int(n), int(k)
-    if vectors or n < VALUES_MIN:  # (below VALUES_MIN the full solve runs either way)
+    window = None if vectors or window is None else int(window)
+    full = window is None and (vectors or n < VALUES_MIN)  # (the full solve, vectors or not)
+    if full:
         basis = 8 * n * _basis_columns(k, block)
     else:
-        basis = n * (8 * (-(-WINDOW_LARGE // block) * block + block) + 4 * k)
+        w = WINDOW_LARGE if window is None else window
+        basis = n * (8 * (-(-w // block) * block + block) + 4 * k)
     fill = FILL_PER_LOG2_ND if n >= ND_MIN else FILL_PER_LOG2
     nnz = fill * n * math.log2(max(n, 2))
     per_entry = (FACTOR_ENTRY_BYTES_QDLDL if n <= QDLDL_MAX else FACTOR_ENTRY_BYTES
-                 if n < ONE_COPY_MIN else FACTOR_ENTRY_BYTES_ONE)
+                 if n < ONE_COPY_MIN and window is None else FACTOR_ENTRY_BYTES_ONE)
     factor = int(per_entry * nnz + SOLVE_BUFFERS * n)
     readback = int(READBACK_ENTRY_BYTES * nnz)
-    end = 8 * n * k * ENDGAME_COPIES if vectors or n < VALUES_MIN else 0
+    end = 8 * n * k * ENDGAME_COPIES if full else 0
     if vectors and signature == "parts":  # the resolvents' factorisation beside the vectors
         end = max(end, 8 * n * k + factor)
     mesh = PER_VERTEX * n
     total = BASE + mesh + max(basis + factor, readback, end)
     return {"basis": basis, "factor": factor, "eigenvectors": end, "mesh": mesh,
-            "total": int(total), "vectors": bool(vectors)}
+            "total": int(total), "vectors": bool(vectors), "window": window}
+
+
+def plan(n: int, k: int, budget: float, *, block: int = 8, vectors: bool = True,
+         signature: str | None = None) -> dict | None:
+    """The estimate of the configuration a describe runs in within ``budget`` bytes: the
+    default one where it fits, else (the eigenvalues only) the largest of ``WINDOWS`` that
+    fits and is smaller than the default's; None where none fits.
+
+    Parameters
+    ----------
+    n, k, block, vectors, signature
+        As :func:`estimate`.
+    budget : float
+        Bytes.
+
+    Returns
+    -------
+    dict or None
+        :func:`estimate` of that configuration (``window`` None for the default).
+
+    Examples
+    --------
+    >>> plan(2_000_000, 100, 64 * 2 ** 30, vectors=False)["window"] is None
+    True
+    >>> plan(2_000_000, 100, 3.6 * 2 ** 30, vectors=False)["window"]
+    48
+    """
+    for est in _configurations(n, k, block=block, vectors=vectors, signature=signature):
+        if est["total"] <= budget:
+            return est
+    return None
+
+
+def _configurations(n, k, *, block=8, vectors=True, signature=None):
+    """:func:`estimate` of each configuration :func:`plan` tries, the default first."""
+    yield estimate(n, k, block=block, vectors=vectors, signature=signature)
+    if vectors:
+        return
+    largest = WINDOW_LARGE if n >= VALUES_MIN else None
+    for w in WINDOWS:
+        if largest is None or w < largest:
+            yield estimate(n, k, block=block, vectors=False, signature=signature, window=w)
+
+
+def _least(n, k, **kw):
+    """The smallest estimate of :func:`plan`'s configurations."""
+    return min(_configurations(n, k, **kw), key=lambda e: e["total"])
 
 
 def available() -> int | None:
@@ -196,11 +293,15 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: boo
     InsufficientMemoryError
         The estimate exceeds ``HEADROOM`` of the available memory.
     """
-    est = estimate(n, k, block=block, vectors=vectors, signature=signature)
     have = available()
+    if have is None:
+        est = estimate(n, k, block=block, vectors=vectors, signature=signature)
+    else:
+        est = plan(n, k, HEADROOM * have, block=block, vectors=vectors, signature=signature)
+        if est is None:
+            least = _least(n, k, block=block, vectors=vectors, signature=signature)
+            raise InsufficientMemoryError(_refusal(n, k, least, have, source, block, signature))
     est["available"] = have
-    if have is not None and est["total"] > HEADROOM * have:
-        raise InsufficientMemoryError(_refusal(n, k, est, have, source, block, signature))
     return est
 
 
@@ -210,7 +311,7 @@ def _refusal(n, k, est, have, source, block, signature):
     fits = largest_fitting(k, HEADROOM * have, block=block, vectors=vectors, signature=signature)
 
     def need(kk, vec=vectors):
-        return estimate(n, kk, block=block, vectors=vec, signature=signature)["total"]
+        return _least(n, kk, block=block, vectors=vec, signature=signature)["total"]
     smaller_k = next((kk for kk in (50, 30, 20, 10) if kk < k and need(kk) <= HEADROOM * have),
                      None)
     hint = [f"decimate the mesh to about {fits:,} vertices (e.g. Open3D's "
@@ -260,7 +361,7 @@ def largest_fitting(k: int, budget: float, *, block: int = 8, vectors: bool = Tr
     True
     """
     def fits(m):
-        return estimate(m, k, block=block, vectors=vectors, signature=signature)["total"] <= budget
+        return plan(m, k, budget, block=block, vectors=vectors, signature=signature) is not None
 
     lo = int(k) + 2
     if not fits(lo):

@@ -43,6 +43,7 @@ values serves every data set.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import warnings
 
 import numpy as np
@@ -74,6 +75,8 @@ from o3d_schrodinger.discretization.triangle_mesh import mesh_discretization
 __all__ = ["describe", "describe_each", "describe_points", "describe_discretization",
            "discretize", "Description", "DEFAULTS", "Options", "resolve_options", "laplacian",
            "schrodinger_operator", "texture_potential", "TextureState"]
+
+log = logging.getLogger(__name__)
 
 #: Dimensionless defaults (module docstring): time, potential strength, gradient scale, and the
 #: smoothing, in squared texture lengths. They live in :mod:`~o3d_schrodinger.parameters`, the
@@ -201,7 +204,10 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
     clock = StageClock()
     with progress.stage("mesh", "reading and checking the input"):
         disc = discretize(mesh, options.build_options(), clock=clock)
-    return describe_discretization(disc, options, clock=clock)
+    if isinstance(mesh, Discretization):  # the caller's: its tables stay
+        return describe_discretization(disc, options, clock=clock)
+    with FactorCache() as own:
+        return _stages(disc, options, clock, own, release=True)
 
 
 def describe_each(mesh, option_sets) -> list[tuple]:
@@ -560,18 +566,30 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
     """
     if factors is None:
         with FactorCache() as own:
-            return describe_discretization(disc, options, clock=clock, factors=own)
+            return _stages(disc, options, clock, own)
+    return _stages(disc, options, clock, factors)
+
+
+def _stages(disc: Discretization, options: Options, clock, factors: FactorCache, *,
+            release: bool = False) -> Description:
+    """:func:`describe_discretization`'s stages; ``release``: ``disc`` is this describe's own,
+    and the scratch tables of its gradient (a mesh's topology, 300 bytes a vertex) are dropped
+    after the gradient stage, before the eigen-solve."""
     clock = StageClock() if clock is None else clock
     kind = kind_of(options.signature)
-    _check_input(disc, options)
+    fit = _check_input(disc, options)
     unit = disc.diffusivity / disc.area
     clock.lap("operator")
     tex = texture_potential(disc, options, lap=clock.lap, factors=factors)
+    if release and hasattr(disc.gradient_norm, "release"):
+        disc.gradient_norm.release()
+    memory.release_freed()  # the smoothing step's and the gradient's temporaries
     # the parts signature solves the operator without potential (its geometry parts) and reads
     # the texture through the Schrodinger resolvent (signature/parts.py)
     kind.check(disc)
     V_eigen = tex.potential if kind.eigen_potential == "texture" else np.zeros(disc.n)
-    vals, vecs = _eigen_stage(disc, V_eigen, options, factors=factors, lap=clock.lap)
+    vals, vecs = _eigen_stage(disc, V_eigen, options, factors=factors, lap=clock.lap,
+                              window=fit.get("window"))
     near_zero = _near_zero_eigenvalues(disc, vals, V_eigen)
     t = options.t0 / unit
     src = farthest_point_sampling(disc.points, options.samples)
@@ -588,10 +606,11 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
                        timings=clock.timings, mesh=disc.data)
 
 
-def _check_input(disc: Discretization, options: Options) -> None:
+def _check_input(disc: Discretization, options: Options) -> dict:
     """Refuse, before the heavy stages, an input too small for ``k``, without the colours the
     potential reads, or larger than the memory of the solve
-    (:func:`~o3d_schrodinger.memory.check`)."""
+    (:func:`~o3d_schrodinger.memory.check`); return the estimate of the configuration that
+    fits (its ``window``: the eigenvalues-only solve's, where the default does not fit)."""
     n, k = disc.n, options.k
     if n < k + 2:
         raise InvalidMeshError(f"{disc.source}: {n} vertices, at least {k + 2} are needed (k "
@@ -599,13 +618,15 @@ def _check_input(disc: Discretization, options: Options) -> None:
     if potential_entry(options.potential).needs_colors and disc.data.colors is None:
         raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
                                   "(use potential='none' for geometry only)")
-    memory.check(n, k, source=disc.source, vectors=_wants_eigenvectors(options),
-                 signature=options.signature)
+    return memory.check(n, k, source=disc.source, vectors=_wants_eigenvectors(options),
+                        signature=options.signature)
 
 
-def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
+def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap, window=None):
     """The lowest ``options.k`` eigenpairs of ``K + M diag(V)`` (``K + diag(V)`` without a mass),
-    with the progress of the solve; lapped ``"potential"`` (the operator built) and ``"eigen"``."""
+    with the progress of the solve; lapped ``"potential"`` (the operator built) and ``"eigen"``.
+    ``window``: the eigenvalues-only solve's (:func:`~o3d_schrodinger.memory.plan`), None for
+    the default."""
     L, mass, n, k = disc.stiffness, disc.mass, disc.n, options.k
     if mass is None:
         S = (sp.csr_matrix(L) + sp.diags(V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
@@ -615,6 +636,9 @@ def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
         S = (sp.csr_matrix(L) + sp.diags(mass * V, format="csr")).tocsr() if np.any(V) else sp.csr_matrix(L)
         shift = float(V.min()) - SHIFT_UNITS * disc.eigenvalue_unit
     lap("potential")
+    if window is not None:
+        log.info("%s: the default eigen-solve does not fit the available memory: the "
+                 "eigenvalues only, in a window of %d columns", disc.source, window)
     task = progress.Task("eigen-solve", k, unit="pairs converged")
 
     def report(done, total, solves):  # the ETA from the solves: about SOLVES_PER_PAIR k in all
@@ -622,9 +646,11 @@ def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
 
     with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
                         f"({factor_choice('auto', n)} factorisation)"):
-        vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads,
-                                factors=factors, progress=report,
-                                vectors=_wants_eigenvectors(options))
+        operator = [S]  # the solve's standard form replaces it: no reference kept here
+        del S
+        vals, vecs = eigenpairs(operator.pop(), k, mass=mass, shift=shift,
+                                threads=options.threads, factors=factors, progress=report,
+                                vectors=_wants_eigenvectors(options), window=window)
         task.close()
     lap("eigen")
     return vals, vecs

@@ -213,23 +213,27 @@ def scan_131k():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("vectors", [True, False])
+@pytest.mark.parametrize("vectors, window", [(True, None), (False, "large"), (False, "least")])
 @pytest.mark.parametrize("factor", ["qdldl", "cvxopt"])
-def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vectors):
+def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vectors, window):
     """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
     vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
     auto takes above 250k), with the eigenvectors and without them (the Krylov window and the
-    float32 locked vectors describe's default spectrum runs on), against scipy's eigsh to 1e-8
-    relative."""
+    float32 locked vectors describe's default spectrum runs on from 1M rows, and the smallest
+    window it falls back to where memory is short, with one copy of the factor), against
+    scipy's eigsh to 1e-8 relative."""
     from o3d_schrodinger.spectral import krylov
     from o3d_schrodinger.spectral.spectrum import eigenpairs
 
     if factor == "cvxopt":
         require_module("cvxopt", "cvxopt is not installed")
+    if window == "least" and factor == "qdldl":
+        pytest.skip("the smallest window is checked once, through the factorisation of large "
+                    "meshes")
     K, mass, ref = scan_131k
-    # without vectors, the window describe runs from 1M rows (spectrum.VALUES_MIN)
+    window = {"large": krylov.WINDOW_LARGE, "least": memory.WINDOWS[-1], None: None}[window]
     vals, vecs = eigenpairs(K, 100, mass=mass, factor=factor, threads=2, vectors=vectors,
-                            window=None if vectors else krylov.WINDOW_LARGE)
+                            window=window)
     assert (vecs is None) == (not vectors)
     np.testing.assert_allclose(vals[1:], ref[1:], rtol=1e-8)
     assert abs(vals[0]) < 1e-8 * ref[-1]
@@ -248,6 +252,38 @@ def test_the_spectrum_without_eigenvectors_is_the_spectrum_with_them(ply):
     np.testing.assert_allclose(values.signature, full.signature, rtol=1e-9, atol=1e-12)
     hist = describe(shape, k=30, signature="histogram", keep_eigenvectors=False, samples=20)
     assert hist.eigenvectors is None and np.isfinite(hist.signature).all()
+
+
+def test_short_memory_shrinks_the_window_and_keeps_the_eigenvalues(monkeypatch):
+    """Where the default eigen-solve does not fit the available memory, the eigenvalues-only
+    describe runs in the largest window that fits (memory.plan, one copy of the factor) and gets
+    the default's eigenvalues; a describe that needs the eigenvectors is refused instead."""
+    import o3d_schrodinger.pipeline as pipeline
+
+    v, f = icosphere(4)  # 2562 vertices: the block solver
+    shape = (v, f, striped_colors(v))
+    full = describe(shape, k=30, keep_eigenvectors=False)
+    n, k = len(v), 30
+    default = memory.estimate(n, k, vectors=False)["total"]
+    least = memory.estimate(n, k, vectors=False, window=memory.WINDOWS[-1])["total"]
+    assert least < default
+    gib = (least + default) / 2 / memory.HEADROOM / 2 ** 30
+    monkeypatch.setenv(memory.MEMORY_ENV, f"{gib:.6f}")
+    fit = memory.check(n, k, vectors=False)
+    assert fit["window"] in memory.WINDOWS and fit["total"] <= memory.HEADROOM * gib * 2 ** 30
+    asked = []
+    real = pipeline.eigenpairs
+
+    def spy(*args, **kwargs):
+        asked.append(kwargs.get("window"))
+        return real(*args, **kwargs)
+    monkeypatch.setattr(pipeline, "eigenpairs", spy)
+    small = describe(shape, k=k, keep_eigenvectors=False)
+    assert asked == [fit["window"]]
+    np.testing.assert_allclose(small.eigenvalues, full.eigenvalues, rtol=1e-10,
+                               atol=1e-12 * full.eigenvalues[-1])
+    with pytest.raises(InsufficientMemoryError, match="with the eigenvectors"):
+        describe(shape, k=k, keep_eigenvectors=True)
 
 
 def test_the_cli_describe_computes_no_eigenvectors(ply, tmp_path, monkeypatch):

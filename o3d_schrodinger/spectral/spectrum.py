@@ -341,6 +341,7 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=N
         inner = interior_shift_invert(S, k, shift, area, cache=cache)
     if inner is not None:
         solve, centre = inner
+        _one_copy(solve, window)
         try:
             out = _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve,
                                   "qdldl", centre=centre, below=solve.negative,
@@ -359,12 +360,20 @@ def _solve_block(S, k, shift, tol, rng, block, factor, verify, threads=1, area=N
         A = (S - shift * sp.eye(n, format="csc")).tocsc()
         solve, name = shift_invert(A, factor=factor, cache=cache)
     del A
+    _one_copy(solve, window)
     try:
         return (*_block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve,
                                  name, progress=progress, window=window), None)
     finally:
         if name in ("qdldl", "cvxopt"):  # the next factorisation of this pattern (another
             solve.release()              # potential of the same mesh) reuses the ordering
+
+
+def _one_copy(solve, window):
+    """With a ``window`` (the eigenvalues only, the memory-saving solve) the block solve keeps
+    one copy of the factor (by columns) at any size."""
+    if window and hasattr(solve, "one_copy"):
+        solve.one_copy = True
 
 
 def _block_attempts(S, k, shift, tol, rng, block, factor, verify, threads, solve, name,
