@@ -58,18 +58,23 @@ FACTOR_ENTRY_BYTES = 24
 FACTOR_ENTRY_BYTES_QDLDL = 56
 #: The same from ``factorization.ONE_COPY_MIN`` rows, where the block solve keeps one copy.
 FACTOR_ENTRY_BYTES_ONE = 12
-#: Bytes a factor entry costs while it is read back from CHOLMOD (the supernodal factor and
-#: cvxopt's copy of it, before the solve's tables replace them).
-READBACK_ENTRY_BYTES = 28
+#: Bytes a factor entry costs while it is read back from CHOLMOD: ``cholmod.getfactor`` turns
+#: the supernodal factor (its explicit zeros included) into a simplicial copy and cvxopt copies
+#: that (16 bytes an entry each), then the solve's tables (12) are filled from cvxopt's copy a
+#: column slice at a time. Measured: 5.38 GiB peak at 2.1M vertices (108.9M entries), where the
+#: Krylov iteration after it peaked at 4.8 GiB.
+READBACK_ENTRY_BYTES = 38
 #: The block solve's right-hand sides, work and solution, and the new block (bytes a row).
 SOLVE_BUFFERS = 256
 #: Copies of the ``(n, k)`` eigenvectors alive at once at the end of the solve (the Ritz
 #: vectors, their row-ordered copy, ``S X`` and the residual of the checks).
 ENDGAME_COPIES = 4
-#: Mesh, operators, intensity, gradient and the other per-vertex arrays (bytes a vertex): at the
-#: eigen-solve's start (its factor aside) 1.05 GiB at 524k vertices and 2.70 GiB at 2.1M.
-PER_VERTEX = 1350
-#: The interpreter, its libraries and the OpenCL runtime (bytes; 0.39 GiB measured).
+#: Mesh, operators, intensity, gradient and the other per-vertex arrays (bytes a vertex) beside
+#: the eigen-solve, with the topology dropped and the freed heap handed back
+#: (:func:`release_freed`): 0.2 GiB at 524k vertices (1.35 kB a vertex before).
+PER_VERTEX = 600
+#: The interpreter, its libraries and the OpenCL runtime (bytes; 0.25 GiB measured with the
+#: OpenCL context and programs, 0.33 GiB at the peak of a 19k-vertex describe).
 BASE = 400 * 2 ** 20
 # The solver's sizes this model follows (this module sits below the stages and imports none of
 # them; tests/test_large_inputs.py checks that these equal spectral's):
@@ -147,7 +152,8 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
     Returns
     -------
     dict
-        ``basis``, ``factor``, ``eigenvectors``, ``mesh`` and ``total`` (bytes); ``total`` is
+        ``basis``, ``factor``, ``readback``, ``eigenvectors``, ``mesh`` and ``total`` (bytes);
+        ``total`` is
         the base, the mesh and the largest of the solve (basis and factor), the factor's
         read-back and the end (eigenvectors); ``vectors`` and ``window`` as given (None for the
         default configuration).
@@ -172,13 +178,15 @@ def estimate(n: int, k: int, *, block: int = 8, vectors: bool = True,
                  if n < ONE_COPY_MIN and window is None else FACTOR_ENTRY_BYTES_ONE)
     factor = int(per_entry * nnz + SOLVE_BUFFERS * n)
     readback = int(READBACK_ENTRY_BYTES * nnz)
-    end = 8 * n * k * ENDGAME_COPIES if full else 0
+    # the full solve's end: its Ritz vectors formed beside the basis and the factor, then the
+    # copies of the checks
+    end = max(8 * n * k * ENDGAME_COPIES, basis + factor + 8 * n * k) if full else 0
     if vectors and signature == "parts":  # the resolvents' factorisation beside the vectors
         end = max(end, 8 * n * k + factor)
     mesh = PER_VERTEX * n
     total = BASE + mesh + max(basis + factor, readback, end)
-    return {"basis": basis, "factor": factor, "eigenvectors": end, "mesh": mesh,
-            "total": int(total), "vectors": bool(vectors), "window": window}
+    return {"basis": basis, "factor": factor, "readback": readback, "eigenvectors": end,
+            "mesh": mesh, "total": int(total), "vectors": bool(vectors), "window": window}
 
 
 def plan(n: int, k: int, budget: float, *, block: int = 8, vectors: bool = True,
@@ -201,10 +209,12 @@ def plan(n: int, k: int, budget: float, *, block: int = 8, vectors: bool = True,
 
     Examples
     --------
-    >>> plan(2_000_000, 100, 64 * 2 ** 30, vectors=False)["window"] is None
+    >>> plan(500_000, 100, 8 * 2 ** 30, vectors=False)["window"] is None  # the full solve
     True
-    >>> plan(2_000_000, 100, 3.6 * 2 ** 30, vectors=False)["window"]
-    48
+    >>> plan(500_000, 100, 2 * 2 ** 30, vectors=False)["window"]
+    96
+    >>> plan(500_000, 100, 2 * 2 ** 30, vectors=True) is None
+    True
     """
     for est in _configurations(n, k, block=block, vectors=vectors, signature=signature):
         if est["total"] <= budget:
@@ -328,9 +338,12 @@ def _refusal(n, k, est, have, source, block, signature):
         hint.append(f"the interpreter and its libraries alone take about {_gib(BASE)}, so no "
                     f"mesh fits; {where}")
     what = "with the eigenvectors" if vectors else "the eigenvalues only"
+    if est.get("window"):
+        what += f" in a window of {est['window']} columns"
     return (f"{source}: {n:,} vertices with k={k} need about {_gib(est['total'])} of memory "
             f"({what}: Krylov basis {_gib(est['basis'])}, factorisation {_gib(est['factor'])}, "
             + (f"eigenvectors {_gib(est['eigenvectors'])}, " if vectors else "")
+            + f"the factor's read-back {_gib(est['readback'])}, "
             + f"mesh and operators {_gib(est['mesh'])}), but {_gib(have)} is available; "
             + " or ".join(hint))
 
