@@ -248,8 +248,10 @@ class _LdlTables:
             rhs = _aligned_zeros((self.n, 8 * c))  # (the kernel reads double8 rows)
             rw = cl.mem_flags.READ_WRITE
             b_buf = cl.Buffer(ctx, rw | cl.mem_flags.USE_HOST_PTR, hostbuf=rhs)
-            more = [cl.Buffer(ctx, rw, size=rhs.nbytes) for _ in range(2 if len(tables) > 5 else 1)]
-            self._blocks = {"chunks": c, "rhs": rhs, "bufs": [b_buf] + more + [None] * (2 - len(more))}
+            more = [cl.Buffer(ctx, rw, size=rhs.nbytes)
+                    for _ in range(2 if len(tables) > 5 else 1)]
+            self._blocks = {"chunks": c, "rhs": rhs,
+                            "bufs": [b_buf] + more + [None] * (2 - len(more))}
         rhs = self._blocks["rhs"]
         b_buf, work, out = self._blocks["bufs"]
         rhs[:, :m] = B
