@@ -213,23 +213,22 @@ def scan_131k():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("vectors, window", [(True, None), (False, "large"), (False, "least")])
-@pytest.mark.parametrize("factor", ["qdldl", "cvxopt"])
+@pytest.mark.parametrize("factor, vectors, window", [
+    ("qdldl", True, None), ("qdldl", False, "large"),
+    ("cvxopt", True, None), ("cvxopt", False, "large"), ("cvxopt", False, "least")])
 def test_a_subdivided_scan_of_131k_vertices_matches_eigsh(scan_131k, factor, vectors, window):
     """The 100 lowest eigenvalues of K phi = lambda M phi on a real scan subdivided twice (131k
     vertices), through QDLDL's interior shift and through cvxopt's CHOLMOD (the factorisation
     auto takes above 250k), with the eigenvectors and without them (the Krylov window and the
     float32 locked vectors describe's default spectrum runs on from 1M rows, and the smallest
     window it falls back to where memory is short, with one copy of the factor), against
-    scipy's eigsh to 1e-8 relative."""
+    scipy's eigsh to 1e-8 relative (the smallest window once, through the factorisation of
+    large meshes)."""
     from o3d_schrodinger.spectral import krylov
     from o3d_schrodinger.spectral.spectrum import eigenpairs
 
     if factor == "cvxopt":
         require_module("cvxopt", "cvxopt is not installed")
-    if window == "least" and factor == "qdldl":
-        pytest.skip("the smallest window is checked once, through the factorisation of large "
-                    "meshes")
     K, mass, ref = scan_131k
     window = {"large": krylov.WINDOW_LARGE, "least": memory.WINDOWS[-1], None: None}[window]
     vals, vecs = eigenpairs(K, 100, mass=mass, factor=factor, threads=2, vectors=vectors,
