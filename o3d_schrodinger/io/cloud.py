@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning
+from o3d_schrodinger.errors import InvalidMeshError, MeshFileError, RepairWarning, user_stacklevel
 from o3d_schrodinger.io.formats import holds_points, read_point_cloud_file
 from o3d_schrodinger.io.mesh import (MIN_COMPONENT, InputRecord, check_colors, components_to_keep,
                                      merge_duplicate_points, rescale_extreme)
@@ -159,7 +159,7 @@ def as_points(obj, *, need_colors: bool = False, min_points: int = 3, neighbors:
     for line in repairs:
         log.info("%s%s", tag, line)
         if warn:
-            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+            warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=user_stacklevel())
     vertex_map = np.full(p.shape[0], -1, dtype=np.int64)
     kept = np.flatnonzero(inverse >= 0)[::-1]
     vertex_map[inverse[kept]] = kept                 # the first input point of each kept one

@@ -24,7 +24,8 @@ import numpy as np
 from o3d_schrodinger.io.defects import mesh_defects
 from o3d_schrodinger.io.record import LUMA, InputRecord, intensity_from_colors, moved_record
 from o3d_schrodinger.io.checks import validate_arrays
-from o3d_schrodinger.errors import InvalidMeshError, InvalidTextureError, RepairWarning
+from o3d_schrodinger.errors import (InvalidMeshError, InvalidTextureError, RepairWarning,
+                                    user_stacklevel)
 from o3d_schrodinger.io.formats import read_mesh, read_mesh_file
 from o3d_schrodinger.io.meshfile import native_output_captured
 
@@ -78,7 +79,7 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
     TypeError
         ``obj`` is none of the accepted types.
     MeshFileError
-        A mesh file that cannot be read (:func:`~o3d_schrodinger.io.meshfile.read_mesh_file`).
+        A mesh file that cannot be read (:func:`~o3d_schrodinger.io.formats.read_mesh_file`).
     InvalidMeshError, InvalidTextureError
         Arrays or colours that fail the checks of :func:`check_mesh`.
     """
@@ -237,7 +238,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
         from o3d_schrodinger.errors import DisconnectedOperatorWarning
         warnings.warn(f"{tag}mesh has {ncomp} connected components; each adds a zero eigenvalue "
                       "(use keep_largest=True / --keep-largest to keep the largest)",
-                      DisconnectedOperatorWarning, stacklevel=3)
+                      DisconnectedOperatorWarning, stacklevel=user_stacklevel())
     if v.shape[0] < min_vertices:
         raise InvalidMeshError(f"{tag}mesh has {v.shape[0]} usable vertices, at least {min_vertices} "
                                "are needed (k eigenpairs need k + 2 vertices)")
@@ -249,7 +250,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     if warn:
         for line in repairs:
             if line not in work.quiet:
-                warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=3)
+                warnings.warn(f"{tag}{line}", RepairWarning, stacklevel=user_stacklevel())
     for line in repairs:
         log.info("%s%s", tag, line)
     defects = mesh_defects(t, v.shape[0])

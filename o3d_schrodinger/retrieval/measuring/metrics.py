@@ -93,8 +93,9 @@ def signature_distance_matrix(signatures, *, kind: str | None = None, bins: int 
     allow_mismatch : bool
         Compare Descriptions made with other parameters all the same.
     weights : str or dict, optional
-        ``"parts"`` only: the task (``"category"``, ``"identity"``) or ``{part: weight}``
-        (:func:`~o3d_schrodinger.signature.kinds.part_weights`); default the category task's.
+        ``"parts"`` only: the task (``"category"``, ``"articulated"``, ``"texture"``) or
+        ``{part: weight}``
+        (:func:`~o3d_schrodinger.signature.parts.part_weights`); default the category task's.
 
     Returns
     -------
@@ -161,7 +162,7 @@ def compare(a, b, *, allow_mismatch: bool = False, weights=None) -> float:
         still agree).
     weights : str or dict, optional
         ``"parts"`` only: the task whose part weights the distance uses
-        (:func:`~o3d_schrodinger.signature.kinds.part_weights`).
+        (:func:`~o3d_schrodinger.signature.parts.part_weights`).
 
     Returns
     -------

@@ -158,12 +158,14 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
                "bins": options["bins"], "options": options}
         for copy, obj in inputs.items():
             sigs = {}
-            for opts, (desc, got) in zip(sets, describe_each(obj, sets)):
+            described_sets = describe_each(obj, sets, errors="return")
+            for i, (opts, (desc, got)) in enumerate(zip(sets, described_sets)):
                 for w in got:
                     if issubclass(w.category, BackendFallbackWarning):
                         machine[str(w.message)] = w.category
-                if isinstance(desc, Exception):
-                    raise _named(desc, path, copy, decimate, points) from desc
+                if desc is None:
+                    exc = described_sets.errors[i]
+                    raise _named(exc, path, copy, decimate, points) from exc
                 sigs[(opts["signature"], opts["potential"])] = desc.signature
                 out["sizes"][copy] = int(desc.params["n_vertices"])
             out["signatures"][copy] = sigs
