@@ -53,6 +53,11 @@ def _histogram_used(options) -> bool:
     return options.get("signature") in ("histogram", "both")
 
 
+def _samples_used(options) -> bool:
+    """The farthest-point sources make the histogram's rows and the local signature's cells."""
+    return _histogram_used(options) or options.get("signature") == "local"
+
+
 def _potential_used(options) -> bool:
     return options.get("potential") != "none"
 
@@ -190,8 +195,8 @@ PARAMETERS: tuple[Parameter, ...] = (
               "'log-gradient' the paper's alpha log(1 + beta |grad I|)", _choice(POTENTIALS),
               choices=POTENTIALS),
     Parameter("k", 100, "eigenpairs (the mesh needs k + 2 vertices)", _positive_int),
-    Parameter("samples", 100, "farthest-point sources of the distance histogram",
-              _positive_int, used=_histogram_used),
+    Parameter("samples", 100, "farthest-point sources of the distance histogram, and the "
+              "cells of the local signature", _positive_int, used=_samples_used),
     Parameter("bins", 120, "bins of the distance histogram", _positive_int,
               used=_histogram_used),
     Parameter("backend", "auto", "implementation of the operator and gradient: 'auto' is the "
@@ -201,8 +206,10 @@ PARAMETERS: tuple[Parameter, ...] = (
               "mass) or 'belkin' (the paper's Gaussian one-ring)", _choice(OPERATORS),
               choices=OPERATORS),
     Parameter("signature", DEFAULT_SIGNATURE, "'spectrum' (the area-normalised reweighted "
-              "eigenvalues, Euclidean), the paper's distance 'histogram' (EMD), 'both', or "
-              "'parts' (geometry and texture kept apart, their distance weighted per task)",
+              "eigenvalues, Euclidean), the paper's distance 'histogram' (EMD), 'both', "
+              "'parts' (geometry and texture kept apart, their distance weighted per task), or "
+              "'local' (the distribution of local features, compared by partial transport: a "
+              "partial, noisy, relit or sparse scan finds its object)",
               _choice(SIGNATURES), choices=SIGNATURES),
     Parameter("bandwidth", "robust", "Gaussian bandwidth of operator 'belkin': 'robust', "
               "'paper' (median edge / 5) or a number (a squared length)", _bandwidth,

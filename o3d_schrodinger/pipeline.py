@@ -65,6 +65,7 @@ from o3d_schrodinger.discretization.operators import (POTENTIALS,
 from o3d_schrodinger.discretization.pointcloud import cloud_options, point_discretization
 from o3d_schrodinger.signature.descriptors import (distance_histogram, rms_distance,
                                                    spectrum_signature)
+from o3d_schrodinger.signature import local as local_kind
 from o3d_schrodinger.signature.parts import (TEXTURE_TIMES, parts_length, potential_part,
                                              shape_part, spectrum_part, texture_parts)
 from o3d_schrodinger.spectral.smoothing import (heat_smooth, smoothing_time,
@@ -152,7 +153,7 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         ``"cotangent"`` (default): cotangent stiffness with lumped mass, the generalised problem
         ``(K + M diag(V)) phi = lambda M phi``. ``"belkin"``: the paper's Gaussian one-ring
         operator (standard problem), to reproduce it; see :mod:`~o3d_schrodinger.discretization.operators`.
-    signature : {"spectrum", "histogram", "both", "parts"}
+    signature : {"spectrum", "histogram", "both", "parts", "local"}
         ``"spectrum"`` (default): the area-normalised, reweighted eigenvalues of the
         Schrodinger operator (:func:`~o3d_schrodinger.signature.descriptors.spectrum_signature`), compared
         by Euclidean distance; ``"histogram"``: the paper's histogram of diffusion distances,
@@ -163,7 +164,11 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         survival diffused by the Schrodinger resolvent, the potential's shift of the spectrum),
         compared by a distance weighted per task (:mod:`~o3d_schrodinger.signature.kinds`);
         the best on real scans (README). Its ``eigenvalues`` and ``eigenvectors`` are those of
-        the operator without potential.
+        the operator without potential. ``"local"``: per-point features read off the
+        Schrodinger diffusion (the diffused coordinates' local moments on a log-time grid, the
+        exposure-invariant colours), their distribution over ``samples`` farthest-point cells,
+        compared by partial optimal transport (:mod:`~o3d_schrodinger.signature.local`): a
+        one-sided, noisy, relit, decimated or sparse scan finds its object (docs/benchmarks.md).
     bandwidth : {"robust", "paper"} or float
         Gaussian bandwidth of ``operator="belkin"``, see
         :func:`~o3d_schrodinger.discretization.base.gaussian_bandwidth`; ignored by the cotangent
@@ -633,6 +638,15 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         lap("histogram")
     if options.signature in ("spectrum", "both"):
         parts.append(spectrum_signature(vals, disc.area / kappa))
+    if options.signature == "local":
+        if mass is None:
+            raise ValueError(f"{disc.source}: signature 'local' needs an operator with a mass "
+                             f"matrix (operator='cotangent'), not {disc.operator!r}")
+        with progress.stage("local", f"local features of {n} points in {len(src)} cells"):
+            parts.append(local_kind.local_signature(
+                vals, vecs, mass, disc.points, src,
+                md.colors if potential != "none" else None, cells_count=options.samples))
+        lap("local")
     if parts_kind:
         sizes = parts_length(k)
         parts.append(spectrum_part(vals / kappa, disc.area))
@@ -668,6 +682,12 @@ def describe_discretization(disc: Discretization, options: Options, *, clock=Non
         "parts": ({**parts_length(k), "texture_times": [float(x) for x in TEXTURE_TIMES]}
                   if parts_kind else None),
         "ground_distance": "|i - j| in bins" if info is not None else None,
+        "local": ({"cells": int(options.samples), "log2_times": list(local_kind.LOG2_TIMES),
+                   "time_unit": local_kind.time_unit(vals), "window": local_kind.WINDOW,
+                   "max_shift": local_kind.MAX_SHIFT, "shared": local_kind.SHARED,
+                   "features": list(local_kind.FEATURES),
+                   "colour": "pooled ranks, diffused" if potential != "none" else None}
+                  if options.signature == "local" else None),
         "threads": options.threads, "factorisation": factor_choice("auto", n),
         "options": dict(options.values),
     }

@@ -25,9 +25,11 @@ __all__ = ["HISTOGRAM_RULES", "SIGNATURES", "rms_distance", "distance_histogram"
 
 HISTOGRAM_RULES = ("rms", "max")
 #: Signature kinds: the paper's distance histogram, the area-normalised reweighted spectrum
-#: (ShapeDNA of the Schrodinger operator), both side by side, and the parts signature
-#: (:mod:`~o3d_schrodinger.signature.parts`: geometry and texture kept apart).
-SIGNATURES = ("histogram", "spectrum", "both", "parts")
+#: (ShapeDNA of the Schrodinger operator), both side by side, the parts signature
+#: (:mod:`~o3d_schrodinger.signature.parts`: geometry and texture kept apart) and the local
+#: signature (:mod:`~o3d_schrodinger.signature.local`: the distribution of what the diffusion
+#: says near each point, for scans that show part of a surface).
+SIGNATURES = ("histogram", "spectrum", "both", "parts", "local")
 #: The default kind: the spectrum retrieved at least as well as the histogram on every fair
 #: benchmark (README, "Fair benchmarks").
 DEFAULT_SIGNATURE = "spectrum"
@@ -118,17 +120,21 @@ def spectrum_signature(eigenvalues, area: float) -> np.ndarray:
     return lam * float(area) / np.arange(1, lam.size + 1)
 
 
-def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int = 100) -> int:
-    """Length of a signature of ``kind``: ``bins``, ``k``, ``bins + k``, or for ``"parts"``
-    the sum of :func:`~o3d_schrodinger.signature.parts.parts_length`.
+def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int = 100,
+                     samples: int = 100) -> int:
+    """Length of a signature of ``kind``: ``bins``, ``k``, ``bins + k``, for ``"parts"`` the
+    sum of :func:`~o3d_schrodinger.signature.parts.parts_length`, for ``"local"``
+    :func:`~o3d_schrodinger.signature.local.local_length` of ``samples`` cells.
 
     Parameters
     ----------
-    kind : {"histogram", "spectrum", "both", "parts"}
+    kind : {"histogram", "spectrum", "both", "parts", "local"}
     bins : int
         Histogram bins.
     k : int
         Eigenvalues in the spectrum part.
+    samples : int
+        Cells of a ``"local"`` signature.
 
     Returns
     -------
@@ -145,6 +151,10 @@ def signature_length(kind: str = DEFAULT_SIGNATURE, *, bins: int = 120, k: int =
         from o3d_schrodinger.signature.parts import parts_length
 
         return sum(parts_length(k).values())
+    if kind == "local":
+        from o3d_schrodinger.signature.local import local_length
+
+        return local_length(samples)
     return {"histogram": bins, "spectrum": k, "both": bins + k}[kind]
 
 
@@ -155,7 +165,7 @@ def split_signature(signature, kind: str, bins: int):
     ----------
     signature : (..., L) array_like of float
         One signature or a stack of them (last axis the signature).
-    kind : {"histogram", "spectrum", "both", "parts"}
+    kind : {"histogram", "spectrum", "both", "parts", "local"}
     bins : int
         Length of the histogram part (used by ``"both"`` only).
 
@@ -163,8 +173,9 @@ def split_signature(signature, kind: str, bins: int):
     -------
     histogram : (..., bins) float64 or None
     spectrum : (..., L - bins) float64 or None
-        For ``"parts"`` the whole signature (its parts:
-        :func:`~o3d_schrodinger.signature.parts.split_parts`).
+        For ``"parts"`` and ``"local"`` the whole signature (their parts:
+        :func:`~o3d_schrodinger.signature.parts.split_parts`,
+        :func:`~o3d_schrodinger.signature.local.split_local`).
 
     Raises
     ------
@@ -174,7 +185,7 @@ def split_signature(signature, kind: str, bins: int):
     s = np.asarray(signature, dtype=np.float64)
     if kind == "histogram":
         return s, None
-    if kind in ("spectrum", "parts"):
+    if kind in ("spectrum", "parts", "local"):
         return None, s
     if kind == "both":
         return s[..., :bins], s[..., bins:]

@@ -15,7 +15,12 @@ the EMD of a histogram, nor a histogram by a Euclidean distance.
   parts, ``rms_p`` the root mean square difference of part ``p``'s values, ``s_p`` its unit
   (:data:`PART_SCALES`: the median distance between two objects of the real-scan development
   set, rounded) and ``w_p`` the weight of the task (:data:`WEIGHTS`). The same number for a
-  pair, a matrix and a query: nothing depends on the collection.
+  pair, a matrix and a query: nothing depends on the collection;
+* ``local`` (:mod:`~o3d_schrodinger.signature.local`): the partial optimal transport of half of
+  each surface between the two distributions of cells, at the best shift in log time, with the
+  ground distance of its task (:data:`~o3d_schrodinger.signature.local.WEIGHTS`:
+  ``"identity"`` by default, ``"category"``). Also the same number for a pair, a matrix and a
+  query.
 
 Weights of the parts signature, per task
 ----------------------------------------
@@ -43,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from o3d_schrodinger.signature.descriptors import SIGNATURES, split_signature
+from o3d_schrodinger.signature import local as _local
 from o3d_schrodinger.signature.emd import emd, emd_to_many, pairwise_emd
 from o3d_schrodinger.signature.parts import PART_NAMES, split_parts
 
@@ -160,7 +166,7 @@ class Kind:
     Attributes
     ----------
     name : str
-        ``"histogram"``, ``"spectrum"``, ``"both"`` or ``"parts"``.
+        ``"histogram"``, ``"spectrum"``, ``"both"``, ``"parts"`` or ``"local"``.
     distance : str
         What the distance is, for titles (``"EMD (bins)"``, ...).
     column : str
@@ -177,8 +183,9 @@ class Kind:
         return split_signature(S, self.name, bins or 0)
 
     def _weights(self, weights):
-        if weights is not None and self.name != "parts":
-            raise ValueError(f"weights are for 'parts' signatures, not {self.name!r} ones")
+        if weights is not None and self.name not in ("parts", "local"):
+            raise ValueError(f"weights are for 'parts' and 'local' signatures, not "
+                             f"{self.name!r} ones")
         return weights
 
     def matrix(self, signatures, *, bins: int | None = None, method: str = "closed-form",
@@ -186,6 +193,8 @@ class Kind:
         """``(N, N)`` distances between the rows of ``signatures`` (zero diagonal);
         ``weights`` (``parts`` only): a task of :data:`WEIGHTS` or a dict of part weights."""
         H = np.atleast_2d(np.asarray(signatures, dtype=np.float64))
+        if self.name == "local":
+            return _local.local_matrix(H, weights)
         if self._weights(weights) is not None or self.name == "parts":
             D = _parts_distance(H, H, weights)
             np.fill_diagonal(D, 0.0)
@@ -204,6 +213,8 @@ class Kind:
         H = np.atleast_2d(np.asarray(signatures, dtype=np.float64))
         if H.shape[1] != q.size:
             raise ValueError(f"the query has {q.size} values, the signatures {H.shape[1]}")
+        if self.name == "local":
+            return _local.local_to_many(q, H, weights)
         if self._weights(weights) is not None or self.name == "parts":
             return _parts_distance(q[None, :], H, weights)[0]
         qh, qs = self._parts(q, bins)
@@ -221,6 +232,8 @@ class Kind:
         b = np.asarray(b, dtype=np.float64)
         if a.shape != b.shape:
             raise ValueError(f"signatures of {a.size} and {b.size} values cannot be compared")
+        if self.name == "local":
+            return _local.local_distance(a, b, weights)
         if self._weights(weights) is not None or self.name == "parts":
             return float(_parts_distance(a[None, :], b[None, :], weights)[0, 0])
         ha, sa = self._parts(a, bins)
@@ -238,6 +251,7 @@ KINDS = {
     "spectrum": Kind("spectrum", "Euclidean distance of spectra", "Euclidean"),
     "both": Kind("both", "median-normalised EMD + Euclidean", "EMD+Eucl."),
     "parts": Kind("parts", "weighted RMS distance of the parts", "parts"),
+    "local": Kind("local", "partial transport of the local features", "partial OT"),
 }
 assert set(KINDS) == set(SIGNATURES)
 
@@ -247,7 +261,7 @@ def kind_of(name: str) -> Kind:
 
     Parameters
     ----------
-    name : {"histogram", "spectrum", "both", "parts"}
+    name : {"histogram", "spectrum", "both", "parts", "local"}
 
     Returns
     -------

@@ -47,7 +47,39 @@ def add_parser(sub):
     p.add_argument("--cloud-points", type=int, default=None, metavar="N",
                    help="with --baselines: points of the Poisson-disk cloud (default 8000)")
     p.add_argument("--seed", type=int, default=0,
-                   help="with --baselines: seed of the cloud and baseline samples (default 0)")
+                   help="with --baselines: seed of the cloud and baseline samples, and of the "
+                        "perturbed copies (default 0)")
+    from o3d_schrodinger.retrieval.measuring.perturb import MAGNITUDES, PERTURBATIONS
+    from o3d_schrodinger.retrieval.measuring.realbench import KINDS_RUN
+
+    p.add_argument("--perturb", nargs="*", choices=PERTURBATIONS, default=None, metavar="NAME",
+                   help="the real-scan benchmark with the scans-as-they-come protocol as well "
+                        "(implies --baselines): each mesh's perturbed copies query the "
+                        "originals, scored per perturbation (rank 1 and mAP); the names (default: "
+                        f"all of {', '.join(PERTURBATIONS)}) choose some")
+    m = MAGNITUDES
+    p.add_argument("--cut", type=float, default=m.cut, metavar="F",
+                   help="with --perturb: fraction of the area a one-sided cut removes "
+                        "(default %(default)s)")
+    p.add_argument("--noise", type=float, default=m.noise, metavar="F",
+                   help="with --perturb: standard deviation of the displacement along the "
+                        "normals, in bounding-box diagonals (default %(default)s)")
+    p.add_argument("--relight", type=float, nargs=3, default=list(m.relight),
+                   metavar=("GAIN", "GAMMA", "OFFSET"),
+                   help="with --perturb: relit colours GAIN c^GAMMA + OFFSET (default "
+                        f"{' '.join(str(x) for x in m.relight)})")
+    p.add_argument("--perturb-decimate", type=float, default=m.decimate, metavar="F",
+                   help="with --perturb: fraction of the triangles the strong decimation keeps "
+                        "(default %(default)s)")
+    p.add_argument("--sparse-points", type=int, default=m.points, metavar="N",
+                   help="with --perturb: points of the sparse cloud (default %(default)s)")
+    p.add_argument("--cloud-noise", type=float, default=m.cloud_noise, metavar="F",
+                   help="with --perturb: standard deviation of the sparse cloud's position "
+                        "noise, in bounding-box diagonals (default %(default)s)")
+    p.add_argument("--kinds", nargs="+", choices=KINDS_RUN, default=list(KINDS_RUN),
+                   metavar="KIND",
+                   help=f"with --baselines: the signature kinds scored (default: all of "
+                        f"{', '.join(KINDS_RUN)})")
     p.add_argument("--json", metavar="OUT.json", help="write scores, files, labels and distance matrices")
     p.add_argument("--figure", metavar="OUT.png", help="write the distance-matrix figure")
     p.set_defaults(run=run)
@@ -81,8 +113,12 @@ def run_baselines(args, out=None) -> dict:
     on the folder, its tables printed, its JSON written with ``--json``."""
     from o3d_schrodinger.retrieval.running.collection import Progress
     from o3d_schrodinger.retrieval.measuring.evaluation import load_collection, write_json
+    from o3d_schrodinger.retrieval.measuring.perturb import PERTURBATIONS, Magnitudes
     from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, benchmark_document,
-                                                     format_benchmark, run_benchmark)
+                                                     format_benchmark, format_perturbations,
+                                                     run_benchmark)
+
+    from o3d_schrodinger.retrieval.measuring.realbench import KINDS_RUN
 
     out = sys.stdout if out is None else out
     decimate = DECIMATE if args.decimate is None else args.decimate
@@ -93,17 +129,37 @@ def run_baselines(args, out=None) -> dict:
         raise ValueError(f"--cloud-points must be at least 100, got {points}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    perturb = getattr(args, "perturb", None)
+    perturbations = () if perturb is None else tuple(perturb or PERTURBATIONS)
+    magnitudes = None
+    if perturbations:
+        try:
+            magnitudes = Magnitudes(cut=args.cut, noise=args.noise, relight=tuple(args.relight),
+                                    decimate=args.perturb_decimate, points=args.sparse_points,
+                                    cloud_noise=args.cloud_noise)
+        except ValueError as exc:
+            raise ValueError(f"--perturb: {exc}") from None
     paths, labels = load_collection(args.dir, args.labels)
     params = {k: v for k, v in signature_kwargs(args).items() if k not in ("potential", "signature")}
     bar = Progress(len(paths), label="files")
     try:
         doc = run_benchmark(paths, labels, params, workers=args.workers, decimate=decimate,
-                            points=points, seed=args.seed, progress=lambda *_: bar.step())
+                            points=points, seed=args.seed, progress=lambda *_: bar.step(),
+                            perturbations=perturbations, magnitudes=magnitudes,
+                            kinds=getattr(args, "kinds", None) or KINDS_RUN)
     finally:
         bar.close()
     print(f"{args.dir}: {len(paths)} meshes, {len(set(labels))} classes; copies: decimated to "
           f"{decimate:g} of the triangles, Poisson-disk clouds of {points} points", file=out)
     print(format_benchmark(doc), file=out)
+    if perturbations:
+        m = magnitudes
+        print(f"\nScans as they come (seed {args.seed}): each copy queries the originals, rank 1 "
+              f"of {len(paths)} (mAP); cut {m.cut:g} of the area, noise {m.noise:g} and cloud "
+              f"noise {m.cloud_noise:g} of the diagonal, relit {m.relight[0]:g} c^{m.relight[1]:g}"
+              f" + {m.relight[2]:g}, decimated to {m.decimate:g}, clouds of {m.points} points",
+              file=out)
+        print(format_perturbations(doc), file=out)
     print(f"({doc['wall_time_s']:.0f} s)", file=out)
     if args.json:
         write_json(benchmark_document(doc), args.json)
@@ -115,7 +171,7 @@ def run(args) -> int:
     from o3d_schrodinger.parameters import used
     from o3d_schrodinger.signature.kinds import kind_of
 
-    if args.baselines:
+    if args.baselines or args.perturb is not None:
         if args.figure or args.compare:
             raise ValueError("--baselines runs its own protocols: --figure and --compare are for "
                              "the plain evaluate")

@@ -5,10 +5,12 @@
 * :func:`rgb_histogram`: the colour distribution of points drawn uniformly on the surface
   (a joint RGB histogram), the texture-only baseline;
 * :func:`l1_matrix`: all-pairs L1 distances, the usual comparison of both;
-* :func:`baseline_descriptors`: both, as the real-scan benchmark defines them (D2 of
-  :data:`D2_PAIRS` pairs, RGB of :data:`RGB_SAMPLES` samples in :data:`RGB_BINS` bins per
-  channel), for a mesh or for a point cloud (whose points are taken as the surface samples:
-  Poisson-disk points are uniform by area).
+* :func:`baseline_descriptors`: both, as the real-scan benchmark defines them: one set of
+  :data:`RGB_SAMPLES` (6,000) area-weighted coloured surface samples; D2 the distances of all
+  pairs of those samples over their mean, in :data:`D2_BINS` (32) bins on ``[0, 3]``; RGB their
+  colours in :data:`RGB_BINS` (6) bins per channel; both compared by L1. For a point cloud its
+  points are the samples (Poisson-disk points are uniform by area; at most
+  :data:`RGB_SAMPLES` of them, drawn without replacement).
 
 Both histograms are distributions over the surface, not over the vertices, so they do not
 change with the triangulation. They are baselines to report beside the signatures, never parts
@@ -24,12 +26,14 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["surface_samples", "d2_histogram", "rgb_histogram", "l1_matrix", "d2_of_points",
-           "rgb_of_colors", "baseline_descriptors", "D2_PAIRS", "D2_BINS", "RGB_SAMPLES",
-           "RGB_BINS"]
+           "d2_of_samples", "rgb_of_colors", "baseline_descriptors", "D2_PAIRS", "D2_BINS",
+           "RGB_SAMPLES", "RGB_BINS"]
 
-#: The real-scan benchmark's D2: random point pairs, bins on ``[0, 3]`` mean distances.
-D2_PAIRS, D2_BINS = 20000, 64
-#: The real-scan benchmark's RGB histogram: area-weighted surface samples, bins per channel.
+#: D2 of random point pairs (:func:`d2_of_points`, :func:`d2_histogram`): pairs, and the bins on
+#: ``[0, 3]`` mean distances of every D2 here (the real-scan benchmark's included).
+D2_PAIRS, D2_BINS = 20000, 32
+#: The real-scan benchmark's samples (area-weighted, coloured: D2 of all their pairs and the
+#: RGB histogram) and the RGB bins per channel.
 RGB_SAMPLES, RGB_BINS = 6000, 6
 
 
@@ -68,7 +72,7 @@ def surface_samples(vertices, triangles, count: int, *, colors=None, rng=None):
     return pts, cols
 
 
-def d2_histogram(vertices, triangles, *, pairs: int = 200000, bins: int = 64, upper: float = 3.0,
+def d2_histogram(vertices, triangles, *, pairs: int = 200000, bins: int = D2_BINS, upper: float = 3.0,
                  rng=0) -> np.ndarray:
     """D2 shape distribution: ``(bins,)`` histogram of pair distances over their mean, on
     ``[0, upper]`` (larger values in the last bin), normalised to sum 1.
@@ -94,9 +98,12 @@ def d2_histogram(vertices, triangles, *, pairs: int = 200000, bins: int = 64, up
 
 
 def _d2(a, b, bins, upper):
-    d = np.linalg.norm(a - b, axis=1)
+    return _d2_of_distances(np.linalg.norm(a - b, axis=1), bins, upper)
+
+
+def _d2_of_distances(d, bins, upper):
     r = d / d.mean()
-    idx = np.minimum((r * bins / upper).astype(int), bins - 1)
+    idx = np.minimum((r * (bins / upper)).astype(np.int32), bins - 1)
     h = np.bincount(idx, minlength=bins).astype(np.float64)
     return h / h.sum()
 
@@ -121,6 +128,33 @@ def d2_of_points(points, *, pairs: int = D2_PAIRS, bins: int = D2_BINS, upper: f
     i = rng.integers(0, len(p), pairs)
     j = (i + rng.integers(1, len(p), pairs)) % len(p)
     return _d2(p[i], p[j], bins, upper)
+
+
+def d2_of_samples(points, *, bins: int = D2_BINS, upper: float = 3.0) -> np.ndarray:
+    """D2 of all ``n (n - 1) / 2`` pairs of ``points`` (surface samples), over their mean, as
+    :func:`d2_histogram` bins them (6,000 samples: 18M distances, about 0.2 GB at once).
+
+    Parameters
+    ----------
+    points : (n, 3) array_like of float, ``n >= 2``
+    bins, upper
+        As :func:`d2_histogram`.
+
+    Returns
+    -------
+    (bins,) float64
+
+    Examples
+    --------
+    >>> d2_of_samples([[0.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0]], bins=3).tolist()  # 3/4, 3/4, 3/2
+    [0.6666666666666666, 0.3333333333333333, 0.0]
+    """
+    from scipy.spatial.distance import pdist
+
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or len(p) < 2:
+        raise ValueError(f"D2 needs at least 2 points, got {p.shape}")
+    return _d2_of_distances(pdist(p), bins, upper)
 
 
 def rgb_of_colors(colors, *, samples: int = RGB_SAMPLES, bins: int = RGB_BINS,
@@ -151,8 +185,8 @@ def _rgb(c, bins):
 
 
 def baseline_descriptors(vertices, triangles=None, colors=None, *, rng=0) -> dict:
-    """``{"D2": ..., "RGB": ...}`` of a mesh (``triangles`` given) or a point cloud, with the
-    real-scan benchmark's sizes; ``"RGB"`` is None without colours.
+    """``{"D2": ..., "RGB": ...}`` of a mesh (``triangles`` given) or a point cloud, as the
+    real-scan benchmark defines them (module docstring); ``"RGB"`` is None without colours.
 
     Parameters
     ----------
@@ -168,13 +202,15 @@ def baseline_descriptors(vertices, triangles=None, colors=None, *, rng=0) -> dic
     dict
     """
     if triangles is not None and len(triangles):
-        d2 = d2_histogram(vertices, triangles, pairs=D2_PAIRS, bins=D2_BINS, rng=rng)
-        rgb = (rgb_histogram(vertices, triangles, colors, samples=RGB_SAMPLES, bins=RGB_BINS,
-                             rng=rng) if colors is not None else None)
+        points, cols = surface_samples(vertices, triangles, RGB_SAMPLES, colors=colors, rng=rng)
     else:
-        d2 = d2_of_points(vertices, rng=rng)
-        rgb = rgb_of_colors(colors, rng=rng) if colors is not None else None
-    return {"D2": d2, "RGB": rgb}
+        points = np.asarray(vertices, dtype=np.float64)
+        cols = None if colors is None else np.asarray(colors, dtype=np.float64)
+        if len(points) > RGB_SAMPLES:
+            pick = np.sort(np.random.default_rng(rng).choice(len(points), RGB_SAMPLES,
+                                                             replace=False))
+            points, cols = points[pick], None if cols is None else cols[pick]
+    return {"D2": d2_of_samples(points), "RGB": None if cols is None else _rgb(cols, RGB_BINS)}
 
 
 def rgb_histogram(vertices, triangles, colors, *, samples: int = 100000, bins: int = 8,

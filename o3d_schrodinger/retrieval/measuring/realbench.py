@@ -15,7 +15,15 @@ Three protocols are scored (:func:`score_benchmark`):
   second tier, DCG, mAP: :func:`~o3d_schrodinger.retrieval.measuring.metrics.retrieval_metrics`);
 * ``decimated`` and ``cloud`` (identity): each copy queries the originals; ``hits`` counts the
   copies whose nearest original is their own, ``class_hits`` those whose nearest original is of
-  their class.
+  their class, ``map`` the mean of ``1 / rank`` of the own original (the average precision of
+  a query with one relevant answer).
+
+With ``perturbations`` (``evaluate DIR --perturb``), the scans-as-they-come protocol as well:
+each perturbation of :mod:`~o3d_schrodinger.retrieval.measuring.perturb` (a one-sided cut,
+noise along the normals, relighting, a strong decimation, a sparse noisy cloud without normals,
+and cut + noise + relit), seeded per file, with its :class:`~o3d_schrodinger.retrieval.measuring.perturb.Magnitudes`;
+each copy queries the originals and is scored as the two copies above, under
+``doc["perturbations"][name][method]``.
 
 Methods, each with its own distance:
 
@@ -44,15 +52,17 @@ from o3d_schrodinger.signature.kinds import WEIGHTS
 
 __all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
            "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
-           "format_benchmark", "benchmark_document"]
+           "format_benchmark", "format_perturbations", "benchmark_document", "described_kinds"]
 
 #: Fraction of the triangles the decimated copy keeps.
 DECIMATE = 0.3
 #: Points of the Poisson-disk cloud.
 CLOUD_POINTS = 8000
 #: Signature kinds scored (one describe of signature ``both`` serves ``histogram``, ``spectrum``
-#: and ``both``; ``parts`` is a describe of its own).
-KINDS_RUN = ("parts", "spectrum", "histogram", "both")
+#: and ``both``; ``parts`` and ``local`` are describes of their own).
+KINDS_RUN = ("local", "parts", "spectrum", "histogram", "both")
+#: The prefix of a perturbed copy's name among a task's copies (``"perturbed:cut"``).
+PERTURBED = "perturbed:"
 POTENTIALS_RUN = ("none", "log-gradient")
 COPIES = ("original", "decimated", "cloud")
 PROTOCOLS = ("category", "decimated", "cloud")
@@ -97,6 +107,31 @@ def derived_copies(path, *, decimate: float = DECIMATE, points: int = CLOUD_POIN
     return dec, cloud
 
 
+def described_kinds(kinds=KINDS_RUN) -> tuple:
+    """The signatures to describe for the kinds scored: ``both`` stands for ``histogram``,
+    ``spectrum`` and ``both``.
+
+    Parameters
+    ----------
+    kinds : sequence of str
+        Of :data:`KINDS_RUN`.
+
+    Returns
+    -------
+    tuple of str
+    """
+    unknown = sorted(set(kinds) - set(KINDS_RUN))
+    if unknown or not kinds:
+        raise ValueError(f"the kinds scored are some of {KINDS_RUN}, got {list(kinds)}")
+    out = []
+    for k in KINDS_RUN:
+        if k in kinds:
+            d = "both" if k in ("spectrum", "histogram", "both") else k
+            if d not in out:
+                out.append(d)
+    return tuple(out)
+
+
 def _arrays(mesh):
     v = np.asarray(mesh.vertices, dtype=np.float64).copy()
     t = np.asarray(mesh.triangles, dtype=np.int64).copy()
@@ -105,8 +140,8 @@ def _arrays(mesh):
 
 
 def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: int = CLOUD_POINTS,
-                   seed: int = 0) -> dict:
-    """Every signature and baseline of one mesh file and its two copies.
+                   seed: int = 0, perturbations=(), magnitudes=None, kinds=KINDS_RUN) -> dict:
+    """Every signature and baseline of one mesh file and its copies.
 
     Parameters
     ----------
@@ -115,26 +150,43 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
         :func:`~o3d_schrodinger.describe` keywords (``potential`` and ``signature`` are set by
         the benchmark).
     decimate, points, seed
-        As :func:`derived_copies`.
+        As :func:`derived_copies`; ``seed`` also seeds the perturbed copies.
+    perturbations : sequence of str
+        Of :data:`~o3d_schrodinger.retrieval.measuring.perturb.PERTURBATIONS`: the copies
+        ``"perturbed:<name>"`` made too.
+    magnitudes : Magnitudes, optional
+        Of the perturbations (default: the protocol's).
+    kinds : sequence of str
+        Of :data:`KINDS_RUN`: the kinds to describe (:func:`described_kinds`).
 
     Returns
     -------
     dict
         ``{"file", "seconds", "signatures": {copy: {(kind_run, potential): signature}},
         "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}}``, where
-        ``kind_run`` is ``"both"`` (histogram and spectrum) or ``"parts"``.
+        ``kind_run`` is ``"both"`` (histogram and spectrum), ``"parts"`` or ``"local"``.
     """
     from o3d_schrodinger.pipeline import Points, describe_each
     from o3d_schrodinger.retrieval.measuring.baselines import baseline_descriptors
+    from o3d_schrodinger.retrieval.measuring.perturb import MAGNITUDES, perturbed_copy
 
     start = time.perf_counter()
     params = {k: v for k, v in params.items() if k not in ("potential", "signature")}
+    magnitudes = MAGNITUDES if magnitudes is None else magnitudes
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         dec, cloud = derived_copies(path, decimate=decimate, points=points, seed=seed)
         inputs = {"original": str(path), "decimated": _arrays(dec), "cloud": Points(cloud)}
+        perturbed = {}
+        if perturbations:
+            v, t, c = _arrays_of_original(path)
+            for name in perturbations:
+                copy = perturbed_copy(v, t, c, name, name=Path(path).name, seed=seed,
+                                      magnitudes=magnitudes)
+                perturbed[PERTURBED + name] = copy
+                inputs[PERTURBED + name] = Points(copy) if len(copy) == 2 else copy
         sets = [dict(params, signature=s, potential=p) for p in POTENTIALS_RUN
-                for s in ("both", "parts")]
+                for s in described_kinds(kinds)]
         out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {}}
         for copy, obj in inputs.items():
             sigs = {}
@@ -152,6 +204,9 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
         out["baselines"]["cloud"] = baseline_descriptors(
             np.asarray(cloud.points), None,
             np.asarray(cloud.colors) if cloud.has_colors() else None, rng=seed)
+        for name, copy in perturbed.items():
+            out["baselines"][name] = (baseline_descriptors(copy[0], None, copy[1], rng=seed)
+                                      if len(copy) == 2 else baseline_descriptors(*copy, rng=seed))
     out["seconds"] = time.perf_counter() - start
     return out
 
@@ -165,7 +220,8 @@ def _arrays_of_original(path):
 
 def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, executor=None,
                   decimate: float = DECIMATE, points: int = CLOUD_POINTS, seed: int = 0,
-                  progress=None, keep_results: bool = False) -> dict:
+                  progress=None, keep_results: bool = False, perturbations=(),
+                  magnitudes=None, kinds=KINDS_RUN) -> dict:
     """:func:`benchmark_task` of every file, then :func:`score_benchmark`.
 
     Parameters
@@ -185,6 +241,8 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
         Called with ``(done, total, file)`` after each file.
     keep_results : bool
         Keep the tasks' signatures and baselines under ``"results"`` (not JSON-able).
+    perturbations, magnitudes, kinds
+        As :func:`benchmark_task`.
 
     Returns
     -------
@@ -192,6 +250,14 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
         :func:`score_benchmark`'s document, with ``"files"``, ``"labels"``, ``"setup"`` and
         ``"wall_time_s"``.
     """
+    from o3d_schrodinger.retrieval.measuring.perturb import MAGNITUDES, PERTURBATIONS
+
+    magnitudes = MAGNITUDES if magnitudes is None else magnitudes
+    perturbations = tuple(perturbations)
+    unknown = sorted(set(perturbations) - set(PERTURBATIONS))
+    if unknown:
+        raise ValueError(f"unknown perturbation(s) {unknown}; they are {PERTURBATIONS}")
+    described_kinds(kinds)
     from o3d_schrodinger.retrieval.running.collection import task_params
     from o3d_schrodinger.retrieval.running.executor import open_executor
 
@@ -202,7 +268,9 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
         if executor is None:
             executor = stack.enter_context(open_executor(workers=workers, tasks=len(paths)))
         kw = task_params(dict(params or {}), executor)
-        tasks = [((p, kw), dict(decimate=decimate, points=points, seed=seed)) for p in paths]
+        tasks = [((p, kw), dict(decimate=decimate, points=points, seed=seed,
+                                perturbations=perturbations, magnitudes=magnitudes,
+                                kinds=tuple(kinds))) for p in paths]
         for done, (i, outcome) in enumerate(executor.run(benchmark_task, tasks, labels=paths), 1):
             if isinstance(outcome, BaseException):
                 raise outcome
@@ -214,7 +282,13 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
     doc["labels"] = list(labels)
     doc["setup"] = {"decimate": decimate, "cloud_points": points, "seed": seed,
                     "params": {k: v for k, v in (params or {}).items()},
-                    "sizes": {c: [r["sizes"][c] for r in results] for c in COPIES}}
+                    "sizes": {c: [r["sizes"][c] for r in results] for c in COPIES},
+                    "kinds": list(kinds)}
+    if perturbations:
+        doc["setup"]["perturbations"] = list(perturbations)
+        doc["setup"]["magnitudes"] = magnitudes.as_dict()
+        doc["setup"]["perturbed_sizes"] = {p: [r["sizes"][PERTURBED + p] for r in results]
+                                           for p in perturbations}
     doc["wall_time_s"] = time.perf_counter() - start
     if keep_results:
         doc["results"] = results
@@ -222,20 +296,29 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
 
 
 def _methods(results):
-    """``{method: (kind or "L1", weights, getter(result, copy) -> vector)}``, in table order."""
+    """``{method: (kind or "L1", weights, getter(result, copy) -> vector)}``, in table order;
+    only the kinds the results hold."""
     bins = results[0].get("bins", 120)
+    held = set(results[0]["signatures"]["original"])
     out = {}
     for pot in POTENTIALS_RUN:
         tag = "V=0" if pot == "none" else "texture"
-        for weights in WEIGHTS:
-            out[f"parts ({weights} weights), {tag}"] = (
-                "parts", weights, lambda r, c, p=pot: r["signatures"][c][("parts", p)])
-        out[f"spectrum, {tag}"] = (
-            "spectrum", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][bins:])
-        out[f"histogram, {tag}"] = (
-            "histogram", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][:bins])
-        out[f"both, {tag}"] = ("both", None, lambda r, c, p=pot: r["signatures"][c][("both", p)])
-    out["ShapeDNA (V=0 spectrum of the same operator)"] = out["spectrum, V=0"]
+        if ("local", pot) in held:
+            out[f"local, {tag}"] = ("local", None,
+                                    lambda r, c, p=pot: r["signatures"][c][("local", p)])
+        if ("parts", pot) in held:
+            for weights in WEIGHTS:
+                out[f"parts ({weights} weights), {tag}"] = (
+                    "parts", weights, lambda r, c, p=pot: r["signatures"][c][("parts", p)])
+        if ("both", pot) in held:
+            out[f"spectrum, {tag}"] = (
+                "spectrum", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][bins:])
+            out[f"histogram, {tag}"] = (
+                "histogram", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][:bins])
+            out[f"both, {tag}"] = ("both", None,
+                                   lambda r, c, p=pot: r["signatures"][c][("both", p)])
+    if "spectrum, V=0" in out:
+        out["ShapeDNA (V=0 spectrum of the same operator)"] = out["spectrum, V=0"]
     out["D2"] = ("L1", None, lambda r, c: r["baselines"][c]["D2"])
     out["RGB"] = ("L1", None, lambda r, c: r["baselines"][c]["RGB"])
     out["D2+RGB"] = ("L1+", None, None)
@@ -260,6 +343,17 @@ def _self_matrix(kind, weights, S, bins):
     return kind_of(kind).matrix(S, bins=bins, weights=weights)
 
 
+def _identity_scores(Dq, lab, names) -> dict:
+    """Scores of copies querying their originals (row ``i``'s own original is column ``i``)."""
+    n = len(Dq)
+    nearest = np.argmin(Dq, axis=1)
+    own = Dq[np.arange(n), np.arange(n)]
+    rank = 1 + np.sum(Dq < own[:, None], axis=1)
+    return {"n": n, "hits": int(np.sum(nearest == np.arange(n))),
+            "class_hits": int(np.sum(lab[nearest] == lab)),
+            "map": float(np.mean(1.0 / rank)), "nearest": [names[j] for j in nearest]}
+
+
 def score_benchmark(results, labels) -> dict:
     """Scores of every method in every protocol.
 
@@ -274,13 +368,16 @@ def score_benchmark(results, labels) -> dict:
     dict
         ``{"protocols": {protocol: {method: scores}}}``; ``category`` scores are those of
         :func:`~o3d_schrodinger.retrieval.measuring.metrics.retrieval_metrics` (without the matrix),
-        ``decimated`` and ``cloud`` scores are ``hits``, ``class_hits``, ``n`` and
-        ``nearest`` (the file each query found).
+        ``decimated`` and ``cloud`` scores are ``hits``, ``class_hits``, ``n``, ``map`` (the
+        mean of ``1 / rank`` of the own original) and ``nearest`` (the file each query found).
+        With perturbed copies, ``"perturbations": {name: {method: scores}}`` as well, scored as
+        ``decimated``.
     """
     methods, bins = _methods(results)
     lab = np.asarray(labels)
     names = [r["file"] for r in results]
-    n = len(results)
+    perturbed = [c for c in results[0]["signatures"] if c.startswith(PERTURBED)]
+    copies = ("decimated", "cloud", *perturbed)
     mats = {}
     out = {p: {} for p in PROTOCOLS}
     for name, (kind, weights, get) in methods.items():
@@ -291,23 +388,25 @@ def score_benchmark(results, labels) -> dict:
             continue
         D = _self_matrix(kind, weights, base, bins)
         mats[name] = {"category": D}
-        for copy in ("decimated", "cloud"):
+        for copy in copies:
             Q = np.stack([get(r, copy) for r in results])
             mats[name][copy] = _query_matrix(kind, weights, Q, base, bins)
     if "D2" in mats and "RGB" in mats:
-        mats["D2+RGB"] = {p: mats["D2"][p] + mats["RGB"][p] for p in PROTOCOLS}
+        mats["D2+RGB"] = {p: mats["D2"][p] + mats["RGB"][p] for p in ("category", *copies)}
+    pert = {c[len(PERTURBED):]: {} for c in perturbed}
     for name in methods:
         if name not in mats:
             continue
         m = retrieval_metrics(mats[name]["category"], labels)
         out["category"][name] = {key: m[key] for key in ("n", "queries", *_METRICS)}
         for copy in ("decimated", "cloud"):
-            Dq = mats[name][copy]
-            nearest = np.argmin(Dq, axis=1)
-            out[copy][name] = {"n": n, "hits": int(np.sum(nearest == np.arange(n))),
-                               "class_hits": int(np.sum(lab[nearest] == lab)),
-                               "nearest": [names[j] for j in nearest]}
-    return {"protocols": out}
+            out[copy][name] = _identity_scores(mats[name][copy], lab, names)
+        for copy in perturbed:
+            pert[copy[len(PERTURBED):]][name] = _identity_scores(mats[name][copy], lab, names)
+    doc = {"protocols": out}
+    if perturbed:
+        doc["perturbations"] = pert
+    return doc
 
 
 def format_benchmark(doc: dict) -> str:
@@ -332,6 +431,29 @@ def format_benchmark(doc: dict) -> str:
         lines.append(f"| {name} | {c['nearest_correct']}/{q} | {c['second_nearest_correct']}/{q} | "
                      f"{c['first_tier']:.3f} | {c['map']:.3f} | {dec[name]['hits']}/{n} | "
                      f"{cld[name]['hits']}/{n} | {cld[name]['class_hits']}/{n} |")
+    return "\n".join(lines)
+
+
+def format_perturbations(doc: dict) -> str:
+    """The table of the perturbation protocol (markdown): per method and perturbation, the
+    copies that find their own original (rank 1) and the mean ``1 / rank`` (mAP).
+
+    Parameters
+    ----------
+    doc : dict
+        :func:`run_benchmark`'s document with ``"perturbations"``.
+
+    Returns
+    -------
+    str
+    """
+    pert = doc["perturbations"]
+    names = list(pert)
+    lines = ["| method | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    for method in next(iter(pert.values())):
+        cells = [f"{pert[p][method]['hits']}/{pert[p][method]['n']} "
+                 f"({pert[p][method]['map']:.2f})" for p in names]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

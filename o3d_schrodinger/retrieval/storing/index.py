@@ -264,7 +264,7 @@ class SignatureIndex:
         # the "bins" column and meta value hold the signature's length, which is the number of
         # bins for the paper's histogram, k for the spectrum and bins + k for both
         bins = signature_length(params.get("signature", DEFAULT_SIGNATURE), bins=bins,
-                                k=params.get("k", 100))
+                                k=params.get("k", 100), samples=params.get("samples", 100))
         if tables - {"meta", "shapes"} and not {"meta", "shapes"} <= tables:
             raise IndexFileError(f"{self.path}: an SQLite database but not a signature index "
                                  f"(tables {sorted(tables)})")
@@ -316,7 +316,8 @@ class SignatureIndex:
             raise IndexFileError(damaged.format(f"bins is {meta['bins']!r}, not a number")) from None
         try:
             expected = signature_length(params.get("signature", DEFAULT_SIGNATURE),
-                                        bins=params.get("bins", 120), k=params.get("k", 100))
+                                        bins=params.get("bins", 120), k=params.get("k", 100),
+                                        samples=params.get("samples", 100))
         except (TypeError, ValueError) as exc:
             raise IndexFileError(damaged.format(f"params_json holds {exc}")) from None
         if bins != expected:
