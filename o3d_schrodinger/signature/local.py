@@ -455,9 +455,8 @@ def _pair(A: _Prepared, B: _Prepared, w: dict) -> float:
         p, q = _columns(s)
         ga = A.geo[:, p:p + WINDOW].reshape(len(A.w), -1)
         gb = B.geo[:, q:q + WINDOW].reshape(len(B.w), -1)
-        sq = (np.sum(ga * ga, axis=1)[:, None] + np.sum(gb * gb, axis=1)[None, :]
-              - 2.0 * ga @ gb.T) / ga.shape[1]
-        M = np.sqrt(np.maximum(w["geometry"] * sq + colour, 0.0))
+        diff = ga[:, None, :] - gb[None, :, :]   # differences, not the Gram trick: exact zeros
+        M = np.sqrt(w["geometry"] * np.mean(diff * diff, axis=2) + colour)
         best = min(best, _partial_cost(A.w, B.w, M))
     return best
 

@@ -31,10 +31,13 @@ def add_parser(sub):
     add_run_options(p)
     p.add_argument("--compare", action="store_true",
                    help="also run V = 0 (--potential none) and show both side by side")
-    p.add_argument("--weights", choices=["category", "articulated", "texture"], default=None,
-                   help="the task whose part weights a 'parts' signature's distance uses: "
-                        "kinds of rigid objects, kinds of shapes in other poses, or classes "
-                        "only the paint separates (default: category)")
+    p.add_argument("--weights", choices=["category", "articulated", "texture", "identity"],
+                   default=None,
+                   help="the task whose weights the distance uses: for a 'parts' signature "
+                        "kinds of rigid objects (category), kinds of shapes in other poses "
+                        "(articulated), or classes only the paint separates (texture; default "
+                        "category); for a 'local' signature which object a scan shows "
+                        "(identity, the default) or kinds of objects (category)")
     p.add_argument("--baselines", action="store_true",
                    help="the real-scan benchmark instead: every signature kind with V = 0 and "
                         "the texture potential beside D2, RGB, D2+RGB and ShapeDNA, on the "
@@ -177,8 +180,16 @@ def run(args) -> int:
                              "the plain evaluate")
         run_baselines(args)
         return 0
-    if args.weights is not None and args.signature != "parts":
-        raise ValueError(f"--weights is for --signature parts, not {args.signature!r}")
+    if args.weights is not None and args.signature not in ("parts", "local"):
+        raise ValueError(f"--weights is for --signature parts or local, not {args.signature!r}")
+    if args.weights is not None:
+        from o3d_schrodinger.signature.kinds import WEIGHTS
+        from o3d_schrodinger.signature.local import WEIGHTS as LOCAL_WEIGHTS
+
+        tasks = WEIGHTS if args.signature == "parts" else LOCAL_WEIGHTS
+        if args.weights not in tasks:
+            raise ValueError(f"--weights {args.weights} is not a task of --signature "
+                             f"{args.signature} (its tasks: {', '.join(tasks)})")
 
     if args.bins < 2 and used("bins", vars(args)):
         import warnings

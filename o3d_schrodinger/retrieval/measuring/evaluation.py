@@ -115,7 +115,9 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         Progress bar on stderr; ``None``: when stderr is a terminal.
     weights : str or dict, optional
         Part weights of a ``"parts"`` signature's distance
-        (:func:`~o3d_schrodinger.signature.kinds.part_weights`; default the category task's).
+        (:func:`~o3d_schrodinger.signature.kinds.part_weights`; default the category task's),
+        or the task of a ``"local"`` one
+        (:func:`~o3d_schrodinger.signature.local.local_weights`; default ``"identity"``).
 
     Returns
     -------
@@ -159,6 +161,10 @@ def _evaluate_one(labels, kw, sigs, shared, method, weights=None):
         from o3d_schrodinger.signature.kinds import DEFAULT_WEIGHTS
 
         res["weights"] = weights if weights is not None else DEFAULT_WEIGHTS
+    elif kw.get("signature", DEFAULT_SIGNATURE) == "local":
+        from o3d_schrodinger.signature.local import DEFAULT_WEIGHTS as LOCAL_DEFAULT
+
+        res["weights"] = weights if weights is not None else LOCAL_DEFAULT
     return res
 
 

@@ -28,14 +28,16 @@ each copy queries the originals and is scored as the two copies above, under
 Methods, each with its own distance:
 
 * the project's signatures, each kind (:data:`KINDS_RUN`) with ``V = 0`` and with the texture
-  potential; the ``parts`` kind with the weights of every task
-  (:data:`~o3d_schrodinger.signature.kinds.WEIGHTS`);
+  potential; the ``parts`` and ``local`` kinds with the weights of each of their tasks
+  (:data:`~o3d_schrodinger.signature.kinds.WEIGHTS`,
+  :data:`~o3d_schrodinger.signature.local.WEIGHTS`);
 * ``ShapeDNA``: the ``V = 0`` spectrum of the same operator (the ``spectrum`` kind with
   ``potential="none"``, Euclidean distance: ShapeDNA of the cotangent operator);
-* ``D2`` (:data:`~o3d_schrodinger.retrieval.measuring.baselines.D2_PAIRS` random point pairs over their
-  mean), ``RGB`` (6 x 6 x 6 histogram of 6,000 area-weighted surface samples) and ``D2+RGB``
-  (the sum of the two distances), each compared by L1 (:mod:`~o3d_schrodinger.retrieval.measuring.baselines`);
-  for a cloud, its points are the samples.
+* ``D2`` (the distances of all pairs of 6,000 area-weighted surface samples over their mean,
+  32 bins), ``RGB`` (6 x 6 x 6 histogram of the same samples' colours) and ``D2+RGB`` (the sum
+  of the two distances), each compared by L1
+  (:func:`~o3d_schrodinger.retrieval.measuring.baselines.baseline_descriptors`); for a cloud,
+  its points are the samples.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ import numpy as np
 
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics
 from o3d_schrodinger.signature.kinds import WEIGHTS
+from o3d_schrodinger.signature.local import WEIGHTS as LOCAL_WEIGHTS
 
 __all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
            "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
@@ -304,8 +307,9 @@ def _methods(results):
     for pot in POTENTIALS_RUN:
         tag = "V=0" if pot == "none" else "texture"
         if ("local", pot) in held:
-            out[f"local, {tag}"] = ("local", None,
-                                    lambda r, c, p=pot: r["signatures"][c][("local", p)])
+            for weights in LOCAL_WEIGHTS:
+                out[f"local ({weights} weights), {tag}"] = (
+                    "local", weights, lambda r, c, p=pot: r["signatures"][c][("local", p)])
         if ("parts", pot) in held:
             for weights in WEIGHTS:
                 out[f"parts ({weights} weights), {tag}"] = (

@@ -161,3 +161,39 @@ def test_score_benchmark_counts_hits_and_classes():
         assert res["hits"] == 0 and res["class_hits"] == same_class_next, name
         assert res["nearest"] == [f"f{(i + 1) % n}.ply" for i in range(n)]
     assert set(doc["category"]) == set(doc["cloud"])
+
+
+@pytest.mark.slow
+def test_evaluate_perturb_scores_each_copy(tmp_path, cli):
+    rows = write_bench_folder(tmp_path / "shapes")
+    out = tmp_path / "bench.json"
+    code, text, err = cli("evaluate", tmp_path / "shapes", "--perturb", "cut", "relit", "cloud",
+                          "--kinds", "local", "spectrum", "--k", "20", "--samples", "30",
+                          "--cloud-points", "1500", "--sparse-points", "1500", "--cut", "0.3",
+                          "--workers", "1", "--json", out)
+    assert code == 0, err
+    doc = json.loads(out.read_text())
+    n = len(rows)
+    assert set(doc["protocols"]) == {"category", "decimated", "cloud"}      # the old keys stay
+    assert list(doc["perturbations"]) == ["cut", "relit", "cloud"]
+    assert doc["setup"]["magnitudes"]["cut"] == 0.3 and doc["setup"]["kinds"] == ["local", "spectrum"]
+    assert len(doc["setup"]["perturbed_sizes"]["cloud"]) == n
+    methods = set(doc["perturbations"]["cut"])
+    assert {"local (identity weights), texture", "local (category weights), V=0",
+            "spectrum, texture", "D2", "RGB", "D2+RGB"} <= methods
+    assert not any(m.startswith("parts") for m in methods)
+    for name, per in doc["perturbations"].items():
+        for method, res in per.items():
+            assert res["n"] == n and 0 <= res["hits"] <= n and 0 < res["map"] <= 1
+            assert res["hits"] / n <= res["map"] + 1e-12     # rank 1 counts 1, others less
+    # each mesh has colours of its own and the relit copy has the same pooled ranks
+    assert doc["perturbations"]["relit"]["local (identity weights), texture"]["hits"] == n
+    assert "Scans as they come" in text and "| cut | relit | cloud |" in text
+
+
+def test_evaluate_perturb_refuses_bad_magnitudes(tmp_path, cli):
+    write_bench_folder(tmp_path / "shapes", 1)
+    code, _, err = cli("evaluate", tmp_path / "shapes", "--perturb", "--cut", "1.2")
+    assert code == 1 and "cut fraction" in err
+    with pytest.raises(SystemExit):          # argparse's own refusal of an unknown choice
+        cli("evaluate", tmp_path / "shapes", "--perturb", "--kinds", "nothing")
