@@ -133,6 +133,20 @@ MUTANTS = (
     Mutant("cloud-stiffness-x3", "the point cloud's stiffness three times too large",
            P + "discretization/pointcloud.py", "    return K / 3.0, mass / 3.0, tri, topo",
            "    return K, mass / 3.0, tri, topo", (T + "discretization/test_pointcloud.py",)),
+    Mutant("local-full-transport", "the local signature's transport moves all the mass (no "
+           "partial matching)", P + "signature/local.py", "SHARED = 0.5\n", "SHARED = 1.0\n",
+           (T + "signature/test_local_signature.py",)),
+    Mutant("local-no-shift", "local signatures compared at one time only (no log-time shift)",
+           P + "signature/local.py", "WINDOW, MAX_SHIFT = 3, 3\n", "WINDOW, MAX_SHIFT = 3, 0\n",
+           (T + "signature/test_local_signature.py",)),
+    Mutant("local-raw-colours", "the local colours diffused as they are, not their pooled ranks",
+           P + "signature/local.py", "    R = pooled_ranks(colors, m)\n",
+           "    R = np.asarray(colors, dtype=np.float64)\n",
+           (T + "signature/test_local_signature.py",)),
+    Mutant("local-drift-unscaled", "the drift feature not divided by the local spread",
+           P + "signature/local.py",
+           "drift / np.sqrt(np.maximum(g.sum(axis=2), 1e-300))", "drift",
+           (T + "signature/test_local_signature.py",)),
 )
 
 
