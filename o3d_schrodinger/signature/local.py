@@ -66,7 +66,9 @@ import math
 
 import numpy as np
 
-__all__ = ["LOG2_TIMES", "WINDOW", "MAX_SHIFT", "SHARED", "FEATURES", "WEIGHTS",
+from o3d_schrodinger.signature.base import Kind
+
+__all__ = ["LOCAL", "LocalKind", "LOG2_TIMES", "WINDOW", "MAX_SHIFT", "SHARED", "FEATURES", "WEIGHTS",
            "DEFAULT_WEIGHTS", "time_unit", "local_moments", "symmetric_eigenvalues", "pooled_ranks",
            "exposure_invariant_colours", "cells", "local_signature", "local_length",
            "split_local", "local_weights", "shift_costs", "local_distance", "local_to_many",
@@ -125,8 +127,12 @@ def _diffuse(eigenvalues, eigenvectors, mass, F, t):
 
 def symmetric_eigenvalues(a, b, c, d, e, f) -> np.ndarray:
     """Eigenvalues (descending) of the symmetric 3 x 3 matrices ``[[a, b, c], [b, d, e],
-    [c, e, f]]`` (arrays of one shape), in closed form (the trigonometric solution of the
-    characteristic cubic).
+    [c, e, f]]``, in closed form (the trigonometric solution of the characteristic cubic).
+
+    Parameters
+    ----------
+    a, b, c, d, e, f : array_like of float
+        The entries, arrays of one shape.
 
     Returns
     -------
@@ -283,7 +289,16 @@ def _cell_means(F, label, mass, area):
 
 
 def local_length(cells_count: int) -> int:
-    """Length of a ``local`` signature of ``cells_count`` cells."""
+    """Length of a ``local`` signature of ``cells_count`` cells.
+
+    Parameters
+    ----------
+    cells_count : int
+
+    Returns
+    -------
+    int
+    """
     return int(cells_count) * _PER_CELL
 
 
@@ -337,7 +352,17 @@ def local_signature(eigenvalues, eigenvectors, mass, points, sources, colors=Non
 
 
 def split_local(signature) -> tuple:
-    """``(weights (m,), geometry (m, times, 3), colour (m, 3))`` of one ``local`` signature.
+    """The cells of one ``local`` signature.
+
+    Parameters
+    ----------
+    signature : (L,) array_like of float
+
+    Returns
+    -------
+    weights : (m,) float64
+    geometry : (m, len(LOG2_TIMES), 3) float64
+    colour : (m, 3) float64
 
     Raises
     ------
@@ -353,8 +378,18 @@ def split_local(signature) -> tuple:
 
 
 def local_weights(weights=None) -> dict:
-    """``{"geometry": w_g, "colour": w_c}`` of a task of :data:`WEIGHTS`, a dict of the two, or
-    None (:data:`DEFAULT_WEIGHTS`).
+    """The weights of the ground distance.
+
+    Parameters
+    ----------
+    weights : str, dict or None
+        A task of :data:`WEIGHTS`, ``{"geometry": w_g, "colour": w_c}`` (a missing group
+        weighs 0), or None for :data:`DEFAULT_WEIGHTS`.
+
+    Returns
+    -------
+    dict
+        ``{"geometry": w_g, "colour": w_c}``.
 
     Raises
     ------
@@ -410,8 +445,18 @@ def _quartiles(w, geo):
 
 
 def shift_costs(qa, qb) -> np.ndarray:
-    """The L1 difference of the quartiles (:func:`_quartiles`) of two surfaces' windows at each
-    shift of :data:`MAX_SHIFT` (``-MAX_SHIFT..MAX_SHIFT``)."""
+    """The L1 difference of the quartiles of two surfaces' windows at each shift.
+
+    Parameters
+    ----------
+    qa, qb : (len(LOG2_TIMES), 3, 3) array_like of float
+        The area-weighted quartiles of each feature per column of two signatures.
+
+    Returns
+    -------
+    (2 MAX_SHIFT + 1,) float64
+        For the shifts ``-MAX_SHIFT..MAX_SHIFT``.
+    """
     out = []
     for s in _SHIFTS:
         p, q = _columns(s)
@@ -527,3 +572,60 @@ def local_matrix(signatures, weights=None) -> np.ndarray:
         for j in range(i + 1, n):
             D[i, j] = D[j, i] = _pair(P[i], P[j], w)
     return D
+
+
+class LocalKind(Kind):
+    """The distribution of local features over farthest-point cells (module docstring),
+    compared by partial optimal transport at the best log-time shift. Its eigen-solve is the
+    operator's with the texture potential (the default kind's: one solve)."""
+
+    name = "local"
+    distance = "partial transport of the local features"
+    column = "partial OT"
+    description = ("'local' (the distribution of local features, compared by partial "
+                   "transport: a partial, noisy, relit or sparse scan finds its object)")
+    options = ("samples",)
+    tasks = WEIGHTS
+    default_task = DEFAULT_WEIGHTS
+    record_keys = ("local",)
+
+    def length(self, options):
+        return local_length(options["samples"])
+
+    def check(self, disc):
+        if disc.mass is None:
+            raise ValueError(f"{disc.source}: signature 'local' needs an operator with a mass "
+                             f"matrix (operator='cotangent'), not {disc.operator!r}")
+
+    def compute(self, ctx):
+        from o3d_schrodinger import progress
+
+        disc, options = ctx.disc, ctx.options
+        textured = options.potential != "none" and disc.data.colors is not None
+        with progress.stage("local", f"local features of {disc.n} points in "
+                            f"{len(ctx.samples)} cells"):
+            sig = local_signature(ctx.eigenvalues, ctx.eigenvectors, disc.mass, disc.points,
+                                  ctx.samples, disc.data.colors if textured else None,
+                                  cells_count=options.samples)
+        ctx.lap("local")
+        record = {"local": {"cells": int(options.samples), "log2_times": list(LOG2_TIMES),
+                            "time_unit": time_unit(ctx.eigenvalues), "window": WINDOW,
+                            "max_shift": MAX_SHIFT, "shared": SHARED,
+                            "features": list(FEATURES),
+                            "colour": "pooled ranks, diffused" if textured else None}}
+        return sig, record
+
+    def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
+        return local_matrix(self.stack(signatures), weights)
+
+    def to_many(self, query, signatures, *, bins=None, weights=None):
+        q, H = self.query_and_stack(query, signatures)
+        return local_to_many(q, H, weights)
+
+    def pair(self, a, b, *, bins=None, weights=None):
+        a, b = self.two(a, b)
+        return local_distance(a, b, weights)
+
+
+#: The ``"local"`` kind.
+LOCAL = LocalKind()

@@ -12,6 +12,8 @@ from pathlib import Path
 
 from o3d_schrodinger.cli.options import (add_run_options, add_signature_options, run_kwargs,
                                          signature_kwargs)
+from o3d_schrodinger.io.formats import input_suffixes
+from o3d_schrodinger.signature.kinds import KINDS, kind_of
 
 __all__ = ["add_parser", "add_run_options", "compare_and_report", "run"]
 
@@ -23,7 +25,8 @@ def add_parser(sub):
                     "signature's kind: Euclidean for spectra, EMD for histograms) and the "
                     "retrieval scores: nearest / second nearest in class, normalised mean "
                     "distances within and between classes, first and second tier, DCG, mAP.")
-    p.add_argument("dir", metavar="DIR", help="folder of meshes (.ply .obj .off .stl .gltf .glb)")
+    p.add_argument("dir", metavar="DIR", help="folder of meshes and point clouds ("
+                   + " ".join(input_suffixes()) + ")")
     p.add_argument("--labels", metavar="CSV",
                    help="CSV with columns file,class (default: DIR/labels.csv; without it the "
                         "class is the file name without trailing digits)")
@@ -31,8 +34,8 @@ def add_parser(sub):
     add_run_options(p)
     p.add_argument("--compare", action="store_true",
                    help="also run V = 0 (--potential none) and show both side by side")
-    p.add_argument("--weights", choices=["category", "articulated", "texture", "identity"],
-                   default=None,
+    tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
+    p.add_argument("--weights", choices=tasks, default=None,
                    help="the task whose weights the distance uses: for a 'parts' signature "
                         "kinds of rigid objects (category), kinds of shapes in other poses "
                         "(articulated), or classes only the paint separates (texture; default "
@@ -172,7 +175,6 @@ def run_baselines(args, out=None) -> dict:
 
 def run(args) -> int:
     from o3d_schrodinger.parameters import used
-    from o3d_schrodinger.signature.kinds import kind_of
 
     if args.baselines or args.perturb is not None:
         if args.figure or args.compare:
@@ -180,16 +182,11 @@ def run(args) -> int:
                              "the plain evaluate")
         run_baselines(args)
         return 0
-    if args.weights is not None and args.signature not in ("parts", "local"):
-        raise ValueError(f"--weights is for --signature parts or local, not {args.signature!r}")
-    if args.weights is not None:
-        from o3d_schrodinger.signature.kinds import WEIGHTS
-        from o3d_schrodinger.signature.local import WEIGHTS as LOCAL_WEIGHTS
-
-        tasks = WEIGHTS if args.signature == "parts" else LOCAL_WEIGHTS
-        if args.weights not in tasks:
-            raise ValueError(f"--weights {args.weights} is not a task of --signature "
-                             f"{args.signature} (its tasks: {', '.join(tasks)})")
+    if args.weights is not None and args.weights not in kind_of(args.signature).tasks:
+        with_tasks = [k.name for k in KINDS.values() if k.tasks]
+        raise ValueError(f"--weights is for --signature {' or '.join(with_tasks)}, and a task of "
+                         f"that kind (--signature {args.signature}: "
+                         f"{', '.join(kind_of(args.signature).tasks) or 'none'})")
 
     if args.bins < 2 and used("bins", vars(args)):
         import warnings

@@ -120,7 +120,16 @@ def perturbation_rng(name: str, perturbation: str, seed: int = 0) -> np.random.G
 
 
 def bounding_diagonal(vertices) -> float:
-    """Length of the diagonal of the axis-aligned bounding box."""
+    """Length of the diagonal of the axis-aligned bounding box.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+
+    Returns
+    -------
+    float
+    """
     v = np.asarray(vertices, dtype=np.float64)
     return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
 
@@ -131,7 +140,17 @@ def _triangle_areas(v, t):
 
 def vertex_normals(vertices, triangles) -> np.ndarray:
     """Unit vertex normals: the sum of the incident triangles' area-weighted normals (a vertex
-    on no triangle of positive area gets a zero normal)."""
+    on no triangle of positive area gets a zero normal).
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+
+    Returns
+    -------
+    (n, 3) float64
+    """
     v = np.asarray(vertices, dtype=np.float64)
     t = np.asarray(triangles, dtype=np.int64)
     fn = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])   # 2 area * unit normal
@@ -145,6 +164,12 @@ def vertex_normals(vertices, triangles) -> np.ndarray:
 def largest_piece(vertices, triangles, colors=None):
     """The connected piece of largest area (triangles joined by a shared vertex), its unused
     vertices dropped.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    colors : (n, 3) array_like of float, optional
 
     Returns
     -------
@@ -233,6 +258,15 @@ def relight(colors, *, gain: float = MAGNITUDES.relight[0], gamma: float = MAGNI
             offset: float = MAGNITUDES.relight[2]) -> np.ndarray:
     """``gain c^gamma + offset`` of every channel, clipped to ``[0, 1]``.
 
+    Parameters
+    ----------
+    colors : (n, 3) array_like of float in [0, 1]
+    gain, gamma, offset : float
+
+    Returns
+    -------
+    (n, 3) float64
+
     Examples
     --------
     >>> relight([[0.0, 0.5, 1.0]]).round(4).tolist()
@@ -244,6 +278,14 @@ def relight(colors, *, gain: float = MAGNITUDES.relight[0], gamma: float = MAGNI
 
 def decimate(vertices, triangles, colors=None, *, fraction: float = MAGNITUDES.decimate):
     """Open3D's quadric decimation to ``fraction`` of the triangles (colours interpolated).
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    triangles : (m, 3) array_like of int
+    colors : (n, 3) array_like of float, optional
+    fraction : float
+        In ``(0, 1]``.
 
     Returns
     -------

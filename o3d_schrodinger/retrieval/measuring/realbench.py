@@ -27,10 +27,9 @@ each copy queries the originals and is scored as the two copies above, under
 
 Methods, each with its own distance:
 
-* the project's signatures, each kind (:data:`KINDS_RUN`) with ``V = 0`` and with the texture
-  potential; the ``parts`` and ``local`` kinds with the weights of each of their tasks
-  (:data:`~o3d_schrodinger.signature.kinds.WEIGHTS`,
-  :data:`~o3d_schrodinger.signature.local.WEIGHTS`);
+* the project's signatures, each registered kind (:data:`KINDS_RUN`, or those asked) with
+  ``V = 0`` and with the texture potential; a kind whose distance takes weights (``parts``,
+  ``local``) with the weights of every task (:attr:`~o3d_schrodinger.signature.base.Kind.tasks`);
 * ``ShapeDNA``: the ``V = 0`` spectrum of the same operator (the ``spectrum`` kind with
   ``potential="none"``, Euclidean distance: ShapeDNA of the cotangent operator);
 * ``D2`` (the distances of all pairs of 6,000 area-weighted surface samples over their mean,
@@ -49,11 +48,11 @@ from pathlib import Path
 
 import numpy as np
 
+from o3d_schrodinger.parameters import resolve
 from o3d_schrodinger.retrieval.measuring.metrics import retrieval_metrics
-from o3d_schrodinger.signature.kinds import WEIGHTS
-from o3d_schrodinger.signature.local import WEIGHTS as LOCAL_WEIGHTS
+from o3d_schrodinger.signature.kinds import KINDS, kind_of
 
-__all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
+__all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "DESCRIBED", "POTENTIALS_RUN", "COPIES", "PROTOCOLS",
            "derived_copies", "benchmark_task", "run_benchmark", "score_benchmark",
            "format_benchmark", "format_perturbations", "benchmark_document", "described_kinds"]
 
@@ -61,9 +60,13 @@ __all__ = ["DECIMATE", "CLOUD_POINTS", "KINDS_RUN", "POTENTIALS_RUN", "COPIES", 
 DECIMATE = 0.3
 #: Points of the Poisson-disk cloud.
 CLOUD_POINTS = 8000
-#: Signature kinds scored (one describe of signature ``both`` serves ``histogram``, ``spectrum``
-#: and ``both``; ``parts`` and ``local`` are describes of their own).
-KINDS_RUN = ("local", "parts", "spectrum", "histogram", "both")
+#: The order of the tables' rows; kinds registered later follow.
+_ROW_ORDER = ("local", "parts", "spectrum", "histogram", "both")
+#: Signature kinds scored: every registered kind.
+KINDS_RUN = tuple(sorted(KINDS, key=lambda n: (_ROW_ORDER + (n,)).index(n)))
+#: The kinds described: those no other kind is made of (one describe of ``both`` serves
+#: ``histogram``, ``spectrum`` and ``both``), in the order of the registry.
+DESCRIBED = tuple(n for n in KINDS if not any(n in k.made_of for k in KINDS.values()))
 #: The prefix of a perturbed copy's name among a task's copies (``"perturbed:cut"``).
 PERTURBED = "perturbed:"
 POTENTIALS_RUN = ("none", "log-gradient")
@@ -111,8 +114,8 @@ def derived_copies(path, *, decimate: float = DECIMATE, points: int = CLOUD_POIN
 
 
 def described_kinds(kinds=KINDS_RUN) -> tuple:
-    """The signatures to describe for the kinds scored: ``both`` stands for ``histogram``,
-    ``spectrum`` and ``both``.
+    """The signatures to describe for the kinds scored: a kind of :data:`DESCRIBED`, or the
+    described kind it is part of (``both`` for ``histogram`` and ``spectrum``).
 
     Parameters
     ----------
@@ -122,17 +125,13 @@ def described_kinds(kinds=KINDS_RUN) -> tuple:
     Returns
     -------
     tuple of str
+        In the order of :data:`DESCRIBED`.
     """
     unknown = sorted(set(kinds) - set(KINDS_RUN))
     if unknown or not kinds:
         raise ValueError(f"the kinds scored are some of {KINDS_RUN}, got {list(kinds)}")
-    out = []
-    for k in KINDS_RUN:
-        if k in kinds:
-            d = "both" if k in ("spectrum", "histogram", "both") else k
-            if d not in out:
-                out.append(d)
-    return tuple(out)
+    return tuple(n for n in DESCRIBED
+                 if n in kinds or any(k in KINDS[n].made_of for k in kinds))
 
 
 def _arrays(mesh):
@@ -165,9 +164,10 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
     Returns
     -------
     dict
-        ``{"file", "seconds", "signatures": {copy: {(kind_run, potential): signature}},
-        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}}``, where
-        ``kind_run`` is ``"both"`` (histogram and spectrum), ``"parts"`` or ``"local"``.
+        ``{"file", "seconds", "signatures": {copy: {(kind, potential): signature}},
+        "baselines": {copy: {"D2", "RGB"}}, "sizes": {copy: vertices or points}, "bins",
+        "options"}``, ``kind`` one of :data:`DESCRIBED`, ``options`` the resolved describe
+        options (but ``signature`` and ``potential``).
     """
     from o3d_schrodinger.pipeline import Points, describe_each
     from o3d_schrodinger.retrieval.measuring.baselines import baseline_descriptors
@@ -190,7 +190,9 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
                 inputs[PERTURBED + name] = Points(copy) if len(copy) == 2 else copy
         sets = [dict(params, signature=s, potential=p) for p in POTENTIALS_RUN
                 for s in described_kinds(kinds)]
-        out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {}}
+        options = resolve(params)
+        out = {"file": Path(path).name, "signatures": {}, "baselines": {}, "sizes": {},
+               "bins": options["bins"], "options": options}
         for copy, obj in inputs.items():
             sigs = {}
             for opts, (desc, _) in zip(sets, describe_each(obj, sets)):
@@ -198,8 +200,6 @@ def benchmark_task(path, params: dict, *, decimate: float = DECIMATE, points: in
                     raise desc
                 sigs[(opts["signature"], opts["potential"])] = desc.signature
                 out["sizes"][copy] = int(desc.params["n_vertices"])
-                if opts["signature"] == "both":
-                    out.setdefault("bins", int(desc.params["bins"]))
             out["signatures"][copy] = sigs
         v, t, c = _arrays_of_original(path)
         out["baselines"]["original"] = baseline_descriptors(v, t, c, rng=seed)
@@ -298,41 +298,43 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
     return doc
 
 
+def _getter(name, potential, options):
+    """``getter(result, copy) -> signature`` of kind ``name``: described, or the slice of the
+    described kind made of it."""
+    if name in DESCRIBED:
+        return lambda r, c: r["signatures"][c][(name, potential)]
+    whole = next(n for n in DESCRIBED if name in KINDS[n].made_of)
+    part = KINDS[whole].parts(options)[name]
+    return lambda r, c: r["signatures"][c][(whole, potential)][part]
+
+
 def _methods(results):
     """``{method: (kind or "L1", weights, getter(result, copy) -> vector)}``, in table order;
-    only the kinds the results hold."""
-    bins = results[0].get("bins", 120)
-    held = set(results[0]["signatures"]["original"])
+    only the kinds whose signatures the results hold."""
+    options = results[0].get("options") or resolve({"bins": results[0]["bins"]})
+    held = {kind for kind, _ in results[0]["signatures"]["original"]}
     out = {}
     for pot in POTENTIALS_RUN:
         tag = "V=0" if pot == "none" else "texture"
-        if ("local", pot) in held:
-            for weights in LOCAL_WEIGHTS:
-                out[f"local ({weights} weights), {tag}"] = (
-                    "local", weights, lambda r, c, p=pot: r["signatures"][c][("local", p)])
-        if ("parts", pot) in held:
-            for weights in WEIGHTS:
-                out[f"parts ({weights} weights), {tag}"] = (
-                    "parts", weights, lambda r, c, p=pot: r["signatures"][c][("parts", p)])
-        if ("both", pot) in held:
-            out[f"spectrum, {tag}"] = (
-                "spectrum", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][bins:])
-            out[f"histogram, {tag}"] = (
-                "histogram", None, lambda r, c, p=pot: r["signatures"][c][("both", p)][:bins])
-            out[f"both, {tag}"] = ("both", None,
-                                   lambda r, c, p=pot: r["signatures"][c][("both", p)])
+        for name in KINDS_RUN:
+            whole = name if name in DESCRIBED else next(
+                n for n in DESCRIBED if name in KINDS[n].made_of)
+            if whole not in held:
+                continue
+            get = _getter(name, pot, options)
+            for weights in KINDS[name].tasks or (None,):
+                label = f"{name} ({weights} weights)" if weights is not None else name
+                out[f"{label}, {tag}"] = (name, weights, get)
     if "spectrum, V=0" in out:
         out["ShapeDNA (V=0 spectrum of the same operator)"] = out["spectrum, V=0"]
     out["D2"] = ("L1", None, lambda r, c: r["baselines"][c]["D2"])
     out["RGB"] = ("L1", None, lambda r, c: r["baselines"][c]["RGB"])
     out["D2+RGB"] = ("L1+", None, None)
-    return out, bins
+    return out, options["bins"]
 
 
 def _query_matrix(kind, weights, Q, B, bins):
     """``(NQ, NB)`` distances from each row of ``Q`` to each row of ``B``."""
-    from o3d_schrodinger.signature.kinds import kind_of
-
     if kind == "L1":
         return np.abs(Q[:, None, :] - B[None, :, :]).sum(axis=2)
     k = kind_of(kind)
@@ -340,8 +342,6 @@ def _query_matrix(kind, weights, Q, B, bins):
 
 
 def _self_matrix(kind, weights, S, bins):
-    from o3d_schrodinger.signature.kinds import kind_of
-
     if kind == "L1":
         return np.abs(S[:, None, :] - S[None, :, :]).sum(axis=2)
     return kind_of(kind).matrix(S, bins=bins, weights=weights)
