@@ -164,7 +164,11 @@ def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
         (our worker pools give each task its share, and a child process of ``multiprocessing``
         takes 1); None leaves BLAS as it is. Recorded in ``params["threads"]``.
     keep_eigenvectors : bool
-        Keep ``Description.eigenvectors`` (``(n, k)``); False saves memory.
+        Keep ``Description.eigenvectors`` (``(n, k)``). False saves memory: with the default
+        ``spectrum`` signature the eigen-solve then computes the eigenvalues only, from 1M
+        vertices in a Krylov window of 64 vectors and float32 copies of the converged ones
+        (what the CLI's ``describe`` does; 6.4 against 9.6 GiB at 2.1M vertices, see
+        ``docs/benchmarks.md``).
     smoothing : float
         Dimensionless heat-diffusion time, in squared texture lengths, that denoises the
         intensity before its gradient, see :mod:`~o3d_schrodinger.spectral.smoothing`; 0 turns it off.
@@ -475,10 +479,49 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra,
 #: Block-column solves an eigen-solve takes per wanted pair, for its ETA (the largest count
 #: measured, docs/benchmarks.md, "Progress").
 SOLVES_PER_PAIR = 3.7
+
+
+def eigen_fraction(done: int, total: int, solves: int, k: int) -> float | None:
+    """The share of an eigen-solve done, for its ETA: the block solves so far over the
+    :data:`SOLVES_PER_PAIR` ``k`` a solve takes, while well within that; past 90 % of it (a
+    slower solve than foreseen) None, so that the ETA follows the pairs converged (unknown while
+    none has) instead of staying at 0 s.
+
+    Parameters
+    ----------
+    done, total : int
+        Pairs converged and wanted.
+    solves : int
+        Block solves so far.
+    k : int
+
+    Returns
+    -------
+    float or None
+
+    Examples
+    --------
+    >>> eigen_fraction(0, 100, 37, 100), eigen_fraction(0, 100, 400, 100)
+    (0.1, None)
+    """
+    if done >= total:
+        return 1.0
+    expected = SOLVES_PER_PAIR * k
+    return solves / expected if solves < 0.9 * expected else None
+
+
 #: Shift of the shift-invert solve below ``min(V)``, in eigenvalue units (``lambda_2`` of a
 #: closed surface is 0.2-30 units): far enough to keep the factorisation regular, near enough
 #: to separate the lowest modes well.
 SHIFT_UNITS = 0.1
+
+
+def _wants_eigenvectors(options: Options) -> bool:
+    """Whether the eigen-solve computes eigenvectors: the signature kind reads them
+    (:attr:`~o3d_schrodinger.signature.base.Kind.needs_eigenvectors`) or ``keep_eigenvectors``
+    asks for them; else the eigenvalues only (the eigen-solve's memory: see
+    :mod:`~o3d_schrodinger.memory`)."""
+    return bool(options.keep_eigenvectors or kind_of(options.signature).needs_eigenvectors)
 
 
 def describe_discretization(disc: Discretization, options: Options, *, clock=None,
@@ -556,7 +599,8 @@ def _check_input(disc: Discretization, options: Options) -> None:
     if potential_entry(options.potential).needs_colors and disc.data.colors is None:
         raise InvalidTextureError(f"{disc.source}: no colours; the texture potential needs them "
                                   "(use potential='none' for geometry only)")
-    memory.check(n, k, source=disc.source)
+    memory.check(n, k, source=disc.source, vectors=_wants_eigenvectors(options),
+                 signature=options.signature)
 
 
 def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
@@ -574,13 +618,13 @@ def _eigen_stage(disc: Discretization, V, options: Options, *, factors, lap):
     task = progress.Task("eigen-solve", k, unit="pairs converged")
 
     def report(done, total, solves):  # the ETA from the solves: about SOLVES_PER_PAIR k in all
-        task.update(done, f"{solves} solves", fraction=min(solves / (SOLVES_PER_PAIR * k), 0.99)
-                    if done < total else 1.0)
+        task.update(done, f"{solves} solves", fraction=eigen_fraction(done, total, solves, k))
 
     with progress.stage("eigen", f"the {k} lowest eigenpairs of {n} rows "
                         f"({factor_choice('auto', n)} factorisation)"):
         vals, vecs = eigenpairs(S, k, mass=mass, shift=shift, threads=options.threads,
-                                factors=factors, progress=report)
+                                factors=factors, progress=report,
+                                vectors=_wants_eigenvectors(options))
         task.close()
     lap("eigen")
     return vals, vecs

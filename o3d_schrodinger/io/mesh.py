@@ -30,7 +30,7 @@ from o3d_schrodinger.io.meshfile import native_output_captured
 
 __all__ = ["InputRecord", "LUMA", "as_mesh", "check_mesh", "validate_arrays", "intensity_from_colors",
            "read_mesh_file", "native_output_captured", "connected_components", "check_colors",
-           "merge_duplicate_points", "components_to_keep"]
+           "merge_duplicate_points", "components_to_keep", "rescale_extreme"]
 
 log = logging.getLogger(__name__)
 #: A triangle is degenerate when its area is below this fraction of its longest edge squared.
@@ -136,13 +136,29 @@ def as_mesh(obj, *, need_colors: bool = False, min_vertices: int = 3, keep_large
 SCALE_LIMITS = (1e-50, 1e50)
 
 
-def _rescale_extreme(v, repairs):
+def rescale_extreme(v, repairs, what="mesh"):
+    """``v`` rescaled to unit size about its centre, with a line in ``repairs``, when its extent
+    lies outside :data:`SCALE_LIMITS`; else ``v`` itself.
+
+    Parameters
+    ----------
+    v : (n, 3) float64
+        Finite coordinates.
+    repairs : list of str
+        Receives the repair line.
+    what : str
+        How the line names the input (``"mesh"``, ``"point cloud"``).
+
+    Returns
+    -------
+    (n, 3) float64
+    """
     hi, lo = v.max(axis=0), v.min(axis=0)
     size = float(np.max(hi / 2 - lo / 2) * 2)
     if size == 0 or SCALE_LIMITS[0] <= size <= SCALE_LIMITS[1]:
         return v
     centre = hi / 2 + lo / 2
-    repairs.append(f"rescaled the mesh by 1/{size:.3g} about its centre (its extent {size:.3g} "
+    repairs.append(f"rescaled the {what} by 1/{size:.3g} about its centre (its extent {size:.3g} "
                    f"lies outside [{SCALE_LIMITS[0]:g}, {SCALE_LIMITS[1]:g}]; the signature is "
                    "scale-invariant, eigenvalues and bandwidth refer to the rescaled mesh)")
     return (v - centre) / size
@@ -212,7 +228,7 @@ def check_mesh(vertices, triangles, colors=None, *, need_colors=False, min_verti
     n0 = v.shape[0]
     work = _Repairs(v=v, t=t, c=None, inverse=np.arange(0), tag=tag, uv_seams=uv_seams)
     work.c = check_colors(colors, n0, tag, need_colors, work.repairs)
-    work.v = _rescale_extreme(work.v, work.repairs)
+    work.v = rescale_extreme(work.v, work.repairs)
     for step in REPAIR_STEPS:
         step(work)
     ncomp = _drop_components(work, keep_largest=keep_largest, min_component=min_component)

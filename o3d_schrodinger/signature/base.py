@@ -104,6 +104,8 @@ class Kind:
     made_of : tuple of str
         The kinds whose signatures this one's concatenates, in order (its :meth:`parts` of the
         same names are those signatures); empty for a kind of its own.
+    min_k : int
+        The fewest eigenpairs it can be made of (checked with the options, before any work).
     """
 
     name: str = ""
@@ -117,6 +119,7 @@ class Kind:
     default_task: str | None = None
     record_keys: tuple = ()
     made_of: tuple = ()
+    min_k: int = 1
 
     def __repr__(self) -> str:
         return f"<signature kind {self.name!r}>"
@@ -182,6 +185,20 @@ class Kind:
         if H.shape[1] != q.size:
             raise ValueError(f"the query has {q.size} values, the signatures {H.shape[1]}")
         return q, H
+
+    @staticmethod
+    def finite(S, name: str = "signatures"):
+        """``S`` when every value is finite; else ``ValueError`` naming the first bad row (as
+        the EMD does for a histogram), never a NaN distance."""
+        S = np.asarray(S, dtype=np.float64)
+        bad = ~np.isfinite(S)
+        if bad.any():
+            rows = np.atleast_2d(bad)
+            i = int(np.flatnonzero(rows.any(axis=1))[0])
+            where = f"{name}[{i}]" if S.ndim == 2 else name
+            raise ValueError(f"{where} has {int(rows[i].sum())} NaN or infinite values: a "
+                             "distance to it would be NaN")
+        return S
 
     @staticmethod
     def two(a, b):

@@ -478,6 +478,7 @@ class PartsKind(Kind):
     tasks = WEIGHTS
     default_task = DEFAULT_WEIGHTS
     record_keys = ("parts",)
+    min_k = 2  # its spectrum and potential parts leave out the constant mode
 
     def reads(self, options):
         # the texture length sets the resolvent times of the texture parts
@@ -506,17 +507,18 @@ class PartsKind(Kind):
         return sum(w[name] * D[name] for name in PART_NAMES)
 
     def matrix(self, signatures, *, bins=None, method="closed-form", weights=None):
-        H = self.stack(signatures)
+        H = self.finite(self.stack(signatures))
         D = self._distance(H, H, weights)
         np.fill_diagonal(D, 0.0)
         return 0.5 * (D + D.T)
 
     def to_many(self, query, signatures, *, bins=None, weights=None):
         q, H = self.query_and_stack(query, signatures)
-        return self._distance(q[None, :], H, weights)[0]
+        return self._distance(self.finite(q, "the query")[None, :], self.finite(H), weights)[0]
 
     def pair(self, a, b, *, bins=None, weights=None):
         a, b = self.two(a, b)
+        a, b = self.finite(a, "the first signature"), self.finite(b, "the second signature")
         return float(self._distance(a[None, :], b[None, :], weights)[0, 0])
 
 

@@ -52,9 +52,9 @@ def add_parser(sub):
                         "(default 0.3)")
     p.add_argument("--cloud-points", type=int, default=None, metavar="N",
                    help="with --baselines: points of the Poisson-disk cloud (default 8000)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="with --baselines: seed of the cloud and baseline samples, and of the "
-                        "perturbed copies (default 0)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="with --baselines: seed of the cloud and baseline samples, in [0, "
+                        "2**31 - 1] (default 0)")
     from o3d_schrodinger.retrieval.measuring.perturb import MAGNITUDES, PERTURBATIONS
     from o3d_schrodinger.retrieval.measuring.realbench import KINDS_RUN
 
@@ -64,24 +64,25 @@ def add_parser(sub):
                         "originals, scored per perturbation (rank 1 and mAP); the names (default: "
                         f"all of {', '.join(PERTURBATIONS)}) choose some")
     m = MAGNITUDES
-    p.add_argument("--cut", type=float, default=m.cut, metavar="F",
+    p.add_argument("--cut", "--perturb-cut", dest="cut", type=float, default=None, metavar="F",
                    help="with --perturb: fraction of the area a one-sided cut removes "
-                        "(default %(default)s)")
-    p.add_argument("--noise", type=float, default=m.noise, metavar="F",
+                        f"(default {m.cut})")
+    p.add_argument("--noise", "--perturb-noise", dest="noise", type=float, default=None,
+                   metavar="F",
                    help="with --perturb: standard deviation of the displacement along the "
-                        "normals, in bounding-box diagonals (default %(default)s)")
-    p.add_argument("--relight", type=float, nargs=3, default=list(m.relight),
+                        f"normals, in bounding-box diagonals (default {m.noise})")
+    p.add_argument("--relight", type=float, nargs=3, default=None,
                    metavar=("GAIN", "GAMMA", "OFFSET"),
                    help="with --perturb: relit colours GAIN c^GAMMA + OFFSET (default "
                         f"{' '.join(str(x) for x in m.relight)})")
-    p.add_argument("--perturb-decimate", type=float, default=m.decimate, metavar="F",
+    p.add_argument("--perturb-decimate", type=float, default=None, metavar="F",
                    help="with --perturb: fraction of the triangles the strong decimation keeps "
-                        "(default %(default)s)")
-    p.add_argument("--sparse-points", type=int, default=m.points, metavar="N",
-                   help="with --perturb: points of the sparse cloud (default %(default)s)")
-    p.add_argument("--cloud-noise", type=float, default=m.cloud_noise, metavar="F",
+                        f"(default {m.decimate})")
+    p.add_argument("--sparse-points", type=int, default=None, metavar="N",
+                   help=f"with --perturb: points of the sparse cloud (default {m.points})")
+    p.add_argument("--cloud-noise", type=float, default=None, metavar="F",
                    help="with --perturb: standard deviation of the sparse cloud's position "
-                        "noise, in bounding-box diagonals (default %(default)s)")
+                        f"noise, in bounding-box diagonals (default {m.cloud_noise})")
     p.add_argument("--kinds", nargs="+", choices=KINDS_RUN, default=list(KINDS_RUN),
                    metavar="KIND",
                    help=f"with --baselines: the signature kinds scored (default: all of "
@@ -114,35 +115,54 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
     return results
 
 
+#: The perturbation magnitudes' flags: (flag, argparse attribute, Magnitudes field).
+_MAGNITUDE_FLAGS = (("--cut", "cut", "cut"), ("--noise", "noise", "noise"),
+                    ("--relight", "relight", "relight"),
+                    ("--perturb-decimate", "perturb_decimate", "decimate"),
+                    ("--sparse-points", "sparse_points", "points"),
+                    ("--cloud-noise", "cloud_noise", "cloud_noise"))
+
+
 def run_baselines(args, out=None) -> dict:
     """``evaluate DIR --baselines``: :func:`~o3d_schrodinger.retrieval.measuring.realbench.run_benchmark`
     on the folder, its tables printed, its JSON written with ``--json``."""
     from o3d_schrodinger.retrieval.running.collection import Progress
     from o3d_schrodinger.retrieval.measuring.evaluation import load_collection, write_json
     from o3d_schrodinger.retrieval.measuring.perturb import PERTURBATIONS, Magnitudes
-    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, benchmark_document,
-                                                     format_benchmark, format_perturbations,
-                                                     run_benchmark)
-
-    from o3d_schrodinger.retrieval.measuring.realbench import KINDS_RUN
+    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, KINDS_RUN,
+                                                               SEED_MAX, benchmark_document,
+                                                               format_benchmark,
+                                                               format_perturbations,
+                                                               run_benchmark)
 
     out = sys.stdout if out is None else out
     decimate = DECIMATE if args.decimate is None else args.decimate
     points = CLOUD_POINTS if args.cloud_points is None else args.cloud_points
+    seed = 0 if args.seed is None else args.seed
     if not 0 < decimate <= 1:
         raise ValueError(f"--decimate must lie in (0, 1], got {decimate}")
     if points < 100:
         raise ValueError(f"--cloud-points must be at least 100, got {points}")
+    if not 0 <= seed <= SEED_MAX:
+        raise ValueError(f"--seed must lie in [0, {SEED_MAX}] (Open3D's sampler takes a 32-bit "
+                         f"signed seed), got {seed}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     perturb = getattr(args, "perturb", None)
     perturbations = () if perturb is None else tuple(perturb or PERTURBATIONS)
+    given = {field: getattr(args, attr, None) for flag, attr, field in _MAGNITUDE_FLAGS}
+    given = {field: value for field, value in given.items() if value is not None}
+    if given and not perturbations:
+        flags = [flag for flag, attr, _ in _MAGNITUDE_FLAGS if getattr(args, attr, None) is not None]
+        raise ValueError(f"{' and '.join(flags)} only shape{'s' if len(flags) == 1 else ''} the "
+                         "perturbed copies: add --perturb, or leave "
+                         f"{'it' if len(flags) == 1 else 'them'} out")
     magnitudes = None
     if perturbations:
+        if "relight" in given:
+            given["relight"] = tuple(given["relight"])
         try:
-            magnitudes = Magnitudes(cut=args.cut, noise=args.noise, relight=tuple(args.relight),
-                                    decimate=args.perturb_decimate, points=args.sparse_points,
-                                    cloud_noise=args.cloud_noise)
+            magnitudes = Magnitudes(**given)
         except ValueError as exc:
             raise ValueError(f"--perturb: {exc}") from None
     paths, labels = load_collection(args.dir, args.labels)
@@ -150,7 +170,7 @@ def run_baselines(args, out=None) -> dict:
     bar = Progress(len(paths), label="files")
     try:
         doc = run_benchmark(paths, labels, params, workers=args.workers, decimate=decimate,
-                            points=points, seed=args.seed, progress=lambda *_: bar.step(),
+                            points=points, seed=seed, progress=lambda *_: bar.step(),
                             perturbations=perturbations, magnitudes=magnitudes,
                             kinds=getattr(args, "kinds", None) or KINDS_RUN)
     finally:
@@ -160,7 +180,7 @@ def run_baselines(args, out=None) -> dict:
     print(format_benchmark(doc), file=out)
     if perturbations:
         m = magnitudes
-        print(f"\nScans as they come (seed {args.seed}): each copy queries the originals, rank 1 "
+        print(f"\nScans as they come (seed {seed}): each copy queries the originals, rank 1 "
               f"of {len(paths)} (mAP); cut {m.cut:g} of the area, noise {m.noise:g} and cloud "
               f"noise {m.cloud_noise:g} of the diagonal, relit {m.relight[0]:g} c^{m.relight[1]:g}"
               f" + {m.relight[2]:g}, decimated to {m.decimate:g}, clouds of {m.points} points",
@@ -182,6 +202,15 @@ def run(args) -> int:
                              "the plain evaluate")
         run_baselines(args)
         return 0
+    alone = [flag for flag, value in (("--decimate", args.decimate),
+                                      ("--cloud-points", args.cloud_points),
+                                      ("--seed", args.seed),
+                                      *((f, getattr(args, a, None)) for f, a, _ in _MAGNITUDE_FLAGS))
+             if value is not None]
+    if alone:
+        raise ValueError(f"{' and '.join(alone)} only shape{'s' if len(alone) == 1 else ''} the "
+                         "copies of --baselines (the real-scan benchmark): add --baselines, or "
+                         f"leave {'it' if len(alone) == 1 else 'them'} out")
     if args.weights is not None and args.weights not in kind_of(args.signature).tasks:
         with_tasks = [k.name for k in KINDS.values() if k.tasks]
         raise ValueError(f"--weights is for --signature {' or '.join(with_tasks)}, and a task of "

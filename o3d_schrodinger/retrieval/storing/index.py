@@ -48,7 +48,7 @@ import numpy as np
 
 from o3d_schrodinger.description import described, is_description
 from o3d_schrodinger.errors import O3DSchrodingerError
-from o3d_schrodinger.files import file_digest
+from o3d_schrodinger.files import disk_full, file_digest
 from o3d_schrodinger.parameters import check_comparable, differences, resolve
 from o3d_schrodinger.retrieval.storing.keys import params_key
 from o3d_schrodinger.signature.kinds import kind_of
@@ -128,9 +128,16 @@ def _difference(stored_json: str, params: dict) -> str:
         "same values but a different parameter key (another version?)"
 
 
-def _disk_full(exc) -> bool:
+def _disk_full(exc, path=None) -> bool:
+    """SQLite's "database or disk is full", or an I/O error (writing its WAL index, say) where
+    the folder of ``path`` has no space left: SQLite says "disk I/O error" for a full disk when
+    it cannot grow its ``-shm`` file."""
     code = getattr(exc, "sqlite_errorcode", None)
-    return code == getattr(sqlite3, "SQLITE_FULL", 13) or "disk is full" in str(exc)
+    if code == getattr(sqlite3, "SQLITE_FULL", 13) or "disk is full" in str(exc):
+        return True
+    io_error = (code is not None and code & 0xFF == getattr(sqlite3, "SQLITE_IOERR", 10)) \
+        or "disk i/o error" in str(exc).lower()
+    return bool(io_error and path is not None and disk_full(Path(path).absolute().parent))
 
 
 def _guarded(method):
@@ -141,7 +148,7 @@ def _guarded(method):
         try:
             return method(self, *args, **kwargs)
         except sqlite3.Error as exc:
-            if _disk_full(exc):
+            if _disk_full(exc, self.path):
                 raise IndexFileError(f"{self.path}: cannot write the index (no space left on "
                                      "device); the shapes committed so far are kept") from exc
             raise IndexFileError(f"{self.path}: SQLite error ({type(exc).__name__}: {exc}); the "
@@ -208,9 +215,13 @@ class SignatureIndex:
             self.close()
             if not existed:
                 self._remove_new_file()
-            if _disk_full(exc):
+            if _disk_full(exc, self.path):
                 raise IndexFileError(f"{self.path}: cannot write the index (no space left on "
                                      "device)" + ("" if existed else "; no file was left")) from exc
+            if "disk i/o error" in str(exc).lower():  # the file may be fine: the disk is not
+                raise IndexFileError(f"{self.path}: SQLite cannot write beside the index "
+                                     f"({exc}: its -wal or -shm file); check the disk and the "
+                                     "folder's permissions") from exc
             raise IndexFileError(f"{self.path}: not a usable SQLite database ({exc})") from exc
         except BaseException:
             self.close()
