@@ -19,7 +19,9 @@ original among the originals, mAP), beside the spectrum (the same eigen-solve), 
 Variants (``--variants``): ``local`` (as the product computes it, identity weights),
 ``category`` (its category weights: geometry only), ``colour`` (colour only), ``raw-colour``
 (the colours as they are instead of their pooled ranks), ``no-shift`` (one time window, no
-log-time shift), ``full`` (a balanced transport of all the mass instead of half).
+log-time shift), ``full`` (a balanced transport of all the mass instead of half), and
+``no-shift-category``, ``full-category`` (the same with the category weights: the geometry
+alone, which the colour does not hide).
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-VARIANTS = ("local", "category", "colour", "raw-colour", "no-shift", "full")
+VARIANTS = ("local", "category", "colour", "raw-colour", "no-shift", "full",
+            "no-shift-category", "full-category")
 
 
 def _original(path, triangles):
@@ -107,11 +110,12 @@ def local_distances(variant, Q, B, *, same=False):
     matrix of ``B``)."""
     from o3d_schrodinger.signature import local as L
 
-    weights = {"category": "category", "colour": {"colour": 1.0}}.get(variant)
+    weights = ("category" if variant.endswith("category")
+               else {"colour": {"colour": 1.0}}.get(variant))
     saved = L.SHARED, L.MAX_SHIFT, L._SHIFTS
-    if variant == "full":
+    if variant.startswith("full"):
         L.SHARED = 1.0
-    if variant == "no-shift":
+    if variant.startswith("no-shift"):
         L.MAX_SHIFT, L._SHIFTS = 0, (0,)
     try:
         if same:
