@@ -149,11 +149,11 @@ def test_every_option_that_changes_a_signature_changes_its_cache_key(surface):
         base = dict(SMALL, **context)
         sets = [base] + [dict(base, **{p.name: _another_value(p, resolve(base)[p.name])})
                          for p in PARAMETERS]
-        results = _quiet(describe_each, surface, sets)
+        results = _quiet(describe_each, surface, sets, errors="return")
         first = results[0][0]
-        assert not isinstance(first, Exception), first
+        assert first is not None, results.errors.get(0)
         for p, opts, (d, _) in zip(PARAMETERS, sets[1:], results[1:]):
-            if isinstance(d, Exception):           # e.g. 'parts' with Belkin's operator
+            if d is None:                          # e.g. 'parts' with Belkin's operator
                 continue
             if _differs(first.signature, d.signature):
                 changed.add(p.name)

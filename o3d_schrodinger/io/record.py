@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from o3d_schrodinger.errors import RepairWarning
+from o3d_schrodinger.errors import RepairWarning, user_stacklevel
 
 __all__ = ["InputRecord", "LUMA", "intensity_from_colors", "moved_record"]
 
@@ -113,7 +113,7 @@ class InputRecord:
         new_index = np.full(self.n, -1)
         new_index[keep] = np.arange(keep.size)
         inverse = np.where(self.inverse >= 0, new_index[self.inverse], -1)
-        warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=4)
+        warnings.warn(f"{self.source}: {repair}", RepairWarning, stacklevel=user_stacklevel())
         log.info("%s: %s", self.source, repair)
         return InputRecord(vertices=self.vertices[keep], triangles=self.triangles,
                         colors=None if self.colors is None else self.colors[keep],

@@ -116,7 +116,7 @@ def evaluate_potentials(paths, labels, params, potentials, *, workers=None, exec
         Progress bar on stderr; ``None``: when stderr is a terminal.
     weights : str or dict, optional
         Part weights of a ``"parts"`` signature's distance
-        (:func:`~o3d_schrodinger.signature.kinds.part_weights`; default the category task's).
+        (:func:`~o3d_schrodinger.signature.parts.part_weights`; default the category task's).
 
     Returns
     -------
