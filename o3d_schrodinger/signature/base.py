@@ -3,7 +3,8 @@ what it reads.
 
 Every kind is an instance of a :class:`Kind` subclass in a module of its own
 (:mod:`~o3d_schrodinger.signature.histogram`, :mod:`~o3d_schrodinger.signature.spectrum`,
-:mod:`~o3d_schrodinger.signature.both`, :mod:`~o3d_schrodinger.signature.parts`), registered
+:mod:`~o3d_schrodinger.signature.both`, :mod:`~o3d_schrodinger.signature.parts`,
+:mod:`~o3d_schrodinger.signature.local`), registered
 once in :mod:`~o3d_schrodinger.signature.kinds`. The pipeline, the options table, the cache
 key, the distances, the index, the evaluation and the command line read everything about a
 kind from that object, so a new kind is one new module and one registration line.
