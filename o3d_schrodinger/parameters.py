@@ -223,7 +223,8 @@ PARAMETERS: tuple[Parameter, ...] = (
               "'log-gradient' the paper's alpha log(1 + beta |grad I|)", _choice(POTENTIALS),
               choices=POTENTIALS),
     Parameter("k", 100, "eigenpairs (the mesh needs k + 2 vertices)", _positive_int),
-    Parameter("samples", 100, "farthest-point sources of the distance histogram",
+    Parameter("samples", 100, "farthest-point sources of the distance histogram, and the "
+              "cells of the local signature",
               _positive_int, used=_reader("samples")),
     Parameter("bins", 120, "bins of the distance histogram", _positive_int,
               used=_reader("bins")),

@@ -114,6 +114,7 @@ class TopologyBuffers(dict):
     def __init__(self, ctx, topo: Topology, triangles=None):
         super().__init__()
         self.ctx, self.topo, self.triangles = ctx, topo, triangles
+        self.host: dict[str, np.ndarray] = {}
 
     def __missing__(self, key):
         if key not in _TABLES:
@@ -124,14 +125,18 @@ class TopologyBuffers(dict):
         if host is None:
             raise KeyError(f"the topology has no {_TABLES[key]}")
         dtype = np.int64 if key == "diag_pos" else np.int32
-        buf = device_buffers(self.ctx, **{key: np.ascontiguousarray(host, dtype=dtype)})[key]
+        # read in place (no device copy on CPU devices); the array lives as long as its buffer
+        array = self.host[key] = np.ascontiguousarray(host, dtype=dtype)
+        buf = device_buffers(self.ctx, in_place=True, **{key: array})[key]
         self[key] = buf
         return buf
 
 
 def topology_buffers(ctx, topo: Topology, triangles):
-    """Device copies of the (read-only) topology tables, made once per topology and context
-    (each when first asked for, :class:`TopologyBuffers`).
+    """Device buffers over the (read-only) topology tables, made once per topology and context
+    (each when first asked for, :class:`TopologyBuffers`). The buffers read the tables in place
+    (``USE_HOST_PTR``: no copy on CPU devices, where a copy doubled the tables' memory, 0.6 GiB
+    at 2.1M vertices); the tables live as long as the topology, which holds the buffers.
 
     Parameters
     ----------

@@ -17,7 +17,9 @@ Each kind is one object in a module of its own (:class:`~o3d_schrodinger.signatu
 * ``both`` (:mod:`~o3d_schrodinger.signature.both`): the two side by side, each part's distance
   in a fixed unit (measured once on the real-scan development set);
 * ``parts`` (:mod:`~o3d_schrodinger.signature.parts`): geometry and texture kept apart, their
-  distance weighted per task.
+  distance weighted per task;
+* ``local`` (:mod:`~o3d_schrodinger.signature.local`): the distribution of local features over
+  the surface, compared by partial optimal transport (scans that show part of an object).
 
 A new kind is a module with a :class:`~o3d_schrodinger.signature.base.Kind` subclass and one
 line in :data:`KINDS` below.
@@ -28,6 +30,7 @@ from __future__ import annotations
 from o3d_schrodinger.signature.base import Kind
 from o3d_schrodinger.signature.both import BOTH
 from o3d_schrodinger.signature.histogram import HISTOGRAM
+from o3d_schrodinger.signature.local import LOCAL
 from o3d_schrodinger.signature.parts import PARTS
 from o3d_schrodinger.signature.spectrum import SPECTRUM
 
@@ -39,6 +42,7 @@ KINDS: dict[str, Kind] = {kind.name: kind for kind in (
     SPECTRUM,
     BOTH,
     PARTS,
+    LOCAL,
 )}
 #: The kinds' names.
 SIGNATURES = tuple(KINDS)

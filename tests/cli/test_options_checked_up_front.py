@@ -85,3 +85,16 @@ def test_benchmark_options_without_baselines_are_not_ignored(folder, cli, monkey
     monkeypatch.setattr(collection, "signature_task", _never)
     code, out, err = cli("evaluate", folder, "--workers", "1", *flags)
     assert code == 1 and named in err and "add --baselines" in err
+
+
+@pytest.mark.parametrize("flags, named", [(["--perturb-cut", "0.2"], "--cut only shapes"),
+                                          (["--noise", "0.01", "--sparse-points", "500"],
+                                           "--noise and --sparse-points only shape")])
+def test_perturbation_magnitudes_without_perturb_are_not_ignored(folder, cli, monkeypatch, flags,
+                                                                 named):
+    monkeypatch.setattr(realbench, "benchmark_task", _never)
+    monkeypatch.setattr(collection, "signature_task", _never)
+    for extra in ([], ["--baselines"]):
+        code, out, err = cli("evaluate", folder, "--workers", "1", *extra, *flags)
+        assert code == 1 and named in err, (extra, err)
+        assert ("add --baselines" in err) if not extra else ("add --perturb" in err)

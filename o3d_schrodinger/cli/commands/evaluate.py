@@ -37,12 +37,14 @@ def add_parser(sub):
                    help="also run V = 0 (--potential none) and show both side by side")
     tasks = list(dict.fromkeys(task for kind in KINDS.values() for task in kind.tasks))
     p.add_argument("--weights", choices=[*tasks, LEARN], default=None,
-                   help="the task whose part weights a 'parts' signature's distance uses: "
-                        "kinds of rigid objects, kinds of shapes in other poses, or classes "
-                        "only the paint separates (default: category); 'learn': weights "
-                        "fitted to the labels, every score leave-one-out (each query ranked "
-                        "by weights fitted without it), the weights fitted on all labels "
-                        "printed and in --json")
+                   help="the task whose weights the distance uses: for a 'parts' signature "
+                        "kinds of rigid objects (category), kinds of shapes in other poses "
+                        "(articulated), or classes only the paint separates (texture; default "
+                        "category); for a 'local' signature which object a scan shows "
+                        "(identity, the default) or kinds of objects (category); 'learn' "
+                        "('parts'): weights fitted to the labels, every score leave-one-out "
+                        "(each query ranked by weights fitted without it), the weights fitted "
+                        "on all labels printed and in --json")
     p.add_argument("--baselines", action="store_true",
                    help="the real-scan benchmark instead: every signature kind with V = 0 and "
                         "the texture potential beside D2, RGB, D2+RGB and ShapeDNA, on the "
@@ -57,6 +59,38 @@ def add_parser(sub):
     p.add_argument("--seed", type=int, default=None,
                    help="with --baselines: seed of the cloud and baseline samples, in [0, "
                         "2**31 - 1] (default 0)")
+    from o3d_schrodinger.retrieval.measuring.perturb import MAGNITUDES, PERTURBATIONS
+    from o3d_schrodinger.retrieval.measuring.realbench import KINDS_RUN
+
+    p.add_argument("--perturb", nargs="*", choices=PERTURBATIONS, default=None, metavar="NAME",
+                   help="the real-scan benchmark with the scans-as-they-come protocol as well "
+                        "(implies --baselines): each mesh's perturbed copies query the "
+                        "originals, scored per perturbation (rank 1 and mAP); the names (default: "
+                        f"all of {', '.join(PERTURBATIONS)}) choose some")
+    m = MAGNITUDES
+    p.add_argument("--cut", "--perturb-cut", dest="cut", type=float, default=None, metavar="F",
+                   help="with --perturb: fraction of the area a one-sided cut removes "
+                        f"(default {m.cut})")
+    p.add_argument("--noise", "--perturb-noise", dest="noise", type=float, default=None,
+                   metavar="F",
+                   help="with --perturb: standard deviation of the displacement along the "
+                        f"normals, in bounding-box diagonals (default {m.noise})")
+    p.add_argument("--relight", type=float, nargs=3, default=None,
+                   metavar=("GAIN", "GAMMA", "OFFSET"),
+                   help="with --perturb: relit colours GAIN c^GAMMA + OFFSET (default "
+                        f"{' '.join(str(x) for x in m.relight)})")
+    p.add_argument("--perturb-decimate", type=float, default=None, metavar="F",
+                   help="with --perturb: fraction of the triangles the strong decimation keeps "
+                        f"(default {m.decimate})")
+    p.add_argument("--sparse-points", type=int, default=None, metavar="N",
+                   help=f"with --perturb: points of the sparse cloud (default {m.points})")
+    p.add_argument("--cloud-noise", type=float, default=None, metavar="F",
+                   help="with --perturb: standard deviation of the sparse cloud's position "
+                        f"noise, in bounding-box diagonals (default {m.cloud_noise})")
+    p.add_argument("--kinds", nargs="+", choices=KINDS_RUN, default=list(KINDS_RUN),
+                   metavar="KIND",
+                   help=f"with --baselines: the signature kinds scored (default: all of "
+                        f"{', '.join(KINDS_RUN)})")
     p.add_argument("--json", metavar="OUT.json", help="write scores, files, labels and distance matrices")
     p.add_argument("--figure", metavar="OUT.png", help="write the distance-matrix figure")
     p.set_defaults(run=run)
@@ -90,14 +124,25 @@ def compare_and_report(folder, labels_csv, args, *, title=None, json_path=None, 
     return results
 
 
+#: The perturbation magnitudes' flags: (flag, argparse attribute, Magnitudes field).
+_MAGNITUDE_FLAGS = (("--cut", "cut", "cut"), ("--noise", "noise", "noise"),
+                    ("--relight", "relight", "relight"),
+                    ("--perturb-decimate", "perturb_decimate", "decimate"),
+                    ("--sparse-points", "sparse_points", "points"),
+                    ("--cloud-noise", "cloud_noise", "cloud_noise"))
+
+
 def run_baselines(args, out=None) -> dict:
     """``evaluate DIR --baselines``: :func:`~o3d_schrodinger.retrieval.measuring.realbench.run_benchmark`
     on the folder, its tables printed, its JSON written with ``--json``."""
     from o3d_schrodinger.retrieval.running.collection import Progress
     from o3d_schrodinger.retrieval.measuring.evaluation import load_collection, write_json
-    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, SEED_MAX,
-                                                               benchmark_document,
-                                                               format_benchmark, run_benchmark)
+    from o3d_schrodinger.retrieval.measuring.perturb import PERTURBATIONS, Magnitudes
+    from o3d_schrodinger.retrieval.measuring.realbench import (CLOUD_POINTS, DECIMATE, KINDS_RUN,
+                                                               SEED_MAX, benchmark_document,
+                                                               format_benchmark,
+                                                               format_perturbations,
+                                                               run_benchmark)
 
     out = sys.stdout if out is None else out
     decimate = DECIMATE if args.decimate is None else args.decimate
@@ -112,17 +157,44 @@ def run_baselines(args, out=None) -> dict:
                          f"signed seed), got {seed}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    perturb = getattr(args, "perturb", None)
+    perturbations = () if perturb is None else tuple(perturb or PERTURBATIONS)
+    given = {field: getattr(args, attr, None) for flag, attr, field in _MAGNITUDE_FLAGS}
+    given = {field: value for field, value in given.items() if value is not None}
+    if given and not perturbations:
+        flags = [flag for flag, attr, _ in _MAGNITUDE_FLAGS if getattr(args, attr, None) is not None]
+        raise ValueError(f"{' and '.join(flags)} only shape{'s' if len(flags) == 1 else ''} the "
+                         "perturbed copies: add --perturb, or leave "
+                         f"{'it' if len(flags) == 1 else 'them'} out")
+    magnitudes = None
+    if perturbations:
+        if "relight" in given:
+            given["relight"] = tuple(given["relight"])
+        try:
+            magnitudes = Magnitudes(**given)
+        except ValueError as exc:
+            raise ValueError(f"--perturb: {exc}") from None
     paths, labels = load_collection(args.dir, args.labels)
     params = {k: v for k, v in signature_kwargs(args).items() if k not in ("potential", "signature")}
     bar = Progress(len(paths), label="files")
     try:
         doc = run_benchmark(paths, labels, params, workers=args.workers, decimate=decimate,
-                            points=points, seed=seed, progress=lambda *_: bar.step())
+                            points=points, seed=seed, progress=lambda *_: bar.step(),
+                            perturbations=perturbations, magnitudes=magnitudes,
+                            kinds=getattr(args, "kinds", None) or KINDS_RUN)
     finally:
         bar.close()
     print(f"{args.dir}: {len(paths)} meshes, {len(set(labels))} classes; copies: decimated to "
           f"{decimate:g} of the triangles, Poisson-disk clouds of {points} points", file=out)
     print(format_benchmark(doc), file=out)
+    if perturbations:
+        m = magnitudes
+        print(f"\nScans as they come (seed {seed}): each copy queries the originals, rank 1 "
+              f"of {len(paths)} (mAP); cut {m.cut:g} of the area, noise {m.noise:g} and cloud "
+              f"noise {m.cloud_noise:g} of the diagonal, relit {m.relight[0]:g} c^{m.relight[1]:g}"
+              f" + {m.relight[2]:g}, decimated to {m.decimate:g}, clouds of {m.points} points",
+              file=out)
+        print(format_perturbations(doc), file=out)
     print(f"({doc['wall_time_s']:.0f} s)", file=out)
     if args.json:
         write_json(benchmark_document(doc), args.json)
@@ -133,7 +205,7 @@ def run_baselines(args, out=None) -> dict:
 def run(args) -> int:
     from o3d_schrodinger.parameters import used
 
-    if args.baselines:
+    if args.baselines or args.perturb is not None:
         if args.figure or args.compare:
             raise ValueError("--baselines runs its own protocols: --figure and --compare are for "
                              "the plain evaluate")
@@ -141,7 +213,9 @@ def run(args) -> int:
         return 0
     alone = [flag for flag, value in (("--decimate", args.decimate),
                                       ("--cloud-points", args.cloud_points),
-                                      ("--seed", args.seed)) if value is not None]
+                                      ("--seed", args.seed),
+                                      *((f, getattr(args, a, None)) for f, a, _ in _MAGNITUDE_FLAGS))
+             if value is not None]
     if alone:
         raise ValueError(f"{' and '.join(alone)} only shape{'s' if len(alone) == 1 else ''} the "
                          "copies of --baselines (the real-scan benchmark): add --baselines, or "
@@ -150,7 +224,10 @@ def run(args) -> int:
         raise ValueError(f"--weights learn fits the part weights of --signature parts, not "
                          f"{args.signature!r}")
     if args.weights not in (None, LEARN) and args.weights not in kind_of(args.signature).tasks:
-        raise ValueError(f"--weights is for --signature parts, not {args.signature!r}")
+        with_tasks = [k.name for k in KINDS.values() if k.tasks]
+        raise ValueError(f"--weights is for --signature {' or '.join(with_tasks)}, and a task of "
+                         f"that kind (--signature {args.signature}: "
+                         f"{', '.join(kind_of(args.signature).tasks) or 'none'})")
 
     if args.bins < 2 and used("bins", vars(args)):
         import warnings
