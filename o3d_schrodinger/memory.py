@@ -94,7 +94,7 @@ ONE_COPY_MIN = 1_000_000
 QDLDL_MAX = ND_MIN = 250_000
 
 
-_LIBC = []
+_LIBC: list = []  # the C library, loaded once (ctypes)
 
 
 def release_freed() -> bool:

@@ -448,7 +448,7 @@ def score_benchmark(results, labels) -> dict:
             mats[name][copy] = _query_matrix(kind, weights, Q, base, bins)
     if "D2" in mats and "RGB" in mats:
         mats["D2+RGB"] = {p: mats["D2"][p] + mats["RGB"][p] for p in ("category", *copies)}
-    pert = {c[len(PERTURBED):]: {} for c in perturbed}
+    pert: dict[str, dict] = {c[len(PERTURBED):]: {} for c in perturbed}
     for name in methods:
         if name not in mats:
             continue
