@@ -307,10 +307,11 @@ def check(n: int, k: int, *, source: str = "input", block: int = 8, vectors: boo
     if have is None:
         est = estimate(n, k, block=block, vectors=vectors, signature=signature)
     else:
-        est = plan(n, k, HEADROOM * have, block=block, vectors=vectors, signature=signature)
-        if est is None:
+        planned = plan(n, k, HEADROOM * have, block=block, vectors=vectors, signature=signature)
+        if planned is None:
             least = _least(n, k, block=block, vectors=vectors, signature=signature)
             raise InsufficientMemoryError(_refusal(n, k, least, have, source, block, signature))
+        est = planned
     est["available"] = have
     return est
 

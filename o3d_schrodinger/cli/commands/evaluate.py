@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 from o3d_schrodinger.cli.options import (add_run_options, add_signature_options, run_kwargs,
                                          signature_kwargs)
@@ -159,7 +160,7 @@ def run_baselines(args, out=None) -> dict:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
     perturb = getattr(args, "perturb", None)
     perturbations = () if perturb is None else tuple(perturb or PERTURBATIONS)
-    given = {field: getattr(args, attr, None) for flag, attr, field in _MAGNITUDE_FLAGS}
+    given: dict[str, Any] = {field: getattr(args, attr, None) for flag, attr, field in _MAGNITUDE_FLAGS}
     given = {field: value for field, value in given.items() if value is not None}
     if given and not perturbations:
         flags = [flag for flag, attr, _ in _MAGNITUDE_FLAGS if getattr(args, attr, None) is not None]
@@ -187,7 +188,7 @@ def run_baselines(args, out=None) -> dict:
     print(f"{args.dir}: {len(paths)} meshes, {len(set(labels))} classes; copies: decimated to "
           f"{decimate:g} of the triangles, Poisson-disk clouds of {points} points", file=out)
     print(format_benchmark(doc), file=out)
-    if perturbations:
+    if perturbations and magnitudes is not None:
         m = magnitudes
         print(f"\nScans as they come (seed {seed}): each copy queries the originals, rank 1 "
               f"of {len(paths)} (mAP); cut {m.cut:g} of the area, noise {m.noise:g} and cloud "
