@@ -34,13 +34,14 @@ import math
 import os
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from o3d_schrodinger.export import FILE_FORMAT
 from o3d_schrodinger.io.mesh import InputRecord
+from o3d_schrodinger.types import Field
 
 __all__ = ["Description", "load", "FILE_FORMAT", "is_description", "described"]
 
@@ -155,6 +156,12 @@ class Description:
             return np.arange(self.n, dtype=np.int64)
         return np.asarray(self.mesh.vertex_map, dtype=np.int64)
 
+    @overload
+    def index_from_input(self, index: int | np.integer) -> int: ...
+
+    @overload
+    def index_from_input(self, index: ArrayLike) -> int | np.ndarray: ...
+
     def index_from_input(self, index: ArrayLike) -> int | np.ndarray:
         """The described vertex of each input vertex index (the inverse of :attr:`vertex_map`).
 
@@ -260,7 +267,7 @@ class Description:
         return float(t0) * self.time_unit
 
     # -- output ------------------------------------------------------------------------------
-    def to_open3d(self, field: str = "texture", **options: Any) -> Any:
+    def to_open3d(self, field: Field = "texture", **options: Any) -> Any:
         """An Open3D mesh or point cloud coloured by ``field``.
 
         Parameters
@@ -277,7 +284,7 @@ class Description:
 
         return to_open3d(self, field, **options)
 
-    def markers(self, field: str = "kernel", **options: Any) -> list:
+    def markers(self, field: Field = "kernel", **options: Any) -> list:
         """The marker spheres of ``field`` (the source of a kernel, the signature's sources) as
         separate Open3D meshes.
 

@@ -33,7 +33,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["FIELDS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
+from o3d_schrodinger.types import Field, Markers
+
+__all__ = ["FIELDS", "MARKERS", "FILE_FORMAT", "save_npz", "to_open3d", "marker_geometries", "field_values",
            "field_time", "source_vertex", "MARKER_COLOR", "SAMPLE_COLOR"]
 
 
@@ -94,6 +96,8 @@ def save_npz(desc: Any, path: str | os.PathLike, *, eigenvectors: bool = True,
 
 
 FIELDS = ("texture", "potential", "kernel", "distance", "sources")
+#: The marker spheres :func:`to_open3d` and :func:`marker_geometries` can add.
+MARKERS = ("auto", "none", "source", "samples")
 #: Colour of the sphere that marks a kernel's or distance map's source (cyan).
 MARKER_COLOR = (0.0, 0.85, 1.0)
 #: Colour of the spheres that mark the signature's sources (``field="sources"``).
@@ -188,7 +192,7 @@ def field_time(desc: Any, t: float | None = None, t0: float | None = None) -> fl
     return float(tt)
 
 
-def field_values(desc: Any, field: str, *, source: int | np.integer | None = None,
+def field_values(desc: Any, field: Field, *, source: int | np.integer | None = None,
                  t: float | None = None, t0: float | None = None) -> tuple[np.ndarray, dict]:
     """Per-vertex values of ``field`` and how to colour them.
 
@@ -269,7 +273,8 @@ def _sphere(o3d, centre, radius, color):
     return s
 
 
-def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str = "auto") -> list:
+def marker_geometries(desc, field: Field = "kernel", *, source=None,
+                      markers: Markers = "auto") -> list:
     """The marker spheres of a field, as separate Open3D meshes to draw beside the geometry
     (``o3d.visualization.draw([d.to_open3d("kernel"), *d.markers("kernel")])``).
 
@@ -291,10 +296,11 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
 
     if field not in FIELDS:
         raise ValueError(f"field must be one of {FIELDS}, got {field!r}")
-    if markers not in ("auto", "none", "source", "samples"):
+    if markers not in MARKERS:
         raise ValueError(f"markers must be 'auto', 'none', 'source' or 'samples', got {markers!r}")
     if markers == "auto":
-        markers = {"sources": "samples", "kernel": "source", "distance": "source"}.get(field, "none")
+        auto: dict[str, Markers] = {"sources": "samples", "kernel": "source", "distance": "source"}
+        markers = auto.get(field, "none")
     v = np.asarray(desc.mesh.vertices, dtype=np.float64)
     diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0))) or 1.0
     if markers == "source":
@@ -304,8 +310,9 @@ def marker_geometries(desc, field: str = "kernel", *, source=None, markers: str 
     return []
 
 
-def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, tensor: bool = False,
-              markers: str = "none", cmap=None, vmin=None, vmax=None, normals: bool = True):
+def to_open3d(desc, field: Field = "texture", *, source=None, t=None, t0=None, tensor: bool = False,
+              markers: Markers = "none", cmap=None, vmin=None, vmax=None, normals: bool = True
+              ) -> Any:
     """An Open3D mesh (or point cloud) coloured by one field of a description.
 
     Parameters
@@ -361,7 +368,7 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, ten
 
     if field not in FIELDS:
         raise ValueError(f"field must be one of {FIELDS}, got {field!r}")
-    if markers not in ("auto", "none", "source", "samples"):
+    if markers not in MARKERS:
         raise ValueError(f"markers must be 'auto', 'none', 'source' or 'samples', got {markers!r}")
     _check_description(desc, field)
     md = desc.mesh
@@ -382,6 +389,7 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, ten
     spheres = marker_geometries(desc, field, source=src, markers=markers)
 
     is_mesh = md.triangles.shape[0] > 0
+    geom: o3d.geometry.TriangleMesh | o3d.geometry.PointCloud
     if is_mesh:
         geom = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v.copy()),
                                          o3d.utility.Vector3iVector(
@@ -396,14 +404,20 @@ def to_open3d(desc, field: str = "texture", *, source=None, t=None, t0=None, ten
         for s in spheres:
             pts.append(np.asarray(s.vertices))
             cols.append(np.asarray(s.vertex_colors))
-        geom = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(pts)))
-        geom.colors = o3d.utility.Vector3dVector(np.concatenate(cols))
+        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.concatenate(pts)))
+        cloud.colors = o3d.utility.Vector3dVector(np.concatenate(cols))
+        geom = cloud
     if not tensor:
         return geom
-    out = (o3d.t.geometry.TriangleMesh if is_mesh else o3d.t.geometry.PointCloud).from_legacy(geom)
+    out: o3d.t.geometry.TriangleMesh | o3d.t.geometry.PointCloud
+    if isinstance(geom, o3d.geometry.TriangleMesh):
+        out = o3d.t.geometry.TriangleMesh.from_legacy(geom)
+        total, attributes = len(geom.vertices), out.vertex
+    else:
+        out = o3d.t.geometry.PointCloud.from_legacy(geom)
+        total, attributes = len(geom.points), out.point
     if values is not None:
-        total = len(geom.vertices) if is_mesh else len(geom.points)
         raw = np.full((total, 1), np.nan, dtype=np.float32)
         raw[:md.n, 0] = values
-        (out.vertex if is_mesh else out.point)[field] = o3d.core.Tensor(raw)
+        attributes[field] = o3d.core.Tensor(raw, o3d.core.float32, o3d.core.Device("CPU:0"))
     return out

@@ -74,6 +74,8 @@ from o3d_schrodinger.spectral.factorization import factor_choice
 from o3d_schrodinger.spectral.factor_cache import FactorCache
 from o3d_schrodinger.spectral.spectrum import eigenpairs
 from o3d_schrodinger.timing import StageClock
+from o3d_schrodinger.types import (Bandwidth, BackendName, Errors, HistogramRule, OperatorName,
+                                   PotentialName, SignatureName, Threads)
 from o3d_schrodinger.discretization.triangle_mesh import given_mesh_operator, mesh_discretization
 from o3d_schrodinger.discretization.mass import mass_matrix
 from o3d_schrodinger.errors import InputWarning
@@ -106,14 +108,15 @@ _D = DEFAULTS
 INTENSITY_RULE = "BT.601 luma 0.299 r + 0.587 g + 0.114 b"
 
 
-def describe(mesh, *, potential: str = _D["potential"], k: int = _D["k"],
-             samples: int = _D["samples"], bins: int = _D["bins"], backend: str = _D["backend"],
-             operator: str = _D["operator"], signature: str = _D["signature"],
-             bandwidth=_D["bandwidth"], t0: float = _D["t0"], alpha0: float = _D["alpha0"],
-             beta0: float = _D["beta0"], histogram: str = _D["histogram"],
+def describe(mesh: Any, *, potential: PotentialName = _D["potential"], k: int = _D["k"],
+             samples: int = _D["samples"], bins: int = _D["bins"],
+             backend: BackendName = _D["backend"], operator: OperatorName = _D["operator"],
+             signature: SignatureName = _D["signature"], bandwidth: Bandwidth = _D["bandwidth"],
+             t0: float = _D["t0"], alpha0: float = _D["alpha0"], beta0: float = _D["beta0"],
+             histogram: HistogramRule = _D["histogram"],
              histogram_upper: float = _D["histogram_upper"],
              keep_largest: bool = _D["keep_largest"], min_component: float = _D["min_component"],
-             threads: int | str | None = _D["threads"],
+             threads: Threads = _D["threads"],
              keep_eigenvectors: bool = _D["keep_eigenvectors"], smoothing: float = _D["smoothing"],
              texture_scale: float = _D["texture_scale"],
              progress: bool | None = None) -> Description:
@@ -241,6 +244,8 @@ def _reporting(on: bool | None) -> contextlib.AbstractContextManager:
 #: Keywords of :func:`describe` that are not options of the signature (how it reports, not what
 #: it computes): not in :data:`DEFAULTS`, ``params`` or any key.
 NOT_OPTIONS = ("progress",)
+#: What :func:`describe_each` does with an option set that fails: raise, or return the error.
+ERRORS = ("raise", "return")
 
 
 class Described(NamedTuple):
@@ -279,7 +284,7 @@ class DescribedList(list):
         return [d.description for d in self]
 
 
-def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: str = "raise",
+def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: Errors = "raise",
                   progress: bool | None = None) -> DescribedList:
     """``describe(mesh, **options)`` for each dict of ``option_sets``, with the input read,
     checked and discretised once for every set that builds it alike.
@@ -326,7 +331,7 @@ def describe_each(mesh: Any, option_sets: Sequence[dict], *, errors: str = "rais
     those of a shared stage (a repair of the input, say) once, not once per set. Each pair's
     ``warnings`` also lists the warnings of its set, those of the shared stages included.
     """
-    if errors not in ("raise", "return"):
+    if errors not in ERRORS:
         raise ValueError(f"errors must be 'raise' or 'return', got {errors!r}")
     defaults = DEFAULTS
     built: dict = {}  # build options -> (discretisation or error, its warnings)
@@ -466,7 +471,9 @@ def texture_potential(disc: Discretization, options: Options, *, lap=None,
     """
     md, n, potential = disc.data, disc.n, options.potential
     kappa = disc.diffusivity
-    intensity = md.intensity if md.colors is not None else np.zeros(n)
+    intensity = md.intensity  # None without colours
+    if intensity is None:
+        intensity = np.zeros(n)
     ell = texture_length(disc.area, disc.spacing, options.texture_scale)
     tau = smoothing_time(options.smoothing, kappa=kappa, length=ell)
     if potential_entry(potential).reads_gradient:
@@ -648,9 +655,9 @@ def _user_potential(V, n: int) -> np.ndarray:
     return V
 
 
-def laplacian(mesh, triangles=None, *extra, repair: bool = False, backend: str = _D["backend"],
-              operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
-              min_component: float = _D["min_component"]):
+def laplacian(mesh, triangles=None, *extra, repair: bool = False,
+              backend: BackendName = _D["backend"], operator: OperatorName = _D["operator"],
+              keep_largest: bool = _D["keep_largest"], min_component: float = _D["min_component"]):
     """``(K, M)``: the cotangent stiffness and lumped mass over the vertices given (as
     ``igl.cotmatrix`` / ``robust_laplacian.mesh_laplacian``), or, with ``repair=True``, those
     :func:`describe` builds on the repaired input, with its vertex map.
@@ -726,10 +733,11 @@ def laplacian(mesh, triangles=None, *extra, repair: bool = False, backend: str =
 
 
 def schrodinger_operator(mesh, triangles=None, colors=None, *extra, V=None, repair: bool = False,
-                         potential: str = _D["potential"], alpha0: float = _D["alpha0"],
+                         potential: PotentialName = _D["potential"], alpha0: float = _D["alpha0"],
                          beta0: float = _D["beta0"], smoothing: float = _D["smoothing"],
-                         texture_scale: float = _D["texture_scale"], backend: str = _D["backend"],
-                         operator: str = _D["operator"], keep_largest: bool = _D["keep_largest"],
+                         texture_scale: float = _D["texture_scale"],
+                         backend: BackendName = _D["backend"],
+                         operator: OperatorName = _D["operator"], keep_largest: bool = _D["keep_largest"],
                          min_component: float = _D["min_component"]):
     """``(S, M)`` with ``S = K + M diag(V)``: the operator whose lowest eigenpairs
     :func:`describe` computes (``S phi = lambda M phi``), over the vertices given (or, with
@@ -777,10 +785,13 @@ def schrodinger_operator(mesh, triangles=None, colors=None, *extra, V=None, repa
                                 need_colors=options.build_options().need_colors and V is None)
     if repair:
         op = _repaired_operator(given, build)
+        disc = op.disc
+        if disc is None:  # _repaired_operator always keeps it
+            raise RuntimeError("the repaired operator lost its discretisation")
         if V is None:
-            V = texture_potential(op.disc, options).potential
+            V = texture_potential(disc, options).potential
         else:
-            V = op.disc.data.to_kept(_user_potential(V, op.disc.data.n_input_vertices))
+            V = disc.data.to_kept(_user_potential(V, disc.data.n_input_vertices))
         return (*_matrices(op, V), op.vertex_map)
     if V is None and potential_entry(options.potential).needs_colors:
         repaired = discretize(given, build)

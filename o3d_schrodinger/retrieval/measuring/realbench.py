@@ -45,6 +45,7 @@ import contextlib
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -314,7 +315,7 @@ def run_benchmark(paths, labels, params: dict | None = None, *, workers=None, ex
     memory.available()
     paths = [str(p) for p in paths]
     start = time.perf_counter()
-    results = [None] * len(paths)
+    results: list[Any] = [None] * len(paths)  # each file's outcome (a dict), in order
     with contextlib.ExitStack() as stack:
         if executor is None:
             executor = stack.enter_context(open_executor(workers=workers, tasks=len(paths)))
@@ -433,7 +434,7 @@ def score_benchmark(results, labels) -> dict:
     perturbed = [c for c in results[0]["signatures"] if c.startswith(PERTURBED)]
     copies = ("decimated", "cloud", *perturbed)
     mats = {}
-    out = {p: {} for p in PROTOCOLS}
+    out: dict[str, dict] = {p: {} for p in PROTOCOLS}
     for name, (kind, weights, get) in methods.items():
         if kind == "L1+":
             continue
@@ -447,7 +448,7 @@ def score_benchmark(results, labels) -> dict:
             mats[name][copy] = _query_matrix(kind, weights, Q, base, bins)
     if "D2" in mats and "RGB" in mats:
         mats["D2+RGB"] = {p: mats["D2"][p] + mats["RGB"][p] for p in ("category", *copies)}
-    pert = {c[len(PERTURBED):]: {} for c in perturbed}
+    pert: dict[str, dict] = {c[len(PERTURBED):]: {} for c in perturbed}
     for name in methods:
         if name not in mats:
             continue
